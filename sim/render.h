@@ -1,0 +1,151 @@
+/* render: a small CPU rasteriser of the overhead RGB-D camera (D415-like, 640x480).
+ *
+ * Pure C99: no I/O, no globals, no allocation. The caller owns every buffer:
+ * the primitive list, the colour and depth images and a float scratch z-buffer.
+ * Safe to call from several threads at once on different buffers.
+ *
+ * Frames and units
+ * - Lengths in metres, angles in radians.
+ * - World: the left-arm base frame (config.h). Each primitive has a pose
+ *   world_from_obj (tf_t, p_world = R p_obj + t).
+ * - Camera (optical) frame: x right, y down, z forward along the optical axis, origin
+ *   at the centre of projection. Pixel (u, v) of a camera point (x, y, z), z > 0:
+ *   u = fx x / z + cx, v = fy y / z + cy, where (u, v) = (0.5, 0.5) is the centre of
+ *   the top-left pixel's area, i.e. pixel (i, j) covers u in [i, i+1), v in [j, j+1)
+ *   and is sampled at its centre (i + 0.5, j + 0.5).
+ * - Depth: the camera-frame z of the nearest surface (true depth along the optical
+ *   axis, as a RealSense reports it), in units of camera.depth_scale (1 mm for
+ *   0.001), rounded to nearest, 0 where nothing was hit or z is outside
+ *   [z_near, z_far] or does not fit in 16 bits. Depth is aligned to colour (same pixels).
+ *
+ * Primitive geometry (object frame; all dims are full sizes unless named radius):
+ * - RENDER_BOX:      centred box, dim = {size_x, size_y, size_z} (ODE dBox convention).
+ * - RENDER_CYLINDER: axis along object z, centred, dim = {radius, length}
+ *                    (ODE dCylinder convention).
+ * - RENDER_CAPSULE:  axis along object z, centred, dim = {radius, length of the
+ *                    cylindrical part} (ODE dCapsule convention: total length + 2 r).
+ * - RENDER_SPHERE:   dim = {radius}.
+ * - RENDER_HEX:      hexagonal prism, axis along object z, centred,
+ *                    dim = {across_flats, height, hole_diameter (0: solid)}.
+ *                    A flat's outward normal lies along object +x (so the
+ *                    across-flats width is measured along x; corners at 30 + 60 k deg).
+ *                    A nut is one RENDER_HEX with a hole; a bolt head is one without.
+ * render_add_nut() / render_add_bolt() build those from fastener sizes.
+ *
+ * Shading: Lambert with one directional light plus ambient, flat per facet
+ * (cylinders are tessellated finely enough to look round at this scale).
+ * Textures: RENDER_TEX_WOOD is a procedural wood grain on the faces whose normal is
+ * along the object's +z or -z (a table top), mixing `rgb` and `rgb2`, grain along the
+ * object's x axis; `tex_scale` (m) is the ring spacing and `tex_seed` varies the
+ * pattern. RENDER_TEX_NOISE adds a fixed per-surface speckle.
+ *
+ * Speed: about 2-5 ms for a 640x480 frame with a table, two arms and 20 parts on one
+ * core of this machine (see test_render_* and the sim benchmark).
+ */
+#ifndef DUET_RENDER_H
+#define DUET_RENDER_H
+
+#include <stdint.h>
+
+#include "core/math3d.h"
+#include "common/config.h"
+
+enum {
+    RENDER_BOX = 0,
+    RENDER_CYLINDER = 1,
+    RENDER_CAPSULE = 2,
+    RENDER_SPHERE = 3,
+    RENDER_HEX = 4
+};
+
+enum { RENDER_TEX_NONE = 0, RENDER_TEX_WOOD = 1, RENDER_TEX_NOISE = 2 };
+
+/* Maximum number of primitives one render_frame() call accepts. */
+#define RENDER_MAX_PRIMS 512
+
+typedef struct {
+    int      kind;             /* RENDER_* */
+    tf_t     world_from_obj;   /* pose of the primitive's own frame in world */
+    double   dim[4];           /* m, per kind (see above) */
+    uint8_t  rgb[3];           /* albedo, sRGB 0..255 */
+    uint8_t  rgb2[3];          /* second colour for textures */
+    int      texture;          /* RENDER_TEX_* */
+    double   tex_scale;        /* m, texture period (wood ring spacing); <= 0: 0.012 */
+    uint32_t tex_seed;         /* pattern variation */
+    int      id;               /* written to the id image where this primitive is
+                                  visible (caller's choice, e.g. object index + 1;
+                                  0 is reserved for "nothing") */
+} render_prim_t;
+
+typedef struct {
+    int    width, height;      /* pixels (640 x 480) */
+    double fx, fy, cx, cy;     /* pixels, intrinsics (paper Eq. 6) */
+    tf_t   world_from_camera;  /* optical frame in world */
+    double depth_scale;        /* m per depth unit (0.001) */
+    double z_near, z_far;      /* m, clipping range (e.g. 0.05, 5.0) */
+} render_camera_t;
+
+typedef struct {
+    v3_t    to_light_world;    /* direction from the surface towards the light (any
+                                  length > 0; normalised inside) */
+    double  ambient;           /* 0..1, fraction of albedo lit regardless of normal */
+    double  diffuse;           /* 0..1, Lambert gain */
+    uint8_t background_rgb[3]; /* colour where nothing is hit */
+    double  noise;             /* 0..1, per-pixel colour noise amplitude (0: none) */
+    uint32_t noise_seed;       /* noise pattern (vary per frame for datasets) */
+} render_light_t;
+
+/* Fills *cam from config: width/height/intrinsics/depth_scale from camera.*, the pose
+ * from cell.world_from_left * cell.left_from_right * cell.right_from_camera, clipping
+ * range 0.05..5 m. Returns 0, or -1 for NULL arguments. */
+int render_camera_from_config(const duet_config_t *cfg, render_camera_t *cam);
+
+/* A reasonable default light: from above and slightly to one side, ambient 0.35,
+ * diffuse 0.65, dark grey background, no noise. */
+render_light_t render_light_default(void);
+
+/* Renders prims[0..n) seen by cam.
+ * rgb:   width*height*3 bytes, row-major, R,G,B order (required).
+ * depth: width*height uint16 in depth_scale units (may be NULL).
+ * id:    width*height uint16, the `id` of the visible primitive, 0 where none (may be NULL).
+ * zbuf:  width*height floats of scratch (required; contents are overwritten).
+ * Returns the number of primitives drawn (>= 0), or -1 for bad arguments (NULL
+ * required buffer, n < 0 or > RENDER_MAX_PRIMS, non-positive sizes or focal lengths).
+ * Primitives with non-finite poses or non-positive dims are skipped, not drawn. */
+int render_frame(const render_camera_t *cam, const render_light_t *light,
+                 const render_prim_t *prims, int n,
+                 uint8_t *rgb, uint16_t *depth, uint16_t *id, float *zbuf);
+
+/* Projects a world point. Returns 1 and (u, v) pixel coordinates (convention above)
+ * and the depth z_cam (m) when it lies in front of the camera (z > 0), else 0. */
+int render_project(const render_camera_t *cam, v3_t p_world, double *u, double *v,
+                   double *z_cam);
+
+/* Fastener sizes (ISO 4032 nuts, ISO 4014/4017 hex bolts), m. */
+typedef struct {
+    double across_flats;       /* nut / head width across flats */
+    double height;             /* nut thickness / head height */
+    double hole_or_shank;      /* nut hole diameter / bolt shank diameter */
+    double shank_length;       /* bolt only: shank length under the head */
+} render_fastener_t;
+
+/* Nominal sizes for metric size m = 6, 8, 10, 12 (mm); returns 0, or -1 (unknown
+ * size: *out untouched). shank_length is set to a typical 30 mm (M6, M8) or 40 mm. */
+int render_fastener_iso(int metric_mm, render_fastener_t *out);
+
+/* Appends the primitives of a nut to out[*n] (1 primitive). world_from_nut: origin at
+ * the nut's centre, z along its axis (a nut lying flat has z = world z), flats as in
+ * RENDER_HEX. Returns 0, or -1 when *n + 1 > max (nothing appended). */
+int render_add_nut(render_prim_t *out, int *n, int max, tf_t world_from_nut,
+                   const render_fastener_t *size, const uint8_t rgb[3], int id);
+
+/* Appends a bolt (2 primitives: RENDER_HEX head and RENDER_CYLINDER shank).
+ * world_from_bolt: origin on the bolt axis at the middle of its total length
+ * (head height + shank length), x along the axis pointing from the head to the tip,
+ * z such that a head flat's normal is along z (a bolt lying on a flat rests its head
+ * on a flat when z is world up; its axis then sits across_flats / 2 above the table
+ * and the shank tip slightly above it). Returns 0, or -1 when *n + 2 > max. */
+int render_add_bolt(render_prim_t *out, int *n, int max, tf_t world_from_bolt,
+                    const render_fastener_t *size, const uint8_t rgb[3], int id);
+
+#endif
