@@ -1,0 +1,162 @@
+# duet: one entry point. `make sim` and `make test` work on a fresh Debian 12 machine.
+#
+# Layout of the build (never committed): build/lcmtypes (generated C, Java, Python),
+# build/obj (objects mirroring the source tree), build/lib, build/bin, build/test,
+# build/bench, build/venv (pinned Python tools).
+#
+# Each area adds its programs, tests and benchmarks in its own fragment (module.mk),
+# appending to BINS, UNIT_TESTS_EXTRA, BENCHES, and target-specific EXTRA_LDLIBS.
+
+SHELL       := /bin/bash
+.DEFAULT_GOAL := all
+B           := build
+PREFIX      ?= /usr/local
+
+CC          ?= cc
+CXX         ?= g++
+OPT         ?= -O2 -g
+# Our code: C99, strict. Generated code gets its own, quieter flags (lcm-gen's
+# --c-typeinfo output trips -Wcast-function-type and -Wunused-parameter).
+WARN        := -Wall -Wextra -Wpedantic -Werror
+DUET_CFLAGS := -std=c99 -D_POSIX_C_SOURCE=200809L $(WARN) $(OPT) -fno-strict-aliasing
+DUET_CXXFLAGS := -std=c++17 $(WARN) $(OPT)
+GEN_CFLAGS  := -std=gnu99 $(OPT) -w
+CPPFLAGS    := -Isrc -Ivision -Isim -Itest -I$(B)/lcmtypes/c -I$(B)/gen -MMD -MP
+
+# pkg-config is evaluated lazily (=) so that `make deps` can install it first.
+PKG_C       = $(shell pkg-config --cflags lcm libconfig libsystemd libprotobuf-c 2>/dev/null)
+PKG_LIBS    = $(shell pkg-config --libs lcm libconfig libsystemd libprotobuf-c 2>/dev/null) -lm -lpthread
+CMOCKA_LIBS = -lcmocka
+LINKER      = $(CC)
+
+# ---------------------------------------------------------------------------
+# Top-level targets. `test`, `sim` and `bench` install dependencies first, then
+# build in a sub-make so that pkg-config sees the installed packages.
+.PHONY: all deps test check sim spy bench install clean help
+help:
+	@echo "make sim | test | bench | spy | deps | all | install | clean"
+
+deps:
+	@tools/deps.sh
+	@$(MAKE) --no-print-directory venv
+
+test: deps
+	@$(MAKE) --no-print-directory check
+
+sim: deps
+	@$(MAKE) --no-print-directory all
+	@tools/launcher $(SIM_ARGS)
+
+bench: deps
+	@$(MAKE) --no-print-directory bench-run
+
+spy: deps
+	@$(MAKE) --no-print-directory $(B)/lcmtypes/duet_types.jar
+	@tools/spy
+
+# ---------------------------------------------------------------------------
+# LCM types -> C (build/lcmtypes/c), Java jar (lcm-spy), Python (tools).
+# lcm-gen exits 0 even when it fails, so the recipe checks every expected file.
+LCM_FILES   := $(sort $(wildcard lcmtypes/*.lcm))
+LCM_NAMES   := $(patsubst lcmtypes/%.lcm,%,$(LCM_FILES))
+LCM_C_SRCS  := $(patsubst %,$(B)/lcmtypes/c/duet_%.c,$(LCM_NAMES))
+LCM_STAMP   := $(B)/lcmtypes/.stamp
+
+$(LCM_STAMP): $(LCM_FILES) tools/lcmgen
+	@tools/lcmgen $(B)/lcmtypes $(LCM_FILES)
+	@touch $@
+
+$(LCM_C_SRCS): $(LCM_STAMP) ;
+
+$(B)/obj/lcmtypes/%.o: $(B)/lcmtypes/c/%.c $(LCM_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(GEN_CFLAGS) -I$(B)/lcmtypes/c $(PKG_C) -c $< -o $@
+
+LIB_LCMTYPES := $(B)/lib/libduet_lcmtypes.a
+$(LIB_LCMTYPES): $(patsubst $(B)/lcmtypes/c/%.c,$(B)/obj/lcmtypes/%.o,$(LCM_C_SRCS))
+
+$(B)/lcmtypes/duet_types.jar: $(LCM_STAMP)
+	@mkdir -p $(B)/lcmtypes/classes
+	javac -nowarn -d $(B)/lcmtypes/classes -cp /usr/share/java/lcm.jar $$(find $(B)/lcmtypes/java -name '*.java')
+	jar cf $@ -C $(B)/lcmtypes/classes .
+
+objs_of = $(patsubst %.c,$(B)/obj/%.o,$(patsubst %.cpp,$(B)/obj/%.o,$(1)))
+
+# Libraries by area: pure maths, Kortex protocol, process plumbing.
+LIB_CORE    := $(B)/lib/libduet_core.a
+LIB_COMMON  := $(B)/lib/libduet_common.a
+$(LIB_CORE):   $(call objs_of,$(wildcard src/core/*.c))
+LIB_KORTEX  := $(B)/lib/libduet_kortex.a
+$(LIB_COMMON): $(call objs_of,$(wildcard src/common/*.c))
+$(LIB_KORTEX): $(call objs_of,$(wildcard src/kortex/*.c))
+C_LIBS      := $(LIB_CORE) $(LIB_KORTEX) $(LIB_COMMON) $(LIB_LCMTYPES)
+
+# Link: objects, then every static library in one group (order-free), then system libs.
+define link
+	@mkdir -p $(@D)
+	$(LINKER) $(LDFLAGS) -o $@ $(filter %.o,$^) -Wl,--start-group $(filter %.a,$^) -Wl,--end-group $(EXTRA_LDLIBS) $(PKG_LIBS)
+endef
+
+HARNESS_OBJS := $(call objs_of,$(wildcard test/harness/*.c))
+GEN_STAMPS  := $(LCM_STAMP)
+BINS        :=
+BENCHES     :=
+TEST_EXTRA  :=
+
+# Area fragments: each adds its programs, tests and benchmarks.
+include $(sort $(wildcard src/*/module.mk sim/module.mk vision/module.mk tools/module.mk test/module.mk))
+
+# ---------------------------------------------------------------------------
+# Our objects. Everything generated is made before anything is compiled.
+$(B)/obj/%.o: %.c | $(GEN_STAMPS)
+	@mkdir -p $(@D)
+	$(CC) $(CPPFLAGS) $(DUET_CFLAGS) $(PKG_C) $(EXTRA_CFLAGS) -c $< -o $@
+
+$(B)/obj/%.o: %.cpp | $(GEN_STAMPS)
+	@mkdir -p $(@D)
+	$(CXX) $(CPPFLAGS) $(DUET_CXXFLAGS) $(PKG_C) $(EXTRA_CXXFLAGS) -c $< -o $@
+
+$(B)/lib/%.a:
+	@mkdir -p $(@D)
+	@rm -f $@
+	ar rcs $@ $^
+
+# ---------------------------------------------------------------------------
+# Tests. Every test/unit/test_*.c is a CMocka binary; every test/integration/test_*.c
+# is one too, run inside a private network namespace by test/run.
+UNIT_TESTS  := $(patsubst test/unit/%.c,$(B)/test/%,$(wildcard test/unit/test_*.c))
+INTEG_TESTS := $(patsubst test/integration/%.c,$(B)/test/%,$(wildcard test/integration/test_*.c))
+
+$(B)/test/%: $(B)/obj/test/unit/%.o $(HARNESS_OBJS) $(C_LIBS)
+	$(link) $(CMOCKA_LIBS)
+$(B)/test/%: $(B)/obj/test/integration/%.o $(HARNESS_OBJS) $(C_LIBS)
+	$(link) $(CMOCKA_LIBS)
+
+
+all: $(BINS) $(UNIT_TESTS) $(INTEG_TESTS) $(B)/lcmtypes/duet_types.jar
+
+check: all $(TEST_EXTRA)
+	@test/run $(UNIT_TESTS) -- $(INTEG_TESTS)
+
+bench-run: $(BENCHES) $(BINS)
+	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
+
+# ---------------------------------------------------------------------------
+# Python tools venv (pinned): plots and log analysis.
+VENV := $(B)/venv
+venv: $(VENV)/.stamp
+$(VENV)/.stamp: tools/requirements.txt
+	@python3 -m venv $(VENV) 2>/dev/null || /usr/bin/python3 -m venv $(VENV)
+	@$(VENV)/bin/pip install -q --disable-pip-version-check -r tools/requirements.txt
+	@touch $@
+.PHONY: venv
+
+install: all
+	tools/install.sh "$(PREFIX)"
+
+clean:
+	rm -rf $(B)
+
+.SECONDARY:
+
+-include $(shell find $(B)/obj -name '*.d' 2>/dev/null)

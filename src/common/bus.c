@@ -1,0 +1,164 @@
+/* bus: see bus.h. */
+#include "common/bus.h"
+
+#include <errno.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/select.h>
+#include <unistd.h>
+
+#include "common/clock.h"
+#include "common/log.h"
+
+const char *bus_effective_url(const char *url)
+{
+    static char buf[512];
+    const char *env = getenv("LCM_DEFAULT_URL");
+    const char *u = (env && env[0]) ? env : url;
+    snprintf(buf, sizeof buf, "%s", (u && u[0]) ? u : "udpm://239.255.76.67:7667?ttl=0");
+    return buf;
+}
+
+/* 1 if the kernel has a route covering 224.0.0.0/4 (read from /proc/net/route). */
+static int has_multicast_route(void)
+{
+    FILE *f = fopen("/proc/net/route", "r");
+    if (!f)
+        return -1;
+    char line[256];
+    int found = 0;
+    while (fgets(line, sizeof line, f)) {
+        char ifname[64];
+        unsigned dest, gw, flags, refcnt, use, metric, mask;
+        if (sscanf(line, "%63s %x %x %x %u %u %u %x", ifname, &dest, &gw, &flags, &refcnt, &use,
+                   &metric, &mask) != 8)
+            continue;
+        /* /proc/net/route is in host (little-endian) order: 224.0.0.0/4 = 0x000000E0 / 0x000000F0,
+         * the default route 0/0 covers it too. */
+        if ((0x000000E0u & mask) == (dest & mask))
+            found = 1;
+    }
+    fclose(f);
+    return found;
+}
+
+lcm_t *bus_open(const char *url)
+{
+    const char *u = bus_effective_url(url);
+    lcm_t *lcm = lcm_create(u);
+    if (lcm)
+        return lcm;
+    if (strncmp(u, "udpm://", 7) == 0 && has_multicast_route() == 0)
+        log_error("cannot open LCM at %s: no multicast route; fix: 'ip route add 224.0.0.0/4 dev lo' "
+                  "(as root, or run inside test/netns), or set LCM_DEFAULT_URL", u);
+    else
+        log_error("cannot open LCM at %s (%s); fix: check lcm.url in the config or LCM_DEFAULT_URL "
+                  "(udpm://GROUP:PORT?ttl=0, file://PATH, memq://)", u, errno ? strerror(errno) : "no detail");
+    return NULL;
+}
+
+int bus_handle_for(lcm_t *lcm, int64_t timeout_us)
+{
+    if (timeout_us < 0)
+        timeout_us = 0;
+    int fd = lcm_get_fileno(lcm);
+    if (fd < 0) {
+        /* Providers without a file descriptor (file:// replay) handle synchronously. */
+        return lcm_handle(lcm) == 0 ? 1 : -1;
+    }
+    int handled = 0;
+    int64_t deadline = clock_mono_us() + timeout_us;
+    for (;;) {
+        int64_t left = deadline - clock_mono_us();
+        if (left < 0)
+            left = 0;
+        fd_set fds;
+        FD_ZERO(&fds);
+        FD_SET(fd, &fds);
+        struct timeval tv;
+        tv.tv_sec = (time_t)(left / 1000000);
+        tv.tv_usec = (suseconds_t)(left % 1000000);
+        int rc = select(fd + 1, &fds, NULL, NULL, &tv);
+        if (rc < 0)
+            return errno == EINTR ? handled : -1;
+        if (rc == 0)
+            return handled;
+        if (lcm_handle(lcm) != 0)
+            return -1;
+        handled++;
+        /* After the first message drain what is queued without waiting again. */
+        deadline = clock_mono_us();
+    }
+}
+
+void bus_heartbeat_init(bus_heartbeat_t *hb, lcm_t *lcm, const char *process)
+{
+    memset(hb, 0, sizeof *hb);
+    hb->lcm = lcm;
+    snprintf(hb->process, sizeof hb->process, "%s", process);
+    hb->start_us = clock_mono_us();
+    hb->state = DUET_HEARTBEAT_T_STARTING;
+    snprintf(hb->message, sizeof hb->message, "starting");
+}
+
+static void heartbeat_publish(bus_heartbeat_t *hb)
+{
+    duet_heartbeat_t m;
+    memset(&m, 0, sizeof m);
+    m.utime = clock_wall_us();
+    m.process = hb->process;
+    m.pid = (int32_t)getpid();
+    m.state = hb->state;
+    m.message = hb->message;
+    m.uptime_us = clock_mono_us() - hb->start_us;
+    m.rx_messages = hb->rx_messages;
+    m.rx_rejected = hb->rx_rejected;
+    hb->last_us = clock_mono_us();
+    if (hb->lcm)
+        duet_heartbeat_t_publish(hb->lcm, BUS_CH_HEARTBEAT, &m);
+}
+
+void bus_heartbeat_set(bus_heartbeat_t *hb, int8_t state, const char *fmt, ...)
+{
+    char msg[sizeof hb->message];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    int changed = state != hb->state || strcmp(msg, hb->message) != 0;
+    int state_changed = state != hb->state;
+    hb->state = state;
+    memcpy(hb->message, msg, sizeof msg);
+    if (changed && state_changed)
+        heartbeat_publish(hb);
+}
+
+void bus_heartbeat_poll(bus_heartbeat_t *hb)
+{
+    if (clock_mono_us() - hb->last_us >= 1000000)
+        heartbeat_publish(hb);
+}
+
+static const char *const k_arm_names[2] = {"left", "right"};
+
+#define BUS_ARM_CHANNEL(fn, prefix)                                   \
+    const char *fn(int arm)                                           \
+    {                                                                 \
+        return arm == 1 ? prefix "_RIGHT" : prefix "_LEFT";           \
+    }
+BUS_ARM_CHANNEL(bus_ch_arm_state, "ARM_STATE")
+BUS_ARM_CHANNEL(bus_ch_arm_twist, "ARM_TWIST")
+BUS_ARM_CHANNEL(bus_ch_arm_gripper, "ARM_GRIPPER")
+BUS_ARM_CHANNEL(bus_ch_arm_action, "ARM_ACTION")
+
+int bus_arm_parse(const char *name)
+{
+    for (int i = 0; i < 2; i++)
+        if (name && strcmp(name, k_arm_names[i]) == 0)
+            return i;
+    return -1;
+}
+
+const char *bus_arm_name(int arm) { return (arm == 1) ? "right" : "left"; }

@@ -1,0 +1,467 @@
+/* config: see config.h. One schema table declares every key: its path in the file,
+ * type, place in duet_config_t, unit and valid range. The loader walks the table for
+ * missing keys, wrong types and ranges, then walks the file for unknown keys. */
+#include "common/config.h"
+
+#include <libconfig.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "common/log.h"
+
+typedef enum {
+    CFG_INT,    /* int, [min, max] */
+    CFG_DOUBLE, /* double, [min, max]; an integer literal is accepted */
+    CFG_BOOL,   /* int 0/1 */
+    CFG_STRING, /* char[size], non-empty unless min == 0 */
+    CFG_ENUM,   /* int index into choices "a|b|c" */
+    CFG_VEC3,   /* v3_t from [x, y, z], each in [min, max] */
+    CFG_POSE    /* tf_t from [x, y, z, rx, ry, rz]: m, degrees; xyz in [min, max] */
+} cfg_type_t;
+
+typedef struct {
+    const char *path;
+    cfg_type_t  type;
+    size_t      offset;
+    double      min, max;
+    size_t      size;      /* CFG_STRING capacity */
+    const char *choices;   /* CFG_ENUM */
+    const char *unit;      /* shown in messages */
+    int         optional;  /* 1: absent means the default below */
+    double      def;       /* default for numbers, enums (index) and bools */
+    const char *def_str;   /* default for strings */
+} cfg_key_t;
+
+#define OFF(field) offsetof(duet_config_t, field)
+#define STR(field) sizeof(((duet_config_t *)0)->field)
+#define K_INT(p, f, lo, hi, u)    {p, CFG_INT, OFF(f), lo, hi, 0, NULL, u, 0, 0, NULL}
+#define K_DBL(p, f, lo, hi, u)    {p, CFG_DOUBLE, OFF(f), lo, hi, 0, NULL, u, 0, 0, NULL}
+#define K_BOOL(p, f)              {p, CFG_BOOL, OFF(f), 0, 1, 0, NULL, "", 0, 0, NULL}
+#define K_STR(p, f)               {p, CFG_STRING, OFF(f), 1, 0, STR(f), NULL, "", 0, 0, NULL}
+#define K_ENUM(p, f, ch)          {p, CFG_ENUM, OFF(f), 0, 0, 0, ch, "", 0, 0, NULL}
+#define K_VEC3(p, f, lo, hi, u)   {p, CFG_VEC3, OFF(f), lo, hi, 0, NULL, u, 0, 0, NULL}
+#define K_POSE(p, f)              {p, CFG_POSE, OFF(f), -10, 10, 0, NULL, "m, deg", 0, 0, NULL}
+/* Optional keys (absent: default), for sections only one kind of cell needs. */
+#define O_INT(p, f, lo, hi, u, d) {p, CFG_INT, OFF(f), lo, hi, 0, NULL, u, 1, d, NULL}
+#define O_DBL(p, f, lo, hi, u, d) {p, CFG_DOUBLE, OFF(f), lo, hi, 0, NULL, u, 1, d, NULL}
+#define O_BOOL(p, f, d)           {p, CFG_BOOL, OFF(f), 0, 1, 0, NULL, "", 1, d, NULL}
+#define O_STR(p, f, d)            {p, CFG_STRING, OFF(f), 0, 0, STR(f), NULL, "", 1, 0, d}
+#define O_ENUM(p, f, ch, d)       {p, CFG_ENUM, OFF(f), 0, 0, 0, ch, "", 1, d, NULL}
+
+/* The schema. Sections in file order; each owner keeps its own section. */
+static const cfg_key_t k_schema[] = {
+    /* bus and logging */
+    K_STR("lcm.url", lcm.url),
+    K_ENUM("log.level", log.level, "debug|info|warn|error"),
+
+    /* cell geometry (paper.md section 5) */
+    K_POSE("cell.world_from_left", cell.world_from_left),
+    K_POSE("cell.left_from_right", cell.left_from_right),
+    K_POSE("cell.right_from_camera", cell.right_from_camera),
+    K_DBL("cell.table_z", cell.table_z, -1.0, 1.0, "m"),
+
+    /* camera (RealSense D415 colour at 640x480, paper Eq. 6) */
+    K_INT("camera.width", camera.width, 16, 4096, "px"),
+    K_INT("camera.height", camera.height, 16, 4096, "px"),
+    K_DBL("camera.fx", camera.fx, 1.0, 1e5, "px"),
+    K_DBL("camera.fy", camera.fy, 1.0, 1e5, "px"),
+    K_DBL("camera.cx", camera.cx, 0.0, 4096.0, "px"),
+    K_DBL("camera.cy", camera.cy, 0.0, 4096.0, "px"),
+    K_DBL("camera.depth_scale", camera.depth_scale, 1e-6, 1.0, "m/unit"),
+    K_DBL("camera.rate_hz", camera.rate_hz, 1.0, 120.0, "Hz"),
+
+    /* poses of each arm, own base frame */
+    K_VEC3("poses.left.home", arm[0].home, -1.0, 1.0, "m"),
+    K_VEC3("poses.left.drop", arm[0].drop, -1.0, 1.0, "m"),
+    K_VEC3("poses.right.home", arm[1].home, -1.0, 1.0, "m"),
+    K_VEC3("poses.right.drop", arm[1].drop, -1.0, 1.0, "m"),
+
+    /* connections to the arms (differ between cell and sim) */
+    K_STR("arms.credentials_file", kortex.credentials_file),
+    K_STR("arms.left.host", arm[0].host),
+    K_INT("arms.left.port", arm[0].port, 1, 65535, ""),
+    K_STR("arms.right.host", arm[1].host),
+    K_INT("arms.right.port", arm[1].port, 1, 65535, ""),
+
+    /* Kortex driver timing (kortex-protocol.md) */
+    K_DBL("kortex.connect_timeout_s", kortex.connect_timeout, 0.01, 30.0, "s"),
+    K_DBL("kortex.rpc_timeout_s", kortex.rpc_timeout, 0.005, 30.0, "s"),
+    K_DBL("kortex.keepalive_s", kortex.keepalive, 0.01, 10.0, "s"),
+    K_DBL("kortex.inactivity_timeout_s", kortex.inactivity_timeout, 0.05, 60.0, "s"),
+    K_DBL("kortex.session_timeout_s", kortex.session_timeout, 0.1, 3600.0, "s"),
+    K_DBL("kortex.deadman_s", kortex.deadman, 0.01, 1.0, "s"),
+    K_DBL("kortex.feedback_hz", kortex.feedback_hz, 1.0, 1000.0, "Hz"),
+    K_DBL("kortex.feedback_max_age_s", kortex.feedback_max_age, 0.005, 5.0, "s"),
+    K_DBL("kortex.reconnect_min_s", kortex.reconnect_min, 0.001, 10.0, "s"),
+    K_DBL("kortex.reconnect_max_s", kortex.reconnect_max, 0.001, 60.0, "s"),
+
+    /* limits enforced where commands leave a process (gen3-lite.md) */
+    K_DBL("limits.linear_mps", limits.linear, 0.0, 0.5, "m/s"),
+    K_DBL("limits.angular_rps", limits.angular, 0.0, 1.5, "rad/s"),
+    K_DBL("limits.linear_accel_mps2", limits.linear_accel, 0.01, 10.0, "m/s^2"),
+    K_DBL("limits.angular_accel_rps2", limits.angular_accel, 0.01, 20.0, "rad/s^2"),
+    K_VEC3("limits.workspace_min", limits.workspace_min, -2.0, 2.0, "m"),
+    K_VEC3("limits.workspace_max", limits.workspace_max, -2.0, 2.0, "m"),
+};
+
+#define N_SCHEMA (sizeof k_schema / sizeof k_schema[0])
+
+static void put_err(char *err, int len, const char *file, int line, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 5, 6)))
+#endif
+    ;
+
+static void put_err(char *err, int len, const char *file, int line, const char *fmt, ...)
+{
+    char msg[384];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    if (line > 0)
+        snprintf(err, (size_t)len, "%s:%d: %s", file, line, msg);
+    else
+        snprintf(err, (size_t)len, "%s: %s", file, msg);
+}
+
+static const char *type_name(const cfg_key_t *k)
+{
+    switch (k->type) {
+    case CFG_INT: return "an integer";
+    case CFG_DOUBLE: return "a number";
+    case CFG_BOOL: return "true or false";
+    case CFG_STRING: return "a string";
+    case CFG_ENUM: return "one of the quoted names";
+    case CFG_VEC3: return "[x, y, z]";
+    case CFG_POSE: return "[x, y, z, rx, ry, rz] (m, deg)";
+    }
+    return "?";
+}
+
+static int setting_is_number(const config_setting_t *s)
+{
+    int t = config_setting_type(s);
+    return t == CONFIG_TYPE_INT || t == CONFIG_TYPE_INT64 || t == CONFIG_TYPE_FLOAT;
+}
+
+static double setting_number(const config_setting_t *s)
+{
+    int t = config_setting_type(s);
+    if (t == CONFIG_TYPE_FLOAT)
+        return config_setting_get_float(s);
+    if (t == CONFIG_TYPE_INT64)
+        return (double)config_setting_get_int64(s);
+    return (double)config_setting_get_int(s);
+}
+
+static const char *src_file(const config_setting_t *s, const char *fallback)
+{
+    const char *f = config_setting_source_file(s);
+    return f ? f : fallback;
+}
+
+/* Reads a numeric array of n elements into out; returns 0 or writes err. */
+static int read_numbers(const config_setting_t *s, const cfg_key_t *k, double *out, int n,
+                        const char *file, char *err, int len)
+{
+    int t = config_setting_type(s);
+    if ((t != CONFIG_TYPE_ARRAY && t != CONFIG_TYPE_LIST) || config_setting_length(s) != n) {
+        put_err(err, len, src_file(s, file), config_setting_source_line(s),
+                "%s: wrong type (expected %s)", k->path, type_name(k));
+        return -1;
+    }
+    for (int i = 0; i < n; i++) {
+        const config_setting_t *e = config_setting_get_elem(s, (unsigned)i);
+        if (!e || !setting_is_number(e)) {
+            put_err(err, len, src_file(s, file), config_setting_source_line(s),
+                    "%s[%d]: wrong type (expected a number in %s)", k->path, i, type_name(k));
+            return -1;
+        }
+        out[i] = setting_number(e);
+        if (!isfinite(out[i])) {
+            put_err(err, len, src_file(s, file), config_setting_source_line(s),
+                    "%s[%d]: not a finite number", k->path, i);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static int enum_index(const char *choices, const char *value)
+{
+    size_t vlen = strlen(value);
+    int idx = 0;
+    const char *p = choices;
+    while (*p) {
+        const char *bar = strchr(p, '|');
+        size_t n = bar ? (size_t)(bar - p) : strlen(p);
+        if (n == vlen && strncmp(p, value, n) == 0)
+            return idx;
+        idx++;
+        if (!bar)
+            break;
+        p = bar + 1;
+    }
+    return -1;
+}
+
+static void set_default(const cfg_key_t *k, duet_config_t *cfg)
+{
+    char *base = (char *)cfg + k->offset;
+    switch (k->type) {
+    case CFG_INT: case CFG_BOOL: case CFG_ENUM: *(int *)base = (int)k->def; break;
+    case CFG_DOUBLE: *(double *)base = k->def; break;
+    case CFG_STRING: snprintf(base, k->size, "%s", k->def_str ? k->def_str : ""); break;
+    case CFG_VEC3: *(v3_t *)base = v3(0, 0, 0); break;
+    case CFG_POSE: *(tf_t *)base = tf_identity(); break;
+    }
+}
+
+/* Line of the nearest existing parent group of a missing key (0 when none). */
+static int parent_line(config_t *c, const char *path)
+{
+    char buf[128];
+    snprintf(buf, sizeof buf, "%s", path);
+    for (char *dot = strrchr(buf, '.'); dot; dot = strrchr(buf, '.')) {
+        *dot = '\0';
+        config_setting_t *s = config_lookup(c, buf);
+        if (s)
+            return config_setting_source_line(s);
+    }
+    return 0;
+}
+
+static void range_text(const cfg_key_t *k, char *out, size_t n)
+{
+    if (k->type == CFG_ENUM)
+        snprintf(out, n, "one of %s", k->choices);
+    else if (k->type == CFG_STRING || k->type == CFG_BOOL)
+        snprintf(out, n, "%s", type_name(k));
+    else
+        snprintf(out, n, "%s in %g .. %g%s%s", type_name(k), k->min, k->max, k->unit[0] ? " " : "", k->unit);
+}
+
+static int load_key(config_t *c, const cfg_key_t *k, duet_config_t *cfg, const char *file, char *err, int len)
+{
+    char *base = (char *)cfg + k->offset;
+    char range[160];
+    range_text(k, range, sizeof range);
+    config_setting_t *s = config_lookup(c, k->path);
+    if (!s) {
+        if (k->optional) {
+            set_default(k, cfg);
+            return 0;
+        }
+        put_err(err, len, file, parent_line(c, k->path), "missing key %s (expected %s)", k->path, range);
+        return -1;
+    }
+    const char *sf = src_file(s, file);
+    int line = config_setting_source_line(s);
+    switch (k->type) {
+    case CFG_INT: {
+        int t = config_setting_type(s);
+        if (t != CONFIG_TYPE_INT && t != CONFIG_TYPE_INT64) {
+            put_err(err, len, sf, line, "%s: wrong type (expected %s)", k->path, range);
+            return -1;
+        }
+        double v = setting_number(s);
+        if (v < k->min || v > k->max) {
+            put_err(err, len, sf, line, "%s: %g is out of range (expected %s)", k->path, v, range);
+            return -1;
+        }
+        *(int *)base = (int)v;
+        return 0;
+    }
+    case CFG_DOUBLE: {
+        if (!setting_is_number(s)) {
+            put_err(err, len, sf, line, "%s: wrong type (expected %s)", k->path, range);
+            return -1;
+        }
+        double v = setting_number(s);
+        if (!isfinite(v) || v < k->min || v > k->max) {
+            put_err(err, len, sf, line, "%s: %g is out of range (expected %s)", k->path, v, range);
+            return -1;
+        }
+        *(double *)base = v;
+        return 0;
+    }
+    case CFG_BOOL:
+        if (config_setting_type(s) != CONFIG_TYPE_BOOL) {
+            put_err(err, len, sf, line, "%s: wrong type (expected true or false)", k->path);
+            return -1;
+        }
+        *(int *)base = config_setting_get_bool(s);
+        return 0;
+    case CFG_STRING: {
+        const char *v = config_setting_get_string(s);
+        if (!v) {
+            put_err(err, len, sf, line, "%s: wrong type (expected a quoted string)", k->path);
+            return -1;
+        }
+        if (strlen(v) >= k->size || (k->min > 0 && v[0] == '\0')) {
+            put_err(err, len, sf, line, "%s: string must be 1 .. %zu characters", k->path, k->size - 1);
+            return -1;
+        }
+        snprintf(base, k->size, "%s", v);
+        return 0;
+    }
+    case CFG_ENUM: {
+        const char *v = config_setting_get_string(s);
+        int idx = v ? enum_index(k->choices, v) : -1;
+        if (idx < 0) {
+            put_err(err, len, sf, line, "%s: %s%s%s is not allowed (expected one of \"%s\")", k->path,
+                    v ? "\"" : "", v ? v : "a non-string", v ? "\"" : "", k->choices);
+            return -1;
+        }
+        *(int *)base = idx;
+        return 0;
+    }
+    case CFG_VEC3: {
+        double a[3];
+        if (read_numbers(s, k, a, 3, file, err, len))
+            return -1;
+        for (int i = 0; i < 3; i++)
+            if (a[i] < k->min || a[i] > k->max) {
+                put_err(err, len, sf, line, "%s[%d]: %g is out of range (expected %s)", k->path, i, a[i], range);
+                return -1;
+            }
+        *(v3_t *)base = v3(a[0], a[1], a[2]);
+        return 0;
+    }
+    case CFG_POSE: {
+        double a[6];
+        if (read_numbers(s, k, a, 6, file, err, len))
+            return -1;
+        for (int i = 0; i < 3; i++)
+            if (a[i] < k->min || a[i] > k->max) {
+                put_err(err, len, sf, line, "%s[%d]: %g m is out of range (expected %g .. %g m)", k->path, i,
+                        a[i], k->min, k->max);
+                return -1;
+            }
+        for (int i = 3; i < 6; i++)
+            if (a[i] < -360.0 || a[i] > 360.0) {
+                put_err(err, len, sf, line, "%s[%d]: %g deg is out of range (expected -360 .. 360 deg)",
+                        k->path, i, a[i]);
+                return -1;
+            }
+        const double d2r = M3D_PI / 180.0;
+        *(tf_t *)base = tf_from_xyz_euler(v3(a[0], a[1], a[2]), v3(a[3] * d2r, a[4] * d2r, a[5] * d2r));
+        return 0;
+    }
+    }
+    return -1;
+}
+
+/* 1 if path is a key of the schema, 2 if it is a prefix group of one, else 0. */
+static int schema_knows(const char *path)
+{
+    size_t n = strlen(path);
+    int group = 0;
+    for (size_t i = 0; i < N_SCHEMA; i++) {
+        const char *p = k_schema[i].path;
+        if (strcmp(p, path) == 0)
+            return 1;
+        if (strncmp(p, path, n) == 0 && p[n] == '.')
+            group = 2;
+    }
+    return group;
+}
+
+static int check_unknown(const config_setting_t *s, const char *prefix, const char *file, char *err, int len)
+{
+    int n = config_setting_length(s);
+    for (int i = 0; i < n; i++) {
+        const config_setting_t *e = config_setting_get_elem(s, (unsigned)i);
+        const char *name = config_setting_name(e);
+        if (!name)
+            continue;
+        char path[256];
+        snprintf(path, sizeof path, "%s%s%s", prefix, prefix[0] ? "." : "", name);
+        int known = schema_knows(path);
+        int is_group = config_setting_type(e) == CONFIG_TYPE_GROUP;
+        if (known == 0 || (known == 1 && is_group) || (known == 2 && !is_group)) {
+            put_err(err, len, src_file(e, file), config_setting_source_line(e),
+                    "unknown key %s (check the spelling against config/common.conf)", path);
+            return -1;
+        }
+        if (is_group && check_unknown(e, path, file, err, len))
+            return -1;
+    }
+    return 0;
+}
+
+int config_load(const char *path, duet_config_t *cfg, char *err, int err_len)
+{
+    memset(cfg, 0, sizeof *cfg);
+    snprintf(cfg->source_path, sizeof cfg->source_path, "%s", path);
+    config_t c;
+    config_init(&c);
+    /* @include paths are relative to the including file's directory. */
+    char dir[CONFIG_STR];
+    snprintf(dir, sizeof dir, "%s", path);
+    char *slash = strrchr(dir, '/');
+    if (slash) {
+        *slash = '\0';
+        config_set_include_dir(&c, dir);
+    }
+    int rc = -1;
+    if (!config_read_file(&c, path)) {
+        if (config_error_type(&c) == CONFIG_ERR_FILE_IO)
+            put_err(err, err_len, path, 0, "cannot read the file (check the path, or set DUET_CONFIG / --config)");
+        else
+            put_err(err, err_len, config_error_file(&c) ? config_error_file(&c) : path, config_error_line(&c),
+                    "syntax error: %s", config_error_text(&c));
+        goto done;
+    }
+    for (size_t i = 0; i < N_SCHEMA; i++)
+        if (load_key(&c, &k_schema[i], cfg, path, err, err_len))
+            goto done;
+    if (check_unknown(config_root_setting(&c), "", path, err, err_len))
+        goto done;
+    if (cfg->kortex.reconnect_min > cfg->kortex.reconnect_max) {
+        put_err(err, err_len, path, parent_line(&c, "kortex.reconnect_min_s"),
+                "kortex.reconnect_min_s must not exceed kortex.reconnect_max_s");
+        goto done;
+    }
+    for (int i = 0; i < 3; i++) {
+        double lo = (&cfg->limits.workspace_min.x)[i], hi = (&cfg->limits.workspace_max.x)[i];
+        if (lo >= hi) {
+            put_err(err, err_len, path, parent_line(&c, "limits.workspace_min"),
+                    "limits.workspace_min must be below limits.workspace_max on every axis");
+            goto done;
+        }
+    }
+    rc = 0;
+done:
+    config_destroy(&c);
+    return rc;
+}
+
+void config_load_or_exit(const char *path, duet_config_t *cfg)
+{
+    char err[512];
+    if (config_load(path, cfg, err, sizeof err) != 0) {
+        log_error("config: %s", err);
+        exit(2);
+    }
+    if (!getenv("DUET_LOG_LEVEL"))
+        log_set_level((log_level_t)cfg->log.level);
+}
+
+const char *config_default_path(void)
+{
+    const char *env = getenv("DUET_CONFIG");
+    return (env && env[0]) ? env : "config/sim.conf";
+}
+
+tf_t config_world_from_base(const duet_config_t *cfg, int arm)
+{
+    if (arm == 1)
+        return tf_mul(cfg->cell.world_from_left, cfg->cell.left_from_right);
+    return cfg->cell.world_from_left;
+}

@@ -1,0 +1,90 @@
+/* config: the cell's configuration, loaded from a libconfig file and validated.
+ *
+ * config/cell.conf (real cell) and config/sim.conf (simulated cell) each @include
+ * config/common.conf (arm placement, camera, gains, limits, drop poses, rates).
+ * Every key is declared once, in the schema table in config.c, with its type, unit
+ * and valid range. The loader rejects unknown keys, missing keys, wrong types and
+ * out-of-range values with "file:line: key: problem (expected ...)".
+ *
+ * Frames: "world" is the left-arm base frame (paper.md section 5). Poses in the file
+ * are [x, y, z] in m and [rx, ry, rz] in degrees, R = Rz(rz) Ry(ry) Rx(rx).
+ * Everything in this struct is in SI units (m, rad, s) unless a name says otherwise.
+ */
+#ifndef DUET_CONFIG_H
+#define DUET_CONFIG_H
+
+#include "core/math3d.h"
+
+#define CONFIG_STR 256
+
+enum { CONFIG_MODE_IAPF = 0, CONFIG_MODE_APF = 1 };
+enum { CONFIG_ALLOC_CLASS = 0, CONFIG_ALLOC_NEAREST = 1 };
+
+typedef struct {
+    char   host[64];          /* arms.<arm>.host: Kortex address of this arm */
+    int    port;              /* arms.<arm>.port: Kortex TCP port (10000 on a real arm) */
+    v3_t   home;              /* poses.<arm>.home: m, tool home position, own base frame */
+    v3_t   drop;              /* poses.<arm>.drop: m, tool drop (bin) position, own base frame */
+} config_arm_t;
+
+typedef struct {
+    char source_path[CONFIG_STR];  /* the file that was loaded */
+
+    struct { char url[CONFIG_STR]; } lcm;
+    struct { int level; } log;                 /* log_level_t */
+
+    struct {
+        tf_t   world_from_left;    /* left base in world (identity: world = left base) */
+        tf_t   left_from_right;    /* right base in left base (paper T_lr) */
+        tf_t   right_from_camera;  /* camera in right base (paper T_rc) */
+        double table_z;            /* m, table surface height in world */
+    } cell;
+
+    struct {
+        int    width, height;      /* pixels */
+        double fx, fy, cx, cy;     /* pixels (D415 colour at 640x480, paper Eq. 6) */
+        double depth_scale;        /* m per depth unit */
+        double rate_hz;            /* frame rate */
+    } camera;
+
+    config_arm_t arm[2];           /* [0] left, [1] right */
+
+    struct {
+        char   credentials_file[CONFIG_STR]; /* arms.credentials_file: "user:password", mode 0600 */
+        double connect_timeout;    /* s */
+        double rpc_timeout;        /* s */
+        double keepalive;          /* s: send KeepAlive after this long idle (0.15) */
+        double inactivity_timeout; /* s: the arm stops itself (connection_inactivity_timeout) */
+        double session_timeout;    /* s: session_inactivity_timeout */
+        double deadman;            /* s: no fresh twist for this long -> zero twist, Stop */
+        double feedback_hz;        /* ARM_STATE publish rate */
+        double feedback_max_age;   /* s: older feedback is published with fresh = false */
+        double reconnect_min;      /* s: first reconnect delay, doubling */
+        double reconnect_max;      /* s */
+    } kortex;
+
+    struct {
+        double linear;             /* m/s, tool speed limit */
+        double angular;            /* rad/s */
+        double linear_accel;       /* m/s^2 */
+        double angular_accel;      /* rad/s^2 */
+        v3_t   workspace_min;      /* m, world frame box the tools must stay in */
+        v3_t   workspace_max;
+    } limits;
+} duet_config_t;
+
+/* Loads and validates path into cfg (fully overwritten). Returns 0 on success; on
+ * failure -1 and a one-line message "file:line: problem (expected ...)" in err. */
+int config_load(const char *path, duet_config_t *cfg, char *err, int err_len);
+
+/* Loads path or exits with status 2 after printing the message: what every process
+ * main calls. */
+void config_load_or_exit(const char *path, duet_config_t *cfg);
+
+/* The default config path: $DUET_CONFIG, else "config/sim.conf". */
+const char *config_default_path(void);
+
+/* Frames derived from the config. */
+tf_t config_world_from_base(const duet_config_t *cfg, int arm);
+
+#endif

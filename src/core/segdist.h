@@ -1,0 +1,46 @@
+/* segdist: minimum distance between two 3-D line segments, closed form per case
+ * (paper.md section 1). Pure C99: no allocation, no I/O, no globals.
+ *
+ * Segment P runs from p0 (s = 0) to p1 (s = 1), Q from q0 (t = 0) to q1 (t = 1).
+ * Fixed-point safe: no NaN or inf for any finite input; no division by a quantity
+ * that can approach zero; intermediates bounded for coordinates within +-8 m.
+ */
+#ifndef DUET_SEGDIST_H
+#define DUET_SEGDIST_H
+
+#include <stdint.h>
+#include "core/math3d.h"
+
+typedef enum {
+    SEGDIST_SKEW = 0,          /* non-parallel, non-intersecting centre lines */
+    SEGDIST_PARALLEL = 1,      /* parallel (or a degenerate, zero-length segment) */
+    SEGDIST_INTERSECTING = 2   /* the segments touch (distance 0) */
+} segdist_case_t;
+
+typedef struct {
+    double dist;          /* m, >= 0 */
+    v3_t   cp;            /* closest point on P */
+    v3_t   cq;            /* closest point on Q */
+    double s, t;          /* parameters of cp on P and cq on Q, in [0, 1] */
+    segdist_case_t kind;
+} segdist_t;
+
+/* Closest points of segments P = [p0, p1] and Q = [q0, q1]. */
+segdist_t segdist(v3_t p0, v3_t p1, v3_t q0, v3_t q1);
+
+/* Fixed-point variant: coordinates in Q-format, int32 units of 2^-SEGDIST_FX_SHIFT m
+ * (about 0.95 um), int64 intermediates. Same case logic as segdist(). */
+#define SEGDIST_FX_SHIFT 20
+typedef struct { int32_t x, y, z; } v3fx_t;
+typedef struct {
+    int64_t dist;         /* 2^-SEGDIST_FX_SHIFT m */
+    v3fx_t  cp, cq;
+    int32_t s, t;         /* parameters in Q1.30: 0 .. 1 << 30 */
+    segdist_case_t kind;
+} segdist_fx_t;
+
+segdist_fx_t segdist_fx(v3fx_t p0, v3fx_t p1, v3fx_t q0, v3fx_t q1);
+v3fx_t       v3fx_from_m(v3_t p);   /* rounds; saturates outside +-2048 m */
+v3_t         v3fx_to_m(v3fx_t p);
+
+#endif
