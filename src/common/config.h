@@ -71,6 +71,20 @@ typedef struct {
         v3_t   workspace_min;      /* m, world frame box the tools must stay in */
         v3_t   workspace_max;
     } limits;
+
+    /* The simulated cell (duet-sim only; every key optional, cell.conf has none). */
+    struct {
+        double physics_hz;         /* Hz of sim time, ODE step rate (1000) */
+        int    solver_iterations;  /* dWorldQuickStep iterations (20) */
+        double camera_hz;          /* Hz of sim time, CAMERA frames (30) */
+        double truth_hz;           /* Hz of sim time, SIM_TRUTH messages (30) */
+        double speed;              /* sim s per wall s; 0 = as fast as possible (1) */
+        double time_limit;         /* s of sim time; 0 = none (600) */
+        char   scenario[CONFIG_STR]; /* default scenario file; "" = random */
+        int    random_objects;     /* objects when the scenario is random (10) */
+        int    jpeg_quality;       /* CAMERA colour JPEG quality 1..100 (85) */
+        double gripper_stroke;     /* m, finger gap at position 0 (0.085, Gen3 Lite 2F) */
+    } sim;
 } duet_config_t;
 
 /* Loads and validates path into cfg (fully overwritten). Returns 0 on success; on
