@@ -106,6 +106,19 @@ static const cfg_key_t k_schema[] = {
     K_DBL("limits.angular_accel_rps2", limits.angular_accel, 0.01, 20.0, "rad/s^2"),
     K_VEC3("limits.workspace_min", limits.workspace_min, -2.0, 2.0, "m"),
     K_VEC3("limits.workspace_max", limits.workspace_max, -2.0, 2.0, "m"),
+
+    /* simulated cell (duet-sim; optional so that cell.conf needs none of it).
+     * 1 kHz QuickStep with 20 iterations: measured in platform-notes.md (ODE). */
+    O_DBL("sim.physics_hz", sim.physics_hz, 100.0, 10000.0, "Hz", 1000.0),
+    O_INT("sim.solver_iterations", sim.solver_iterations, 1, 200, "", 20),
+    O_DBL("sim.camera_hz", sim.camera_hz, 0.0, 120.0, "Hz", 30.0),
+    O_DBL("sim.truth_hz", sim.truth_hz, 1.0, 1000.0, "Hz", 30.0),
+    O_DBL("sim.speed", sim.speed, 0.0, 1000.0, "x", 1.0),
+    O_DBL("sim.time_limit_s", sim.time_limit, 0.0, 1e6, "s", 600.0),
+    O_STR("sim.scenario", sim.scenario, ""),
+    O_INT("sim.random_objects", sim.random_objects, 0, 64, "", 10),
+    O_INT("sim.jpeg_quality", sim.jpeg_quality, 1, 100, "", 85),
+    O_DBL("sim.gripper_stroke_m", sim.gripper_stroke, 0.01, 0.2, "m", 0.085),
 };
 
 #define N_SCHEMA (sizeof k_schema / sizeof k_schema[0])
