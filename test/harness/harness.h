@@ -1,0 +1,43 @@
+/* harness: process-level test support. Spawns real duet processes, waits for their
+ * readiness (a log line, never a fixed sleep), enforces timeouts and kills everything it
+ * started (at exit, and via PR_SET_PDEATHSIG if the test itself dies).
+ *
+ * Run tests that use LCM inside test/netns (test/run does): the environment then
+ * carries a private-namespace LCM_DEFAULT_URL.
+ */
+#ifndef DUET_HARNESS_H
+#define DUET_HARNESS_H
+
+#include <stdint.h>
+#include <lcm/lcm.h>
+
+typedef struct harness_proc harness_proc_t;
+
+/* Starts argv[0] (a path) with argv, its stderr and stdout captured and echoed to the
+ * test's stderr prefixed with its name. If ready is non-NULL, waits up to timeout_us for
+ * a line containing it; on timeout the process is killed and NULL returned. */
+harness_proc_t *harness_spawn(const char *const argv[], const char *ready, int64_t timeout_us);
+/* Waits for an output line containing text, searching lines after the last match
+ * (or from the start). Returns 0 when seen, -1 on timeout or exit. */
+int  harness_wait_line(harness_proc_t *p, const char *text, int64_t timeout_us);
+/* 1 if any line so far contains text. */
+int  harness_saw_line(harness_proc_t *p, const char *text);
+/* Sends sig. */
+void harness_signal(harness_proc_t *p, int sig);
+/* Waits for exit up to timeout_us; returns the exit status (0-255), 128+signal, or
+ * -1 on timeout (the process is then killed). */
+int  harness_wait_exit(harness_proc_t *p, int64_t timeout_us);
+int  harness_pid(const harness_proc_t *p);
+/* Kills (SIGTERM, then SIGKILL after 2 s) and reaps every process still running. */
+void harness_kill_all(void);
+
+/* Pumps lcm until done(ctx) returns non-zero or timeout_us passes. Returns 0 when done,
+ * -1 on timeout. done may be NULL (pump for the whole time, return 0). */
+int  harness_pump(lcm_t *lcm, int (*done)(void *ctx), void *ctx, int64_t timeout_us);
+
+/* Path of a built binary: DUET_BUILD/bin/name (DUET_BUILD defaults to "build"). Static. */
+const char *harness_bin(const char *name);
+/* A fresh temporary directory for this test (removed at exit). Static storage. */
+const char *harness_tmpdir(void);
+
+#endif

@@ -1,0 +1,178 @@
+/* config: the shipped files load; each kind of broken file gives one line naming the
+ * file, the line and the problem; duet-probe --check-config exits 2 on them. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+
+#include "common/config.h"
+#include "harness/harness.h"
+
+static char *slurp(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    assert_non_null(f);
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *s = calloc(1, (size_t)n + 1);
+    assert_int_equal(fread(s, 1, (size_t)n, f), (size_t)n);
+    fclose(f);
+    return s;
+}
+
+static void spit(const char *path, const char *text)
+{
+    FILE *f = fopen(path, "wb");
+    assert_non_null(f);
+    fputs(text, f);
+    fclose(f);
+}
+
+/* Writes tmp/common.conf with `from` replaced by `to` (must occur) and tmp/sim.conf. */
+static const char *mutated(const char *from, const char *to)
+{
+    static char sim_path[512];
+    const char *dir = harness_tmpdir();
+    char *common = slurp("config/common.conf");
+    char *hit = strstr(common, from);
+    assert_non_null(hit);
+    size_t n = strlen(common) + strlen(to) + 1;
+    char *out = calloc(1, n);
+    memcpy(out, common, (size_t)(hit - common));
+    strcat(out, to);
+    strcat(out, hit + strlen(from));
+    char p[512];
+    snprintf(p, sizeof p, "%s/common.conf", dir);
+    spit(p, out);
+    char *sim = slurp("config/sim.conf");
+    snprintf(sim_path, sizeof sim_path, "%s/sim.conf", dir);
+    spit(sim_path, sim);
+    free(common); free(out); free(sim);
+    return sim_path;
+}
+
+static void test_shipped_files_load(void **state)
+{
+    (void)state;
+    static duet_config_t cfg;
+    char err[512];
+    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    assert_true(fabs(cfg.camera.fx - 602.063) < 1e-9);
+    assert_true(fabs(cfg.cell.left_from_right.t.x - 0.761) < 1e-12);
+    /* Right base rotated 180 deg about z: its x axis points along -x of the left base. */
+    assert_true(fabs(cfg.cell.left_from_right.R.m[0][0] + 1.0) < 1e-12);
+    /* Camera looks down: its z axis is -z of the right base. */
+    assert_true(fabs(cfg.cell.right_from_camera.R.m[2][2] + 1.0) < 1e-12);
+    assert_true(fabs(cfg.arm[1].drop.y - 0.15) < 1e-12);
+    assert_int_equal(config_load("config/cell.conf", &cfg, err, sizeof err), 0);
+    assert_string_equal(cfg.arm[0].host, "192.168.1.10");
+}
+
+typedef struct {
+    const char *from, *to;   /* mutation of common.conf */
+    const char *expect;      /* text the error must contain */
+    int line;                /* line the error must name, 0 = any */
+} broken_case_t;
+
+static const broken_case_t k_broken[] = {
+    {"  fx = 602.063; ", "  ", "missing key camera.fx", 0},
+    {"rate_hz = 30.0;", "rate_hz = \"fast\";", "camera.rate_hz: wrong type", 0},
+    {"deadman_s = 0.1;", "deadman_s = 7.0;", "kortex.deadman_s: 7 is out of range", 0},
+    {"table_z = 0.0;", "table_z = 0.0; tabel_height = 1.0;", "unknown key cell.tabel_height", 0},
+    {"rate_hz = 30.0;", "rate_hz = 30.0 30;", "syntax error", 0},
+    {"level = \"info\"", "level = \"loud\"", "log.level: \"loud\" is not allowed", 0},
+    {"workspace_min = [-0.30, -0.45, 0.005];", "workspace_min = [-0.30, -0.45];", "limits.workspace_min: wrong type", 0},
+};
+
+static int line_of(const char *text, const char *needle)
+{
+    int line = 1;
+    const char *hit = strstr(text, needle);
+    for (const char *p = text; hit && p < hit; p++)
+        line += *p == '\n';
+    return hit ? line : 0;
+}
+
+static void test_broken_files_are_rejected(void **state)
+{
+    (void)state;
+    static duet_config_t cfg;
+    for (size_t i = 0; i < sizeof k_broken / sizeof k_broken[0]; i++) {
+        const broken_case_t *c = &k_broken[i];
+        const char *path = mutated(c->from, c->to);
+        char err[512] = "";
+        int rc = config_load(path, &cfg, err, sizeof err);
+        fprintf(stderr, "  case %zu: %s\n", i, err);
+        assert_int_equal(rc, -1);
+        assert_non_null(strstr(err, c->expect));
+        assert_null(strchr(err, '\n'));
+        /* The message names the file that holds the problem (common.conf) and its line. */
+        assert_non_null(strstr(err, "common.conf:"));
+        char common_path[512];
+        snprintf(common_path, sizeof common_path, "%s/common.conf", harness_tmpdir());
+        char *text = slurp(common_path);
+        const char *anchor = c->to[0] && strcmp(c->to, "  ") != 0 ? c->to : NULL;
+        if (anchor && strstr(c->expect, "syntax") == NULL) {
+            char want[32];
+            snprintf(want, sizeof want, ":%d:", line_of(text, anchor));
+            assert_non_null(strstr(err, want));
+        }
+        free(text);
+    }
+}
+
+static void test_missing_file(void **state)
+{
+    (void)state;
+    static duet_config_t cfg;
+    char err[512];
+    assert_int_equal(config_load("/nonexistent/duet.conf", &cfg, err, sizeof err), -1);
+    assert_non_null(strstr(err, "/nonexistent/duet.conf: cannot read"));
+}
+
+static void test_probe_exits_2(void **state)
+{
+    (void)state;
+    const char *path = mutated("deadman_s = 0.1;", "deadman_s = -1;");
+    const char *argv[] = {harness_bin("duet-probe"), "--check-config", path, NULL};
+    harness_proc_t *p = harness_spawn(argv, NULL, 0);
+    assert_non_null(p);
+    assert_int_equal(harness_wait_exit(p, 10000000), 2);
+    assert_true(harness_saw_line(p, "kortex.deadman_s: -1 is out of range"));
+    const char *ok[] = {harness_bin("duet-probe"), "--check-config", "config/sim.conf", NULL};
+    p = harness_spawn(ok, NULL, 0);
+    assert_int_equal(harness_wait_exit(p, 10000000), 0);
+}
+
+static void test_world_from_base(void **state)
+{
+    (void)state;
+    static duet_config_t cfg;
+    char err[512];
+    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    /* A point 0.1 m in front of the right base is at x = 0.661 in world. */
+    v3_t p = tf_apply(config_world_from_base(&cfg, 1), v3(0.1, 0, 0));
+    assert_true(v3_dist(p, v3(0.661, 0, 0)) < 1e-12);
+    p = tf_apply(config_world_from_base(&cfg, 0), v3(0.1, 0, 0));
+    assert_true(v3_dist(p, v3(0.1, 0, 0)) < 1e-12);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_shipped_files_load),
+        cmocka_unit_test(test_broken_files_are_rejected),
+        cmocka_unit_test(test_missing_file),
+        cmocka_unit_test(test_probe_exits_2),
+        cmocka_unit_test(test_world_from_base),
+    };
+    return cmocka_run_group_tests_name("config", tests, NULL, NULL);
+}
