@@ -172,10 +172,23 @@ static double setting_number(const config_setting_t *s)
     return (double)config_setting_get_int(s);
 }
 
+/* A file name as libconfig reports it, as a path the user can open: @include'd
+ * files are relative to the include directory (that of the main file). */
+static const char *user_path(const char *f, const char *fallback)
+{
+    static char buf[2 * CONFIG_STR];
+    if (!f)
+        return fallback;
+    const char *slash = strrchr(fallback, '/');
+    if (f[0] == '/' || !slash || strcmp(f, fallback) == 0 || strncmp(f, fallback, (size_t)(slash - fallback)) == 0)
+        return f;
+    snprintf(buf, sizeof buf, "%.*s/%s", (int)(slash - fallback), fallback, f);
+    return buf;
+}
+
 static const char *src_file(const config_setting_t *s, const char *fallback)
 {
-    const char *f = config_setting_source_file(s);
-    return f ? f : fallback;
+    return user_path(config_setting_source_file(s), fallback);
 }
 
 /* Reads a numeric array of n elements into out; returns 0 or writes err. */
@@ -235,8 +248,8 @@ static void set_default(const cfg_key_t *k, duet_config_t *cfg)
     }
 }
 
-/* Line of the nearest existing parent group of a missing key (0 when none). */
-static int parent_line(config_t *c, const char *path)
+/* The nearest existing parent group of a missing key (NULL when none). */
+static const config_setting_t *parent_of(config_t *c, const char *path)
 {
     char buf[128];
     snprintf(buf, sizeof buf, "%s", path);
@@ -244,9 +257,15 @@ static int parent_line(config_t *c, const char *path)
         *dot = '\0';
         config_setting_t *s = config_lookup(c, buf);
         if (s)
-            return config_setting_source_line(s);
+            return s;
     }
-    return 0;
+    return NULL;
+}
+
+static int parent_line(config_t *c, const char *path)
+{
+    const config_setting_t *s = parent_of(c, path);
+    return s ? config_setting_source_line(s) : 0;
 }
 
 static void range_text(const cfg_key_t *k, char *out, size_t n)
@@ -270,7 +289,9 @@ static int load_key(config_t *c, const cfg_key_t *k, duet_config_t *cfg, const c
             set_default(k, cfg);
             return 0;
         }
-        put_err(err, len, file, parent_line(c, k->path), "missing key %s (expected %s)", k->path, range);
+        const config_setting_t *parent = parent_of(c, k->path);
+        put_err(err, len, parent ? src_file(parent, file) : file, parent ? config_setting_source_line(parent) : 0,
+                "missing key %s (expected %s)", k->path, range);
         return -1;
     }
     const char *sf = src_file(s, file);
@@ -427,8 +448,13 @@ int config_load(const char *path, duet_config_t *cfg, char *err, int err_len)
         if (config_error_type(&c) == CONFIG_ERR_FILE_IO)
             put_err(err, err_len, path, 0, "cannot read the file (check the path, or set DUET_CONFIG / --config)");
         else
-            put_err(err, err_len, config_error_file(&c) ? config_error_file(&c) : path, config_error_line(&c),
-                    "syntax error: %s", config_error_text(&c));
+        {
+            const char *text = config_error_text(&c) ? config_error_text(&c) : "";
+            int plain = strcmp(text, "syntax error") == 0;
+            put_err(err, err_len, user_path(config_error_file(&c), path), config_error_line(&c),
+                    "syntax error%s%s (fix the line; see config/common.conf for the format)", plain ? "" : ": ",
+                    plain ? "" : text);
+        }
         goto done;
     }
     for (size_t i = 0; i < N_SCHEMA; i++)
