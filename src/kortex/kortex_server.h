@@ -1,0 +1,181 @@
+/* kortex_server: the server side of the Kortex TCP protocol, to embed in a
+ * simulator's (or a test's) own loop. It listens, accepts connections, reassembles
+ * frames, validates sessions and credentials, decodes requests and dispatches them
+ * to a callback table, sends responses, error frames and notifications, and
+ * enforces the session's connection_inactivity_timeout.
+ *
+ * Threading: single-threaded. Everything, callbacks included, runs inside
+ * kortex_server_poll(), on the caller's thread. Callbacks must not call
+ * kortex_server_poll() or kortex_server_destroy(); they may call the notify
+ * functions.
+ *
+ * Behaviour a Kortex client relies on (protocol doc, "Compatibility"):
+ * - every request gets an answer: a response, or an error frame (type RESPONSE with
+ *   error code/sub-code in frame_info and an Error payload);
+ * - each frame is written with one send() call;
+ * - the session id is in the high 16 bits of message_info of every response;
+ * - before CreateSession succeeded, any other request gets
+ *   PROTOCOL_CLIENT / INVALID_SESSION; a wrong user or password gets
+ *   DEVICE / INVALID_PASSWORD ("INVALID_PASSWORD" in the error text).
+ * - unknown service/function ids get PROTOCOL_CLIENT / UNSUPPORTED_METHOD; a payload
+ *   that does not parse gets PROTOCOL_CLIENT / FRAME_DECODING_ERR; bad magic or an
+ *   oversized length closes that connection (the stream is out of sync).
+ * - connection inactivity: when a session has sent nothing for its
+ *   connection_inactivity_timeout, on_inactivity() is called once ("stop what this
+ *   session started"); it is also called when a session's connection closes or the
+ *   session is closed. session_inactivity_timeout closes the session.
+ *
+ * Units on the callbacks are the wire's: m, m/s, deg, deg/s (see kortex_codec.h).
+ */
+#ifndef DUET_KORTEX_SERVER_H
+#define DUET_KORTEX_SERVER_H
+
+#include <poll.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "kortex/kortex_codec.h"
+
+#define KORTEX_SERVER_MAX_CONN 8
+
+typedef struct kortex_server kortex_server_t;
+
+typedef struct {
+    char     bind_host[64];  /* numeric IPv4 address, "127.0.0.1" by default */
+    int      port;           /* TCP port; 0 picks a free one (kortex_server_port()) */
+    int      max_conn;       /* 1..KORTEX_SERVER_MAX_CONN (default 4) */
+    /* Accepted credentials, compared in constant time, unless on_login is set.
+     * Empty username: any non-empty username with this password. */
+    char     username[KORTEX_NAME_LEN];
+    char     password[KORTEX_NAME_LEN];
+    /* Used when a client asks for 0 ms (= "no timeout" on the wire is not allowed
+     * here: a driverless arm must stop). ms. Default 2000 (Kinova's examples). */
+    uint32_t default_connection_timeout_ms;
+} kortex_server_params_t;
+
+/* Fills defaults (127.0.0.1, port KORTEX_PORT_TCP, max_conn 4, no credentials:
+ * set username/password before create or provide on_login). */
+void kortex_server_params_default(kortex_server_params_t *p);
+
+/* Who sent a request. conn is a slot index 0..KORTEX_SERVER_MAX_CONN-1, stable
+ * for the life of a connection (and reused after). */
+typedef struct {
+    int      conn;
+    uint16_t session_id;
+    uint16_t message_id;
+    uint32_t uid;            /* service_id << 16 | function_id */
+    int64_t  rx_mono_us;     /* when the frame was parsed, CLOCK_MONOTONIC us */
+} kortex_server_req_t;
+
+/* Callback table. Every RPC callback returns 0 (success: the response is sent,
+ * filled from *out where there is one) or -1 (an error frame is sent from *err,
+ * which arrives zeroed; code 0 is sent as KORTEX_ERR_DEVICE). A NULL callback
+ * makes that RPC answer PROTOCOL_CLIENT / UNSUPPORTED_METHOD, except where noted.
+ * `user` is kortex_server_callbacks_t.user. *out arrives zeroed. */
+typedef struct {
+    void *user;
+
+    /* Optional: decides a login (return 0 accept, -1 refuse -> INVALID_PASSWORD).
+     * NULL: params username/password are compared. */
+    int  (*on_login)(void *user, int conn, const kortex_session_info_t *info);
+    /* Optional: a session opened (after login) or closed (CloseSession, socket
+     * closed, session timeout). */
+    void (*on_session)(void *user, int conn, uint16_t session_id, int opened);
+    /* Optional but expected in a simulator: the session's connection went quiet for
+     * its connection_inactivity_timeout, or the session ended: stop movement. */
+    void (*on_inactivity)(void *user, int conn, uint16_t session_id);
+    /* Optional: sees every well-formed request of a logged-in session before
+     * dispatch (KeepAlive included), e.g. for latency measurement. */
+    void (*on_request)(void *user, const kortex_server_req_t *req,
+                       const uint8_t *payload, size_t len);
+
+    /* Base. */
+    int (*send_twist)(void *user, const kortex_server_req_t *req,
+                      const kortex_twist_command_t *in, kortex_error_t *err);
+    int (*send_joint_speeds)(void *user, const kortex_server_req_t *req,
+                             const kortex_joint_speeds_t *in, kortex_error_t *err);
+    int (*send_gripper)(void *user, const kortex_server_req_t *req,
+                        const kortex_gripper_command_t *in, kortex_error_t *err);
+    int (*stop)(void *user, const kortex_server_req_t *req, kortex_error_t *err);
+    int (*estop)(void *user, const kortex_server_req_t *req, kortex_error_t *err);
+    int (*clear_faults)(void *user, const kortex_server_req_t *req, kortex_error_t *err);
+    int (*get_pose)(void *user, const kortex_server_req_t *req,
+                    kortex_pose_t *out, kortex_error_t *err);
+    int (*get_joint_angles)(void *user, const kortex_server_req_t *req,
+                            kortex_joint_angles_t *out, kortex_error_t *err);
+    int (*get_gripper)(void *user, const kortex_server_req_t *req,
+                       const kortex_gripper_request_t *in, kortex_gripper_t *out,
+                       kortex_error_t *err);
+    int (*read_all_actions)(void *user, const kortex_server_req_t *req,
+                            uint32_t action_type, kortex_action_list_t *out,
+                            kortex_error_t *err);
+    /* ExecuteActionFromReference. Report progress later with
+     * kortex_server_notify_action() (ACTION_END / ACTION_ABORT). */
+    int (*execute_action)(void *user, const kortex_server_req_t *req,
+                          const kortex_action_handle_t *in, kortex_error_t *err);
+    int (*set_servoing_mode)(void *user, const kortex_server_req_t *req,
+                             uint32_t mode, kortex_error_t *err);
+    int (*get_servoing_mode)(void *user, const kortex_server_req_t *req,
+                             uint32_t *mode, kortex_error_t *err);
+    int (*get_arm_state)(void *user, const kortex_server_req_t *req,
+                         uint32_t *active_state, kortex_error_t *err);
+    /* BaseCyclic RefreshFeedback (what duet-kortex polls at feedback_hz). */
+    int (*refresh_feedback)(void *user, const kortex_server_req_t *req,
+                            kortex_feedback_t *out, kortex_error_t *err);
+
+    /* Optional fallback for any other uid of a logged-in session: write a response
+     * payload of at most cap bytes into out and set *out_len. NULL: unsupported. */
+    int (*other)(void *user, const kortex_server_req_t *req, const uint8_t *payload,
+                 size_t len, uint8_t *out, size_t cap, size_t *out_len,
+                 kortex_error_t *err);
+} kortex_server_callbacks_t;
+/* ActionTopic and Unsubscribe are handled by the server itself (a handle per
+ * subscription; kortex_server_notify_action() sends to every subscriber).
+ * Session CreateSession / CloseSession / KeepAlive are handled by the server. */
+
+/* Listens on params->bind_host:port. cb is copied. Returns NULL on failure with a
+ * one-line reason in err (e.g. "bind 127.0.0.1:10000: Address already in use").
+ * The caller owns the result: kortex_server_destroy(). */
+kortex_server_t *kortex_server_create(const kortex_server_params_t *params,
+                                      const kortex_server_callbacks_t *cb,
+                                      char *err, int err_len);
+/* Closes every connection (on_session closed + on_inactivity for open sessions)
+ * and the listening socket. NULL is fine. */
+void kortex_server_destroy(kortex_server_t *s);
+
+/* The bound port (useful with port 0). */
+int kortex_server_port(const kortex_server_t *s);
+/* The listening socket and every connection, for an external poll(): fills up to
+ * max fds (POLLIN, plus POLLOUT where output is queued), returns the count. Then
+ * call kortex_server_poll(s, 0). */
+int kortex_server_pollfds(const kortex_server_t *s, struct pollfd *fds, int max);
+
+/* Waits up to timeout_ms (0: just process what is ready; never longer) for
+ * connections and frames, handles them, flushes output and checks inactivity
+ * timers. Returns the number of requests handled (>= 0), or KORTEX_E_IO if the
+ * listening socket failed. Never blocks on a slow client: output that does not fit
+ * its queue closes that connection. */
+int kortex_server_poll(kortex_server_t *s, int timeout_ms);
+
+/* Sends an ActionNotification {event, handle} to every ActionTopic subscriber.
+ * Returns the number of subscribers it was queued for. */
+int kortex_server_notify_action(kortex_server_t *s, uint32_t action_event,
+                                const kortex_action_handle_t *handle);
+
+/* Closes one connection (as if the peer had gone): tests, fault injection. */
+void kortex_server_drop(kortex_server_t *s, int conn);
+
+/* Counters since create. */
+typedef struct {
+    int64_t accepted;       /* connections */
+    int64_t requests;       /* requests dispatched (all uids) */
+    int64_t keepalives;
+    int64_t logins_ok, logins_refused;
+    int64_t errors_sent;    /* error frames */
+    int64_t rejected;       /* malformed/oversized/bad magic input */
+    int64_t inactivity;     /* on_inactivity calls */
+    int     sessions;       /* sessions open now */
+} kortex_server_stats_t;
+void kortex_server_stats(const kortex_server_t *s, kortex_server_stats_t *out);
+
+#endif
