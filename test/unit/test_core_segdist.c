@@ -1,0 +1,393 @@
+/* segdist: table-driven edge cases with exact answers, 10^6 random pairs against a
+ * long-double oracle (closed form with exhaustive candidates), a true brute force
+ * (golden-section search) on a subset, symmetry / rigid-motion / continuity properties,
+ * huge inputs, and the fixed-point variant against the double one within its bound. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "core/segdist.h"
+
+/* ---- deterministic random numbers (xorshift64*) */
+static uint64_t rng = 0x243F6A8885A308D3ull;
+static uint64_t rnext(void)
+{
+    rng ^= rng >> 12;
+    rng ^= rng << 25;
+    rng ^= rng >> 27;
+    return rng * 0x2545F4914F6CDD1Dull;
+}
+static double urand(double lo, double hi) { return lo + (hi - lo) * ((double)(rnext() >> 11) * 0x1p-53); }
+static v3_t rand_box(double h) { return v3(urand(-h, h), urand(-h, h), urand(-h, h)); }
+static v3_t rand_unit(void)
+{
+    for (;;) {
+        v3_t v = rand_box(1);
+        double n = v3_norm(v);
+        if (n > 0.1 && n <= 1)
+            return v3_scale(v, 1 / n);
+    }
+}
+static v3_t lerp(v3_t a, v3_t b, double u) { return v3_add(a, v3_scale(v3_sub(b, a), u)); }
+
+/* ---- the oracle, in long double */
+typedef struct { long double x, y, z; } lv_t;
+static lv_t L(v3_t v) { lv_t r = { v.x, v.y, v.z }; return r; }
+static lv_t lsub(lv_t a, lv_t b) { lv_t r = { a.x - b.x, a.y - b.y, a.z - b.z }; return r; }
+static lv_t lax(lv_t a, long double s, lv_t d) { lv_t r = { a.x + s * d.x, a.y + s * d.y, a.z + s * d.z }; return r; }
+static long double ldot(lv_t a, lv_t b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+static lv_t lcross(lv_t a, lv_t b)
+{
+    lv_t r = { a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x };
+    return r;
+}
+static long double lclamp01(long double x) { return x < 0 ? 0 : x > 1 ? 1 : x; }
+
+/* Squared distance from point p to segment [a, a + d]. */
+static long double pt_seg2(lv_t p, lv_t a, lv_t d)
+{
+    long double dd = ldot(d, d), u = 0;
+    if (dd > 0)
+        u = lclamp01(ldot(lsub(p, a), d) / dd);
+    lv_t w = lsub(lax(a, u, d), p);
+    return ldot(w, w);
+}
+
+/* Minimum over the exhaustive candidate set: the four box edges (endpoint to segment)
+ * and, when inside the box, the centre lines' critical point. Every candidate is a
+ * feasible pair, and the minimum is always among them. */
+static long double oracle(v3_t p0, v3_t p1, v3_t q0, v3_t q1)
+{
+    lv_t P0 = L(p0), P1 = L(p1), Q0 = L(q0), Q1 = L(q1);
+    lv_t d1 = lsub(P1, P0), d2 = lsub(Q1, Q0), r = lsub(P0, Q0);
+    long double best = pt_seg2(P0, Q0, d2);
+    long double c;
+    if ((c = pt_seg2(P1, Q0, d2)) < best) best = c;
+    if ((c = pt_seg2(Q0, P0, d1)) < best) best = c;
+    if ((c = pt_seg2(Q1, P0, d1)) < best) best = c;
+    /* The centre lines' critical point: s* from the points (cross-product form), paired
+     * with the exact projection of P(s*) onto Q, and symmetrically t* with its projection
+     * onto P (a pair (s*, t*) taken independently would be off the valley near parallel). */
+    lv_t n = lcross(d1, d2);
+    long double nn = ldot(n, n);
+    if (nn > 0) {
+        long double s = lclamp01(ldot(lcross(d2, r), n) / nn), t = lclamp01(ldot(lcross(d1, r), n) / nn);
+        if ((c = pt_seg2(lax(P0, s, d1), Q0, d2)) < best) best = c;
+        if ((c = pt_seg2(lax(Q0, t, d2), P0, d1)) < best) best = c;
+    }
+    return sqrtl(best);
+}
+
+/* True brute force: golden-section search over s of the (convex) point-to-segment
+ * distance, plus both ends. */
+static long double brute(v3_t p0, v3_t p1, v3_t q0, v3_t q1)
+{
+    lv_t P0 = L(p0), d1 = lsub(L(p1), P0), Q0 = L(q0), d2 = lsub(L(q1), Q0);
+    const long double g = 0.61803398874989484820L;
+    long double lo = 0, hi = 1;
+    long double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo);
+    long double f1 = pt_seg2(lax(P0, x1, d1), Q0, d2), f2 = pt_seg2(lax(P0, x2, d1), Q0, d2);
+    for (int i = 0; i < 160; i++) {
+        if (f1 < f2) {
+            hi = x2; x2 = x1; f2 = f1;
+            x1 = hi - g * (hi - lo);
+            f1 = pt_seg2(lax(P0, x1, d1), Q0, d2);
+        } else {
+            lo = x1; x1 = x2; f1 = f2;
+            x2 = lo + g * (hi - lo);
+            f2 = pt_seg2(lax(P0, x2, d1), Q0, d2);
+        }
+    }
+    long double best = f1 < f2 ? f1 : f2, c;
+    if ((c = pt_seg2(P0, Q0, d2)) < best) best = c;
+    if ((c = pt_seg2(lax(P0, 1, d1), Q0, d2)) < best) best = c;
+    return sqrtl(best);
+}
+
+/* ---- random pairs by category, hard cases overrepresented */
+#define NCAT 9
+static const char *cat_name[NCAT] = { "uniform", "near-parallel", "crossing", "T-junction", "V-junction",
+                                      "collinear", "degenerate", "large-8m", "near-parallel-crossing" };
+static void rand_pair(int cat, v3_t *p0, v3_t *p1, v3_t *q0, v3_t *q1)
+{
+    switch (cat) {
+    case 0:
+        *p0 = rand_box(1); *p1 = rand_box(1); *q0 = rand_box(1); *q1 = rand_box(1);
+        break;
+    case 1: { /* direction perturbed by 10^-3 .. 10^-16 rad, random offset */
+        v3_t u = rand_unit(), w = rand_unit();
+        double ang = pow(10.0, -urand(3, 16));
+        v3_t u2 = v3_unit_or(v3_add(u, v3_scale(v3_sub(w, v3_scale(u, v3_dot(w, u))), ang)), u);
+        if (rnext() & 1) u2 = v3_scale(u2, -1);
+        *p0 = rand_box(1);
+        *p1 = v3_axpy(urand(0.01, 1), u, *p0);
+        *q0 = v3_add(*p0, v3_add(v3_scale(u, urand(-1, 1)), v3_scale(rand_box(1), pow(10.0, -urand(0, 6)))));
+        *q1 = v3_axpy(urand(0.01, 1), u2, *q0);
+        break;
+    }
+    case 2: { /* Q through a point of P's line, crossing or just missing */
+        *p0 = rand_box(1); *p1 = rand_box(1);
+        v3_t x = lerp(*p0, *p1, urand(-0.1, 1.1)), d = rand_unit();
+        *q0 = v3_axpy(-urand(-0.1, 1), d, x);
+        *q1 = v3_axpy(urand(-0.1, 1), d, x);
+        break;
+    }
+    case 3: /* T: an endpoint of Q on P */
+        *p0 = rand_box(1); *p1 = rand_box(1);
+        *q0 = lerp(*p0, *p1, urand(0, 1)); *q1 = rand_box(1);
+        break;
+    case 4: { /* V: shared endpoint */
+        *p0 = rand_box(1); *p1 = rand_box(1); *q1 = rand_box(1);
+        *q0 = (rnext() & 1) ? *p0 : *p1;
+        if (rnext() & 1) { v3_t tmp = *q0; *q0 = *q1; *q1 = tmp; }
+        break;
+    }
+    case 5: { /* collinear, overlapping or not, sometimes with a tiny offset */
+        *p0 = rand_box(1); *p1 = rand_box(1);
+        *q0 = lerp(*p0, *p1, urand(-1, 2)); *q1 = lerp(*p0, *p1, urand(-1, 2));
+        if (rnext() & 1) {
+            v3_t o = v3_scale(rand_unit(), pow(10.0, -urand(6, 16)));
+            *q0 = v3_add(*q0, o); *q1 = v3_add(*q1, o);
+        }
+        break;
+    }
+    case 6: { /* zero, subnormal and tiny lengths */
+        static const double len[] = { 0.0, 4.9e-324, 1e-310, 1e-300, 1e-200, 1e-100, 1e-20, 1e-9 };
+        *p0 = rand_box(1); *q0 = rand_box(1);
+        *p1 = v3_axpy(len[rnext() % 8], rand_unit(), *p0);
+        *q1 = (rnext() & 1) ? v3_axpy(len[rnext() % 8], rand_unit(), *q0) : rand_box(1);
+        if (rnext() & 1) { v3_t t0 = *p0, t1 = *p1; *p0 = *q0; *p1 = *q1; *q0 = t0; *q1 = t1; }
+        break;
+    }
+    case 7:
+        *p0 = rand_box(8); *p1 = rand_box(8); *q0 = rand_box(8); *q1 = rand_box(8);
+        break;
+    default: { /* near-parallel, crossing inside both segments */
+        v3_t u = rand_unit(), w = rand_unit();
+        double ang = pow(10.0, -urand(4, 16));
+        v3_t u2 = v3_unit_or(v3_add(u, v3_scale(v3_sub(w, v3_scale(u, v3_dot(w, u))), ang)), u);
+        v3_t x = rand_box(1);
+        double la = urand(0.01, 1), lb = urand(0.01, 1);
+        *p0 = v3_axpy(-la * urand(0, 1), u, x); *p1 = v3_axpy(la, u, *p0);
+        *q0 = v3_axpy(-lb * urand(0, 1), u2, x); *q1 = v3_axpy(lb, u2, *q0);
+        break;
+    }
+    }
+}
+
+static int finite_result(segdist_t r)
+{
+    return isfinite(r.dist) && v3_isfinite(r.cp) && v3_isfinite(r.cq) && isfinite(r.s) && isfinite(r.t);
+}
+
+/* The result is self-consistent: parameters in [0, 1], points on the segments, dist. */
+static double consistency_err(segdist_t r, v3_t p0, v3_t p1, v3_t q0, v3_t q1)
+{
+    if (!(r.s >= 0 && r.s <= 1 && r.t >= 0 && r.t <= 1 && r.dist >= 0))
+        return INFINITY;
+    double e = v3_dist(r.cp, v3_axpy(r.s, v3_sub(p1, p0), p0));
+    e = fmax(e, v3_dist(r.cq, v3_axpy(r.t, v3_sub(q1, q0), q0)));
+    e = fmax(e, fabs(v3_dist(r.cp, r.cq) - r.dist));
+    return e;
+}
+
+/* ---- edge cases with exact answers */
+typedef struct {
+    const char *name;
+    v3_t p0, p1, q0, q1;
+    double dist, s, t; /* s or t < 0: not unique, not checked */
+    int kind;          /* -1: not checked */
+} edge_case_t;
+
+#define V(x, y, z) { x, y, z }
+static const edge_case_t edges[] = {
+    { "skew perpendicular", V(-1, 0, 0), V(1, 0, 0), V(0, -1, 1), V(0, 1, 1), 1, 0.5, 0.5, SEGDIST_SKEW },
+    { "crossing X", V(-1, 0, 0), V(1, 0, 0), V(0, -1, 0), V(0, 1, 0), 0, 0.5, 0.5, SEGDIST_INTERSECTING },
+    { "crossing oblique", V(0, 0, 0), V(2, 2, 2), V(2, 0, 0), V(0, 2, 2), 0, 0.5, 0.5, SEGDIST_INTERSECTING },
+    { "T junction", V(-1, 0, 0), V(1, 0, 0), V(0.5, 0, 0), V(0.5, 1, 0), 0, 0.75, 0, SEGDIST_INTERSECTING },
+    { "T junction reversed", V(-1, 0, 0), V(1, 0, 0), V(0.5, 1, 0), V(0.5, 0, 0), 0, 0.75, 1, SEGDIST_INTERSECTING },
+    { "V junction", V(-1, 0, 0), V(1, 0, 0), V(-1, 0, 0), V(-1, 1, 0), 0, 0, 0, SEGDIST_INTERSECTING },
+    { "V junction far ends", V(-1, 0, 0), V(1, 0, 0), V(0, 5, 3), V(1, 0, 0), 0, 1, 1, SEGDIST_INTERSECTING },
+    { "lines cross outside", V(0, 0, 0), V(1, 0, 0), V(2, -1, 0), V(2, 1, 0), 1, 1, 0.5, SEGDIST_SKEW },
+    { "skew endpoint-endpoint", V(0, 0, 0), V(1, 0, 0), V(2, 1, 0), V(2, 2, 5), 1.4142135623730951, 1, 0, SEGDIST_SKEW },
+    { "parallel overlap", V(-1, 0, 0), V(1, 0, 0), V(0, 1, 0), V(2, 1, 0), 1, -1, -1, SEGDIST_PARALLEL },
+    { "parallel disjoint", V(-1, 0, 0), V(1, 0, 0), V(2, 1, 0), V(3, 1, 0), 1.4142135623730951, 1, 0, SEGDIST_PARALLEL },
+    { "antiparallel disjoint", V(-1, 0, 0), V(1, 0, 0), V(3, 1, 0), V(2, 1, 0), 1.4142135623730951, 1, 1, SEGDIST_PARALLEL },
+    { "parallel contained", V(-1, 0, 0), V(1, 0, 0), V(-0.5, 0, 3), V(0.5, 0, 3), 3, -1, -1, SEGDIST_PARALLEL },
+    { "collinear overlap", V(-1, 0, 0), V(1, 0, 0), V(0, 0, 0), V(3, 0, 0), 0, -1, -1, SEGDIST_PARALLEL },
+    { "collinear disjoint", V(-1, 0, 0), V(1, 0, 0), V(2, 0, 0), V(3, 0, 0), 1, 1, 0, SEGDIST_PARALLEL },
+    { "collinear touching", V(-1, 0, 0), V(1, 0, 0), V(1, 0, 0), V(3, 0, 0), 0, 1, 0, SEGDIST_PARALLEL },
+    { "identical", V(1, 2, 3), V(4, 5, 6), V(1, 2, 3), V(4, 5, 6), 0, -1, -1, SEGDIST_PARALLEL },
+    { "point point same", V(1, 2, 3), V(1, 2, 3), V(1, 2, 3), V(1, 2, 3), 0, -1, -1, SEGDIST_PARALLEL },
+    { "point point", V(0, 0, 0), V(0, 0, 0), V(3, 4, 0), V(3, 4, 0), 5, -1, -1, SEGDIST_PARALLEL },
+    { "point on segment", V(0, 0, 1), V(0, 0, 1), V(-1, 0, 0), V(1, 0, 0), 1, -1, 0.5, SEGDIST_PARALLEL },
+    { "segment to point", V(-1, 0, 0), V(1, 0, 0), V(0.25, 2, 0), V(0.25, 2, 0), 2, 0.625, -1, SEGDIST_PARALLEL },
+    { "point beyond end", V(0, 0, 0), V(1, 0, 0), V(4, 4, 0), V(4, 4, 0), 5, 1, -1, SEGDIST_PARALLEL },
+    { "subnormal segment", V(0, 0, 0), V(1e-310, 0, 0), V(0, 1, 0), V(0, 2, 0), 1, -1, 0, SEGDIST_PARALLEL },
+    { "min subnormal both", V(0, 0, 0), V(4.9e-324, 0, 0), V(0, 4.9e-324, 1), V(0, 0, 1), 1, -1, -1, SEGDIST_PARALLEL },
+    { "near parallel 1e-12", V(0, 0, 0), V(1, 0, 0), V(0, 1, 0), V(1, 1 + 1e-12, 0), 1, 0, 0, SEGDIST_PARALLEL },
+    { "near parallel crossing", V(0, 0, 0), V(1, 0, 0), V(0, -1e-12, 0), V(1, 1e-12, 0), 0, -1, -1, -1 },
+    { "near parallel 1e-9 offset", V(0, 0, 0), V(1, 0, 0), V(0.5, 1, 1e-9), V(1.5, 1, -1e-9), 1, -1, -1, SEGDIST_SKEW },
+    { "tiny far from origin", V(7, 7, 7), V(7 + 1e-9, 7, 7), V(7, 7 + 1e-9, 7 + 2e-9), V(7, 7 + 1e-9, 7 + 4e-9), 2.2360679774997897e-9, 0, 0, -1 },
+};
+
+static void test_edge_cases(void **state)
+{
+    (void)state;
+    int fails = 0;
+    for (size_t i = 0; i < sizeof edges / sizeof edges[0]; i++) {
+        const edge_case_t *c = &edges[i];
+        for (int variant = 0; variant < 4; variant++) {
+            /* the case, with P and Q swapped, with P reversed, with both */
+            v3_t p0 = c->p0, p1 = c->p1, q0 = c->q0, q1 = c->q1;
+            double s = c->s, t = c->t;
+            if (variant & 1) { v3_t a = p0, b = p1; p0 = q0; p1 = q1; q0 = a; q1 = b; double x = s; s = t; t = x; }
+            if (variant & 2) { v3_t a = p0; p0 = p1; p1 = a; if (s >= 0) s = 1 - s; }
+            segdist_t r = segdist(p0, p1, q0, q1);
+            double tol = 1e-15 * (1 + c->dist) + 1e-16 * 8;
+            int ok = finite_result(r) && fabs(r.dist - c->dist) <= tol && consistency_err(r, p0, p1, q0, q1) < 1e-15;
+            if (s >= 0) ok = ok && fabs(r.s - s) < 1e-12;
+            if (t >= 0) ok = ok && fabs(r.t - t) < 1e-12;
+            if (c->kind >= 0) ok = ok && (int)r.kind == c->kind;
+            if (!ok) {
+                fails++;
+                print_error("edge '%s' variant %d: dist %.17g (want %.17g) s %.17g t %.17g kind %d (want %d)\n", c->name,
+                            variant, r.dist, c->dist, r.s, r.t, r.kind, c->kind);
+            }
+        }
+    }
+    assert_int_equal(fails, 0);
+}
+
+static void test_random_vs_oracle(void **state)
+{
+    (void)state;
+    const int N = 1000000;
+    double max_err[NCAT] = { 0 }, max_cons = 0;
+    long nonfinite = 0, count[NCAT] = { 0 };
+    for (int i = 0; i < N; i++) {
+        int cat = i % 4 == 0 ? 0 : (int)(rnext() % NCAT); /* 25% uniform + the mix */
+        v3_t p0, p1, q0, q1;
+        rand_pair(cat, &p0, &p1, &q0, &q1);
+        segdist_t r = segdist(p0, p1, q0, q1);
+        if (!finite_result(r)) {
+            nonfinite++;
+            continue;
+        }
+        double err = fabs((double)((long double)r.dist - oracle(p0, p1, q0, q1)));
+        if (err > max_err[cat]) max_err[cat] = err;
+        count[cat]++;
+        double ce = consistency_err(r, p0, p1, q0, q1);
+        if (ce > max_cons) max_cons = ce;
+    }
+    double worst = 0;
+    for (int c = 0; c < NCAT; c++) {
+        print_message("  %-24s n=%7ld max |dist - oracle| = %.3g m\n", cat_name[c], count[c], max_err[c]);
+        worst = fmax(worst, max_err[c]);
+    }
+    print_message("10^6 pairs: max error %.3g m, non-finite %ld, max self-inconsistency %.3g m\n", worst, nonfinite,
+                  max_cons);
+    assert_int_equal(nonfinite, 0);
+    assert_true(worst <= 1e-12);
+    assert_true(max_cons <= 1e-14);
+}
+
+static void test_oracle_vs_brute_force(void **state)
+{
+    (void)state;
+    double max_oracle_vs_brute = 0, max_duet_vs_brute = 0;
+    for (int i = 0; i < 20000; i++) {
+        int cat = (int)(rnext() % NCAT);
+        v3_t p0, p1, q0, q1;
+        rand_pair(cat, &p0, &p1, &q0, &q1);
+        long double bf = brute(p0, p1, q0, q1);
+        double eo = fabs((double)(oracle(p0, p1, q0, q1) - bf));
+        double ed = fabs((double)((long double)segdist(p0, p1, q0, q1).dist - bf));
+        if (eo > max_oracle_vs_brute) max_oracle_vs_brute = eo;
+        if (ed > max_duet_vs_brute) max_duet_vs_brute = ed;
+    }
+    print_message("2*10^4 pairs vs golden-section brute force: oracle %.3g m, segdist %.3g m\n", max_oracle_vs_brute,
+                  max_duet_vs_brute);
+    assert_true(max_oracle_vs_brute <= 1e-13);
+    assert_true(max_duet_vs_brute <= 1e-12);
+}
+
+static v3_t rot_apply(m3_t R, v3_t t, v3_t p) { return v3_add(m3_apply(R, p), t); }
+
+static void test_properties(void **state)
+{
+    (void)state;
+    double e_swap = 0, e_rev = 0, e_rigid = 0, e_cont = 0;
+    for (int i = 0; i < 100000; i++) {
+        int cat = (int)(rnext() % NCAT);
+        v3_t p0, p1, q0, q1;
+        rand_pair(cat, &p0, &p1, &q0, &q1);
+        double d = segdist(p0, p1, q0, q1).dist;
+        e_swap = fmax(e_swap, fabs(segdist(q0, q1, p0, p1).dist - d));
+        e_rev = fmax(e_rev, fabs(segdist(p1, p0, q0, q1).dist - d));
+        e_rev = fmax(e_rev, fabs(segdist(p0, p1, q1, q0).dist - d));
+        e_rev = fmax(e_rev, fabs(segdist(p1, p0, q1, q0).dist - d));
+        m3_t R = m3_from_axis_angle(rand_unit(), urand(-M3D_PI, M3D_PI));
+        v3_t t = rand_box(1);
+        double dr = segdist(rot_apply(R, t, p0), rot_apply(R, t, p1), rot_apply(R, t, q0), rot_apply(R, t, q1)).dist;
+        e_rigid = fmax(e_rigid, fabs(dr - d));
+        /* Moving each endpoint by at most delta moves every segment point by at most delta:
+         * the distance changes by at most 2 delta. */
+        const double delta = 1e-9;
+        double dc = segdist(v3_axpy(delta, rand_unit(), p0), v3_axpy(delta, rand_unit(), p1),
+                            v3_axpy(delta, rand_unit(), q0), v3_axpy(delta, rand_unit(), q1)).dist;
+        e_cont = fmax(e_cont, fabs(dc - d) - 2 * delta);
+    }
+    print_message("properties over 10^5 pairs: swap %.3g, reverse %.3g, rigid motion %.3g, continuity excess %.3g m\n",
+                  e_swap, e_rev, e_rigid, e_cont);
+    assert_true(e_swap <= 1e-14);
+    assert_true(e_rev <= 1e-14);
+    assert_true(e_rigid <= 1e-13);
+    assert_true(e_cont <= 1e-13);
+}
+
+static void test_huge_and_extreme_inputs(void **state)
+{
+    (void)state;
+    const double scales[] = { 1e-300, 1e-150, 1e80, 1e150, 1e200, 1e300 };
+    for (size_t k = 0; k < sizeof scales / sizeof scales[0]; k++) {
+        for (int i = 0; i < 2000; i++) {
+            v3_t p0, p1, q0, q1;
+            rand_pair((int)(rnext() % NCAT), &p0, &p1, &q0, &q1);
+            double sc = scales[k];
+            p0 = v3_scale(p0, sc); p1 = v3_scale(p1, sc); q0 = v3_scale(q0, sc); q1 = v3_scale(q1, sc);
+            segdist_t r = segdist(p0, p1, q0, q1);
+            assert_true(finite_result(r));
+            assert_true(r.s >= 0 && r.s <= 1 && r.t >= 0 && r.t <= 1);
+            /* Relative to the scale: the oracle in long double has the range for these. */
+            long double o = oracle(p0, p1, q0, q1);
+            if (!(fabsl((long double)r.dist - o) <= 1e-12L * sc + 1e-300L))
+                print_error("scale %g: dist %.17g oracle %.17Lg\n", sc, r.dist, o);
+            assert_true(fabsl((long double)r.dist - o) <= 1e-12L * sc + 1e-300L);
+        }
+    }
+    /* Largest finite coordinates: the distance saturates instead of becoming inf. */
+    segdist_t r = segdist(v3(-DBL_MAX, 0, 0), v3(-DBL_MAX, 1, 0), v3(DBL_MAX, 0, 0), v3(DBL_MAX, 0, 1));
+    assert_true(finite_result(r) && r.dist == DBL_MAX);
+    r = segdist(v3(-DBL_MAX, -DBL_MAX, 0), v3(DBL_MAX, DBL_MAX, 0), v3(DBL_MAX, -DBL_MAX, 1), v3(-DBL_MAX, DBL_MAX, 1));
+    assert_true(finite_result(r) && r.dist <= 1e-12 * DBL_MAX && fabs(r.s - 0.5) < 1e-12);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_edge_cases),
+        cmocka_unit_test(test_random_vs_oracle),
+        cmocka_unit_test(test_oracle_vs_brute_force),
+        cmocka_unit_test(test_properties),
+        cmocka_unit_test(test_huge_and_extreme_inputs),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
