@@ -1,0 +1,327 @@
+/* fsm: see fsm.h. */
+#include "core/fsm.h"
+
+#include <math.h>
+
+void fsm_defaults(fsm_params_t *p)
+{
+    p->reach_tol = 0.015;       /* the published code used 0.125 m with a fine approach below */
+    p->grasp_tol = 0.008;
+    p->drop_tol = 0.03;         /* a bin forgives more than a grasp */
+    p->yaw_tol = 0.10;          /* rad, ~6 deg: a 20 mm bolt still fits the fingers */
+    p->dwell_ticks = 5;
+    p->approach_height = 0.095; /* paper.md section 3: 0.09-0.10 m above the pick */
+    p->grasp_band = 0.005;
+    p->lift_height = 0.15;      /* paper.md section 3: lift until clear, about 0.15 m */
+    p->lift_tol = 0.01;
+    p->gripper_open_tol = 0.1;
+    p->gripper_empty = 0.95;
+    p->gripper_settle_ticks = 50;  /* 0.5 s at 100 Hz */
+    p->gripper_max_ticks = 200;    /* 2 s at 100 Hz */
+    p->pick_timeout_ticks = 3000;  /* 30 s at 100 Hz */
+    p->k_z = 2.0;
+    p->v_lift = 0.05;
+    p->transition_reach = 0.30;
+    p->transition_clearance = 0.30;
+}
+
+void fsm_init(fsm_arm_t arms[2])
+{
+    for (int i = 0; i < 2; i++) {
+        fsm_arm_t *a = &arms[i];
+        a->state = FSM_IDLE;
+        a->phase = FSM_GRIP_OPEN;
+        a->dwell = a->timer = a->pick_ticks = a->grasped = 0;
+        a->object_id = -1;
+        a->target = a->goal = a->task_goal = v3(0.0, 0.0, 0.0);
+        a->target_yaw = a->goal_yaw = 0.0;
+        a->zcon.kind = IAPF_Z_NONE;
+        a->zcon.z_lo = a->zcon.z_hi = a->zcon.k_z = a->zcon.v_lift = 0.0;
+        a->gripper_cmd = 0.0;
+        a->waiting = a->uses_vision = 0;
+        a->event = FSM_EV_NONE;
+    }
+}
+
+int fsm_is_critical(fsm_state_t s)
+{
+    return s == FSM_PICK_LOCK || s == FSM_GRIP || s == FSM_PLACE_LOCK || s == FSM_UNGRIP;
+}
+
+const char *fsm_state_name(fsm_state_t s)
+{
+    static const char *names[FSM_NSTATES] = { "IDLE", "PICK", "PICK_LOCK", "GRIP",
+                                              "PLACE", "PLACE_LOCK", "UNGRIP", "DONE" };
+    return (s >= 0 && s < FSM_NSTATES) ? names[s] : "?";
+}
+
+static int wants_lock(fsm_state_t s) { return s == FSM_PICK || s == FSM_PLACE; }
+
+int fsm_upgrade_lock(const fsm_state_t st[2], const double dist[2])
+{
+    if (fsm_is_critical(st[0]) || fsm_is_critical(st[1]))
+        return -1; /* the holder keeps the lock until its own progress releases it */
+    int w0 = wants_lock(st[0]), w1 = wants_lock(st[1]);
+    if (w0 && w1) {
+        /* Both ask: distance priority (paper Fig. 10), ties to the left arm; a NaN
+         * distance loses. */
+        double d0 = isfinite(dist[0]) ? dist[0] : INFINITY;
+        double d1 = isfinite(dist[1]) ? dist[1] : INFINITY;
+        return d1 < d0 ? 1 : 0;
+    }
+    if (w0)
+        return 0;
+    if (w1)
+        return 1;
+    return -1;
+}
+
+static double hdist(v3_t a, v3_t b) { return hypot(a.x - b.x, a.y - b.y); }
+
+v3_t fsm_transition_point(const fsm_params_t *p, v3_t home, v3_t goal, v3_t base,
+                          v3_t other_goal, v3_t other_tool)
+{
+    /* Ten steps along home -> goal, furthest first: bounded and deterministic. */
+    for (int k = 10; k >= 1; k--) {
+        double lam = k / 10.0;
+        v3_t q = v3_add(home, v3_scale(v3_sub(goal, home), lam));
+        q.z = home.z > goal.z ? home.z : goal.z; /* wait high, never low over the table */
+        if (hdist(q, other_goal) >= p->transition_clearance &&
+            hdist(q, other_tool) >= p->transition_clearance &&
+            hdist(q, base) <= p->transition_reach)
+            return q;
+    }
+    return home;
+}
+
+static void set_state(fsm_arm_t *a, fsm_state_t s)
+{
+    a->state = s;
+    a->timer = 0;
+    a->dwell = 0;
+    a->phase = FSM_GRIP_OPEN;
+}
+
+static int dwell(fsm_arm_t *a, int inside, int need)
+{
+    a->dwell = inside ? a->dwell + 1 : 0;
+    return a->dwell >= (need > 0 ? need : 1);
+}
+
+static v3_t approach_point(const fsm_params_t *p, v3_t target)
+{
+    return v3(target.x, target.y, target.z + p->approach_height);
+}
+
+/* Goal of the task for lock priority and waiting: the approach point or the drop. */
+static v3_t task_goal_of(const fsm_params_t *p, const fsm_arm_t *a, const fsm_arm_in_t *in)
+{
+    switch (a->state) {
+    case FSM_PICK:
+    case FSM_PICK_LOCK:
+        return approach_point(p, a->target);
+    case FSM_GRIP:
+        return a->target;
+    case FSM_PLACE:
+    case FSM_PLACE_LOCK:
+    case FSM_UNGRIP:
+        return in->drop;
+    default:
+        return in->home;
+    }
+}
+
+/* Progress of one arm (no lock decisions here). */
+static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in)
+{
+    a->event = FSM_EV_NONE;
+    a->timer++;
+    int target_ok = in->target_valid && v3_isfinite(in->target) && in->object_id == a->object_id;
+    switch (a->state) {
+    case FSM_IDLE:
+        if (in->target_valid && v3_isfinite(in->target)) {
+            a->object_id = in->object_id;
+            a->target = in->target;
+            a->target_yaw = in->target_yaw;
+            a->grasped = 0;
+            set_state(a, FSM_PICK);
+            a->event = FSM_EV_STARTED;
+        }
+        break;
+    case FSM_PICK:
+    case FSM_PICK_LOCK:
+        if (!target_ok) {
+            set_state(a, FSM_DONE);
+            a->event = FSM_EV_ABORTED;
+            break;
+        }
+        a->target = in->target;   /* follow the tracked object until GRIP */
+        a->target_yaw = in->target_yaw;
+        if (a->state == FSM_PICK_LOCK) {
+            a->pick_ticks++;
+            double e = v3_dist(in->tool, approach_point(p, a->target));
+            double ey = fabs(ang_wrap(in->tool_yaw - a->target_yaw));
+            if (dwell(a, e < p->reach_tol && ey < p->yaw_tol, p->dwell_ticks)) {
+                set_state(a, FSM_GRIP);
+                a->event = FSM_EV_GRIP_BEGIN;
+            } else if (a->pick_ticks > p->pick_timeout_ticks) {
+                set_state(a, FSM_DONE);
+                a->event = FSM_EV_ABORTED;
+            }
+        }
+        break;
+    case FSM_GRIP:
+        switch (a->phase) {
+        case FSM_GRIP_OPEN:
+            if ((a->timer >= p->gripper_settle_ticks && in->gripper <= p->gripper_open_tol) ||
+                a->timer >= p->gripper_max_ticks) {
+                a->phase = FSM_GRIP_DESCEND;
+                a->timer = a->dwell = 0;
+            }
+            break;
+        case FSM_GRIP_DESCEND:
+            a->pick_ticks++;
+            if (dwell(a, v3_dist(in->tool, a->target) < p->grasp_tol, p->dwell_ticks)) {
+                a->phase = FSM_GRIP_CLOSE;
+                a->timer = a->dwell = 0;
+            } else if (a->pick_ticks > p->pick_timeout_ticks) {
+                /* Could not get down to it: lift away empty. */
+                a->phase = FSM_GRIP_LIFT;
+                a->timer = a->dwell = 0;
+                a->grasped = 0;
+                a->event = FSM_EV_GRASP_FAILED;
+            }
+            break;
+        case FSM_GRIP_CLOSE:
+            if (a->timer >= p->gripper_max_ticks ||
+                (a->timer >= p->gripper_settle_ticks)) {
+                a->grasped = in->gripper < p->gripper_empty;
+                a->event = a->grasped ? FSM_EV_GRASPED : FSM_EV_GRASP_FAILED;
+                a->phase = FSM_GRIP_LIFT;
+                a->timer = a->dwell = 0;
+            }
+            break;
+        case FSM_GRIP_LIFT:
+        default:
+            if (in->tool.z >= a->target.z + p->lift_height - p->lift_tol ||
+                a->timer >= p->pick_timeout_ticks) {
+                set_state(a, a->grasped ? FSM_PLACE : FSM_DONE);
+            }
+            break;
+        }
+        break;
+    case FSM_PLACE:
+        break; /* waits for the lock */
+    case FSM_PLACE_LOCK:
+        if (dwell(a, v3_dist(in->tool, in->drop) < p->drop_tol, p->dwell_ticks))
+            set_state(a, FSM_UNGRIP);
+        break;
+    case FSM_UNGRIP:
+        if ((a->timer >= p->gripper_settle_ticks && in->gripper <= p->gripper_open_tol) ||
+            a->timer >= p->gripper_max_ticks) {
+            a->event = FSM_EV_PLACED;
+            a->grasped = 0;
+            set_state(a, FSM_DONE);
+        }
+        break;
+    case FSM_DONE:
+    default:
+        a->object_id = -1;
+        a->grasped = 0;
+        set_state(a, FSM_IDLE);
+        break;
+    }
+    if (a->state == FSM_IDLE || a->state == FSM_DONE)
+        a->pick_ticks = 0;
+}
+
+static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
+                    const fsm_arm_t *other, const fsm_arm_in_t *oin)
+{
+    a->zcon.kind = IAPF_Z_NONE;
+    a->zcon.k_z = p->k_z;
+    a->zcon.v_lift = p->v_lift;
+    a->zcon.z_lo = a->zcon.z_hi = 0.0;
+    a->waiting = 0;
+    a->uses_vision = 0;
+    a->goal_yaw = a->target_yaw;
+    a->task_goal = task_goal_of(p, a, in);
+    a->goal = a->task_goal;
+    switch (a->state) {
+    case FSM_IDLE:
+    case FSM_DONE:
+        a->gripper_cmd = 0.0;
+        break;
+    case FSM_PICK:
+    case FSM_PLACE:
+        a->waiting = 1;
+        a->uses_vision = a->state == FSM_PICK;
+        a->gripper_cmd = a->state == FSM_PLACE ? 1.0 : 0.0;
+        a->goal = fsm_transition_point(p, in->home, a->task_goal, in->base,
+                                       other->task_goal, oin->tool);
+        break;
+    case FSM_PICK_LOCK:
+        a->uses_vision = 1;
+        a->gripper_cmd = 0.0;
+        a->zcon.kind = IAPF_Z_FLOOR; /* travel at approach height, never below it */
+        a->zcon.z_lo = a->goal.z - 0.01;
+        break;
+    case FSM_GRIP:
+        switch (a->phase) {
+        case FSM_GRIP_OPEN:
+            a->gripper_cmd = 0.0;
+            a->goal = approach_point(p, a->target);
+            break;
+        case FSM_GRIP_DESCEND:
+            a->gripper_cmd = 0.0;
+            a->zcon.kind = IAPF_Z_FLOOR;
+            a->zcon.z_lo = a->target.z - p->grasp_band;
+            break;
+        case FSM_GRIP_CLOSE:
+            a->gripper_cmd = 1.0;
+            a->zcon.kind = IAPF_Z_BAND;
+            a->zcon.z_lo = a->target.z - p->grasp_band;
+            a->zcon.z_hi = a->target.z + p->grasp_band;
+            break;
+        case FSM_GRIP_LIFT:
+        default:
+            a->gripper_cmd = a->grasped ? 1.0 : 0.0;
+            a->goal = v3(a->target.x, a->target.y, a->target.z + p->lift_height);
+            a->zcon.kind = IAPF_Z_LIFT;
+            a->zcon.z_lo = a->target.z;
+            a->zcon.z_hi = a->target.z + p->lift_height;
+            break;
+        }
+        break;
+    case FSM_PLACE_LOCK:
+        a->gripper_cmd = 1.0;
+        break;
+    case FSM_UNGRIP:
+        a->gripper_cmd = 0.0;
+        break;
+    default:
+        break;
+    }
+}
+
+void fsm_step(const fsm_params_t *p, fsm_arm_t arms[2], const fsm_arm_in_t in[2])
+{
+    for (int i = 0; i < 2; i++)
+        progress(p, &arms[i], &in[i]);
+    fsm_state_t st[2] = { arms[0].state, arms[1].state };
+    double dist[2];
+    for (int i = 0; i < 2; i++)
+        dist[i] = v3_dist(in[i].tool, task_goal_of(p, &arms[i], &in[i]));
+    int up = fsm_upgrade_lock(st, dist);
+    if (up >= 0) {
+        fsm_arm_t *a = &arms[up];
+        set_state(a, a->state == FSM_PICK ? FSM_PICK_LOCK : FSM_PLACE_LOCK);
+        if (a->state == FSM_PICK_LOCK)
+            a->pick_ticks = 0;
+    }
+    /* Task goals first (the waiting arm's transition point needs the other's). */
+    for (int i = 0; i < 2; i++)
+        arms[i].task_goal = task_goal_of(p, &arms[i], &in[i]);
+    for (int i = 0; i < 2; i++)
+        outputs(p, &arms[i], &in[i], &arms[1 - i], &in[1 - i]);
+}

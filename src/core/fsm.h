@@ -1,0 +1,117 @@
+/* fsm: the priority state machine of paper.md section 6 (paper Fig. 7-8) for two arms.
+ * Pure C99: no allocation, no I/O, no globals. One fsm_step per control tick.
+ *
+ * States (values equal arm_plan_t.STATE_*): IDLE, PICK, PICK_LOCK, GRIP, PLACE,
+ * PLACE_LOCK, UNGRIP, DONE. PICK_LOCK, GRIP, PLACE_LOCK and UNGRIP are "critical": the
+ * arm in one of them holds the priority lock. An arm enters a critical state only
+ * through upgrade_lock (PICK -> PICK_LOCK, PLACE -> PLACE_LOCK), which grants it only when
+ * the other arm is not critical, so at most one arm ever holds the lock. The rules are
+ * symmetric (the published code's both-in-PLACE branch was not): when both arms ask in
+ * the same tick the one nearer its goal wins, an exact tie goes to the left arm.
+ *
+ * An arm waiting for the lock (PICK or PLACE without it) heads for a transition point:
+ * the point furthest along home -> goal that stays transition_clearance (horizontally)
+ * away from the other arm's goal and tool and within transition_reach of its own base.
+ *
+ * Positions are world frame (left base), m; yaws rad about world z.
+ */
+#ifndef DUET_FSM_H
+#define DUET_FSM_H
+
+#include "core/iapf.h"
+#include "core/math3d.h"
+
+typedef enum {
+    FSM_IDLE = 0, FSM_PICK = 1, FSM_PICK_LOCK = 2, FSM_GRIP = 3,
+    FSM_PLACE = 4, FSM_PLACE_LOCK = 5, FSM_UNGRIP = 6, FSM_DONE = 7,
+    FSM_NSTATES = 8
+} fsm_state_t;
+
+/* Phases of GRIP (gripper sequencing). */
+typedef enum { FSM_GRIP_OPEN = 0, FSM_GRIP_DESCEND = 1, FSM_GRIP_CLOSE = 2, FSM_GRIP_LIFT = 3 } fsm_grip_phase_t;
+
+/* Events of one tick, for task allocation and logs. */
+enum {
+    FSM_EV_NONE = 0,
+    FSM_EV_STARTED = 1,       /* IDLE -> PICK with a target */
+    FSM_EV_GRIP_BEGIN = 2,    /* PICK_LOCK -> GRIP: the target position is now latched */
+    FSM_EV_GRASPED = 3,       /* the gripper closed on something */
+    FSM_EV_GRASP_FAILED = 4,  /* the gripper closed on nothing */
+    FSM_EV_PLACED = 5,        /* UNGRIP finished: the object is in the bin */
+    FSM_EV_ABORTED = 6        /* target lost or pick timed out before GRIP */
+};
+
+typedef struct {
+    double reach_tol;        /* m, PICK_LOCK -> GRIP: tool this near the approach point */
+    double grasp_tol;        /* m, descent done: tool this near the grasp point */
+    double drop_tol;         /* m, PLACE_LOCK -> UNGRIP */
+    double yaw_tol;          /* rad, yaw aligned before descending */
+    int    dwell_ticks;      /* consecutive ticks inside a tolerance (>= 1) */
+    double approach_height;  /* m, approach point above the grasp point */
+    double grasp_band;       /* m, half width of the z band held while closing */
+    double lift_height;      /* m, lift above the grasp point before PLACE */
+    double lift_tol;         /* m */
+    double gripper_open_tol; /* reading <= this counts as open (0 open .. 1 closed) */
+    double gripper_empty;    /* reading >= this after closing: nothing grasped */
+    int    gripper_settle_ticks; /* ticks the gripper gets after a command, at least */
+    int    gripper_max_ticks;    /* ticks after which a gripper phase ends regardless */
+    int    pick_timeout_ticks;   /* PICK_LOCK + GRIP (before closing) longer: abort */
+    double k_z;              /* 1/s, z constraint gain (iapf_zcon_t) */
+    double v_lift;           /* m/s, extra lift speed */
+    double transition_reach;     /* m, horizontal distance from own base */
+    double transition_clearance; /* m */
+} fsm_params_t;
+
+/* Per-arm inputs of one tick (world frame). */
+typedef struct {
+    v3_t   tool;             /* m */
+    double tool_yaw;         /* rad */
+    double gripper;          /* measured 0 open .. 1 closed */
+    v3_t   home, drop;       /* m */
+    v3_t   base;             /* m, own base origin */
+    int    target_valid;     /* 1: a claimed object exists */
+    int    object_id;
+    v3_t   target;           /* m, grasp point of the claimed object */
+    double target_yaw;       /* rad, the tool yaw for the grasp (pd_grasp_yaw) */
+} fsm_arm_in_t;
+
+/* Per-arm state and outputs. */
+typedef struct {
+    fsm_state_t state;
+    int    phase;            /* fsm_grip_phase_t while in GRIP */
+    int    dwell;            /* consecutive ticks inside the current tolerance */
+    int    timer;            /* ticks in the current state/phase */
+    int    pick_ticks;       /* ticks since PICK_LOCK began */
+    int    grasped;          /* 1 when holding an object */
+    int    object_id;        /* -1 when none */
+    v3_t   target;           /* latched grasp point */
+    double target_yaw;
+    /* outputs */
+    v3_t   goal;             /* m, world: what the force field attracts to */
+    v3_t   task_goal;        /* m: the goal of the task (not the transition point) */
+    double goal_yaw;         /* rad */
+    iapf_zcon_t zcon;
+    double gripper_cmd;      /* 0 open .. 1 closed */
+    int    waiting;          /* 1: heading for the transition point */
+    int    uses_vision;      /* 1: the goal comes from detections */
+    int    event;            /* FSM_EV_* of this tick */
+} fsm_arm_t;
+
+void fsm_defaults(fsm_params_t *p);
+void fsm_init(fsm_arm_t arms[2]);
+/* 1 for PICK_LOCK, GRIP, PLACE_LOCK, UNGRIP. */
+int  fsm_is_critical(fsm_state_t s);
+const char *fsm_state_name(fsm_state_t s);
+
+/* One tick: progress of each arm, then upgrade_lock, then goals and gripper commands. */
+void fsm_step(const fsm_params_t *p, fsm_arm_t arms[2], const fsm_arm_in_t in[2]);
+
+/* The lock rule alone (exposed for tests): returns the arm (0/1) that upgrades this tick,
+ * or -1. dist[i] = distance of arm i to its task goal. */
+int  fsm_upgrade_lock(const fsm_state_t st[2], const double dist[2]);
+
+/* Transition point for arm i waiting while the other works (see top). */
+v3_t fsm_transition_point(const fsm_params_t *p, v3_t home, v3_t goal, v3_t base,
+                          v3_t other_goal, v3_t other_tool);
+
+#endif

@@ -1,0 +1,217 @@
+/* iapf: see iapf.h. Force laws of paper.md section 3 (paper Eq. 12-17). */
+#include "core/iapf.h"
+
+#include <math.h>
+
+void iapf_defaults(iapf_params_t *p)
+{
+    /* Gains of the authors' published Python (paper.md section 3). The per-state
+     * charges c_goal = 0.1, c_obs = 0.01 are applied by the caller. */
+    p->mode = IAPF_MODE_IAPF;
+    p->k_att = 5e4;
+    p->k_rep = 3000.0;
+    p->k_home = 6e5;
+    p->k_damp = 100.0;
+    p->eta = 2.3;
+    p->s = 4000.0;
+    p->d_floor = 0.02;     /* 2 cm: below this the safety layer has long stopped */
+    p->apf_d0 = 0.30;      /* Khatib rho_0: beyond 0.3 m the other arm is ignored */
+    p->exp_arg_max = 3.0;  /* m: larger than any reach of the cell */
+    p->v_max = 0.3;        /* Gen3 Lite simulation limit (gen3-lite.md) */
+    p->a_max = 0.4;        /* Kinova's simulation acceleration (config limits) */
+    p->vel_lpf = 0.3;      /* paper code */
+}
+
+static int fin(double x) { return isfinite(x); }
+
+int iapf_params_check(const iapf_params_t *p)
+{
+    if (!p)
+        return -1;
+    if (p->mode != IAPF_MODE_IAPF && p->mode != IAPF_MODE_APF)
+        return -1;
+    double vals[] = { p->k_att, p->k_rep, p->k_home, p->k_damp, p->eta, p->s, p->d_floor,
+                      p->apf_d0, p->exp_arg_max, p->v_max, p->a_max, p->vel_lpf };
+    for (unsigned i = 0; i < sizeof vals / sizeof vals[0]; i++)
+        if (!fin(vals[i]) || vals[i] < 0.0)
+            return -1;
+    if (!(p->s > 0.0) || !(p->d_floor > 0.0) || !(p->apf_d0 > p->d_floor) || p->vel_lpf > 1.0 ||
+        !(p->exp_arg_max > 0.0) || p->eta > 8.0)
+        return -1;
+    return 0;
+}
+
+static const v3_t zero3 = { 0.0, 0.0, 0.0 };
+
+static int input_ok(const iapf_input_t *in)
+{
+    return v3_isfinite(in->r) && v3_isfinite(in->goal) && v3_isfinite(in->home) &&
+           v3_isfinite(in->v) && fin(in->d_min) && v3_isfinite(in->away);
+}
+
+/* k (exp(|x|) - 1) u(x): exponential attraction toward x (Eq. 12, 14). */
+static v3_t exp_pull(double k, v3_t x, double arg_max)
+{
+    double n = v3_norm(x);
+    if (!(n > 0.0))
+        return zero3;
+    double a = n < arg_max ? n : arg_max;
+    /* expm1 keeps precision near the goal, where the Lyapunov test looks. */
+    return v3_scale(x, k * expm1(a) / n);
+}
+
+static double rep_magnitude(const iapf_params_t *p, double d)
+{
+    double df = d > p->d_floor ? d : p->d_floor;
+    if (p->mode == IAPF_MODE_APF) {
+        if (df >= p->apf_d0)
+            return 0.0;
+        return p->k_rep * (1.0 / df - 1.0 / p->apf_d0) / (df * df);
+    }
+    return p->k_rep / pow(df, p->eta);
+}
+
+void iapf_forces(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
+                 iapf_forces_t *out)
+{
+    out->f_att = out->f_rep = out->f_home = out->f_damp = out->f_total = out->v_raw = zero3;
+    if (!input_ok(in))
+        return;
+    v3_t to_goal = v3_sub(in->goal, in->r);
+    if (p->mode == IAPF_MODE_APF)
+        out->f_att = v3_scale(to_goal, c->att * p->k_att);
+    else
+        out->f_att = exp_pull(c->att * p->k_att, to_goal, p->exp_arg_max);
+    if (c->rep > 0.0 && in->d_min >= 0.0) {
+        v3_t away = v3_unit_or(in->away, zero3);
+        out->f_rep = v3_scale(away, c->rep * rep_magnitude(p, in->d_min));
+    }
+    if (p->mode == IAPF_MODE_IAPF && c->home > 0.0)
+        out->f_home = exp_pull(c->home * p->k_home, v3_sub(in->home, in->r), p->exp_arg_max);
+    out->f_damp = v3_scale(in->v, -c->damp * p->k_damp);
+    out->f_total = v3_add(v3_add(out->f_att, out->f_rep), v3_add(out->f_home, out->f_damp));
+    out->v_raw = v3_scale(out->f_total, 1.0 / p->s);
+}
+
+iapf_potential_t iapf_potential(const iapf_params_t *p, const iapf_charges_t *c,
+                                const iapf_input_t *in)
+{
+    iapf_potential_t V = { 0.0, 0.0, 0.0, 0.0 };
+    if (!input_ok(in))
+        return V;
+    double dg = v3_dist(in->r, in->goal);
+    double dh = v3_dist(in->r, in->home);
+    if (p->mode == IAPF_MODE_APF) {
+        V.att = 0.5 * c->att * p->k_att * dg * dg;
+        if (c->rep > 0.0 && in->d_min >= 0.0) {
+            double d = in->d_min > p->d_floor ? in->d_min : p->d_floor;
+            double e = d < p->apf_d0 ? 1.0 / d - 1.0 / p->apf_d0 : 0.0;
+            V.rep = 0.5 * c->rep * p->k_rep * e * e;
+        }
+    } else {
+        V.att = c->att * p->k_att * expm1(dg < p->exp_arg_max ? dg : p->exp_arg_max);
+        if (c->rep > 0.0 && in->d_min >= 0.0) {
+            double d = in->d_min > p->d_floor ? in->d_min : p->d_floor;
+            V.rep = c->rep * p->k_rep / pow(d, p->eta);
+        }
+        V.home = c->home * p->k_home * expm1(dh < p->exp_arg_max ? dh : p->exp_arg_max);
+    }
+    V.total = V.att + V.rep + V.home;
+    return V;
+}
+
+static double clampd(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
+
+v3_t iapf_zconstrain(const iapf_zcon_t *zc, double z, v3_t v)
+{
+    if (!zc || !fin(z) || !v3_isfinite(v))
+        return v3_isfinite(v) ? v : zero3;
+    switch (zc->kind) {
+    case IAPF_Z_FLOOR:
+        /* Below the approach height: never descend, climb back proportionally. */
+        if (z <= zc->z_lo) {
+            double up = zc->k_z * (zc->z_lo - z);
+            if (v.z < up)
+                v.z = up;
+        }
+        break;
+    case IAPF_Z_BAND: {
+        double mid = 0.5 * (zc->z_lo + zc->z_hi);
+        if (z < zc->z_lo || z > zc->z_hi)
+            v.z = zc->k_z * (mid - z); /* outside: straight back in */
+        else if ((z <= zc->z_lo + 1e-9 && v.z < 0.0) || (z >= zc->z_hi - 1e-9 && v.z > 0.0))
+            v.z = 0.0;                 /* on an edge: do not leave */
+        break;
+    }
+    case IAPF_Z_LIFT:
+        if (z < zc->z_hi) {
+            /* Rise first: horizontal motion fades in with height, so a grasped part
+             * does not drag across the table or its neighbours. */
+            double span = zc->z_hi - zc->z_lo;
+            double frac = span > 1e-6 ? clampd((z - zc->z_lo) / span, 0.0, 1.0) : 1.0;
+            v.x *= frac;
+            v.y *= frac;
+            double up = zc->k_z * (zc->z_hi - z);
+            double vz = (v.z > 0.0 ? v.z : 0.0) + zc->v_lift;
+            v.z = vz > up ? vz : up;
+        }
+        break;
+    case IAPF_Z_NONE:
+    default:
+        break;
+    }
+    return v;
+}
+
+v3_t iapf_saturate(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt)
+{
+    if (!v3_isfinite(v))
+        return zero3;
+    v = v3_clamp_norm(v, p->v_max);
+    if (dt > 0.0 && v3_isfinite(v_prev)) {
+        v3_t dv = v3_clamp_norm(v3_sub(v, v_prev), p->a_max * dt);
+        v = v3_clamp_norm(v3_add(v_prev, dv), p->v_max);
+    }
+    return v;
+}
+
+v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
+                  const iapf_zcon_t *zc, v3_t v_prev, double dt, iapf_forces_t *out)
+{
+    iapf_forces_t f;
+    iapf_forces(p, c, in, &f);
+    if (out)
+        *out = f;
+    v3_t v = f.v_raw;
+    if (zc)
+        v = iapf_zconstrain(zc, in->r.z, v);
+    return iapf_saturate(p, v, v_prev, dt);
+}
+
+void iapf_vel_reset(iapf_vel_t *e)
+{
+    e->init = 0;
+    e->t_us = 0;
+    e->r = e->v = zero3;
+}
+
+v3_t iapf_vel_update(iapf_vel_t *e, const iapf_params_t *p, v3_t r, int64_t t_us,
+                     const v3_t *twist)
+{
+    if (!v3_isfinite(r))
+        return e->v;
+    if (twist && v3_isfinite(*twist)) {
+        e->v = *twist;
+    } else if (e->init && t_us > e->t_us) {
+        double dt = (double)(t_us - e->t_us) * 1e-6;
+        v3_t raw = v3_scale(v3_sub(r, e->r), 1.0 / dt);
+        if (v3_isfinite(raw))
+            e->v = v3_add(v3_scale(raw, p->vel_lpf), v3_scale(e->v, 1.0 - p->vel_lpf));
+    } else if (e->init) {
+        return e->v; /* time did not advance: keep the estimate and the old sample */
+    }
+    e->init = 1;
+    e->t_us = t_us;
+    e->r = r;
+    return e->v;
+}

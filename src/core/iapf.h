@@ -1,0 +1,127 @@
+/* iapf: the improved artificial potential field of paper.md section 3 (paper Eq. 12-17)
+ * and the classic APF baseline (Khatib 1986). Pure C99: no allocation, no I/O, no globals.
+ *
+ * Everything is in one common frame (the world = left base frame in duet): positions in
+ * m, velocities in m/s. Forces are "N-equivalent" in the paper's units: the command is
+ * v = f / s (Eq. 17), so a force of s corresponds to 1 m/s before saturation.
+ *
+ * iAPF (three-way equilibrium, paper Eq. 12-16), with u(x) = x / |x|:
+ *   f_att  = c_att  k_att  (exp(|g - r|) - 1) u(g - r)
+ *   f_rep  = c_rep  k_rep / max(d_min, d_floor)^eta * away
+ *   f_home = c_home k_home (exp(|h - r|) - 1) u(h - r)
+ *   f_damp = -c_damp k_damp v
+ * APF (Khatib: quadratic attractive well, FIRAS inverse-square repulsion, no home term):
+ *   f_att  = c_att k_att (g - r)
+ *   f_rep  = c_rep k_rep (1/d - 1/d0) / d^2 * away   for d < d0, else 0
+ *   f_damp as above, f_home = 0.
+ * The APF attraction uses the same k_att so that both laws have the same slope at the
+ * goal (exp(x) - 1 ~ x): the comparison then isolates the home term and the far-field
+ * shape, as in the paper's Fig. 10 / 11 comparison.
+ *
+ * Charges (c_*) are chosen per FSM state by the caller (the lock holder drops repulsion
+ * and home: c_rep = c_home = 0, paper.md section 3).
+ */
+#ifndef DUET_IAPF_H
+#define DUET_IAPF_H
+
+#include <stdint.h>
+
+#include "core/math3d.h"
+
+typedef enum { IAPF_MODE_IAPF = 0, IAPF_MODE_APF = 1 } iapf_mode_t;
+
+typedef struct {
+    iapf_mode_t mode;
+    double k_att;      /* attraction gain (paper code 5e4) */
+    double k_rep;      /* repulsion gain (paper code 3000) */
+    double k_home;     /* home gain (paper code 6e5) */
+    double k_damp;     /* damping gain, N-equiv per m/s (paper code 100) */
+    double eta;        /* repulsion exponent (paper 2.3) */
+    double s;          /* force-to-velocity scale, N-equiv per m/s (paper code 4000) */
+    double d_floor;    /* m, d_min is floored here so that repulsion stays finite (> 0) */
+    double apf_d0;     /* m, Khatib influence distance (APF mode only, > d_floor) */
+    double exp_arg_max;/* m, distances in the exponentials are clamped here (no inf) */
+    double v_max;      /* m/s, linear speed saturation (the arm's Cartesian limit) */
+    double a_max;      /* m/s^2, rate limit on the commanded velocity */
+    double vel_lpf;    /* 0..1, weight of the newest FK-difference sample (paper code 0.3) */
+} iapf_params_t;
+
+/* Per-state charges, each >= 0 (0 switches a term off). */
+typedef struct { double att, rep, home, damp; } iapf_charges_t;
+
+/* Inputs of one arm for one tick. */
+typedef struct {
+    v3_t   r;          /* m, own tool position */
+    v3_t   goal;       /* m */
+    v3_t   home;       /* m */
+    v3_t   v;          /* m/s, current tool velocity (iapf_vel_update) */
+    double d_min;      /* m, inter-arm minimum link distance (armdist); < 0: unknown (no repulsion) */
+    v3_t   away;       /* unit vector pushing this arm away from the other (armdist) */
+} iapf_input_t;
+
+typedef struct {
+    v3_t f_att, f_rep, f_home, f_damp, f_total; /* N-equiv */
+    v3_t v_raw;        /* m/s, f_total / s before saturation */
+} iapf_forces_t;
+
+/* Potentials (paper.md section 3 and 7), same charges as the forces. */
+typedef struct { double att, rep, home, total; } iapf_potential_t;
+
+/* State-conditional z constraint applied after the force law. */
+typedef enum {
+    IAPF_Z_NONE = 0,
+    IAPF_Z_FLOOR = 1,  /* approach: never go below z_lo (approach height) */
+    IAPF_Z_BAND = 2,   /* grasp: hold z within [z_lo, z_hi] */
+    IAPF_Z_LIFT = 3    /* after a grasp: extra +z until z >= z_hi; horizontal motion
+                          fades in from z_lo (grasp height) to z_hi */
+} iapf_zkind_t;
+
+typedef struct {
+    iapf_zkind_t kind;
+    double z_lo, z_hi; /* m */
+    double k_z;        /* 1/s, proportional gain pulling z back into range */
+    double v_lift;     /* m/s, extra upward speed while lifting */
+} iapf_zcon_t;
+
+/* Tool velocity estimator: FK differences with a first-order low-pass filter, or the
+ * arm's reported twist when present. Caller-owned state; zero it with iapf_vel_reset. */
+typedef struct {
+    int     init;
+    int64_t t_us;
+    v3_t    r;
+    v3_t    v;         /* m/s, the current estimate */
+} iapf_vel_t;
+
+/* Fills the defaults (must match config/common.conf, section control). */
+void iapf_defaults(iapf_params_t *p);
+/* 0 when every parameter is finite and in range, else -1. */
+int  iapf_params_check(const iapf_params_t *p);
+
+/* Force terms for one arm. Any non-finite input yields zero forces (never NaN). */
+void iapf_forces(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
+                 iapf_forces_t *out);
+/* Potentials V (for the Lyapunov check). Non-finite inputs give 0. */
+iapf_potential_t iapf_potential(const iapf_params_t *p, const iapf_charges_t *c,
+                                const iapf_input_t *in);
+
+/* Applies the z constraint to a raw velocity v (m/s) at tool height z (m). */
+v3_t iapf_zconstrain(const iapf_zcon_t *zc, double z, v3_t v);
+
+/* Saturates |v| to v_max and limits the change from v_prev to a_max * dt (dt in s, > 0;
+ * dt <= 0 skips the rate limit). Returns the command. */
+v3_t iapf_saturate(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt);
+
+/* The whole chain of one tick: forces, v = f/s, z constraint (zc may be NULL),
+ * saturation and rate limit. Writes the forces to out (may be NULL). */
+v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
+                  const iapf_zcon_t *zc, v3_t v_prev, double dt, iapf_forces_t *out);
+
+void iapf_vel_reset(iapf_vel_t *e);
+/* Updates the estimate with a tool position r (m) at t_us (monotonic us). When twist is
+ * non-NULL (the arm's reported linear velocity, same frame) it is taken as is. Samples
+ * that do not advance time, or non-finite ones, leave the estimate unchanged.
+ * Returns the estimate. */
+v3_t iapf_vel_update(iapf_vel_t *e, const iapf_params_t *p, v3_t r, int64_t t_us,
+                     const v3_t *twist);
+
+#endif

@@ -1,0 +1,102 @@
+/* pd: see pd.h. */
+#include "core/pd.h"
+
+#include <math.h>
+
+void pd_defaults(pd_params_t *p)
+{
+    /* The paper gives no numbers for K_p, K_d. kp = 1.5 /s turns a 0.5 rad yaw error
+     * into 0.75 rad/s, just under the 0.85 rad/s Gen3 Lite limit, and settles in ~2 s;
+     * a small kd damps the wrist without amplifying feedback noise. */
+    p->kp = 1.5;
+    p->kd = 0.05;
+    p->d_lpf = 0.3;
+    p->w_max = 0.85;
+}
+
+void pd_reset(pd_state_t *s)
+{
+    s->init = 0;
+    s->e_prev = s->de = v3(0.0, 0.0, 0.0);
+}
+
+static int m3_finite(m3_t R)
+{
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++)
+            if (!isfinite(R.m[r][c]))
+                return 0;
+    return 1;
+}
+
+v3_t pd_omega(const pd_params_t *p, pd_state_t *s, m3_t R_d, m3_t R_c, double dt, v3_t *err)
+{
+    v3_t zero = v3(0.0, 0.0, 0.0);
+    if (err)
+        *err = zero;
+    if (!m3_finite(R_d) || !m3_finite(R_c))
+        return zero;
+    v3_t e = m3_to_rotvec(m3_mul(R_d, m3_transpose(R_c)));
+    if (!v3_isfinite(e))
+        return zero;
+    if (err)
+        *err = e;
+    if (s->init && dt > 0.0) {
+        v3_t de = v3_scale(v3_sub(e, s->e_prev), 1.0 / dt);
+        /* Near theta = pi the rotation vector may flip sign between ticks; such a jump
+         * is not a rate, so it is not fed to the derivative. */
+        if (v3_isfinite(de) && v3_norm(v3_sub(e, s->e_prev)) < 1.0)
+            s->de = v3_add(v3_scale(de, p->d_lpf), v3_scale(s->de, 1.0 - p->d_lpf));
+    }
+    s->init = 1;
+    s->e_prev = e;
+    v3_t w = v3_add(v3_scale(e, p->kp), v3_scale(s->de, p->kd));
+    return v3_clamp_norm(w, p->w_max);
+}
+
+m3_t pd_tool_down(double yaw) { return m3_from_euler(v3(0.0, -M3D_PI, yaw)); }
+
+double pd_tool_yaw(m3_t R)
+{
+    /* Tool down: the tool x axis is Rz(yaw) Ry(-pi) e_x = (-cos yaw, -sin yaw, 0). */
+    double x = -R.m[0][0], y = -R.m[1][0];
+    if (!(x * x + y * y > 1e-18))
+        return 0.0;
+    return ang_wrap(atan2(y, x));
+}
+
+/* In the published set-up the camera frame is the right base with y flipped
+ * (T_rc = Rx(180)), so an image angle theta (clockwise in the image) is the object
+ * axis yaw phi = -theta in that base, and 270 - theta = phi + 270 = phi - 90 deg, which
+ * modulo a bolt's 180 deg is phi + 90: the fingers close across the bolt axis. */
+double pd_eq20_yaw_deg(double theta_deg) { return 270.0 - theta_deg; }
+
+double pd_grasp_yaw(double obj_yaw, double period, double offset, double yaw_cur,
+                    double q6_cur, double q6_lo, double q6_hi, double margin,
+                    double q6_per_yaw)
+{
+    if (!isfinite(obj_yaw) || !isfinite(offset))
+        return isfinite(yaw_cur) ? yaw_cur : 0.0;
+    if (!(period > 0.0) || !isfinite(period))
+        period = PD_PERIOD_NONE;
+    if (!isfinite(yaw_cur))
+        yaw_cur = 0.0;
+    double base = ang_nearest_equivalent(obj_yaw + offset, period, yaw_cur);
+    double best = base, best_viol = INFINITY, best_dist = INFINITY;
+    double lo = q6_lo + margin, hi = q6_hi - margin;
+    /* Candidates within one turn either side: at most 2 * 2pi / period + 1 (13 for a
+     * nut), a bounded loop. */
+    int n = (int)ceil(2.0 * M3D_PI / period) + 1;
+    for (int k = -n; k <= n; k++) {
+        double y = base + k * period;
+        double q6 = isfinite(q6_cur) ? q6_cur + q6_per_yaw * (y - yaw_cur) : 0.0;
+        double viol = q6 < lo ? lo - q6 : (q6 > hi ? q6 - hi : 0.0);
+        double dist = fabs(y - yaw_cur);
+        if (viol < best_viol - 1e-12 || (fabs(viol - best_viol) <= 1e-12 && dist < best_dist)) {
+            best = y;
+            best_viol = viol;
+            best_dist = dist;
+        }
+    }
+    return best;
+}

@@ -1,0 +1,243 @@
+/* safety: see safety.h. */
+#include "core/safety.h"
+
+#include <math.h>
+
+void safety_defaults(safety_params_t *p)
+{
+    /* C: Gen3 Lite link tubes are about 0.08-0.09 m across (user guide drawings), so two
+     * centre lines 0.10 m apart leave about a centimetre of air. */
+    p->link_clearance = 0.10;
+    /* T_r: one 100 Hz tick + bus + driver relay (~10 ms) + one arm feedback period. */
+    p->reaction_time = 0.03;
+    /* T_s, S_s: Kinova's simulated Cartesian deceleration (0.4 m/s^2) would take 0.75 s
+     * from 0.3 m/s; the firmware's twist stop is quicker (category 2 stop, about
+     * 0.15 s observed on Gen3-class arms). Tunable per cell. */
+    p->stopping_time = 0.15;
+    p->stopping_distance = 0.02;
+    /* Z: FK calibration (~5 mm) plus feedback latency at 0.3 m/s over 20 ms. */
+    p->position_uncertainty = 0.01;
+    p->slow_margin = 0.10;
+    p->retreat_speed = 0.05;
+    p->state_max_age = 0.1;   /* 5 feedback periods at 50 Hz */
+    p->det_max_age = 1.0;     /* 20 frames at 20 FPS */
+    p->ws_min = v3(-0.30, -0.45, 0.005);
+    p->ws_max = v3(1.06, 0.45, 0.60);
+    p->ws_horizon = 0.25;
+    p->joint_margin = 0.15;   /* rad, ~9 deg before the user-guide limits */
+    p->manip_slow = 0.004;    /* m^3; a stretched or folded Gen3 Lite drops below this */
+    p->manip_min_scale = 0.2;
+}
+
+static double clampd(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
+
+double safety_d_stop(const safety_params_t *p, double v_rel)
+{
+    if (!(v_rel > 0.0) || !isfinite(v_rel))
+        v_rel = isfinite(v_rel) ? 0.0 : 1.0; /* non-finite speed: assume the worst sane one */
+    return p->link_clearance + v_rel * (p->reaction_time + p->stopping_time) +
+           p->stopping_distance + p->position_uncertainty;
+}
+
+double safety_closing_speed(v3_t v_left, v3_t v_right, v3_t away_from_right)
+{
+    /* d grows at rate (v_left - v_right) . away_from_right; closing is its negative. */
+    double c = -v3_dot(v3_sub(v_left, v_right), away_from_right);
+    return (isfinite(c) && c > 0.0) ? c : 0.0;
+}
+
+/* Solves A x = b (6x6) by Gaussian elimination with partial pivoting; A, b destroyed.
+ * Returns -1 when singular (x left zero). */
+static int solve6(double A[6][6], double b[6], double x[6])
+{
+    for (int i = 0; i < 6; i++)
+        x[i] = 0.0;
+    for (int c = 0; c < 6; c++) {
+        int piv = c;
+        for (int r = c + 1; r < 6; r++)
+            if (fabs(A[r][c]) > fabs(A[piv][c]))
+                piv = r;
+        if (!(fabs(A[piv][c]) > 1e-15))
+            return -1;
+        if (piv != c) {
+            for (int k = 0; k < 6; k++) {
+                double t = A[c][k]; A[c][k] = A[piv][k]; A[piv][k] = t;
+            }
+            double t = b[c]; b[c] = b[piv]; b[piv] = t;
+        }
+        for (int r = c + 1; r < 6; r++) {
+            double f = A[r][c] / A[c][c];
+            for (int k = c; k < 6; k++)
+                A[r][k] -= f * A[c][k];
+            b[r] -= f * b[c];
+        }
+    }
+    for (int r = 5; r >= 0; r--) {
+        double s = b[r];
+        for (int k = r + 1; k < 6; k++)
+            s -= A[r][k] * x[k];
+        x[r] = s / A[r][r];
+    }
+    return 0;
+}
+
+void safety_joint_rates(const double J[6][KIN_NJ], v3_t v_base, v3_t w_base, double qd[KIN_NJ])
+{
+    /* qd = J^T (J J^T + lambda^2 I)^-1 t: well defined at singularities too. */
+    const double lambda2 = 1e-4;
+    double t[6] = { v_base.x, v_base.y, v_base.z, w_base.x, w_base.y, w_base.z };
+    double A[6][6], y[6];
+    for (int r = 0; r < 6; r++)
+        for (int c = 0; c < 6; c++) {
+            double s = 0.0;
+            for (int k = 0; k < KIN_NJ; k++)
+                s += J[r][k] * J[c][k];
+            A[r][c] = s + (r == c ? lambda2 : 0.0);
+        }
+    if (solve6(A, t, y) != 0) {
+        for (int i = 0; i < KIN_NJ; i++)
+            qd[i] = 0.0;
+        return;
+    }
+    for (int i = 0; i < KIN_NJ; i++) {
+        double s = 0.0;
+        for (int r = 0; r < 6; r++)
+            s += J[r][i] * y[r];
+        qd[i] = isfinite(s) ? s : 0.0;
+    }
+}
+
+/* Yoshikawa manipulability of the translational block, sqrt(det(Jv Jv^T)) (m^3): the same
+ * measure as kin_manipulability, computed here on the caller's const Jacobian. */
+static double manipulability(const double J[6][KIN_NJ])
+{
+    m3_t M;
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++) {
+            double s = 0.0;
+            for (int k = 0; k < KIN_NJ; k++)
+                s += J[r][k] * J[c][k];
+            M.m[r][c] = s;
+        }
+    double d = m3_det(M);
+    return (isfinite(d) && d > 0.0) ? sqrt(d) : 0.0;
+}
+
+static void set_level(safety_out_t *out, safety_level_t lvl, const char *why)
+{
+    if (lvl > out->level || (lvl == out->level && out->reason[0] == '\0')) {
+        out->level = lvl;
+        out->reason = why;
+    }
+}
+
+void safety_apply(const safety_params_t *p, double d_min, double d_stop, double d_slow,
+                  const safety_arm_in_t *in, safety_out_t *out)
+{
+    v3_t zero = v3(0.0, 0.0, 0.0);
+    out->level = SAFETY_OK;
+    out->reason = "";
+    out->scale = 1.0;
+    out->manip = manipulability(in->J);
+    v3_t v = v3_isfinite(in->v) ? in->v : zero;
+    v3_t w = v3_isfinite(in->w) ? in->w : zero;
+
+    /* Hard stops first: nothing else matters when one holds. */
+    if (!in->arm_ok) {
+        set_level(out, SAFETY_STOP, "arm not ready");
+    } else if (!(in->state_age <= p->state_max_age)) {
+        set_level(out, SAFETY_STOP, "stale arm state");
+    } else if (in->uses_vision && !(in->det_age <= p->det_max_age)) {
+        set_level(out, SAFETY_STOP, "stale detections");
+    } else if (!v3_isfinite(in->r)) {
+        set_level(out, SAFETY_STOP, "tool position unknown");
+    }
+    if (out->level == SAFETY_STOP) {
+        out->v = out->w = zero;
+        out->scale = 0.0;
+        return;
+    }
+
+    /* Separation. */
+    v3_t away = v3_unit_or(in->away, zero);
+    double along = v3_dot(v, away);
+    v3_t v_sep = along > 0.0 ? v3_scale(away, along) : zero;  /* separating part */
+    v3_t v_rest = v3_sub(v, v_sep);
+    int can_retreat = in->may_retreat && p->retreat_speed > 0.0 && v3_norm(away) > 0.5;
+    if (!(d_min >= 0.0) || !isfinite(d_min) || d_min < d_stop) {
+        set_level(out, SAFETY_STOP, d_min >= 0.0 ? "separation below d_stop" : "separation unknown");
+        if (can_retreat && d_min >= 0.0) {
+            v = v3_clamp_norm(v_sep, p->retreat_speed);
+            w = zero;
+            out->scale = 0.0;
+        } else {
+            out->v = out->w = zero;
+            out->scale = 0.0;
+            return;
+        }
+    } else if (d_min < d_slow && d_slow > d_stop) {
+        double s = clampd((d_min - d_stop) / (d_slow - d_stop), 0.0, 1.0);
+        set_level(out, SAFETY_SLOW, "separation below d_slow");
+        /* Moving apart is never slowed for the arm that gives way. */
+        v = can_retreat ? v3_add(v3_scale(v_rest, s), v_sep) : v3_scale(v, s);
+        w = v3_scale(w, s);
+        out->scale = s;
+    }
+
+    /* Singularity: scale everything. */
+    if (out->manip < p->manip_slow) {
+        double s = p->manip_min_scale + (1.0 - p->manip_min_scale) * clampd(out->manip / p->manip_slow, 0.0, 1.0);
+        v = v3_scale(v, s);
+        w = v3_scale(w, s);
+        out->scale = out->scale < s ? out->scale : s;
+        set_level(out, SAFETY_SLOW, "near singularity");
+    }
+
+    /* Joint limits: only motion toward a near limit is slowed. */
+    {
+        double lo[KIN_NJ], hi[KIN_NJ], qd[KIN_NJ];
+        kin_joint_limits(lo, hi);
+        safety_joint_rates(in->J, m3_apply(in->R_base_from_world, v),
+                           m3_apply(in->R_base_from_world, w), qd);
+        double s = 1.0;
+        for (int i = 0; i < KIN_NJ; i++) {
+            if (!isfinite(in->q[i]))
+                continue;
+            double m = qd[i] > 0.0 ? hi[i] - in->q[i] : (qd[i] < 0.0 ? in->q[i] - lo[i] : INFINITY);
+            if (m < p->joint_margin) {
+                double si = clampd(m / p->joint_margin, 0.0, 1.0);
+                if (si < s)
+                    s = si;
+            }
+        }
+        if (s < 1.0) {
+            v = v3_scale(v, s);
+            w = v3_scale(w, s);
+            out->scale = out->scale < s ? out->scale : s;
+            set_level(out, s > 0.0 ? SAFETY_SLOW : SAFETY_STOP, "near joint limit");
+        }
+    }
+
+    /* Workspace box: per axis, limit the speed toward a face. */
+    {
+        double *vv = &v.x;
+        const double *r = &in->r.x, *mn = &p->ws_min.x, *mx = &p->ws_max.x;
+        int clipped = 0;
+        for (int i = 0; i < 3; i++) {
+            double up = (mx[i] - r[i]) / p->ws_horizon;   /* may be negative: outside */
+            double dn = (mn[i] - r[i]) / p->ws_horizon;
+            if (vv[i] > 0.0 && vv[i] > (up > 0.0 ? up : 0.0)) {
+                vv[i] = up > 0.0 ? up : 0.0;
+                clipped = 1;
+            } else if (vv[i] < 0.0 && vv[i] < (dn < 0.0 ? dn : 0.0)) {
+                vv[i] = dn < 0.0 ? dn : 0.0;
+                clipped = 1;
+            }
+        }
+        if (clipped)
+            set_level(out, SAFETY_SLOW, "workspace boundary");
+    }
+
+    out->v = v;
+    out->w = w;
+}
