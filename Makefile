@@ -43,6 +43,7 @@ deps:
 test: deps
 	@$(MAKE) --no-print-directory check
 
+# make sim SIM_ARGS="--headless --speed 4 --random 7"
 sim: deps
 	@$(MAKE) --no-print-directory all
 	@tools/launcher $(SIM_ARGS)
@@ -126,6 +127,8 @@ $(B)/lib/%.a:
 # is one too, run inside a private network namespace by test/run.
 UNIT_TESTS  := $(patsubst test/unit/%.c,$(B)/test/%,$(wildcard test/unit/test_*.c))
 INTEG_TESTS := $(patsubst test/integration/%.c,$(B)/test/%,$(wildcard test/integration/test_*.c))
+# Script tests (tools, units, plots): executables under test/scripts, run in the namespace.
+SCRIPT_TESTS := $(wildcard test/scripts/test_*)
 
 $(B)/test/%: $(B)/obj/test/unit/%.o $(HARNESS_OBJS) $(C_LIBS)
 	$(link) $(CMOCKA_LIBS)
@@ -136,17 +139,20 @@ $(B)/test/%: $(B)/obj/test/integration/%.o $(HARNESS_OBJS) $(C_LIBS)
 all: $(BINS) $(UNIT_TESTS) $(INTEG_TESTS) $(B)/lcmtypes/duet_types.jar
 
 check: all $(TEST_EXTRA)
-	@test/run $(UNIT_TESTS) -- $(INTEG_TESTS)
+	@test/run $(UNIT_TESTS) -- $(INTEG_TESTS) $(SCRIPT_TESTS)
 
 bench-run: $(BENCHES) $(BINS)
 	@set -e; for b in $(BENCHES); do echo "== $$b"; $$b; done
 
 # ---------------------------------------------------------------------------
 # Python tools venv (pinned): plots and log analysis.
+# Debian's interpreter (python3-venv from deps) so the venv does not depend on a
+# user-installed Python.
+PYTHON ?= $(firstword $(wildcard /usr/bin/python3) python3)
 VENV := $(B)/venv
 venv: $(VENV)/.stamp
 $(VENV)/.stamp: tools/requirements.txt
-	@python3 -m venv $(VENV) 2>/dev/null || /usr/bin/python3 -m venv $(VENV)
+	@$(PYTHON) -m venv $(VENV)
 	@$(VENV)/bin/pip install -q --disable-pip-version-check -r tools/requirements.txt
 	@touch $@
 .PHONY: venv

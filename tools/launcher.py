@@ -1,0 +1,307 @@
+"""duet launcher: runs the simulated cell (or any subset of its processes) end to end.
+
+Starts duet-sim, two duet-kortex, duet-detector and duet-control (each only if built),
+plus lcm-logger, inside a private network namespace by default, waits for each one's
+"ready" line, restarts a crashed process with backoff (10 ms doubling to 1 s, reset
+after 10 s of healthy running), shows live progress from SIM_TRUTH and PLANNER_STATUS,
+and stops everything cleanly on completion or Ctrl-C. Every run writes a directory
+with the LCM log, each process's output and the plots (tools/plot).
+
+Exit status: duet-sim's (0 = all objects sorted), 130 after Ctrl-C, 1 on a failure to
+start.
+"""
+
+import argparse
+import os
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "build", "lcmtypes", "python"))
+
+STATE_NAMES = ["IDLE", "PICK", "PICK_LOCK", "GRIP", "PLACE", "PLACE_LOCK", "UNGRIP", "DONE"]
+BACKOFF_MIN_S, BACKOFF_MAX_S, HEALTHY_RESET_S = 0.010, 1.0, 10.0
+
+
+def log(msg):
+    sys.stderr.write("launcher: %s\n" % msg)
+    sys.stderr.flush()
+
+
+class Proc:
+    """One supervised process. Output goes to RUN/<name>.log; readiness is a line."""
+
+    def __init__(self, name, argv, ready, run_dir, final=False, restart=True):
+        self.name, self.argv, self.ready = name, argv, ready
+        self.final = final          # its exit ends the run (duet-sim); killed by a signal, it is restarted
+        self.restart = restart
+        self.log_path = os.path.join(run_dir, name + ".log")
+        self.popen = None
+        self.started_at = 0.0
+        self.backoff = BACKOFF_MIN_S
+        self.restarts = 0
+        self.ready_event = threading.Event()
+        self.next_start = 0.0
+
+    def start(self):
+        self.ready_event.clear()
+        logf = open(self.log_path, "ab")
+        self.popen = subprocess.Popen(self.argv, cwd=ROOT, stdout=subprocess.PIPE,
+                                      stderr=subprocess.STDOUT, start_new_session=True)
+        self.started_at = time.monotonic()
+        threading.Thread(target=self._pump, args=(self.popen, logf), daemon=True).start()
+
+    def _pump(self, popen, logf):
+        for line in iter(popen.stdout.readline, b""):
+            logf.write(line)
+            logf.flush()
+            if self.ready and self.ready.encode() in line:
+                self.ready_event.set()
+        logf.close()
+
+    def wait_ready(self, timeout):
+        if not self.ready:
+            return True
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.ready_event.wait(0.05):
+                return True
+            if self.popen.poll() is not None:
+                return False
+        return False
+
+    def stop(self, sig=signal.SIGTERM):
+        if self.popen and self.popen.poll() is None:
+            try:
+                os.killpg(self.popen.pid, sig)
+            except ProcessLookupError:
+                pass
+
+
+def in_netns():
+    return os.environ.get("DUET_NETNS") == "1"
+
+
+def build_procs(args, run_dir):
+    bin_dir = os.path.join(ROOT, "build", "bin")
+    cfg = ["--config", args.config]
+    exists = lambda n: os.access(os.path.join(bin_dir, n), os.X_OK)
+    procs = []
+    logger = "/usr/bin/lcm-logger"
+    if os.access(logger, os.X_OK):
+        procs.append(Proc("lcm-logger", [logger, "-f", os.path.join(run_dir, "run.lcmlog")],
+                          "Opening log file", run_dir))
+    if exists("duet-sim"):
+        sim = [os.path.join(bin_dir, "duet-sim")] + cfg + ["--speed", str(args.speed)]
+        if args.headless:
+            sim.append("--headless")
+        if args.scenario:
+            sim += ["--scenario", args.scenario]
+        elif args.random is not None:
+            sim += ["--random", str(args.random), "--objects", str(args.objects)]
+        if args.time_limit:
+            sim += ["--time-limit", str(args.time_limit)]
+        procs.append(Proc("duet-sim", sim, "ready duet-sim", run_dir, final=True))
+    for arm in ("left", "right"):
+        if exists("duet-kortex"):
+            procs.append(Proc("duet-kortex-" + arm,
+                              [os.path.join(bin_dir, "duet-kortex"), "--arm", arm] + cfg,
+                              "ready duet-kortex-" + arm, run_dir))
+    if exists("duet-detector"):
+        procs.append(Proc("duet-detector", [os.path.join(bin_dir, "duet-detector")] + cfg,
+                          "ready duet-detector", run_dir))
+    if exists("duet-control"):
+        ctl = [os.path.join(bin_dir, "duet-control")] + cfg
+        if args.mode:
+            ctl += ["--mode", args.mode]
+        procs.append(Proc("duet-control", ctl, "ready duet-control", run_dir))
+    return procs
+
+
+class Progress:
+    """Latest SIM_TRUTH and PLANNER_STATUS, read on a background thread."""
+
+    def __init__(self):
+        self.truth = None
+        self.status = None
+        self.lc = None
+        try:
+            import lcm  # noqa: F401  (venv from make deps)
+            from duet import planner_status_t, sim_truth_t
+            self.lc = lcm.LCM()
+            self.lc.subscribe("SIM_TRUTH", lambda c, d: setattr(self, "truth", sim_truth_t.decode(d)))
+            self.lc.subscribe("PLANNER_STATUS",
+                              lambda c, d: setattr(self, "status", planner_status_t.decode(d)))
+            threading.Thread(target=self._loop, daemon=True).start()
+        except Exception as e:  # progress is a convenience: never fail the run on it
+            log("no live progress (%s); run 'make deps' for the Python tools" % e)
+
+    def _loop(self):
+        while True:
+            try:
+                self.lc.handle_timeout(200)
+            except Exception:
+                time.sleep(0.2)
+
+    def line(self, elapsed):
+        parts = ["%6.1fs" % elapsed]
+        t = self.truth
+        if t is not None:
+            parts.append("sorted %d remaining %d contacts %d d_min %.3f m" %
+                         (t.sorted, t.remaining, t.contacts, t.d_min))
+        s = self.status
+        if s is not None:
+            for i, arm in enumerate(("left", "right")):
+                a = s.arms[i]
+                name = STATE_NAMES[a.state] if 0 <= a.state < len(STATE_NAMES) else "?"
+                parts.append("%s %s%s" % (arm, name, "*" if a.lock else ""))
+        return " | ".join(parts)
+
+
+def supervise(args, procs, run_dir):
+    stopping = {"flag": False, "sig": 0}
+
+    def on_signal(sig, frame):
+        stopping["flag"], stopping["sig"] = True, sig
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    # Start in order, each after the previous one is ready.
+    for p in procs:
+        p.start()
+        if not p.wait_ready(args.ready_timeout):
+            log("%s did not become ready within %.0f s; see %s" % (p.name, args.ready_timeout, p.log_path))
+            return shutdown(procs, 1)
+        log("%s ready (pid %d)" % (p.name, p.popen.pid))
+        if stopping["flag"]:
+            return shutdown(procs, 130)
+    progress = Progress()
+    t0 = time.monotonic()
+    last_print = 0.0
+    final = next((p for p in procs if p.final), None)
+    tty = sys.stdout.isatty() and not args.headless
+    rc = 0
+    while True:
+        if stopping["flag"]:
+            rc = 130
+            break
+        now = time.monotonic()
+        for p in procs:
+            code = p.popen.poll() if p.popen else None
+            if p.popen is None or code is None:
+                if p.popen is None and now >= p.next_start:
+                    p.start()
+                    log("%s restarted (restart %d)" % (p.name, p.restarts))
+                continue
+            if p.final and code >= 0:
+                rc = code
+                log("%s exited with status %d" % (p.name, code))
+                stopping["flag"] = True
+                break
+            if now - p.started_at > HEALTHY_RESET_S:
+                p.backoff = BACKOFF_MIN_S
+            log("%s exited with status %d; restarting in %.0f ms" % (p.name, code, p.backoff * 1e3))
+            p.popen, p.next_start = None, now + p.backoff
+            p.restarts += 1
+            p.backoff = min(p.backoff * 2, BACKOFF_MAX_S)
+        if stopping["flag"] and rc != 130:
+            break
+        if final is None and args.time_limit and now - t0 > args.time_limit:
+            break
+        if now - last_print >= (0.25 if tty else 2.0):
+            line = progress.line(now - t0)
+            if tty:
+                sys.stdout.write("\r\033[K" + line)
+            else:
+                sys.stdout.write(line + "\n")
+            sys.stdout.flush()
+            last_print = now
+        time.sleep(0.01)
+    if tty:
+        sys.stdout.write("\n")
+    t = progress.truth
+    if t is not None:
+        print("summary: sorted %d remaining %d contacts %d min d %.3f m elapsed %.1f s" %
+              (t.sorted, t.remaining, t.contacts, t.d_min, time.monotonic() - t0))
+    return shutdown(procs, rc)
+
+
+def shutdown(procs, rc):
+    for p in reversed(procs):
+        p.stop(signal.SIGINT if p.name == "lcm-logger" else signal.SIGTERM)
+    end = time.monotonic() + 3.0
+    for p in procs:
+        if p.popen:
+            try:
+                p.popen.wait(max(0.0, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.stop(signal.SIGKILL)
+                p.popen.wait()
+    return rc
+
+
+def write_credentials(config_path):
+    """The simulated arms accept admin:admin; the file is created 0600 as the driver demands."""
+    path = None
+    with open(os.path.join(ROOT, config_path)) as f:
+        for line in f:
+            line = line.split("#", 1)[0]
+            if "credentials_file" in line and "=" in line:
+                path = line.split("=", 1)[1].strip().strip(";").strip().strip('"')
+    if not path:
+        return
+    full = path if os.path.isabs(path) else os.path.join(ROOT, path)
+    os.makedirs(os.path.dirname(full), exist_ok=True)
+    fd = os.open(full, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    os.fchmod(fd, 0o600)
+    os.write(fd, b"admin:admin\n")
+    os.close(fd)
+
+
+def main():
+    ap = argparse.ArgumentParser(description="Run the simulated duet cell end to end.")
+    ap.add_argument("--config", default="config/sim.conf")
+    ap.add_argument("--scenario", help="scenario file (config/scenarios/*.conf)")
+    ap.add_argument("--random", type=int, help="seeded random scenario instead of a file")
+    ap.add_argument("--objects", type=int, default=10)
+    ap.add_argument("--speed", default="1", help="1 = real time, N = N times, max")
+    ap.add_argument("--time-limit", type=float, default=0, help="s of sim time (0 = sim default)")
+    ap.add_argument("--headless", action="store_true", help="no live line; progress every 2 s")
+    ap.add_argument("--mode", choices=["iapf", "apf"], help="planner mode (default: config)")
+    ap.add_argument("--run-dir", help="default: runs/<date-time>")
+    ap.add_argument("--ready-timeout", type=float, default=30.0)
+    ap.add_argument("--no-netns", action="store_true",
+                    help="use the host network (on the real cell: LCM must stay host-local)")
+    ap.add_argument("--no-plots", action="store_true")
+    args = ap.parse_args()
+
+    if not args.no_netns and not in_netns():
+        netns = os.path.join(ROOT, "test", "netns")
+        os.execv(netns, [netns, sys.executable] + sys.argv)
+    if not args.scenario and args.random is None:
+        default = os.path.join("config", "scenarios", "default.conf")
+        if os.path.exists(os.path.join(ROOT, default)):
+            args.scenario = default
+    run_dir = args.run_dir or os.path.join(ROOT, "runs", time.strftime("%Y%m%d-%H%M%S"))
+    os.makedirs(run_dir, exist_ok=True)
+    write_credentials(args.config)
+    procs = build_procs(args, run_dir)
+    if not any(p.name.startswith("duet-") for p in procs):
+        log("no duet process is built yet: run 'make all' (nothing to run)")
+        return 0
+    log("run directory %s; processes: %s" % (run_dir, ", ".join(p.name for p in procs)))
+    rc = supervise(args, procs, run_dir)
+    log_file = os.path.join(run_dir, "run.lcmlog")
+    if not args.no_plots and os.path.exists(log_file) and os.path.getsize(log_file) > 0:
+        subprocess.call([sys.executable, os.path.join(ROOT, "tools", "plot.py"), log_file,
+                         "--out", run_dir])
+    log("done (status %d); logs, plots and run.lcmlog in %s" % (rc, run_dir))
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
