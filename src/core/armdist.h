@@ -16,13 +16,15 @@ typedef struct {
     v3_t   cp_left, cp_right;        /* its closest points, common frame */
     /* Unit vector from cp_right to cp_left: repulsion pushes the left arm along
      * +away_from_right and the right arm along -away_from_right. When the arms
-     * touch it falls back to the direction between the two tool points. */
+     * touch (d_min <= 1e-12 m) it falls back to the direction between the two tool
+     * points (right tool -> left tool), then right base -> left base, then +x. */
     v3_t   away_from_right;
 } armdist_t;
 
 /* Fills out for all segment pairs with index >= first_seg on both arms (0 = all links,
  * the default; the authors' code used 3, frame 3 to tool). Pairs not considered get
- * dist = -1. */
+ * dist = -1. first_seg is clamped to 0 .. KIN_NSEG - 1 (at least one pair). Ties keep
+ * the first pair in row-major order. Finite input gives finite output. */
 void armdist_compute(const v3_t left[KIN_NPTS], const v3_t right[KIN_NPTS], int first_seg,
                      armdist_t *out);
 
