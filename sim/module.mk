@@ -1,0 +1,31 @@
+# Simulator: the ODE cell (world), the firmware-like arm model (arm_fw), the camera
+# encoder and the Kortex endpoints, in $(LIB_SIM); the duet-sim program; its tests
+# and benchmark. sim/render.* and sim/dataset.* belong to the vision area and are
+# archived into build/lib/libduet_render.a by vision/module.mk (named literally
+# here: that fragment is read after this one).
+
+SIM_LIB_SRCS := $(filter-out sim/render.c sim/dataset.c sim/sim_main.c,$(wildcard sim/*.c))
+LIB_SIM      := $(B)/lib/libduet_sim.a
+SIM_RENDER_LIB := $(B)/lib/libduet_render.a
+SIM_LDLIBS   := -lode -ljpeg -lpng -lz
+
+$(LIB_SIM): $(call objs_of,$(SIM_LIB_SRCS))
+
+BINS += $(B)/bin/duet-sim
+$(B)/bin/duet-sim: $(call objs_of,sim/sim_main.c) $(LIB_SIM) $(SIM_RENDER_LIB) $(C_LIBS)
+	$(link)
+$(B)/bin/duet-sim: EXTRA_LDLIBS += $(SIM_LDLIBS)
+
+# Unit tests of the simulator: every test/unit/test_sim_*.c links the sim library.
+SIM_UNIT_TESTS := $(patsubst test/unit/%.c,$(B)/test/%,$(wildcard test/unit/test_sim_*.c))
+$(SIM_UNIT_TESTS): $(LIB_SIM)
+$(B)/test/test_sim_camera: $(SIM_RENDER_LIB)
+$(SIM_UNIT_TESTS): EXTRA_LDLIBS += $(SIM_LDLIBS)
+SIM_INTEG_TESTS := $(patsubst test/integration/%.c,$(B)/test/%,$(wildcard test/integration/test_sim_*.c))
+$(SIM_INTEG_TESTS): $(LIB_SIM) $(SIM_RENDER_LIB)
+$(SIM_INTEG_TESTS): EXTRA_LDLIBS += $(SIM_LDLIBS)
+
+BENCHES += $(B)/bench/bench_sim
+$(B)/bench/bench_sim: $(call objs_of,tools/bench/bench_sim.c) $(LIB_SIM) $(SIM_RENDER_LIB) $(C_LIBS)
+	$(link)
+$(B)/bench/bench_sim: EXTRA_LDLIBS += $(SIM_LDLIBS)
