@@ -85,6 +85,67 @@ typedef struct {
         int    jpeg_quality;       /* CAMERA colour JPEG quality 1..100 (85) */
         double gripper_stroke;     /* m, finger gap at position 0 (0.085, Gen3 Lite 2F) */
     } sim;
+
+    /* duet-control: planner gains, thresholds and task allocation (paper.md sections
+     * 3-6). */
+    struct {
+        int    mode;               /* CONFIG_MODE_IAPF | CONFIG_MODE_APF */
+        double rate_hz;            /* control loop rate (100; 1000 sustainable) */
+        double status_hz;          /* PLANNER_STATUS rate, <= rate_hz */
+        int    first_seg;          /* armdist: first link segment considered (0 = all) */
+        double k_att, k_rep, k_home, k_damp, eta, s; /* paper Eq. 12-17 (published code) */
+        double charge_goal;        /* c_goal (0.1) */
+        double charge_obs;         /* c_obs (0.01): repulsion and home, 0 for the lock holder */
+        double damp_grip;          /* damping charge multiplier while in GRIP */
+        double d_floor;            /* m, repulsion distance floor */
+        double apf_d0;             /* m, Khatib influence distance (mode apf) */
+        double vel_lpf;            /* 0..1, FK-difference velocity filter (0.3) */
+        double kp_rot, kd_rot;     /* 1/s, s: orientation PD (Eq. 18) */
+        double grasp_yaw_offset;   /* rad, tool yaw - object yaw for a grasp (Eq. 20) */
+        double yaw_margin;         /* rad, joint-6 margin when choosing the grasp yaw */
+        double grasp_z_offset;     /* m, grasp point above the detected centroid */
+        double grasp_z_min;        /* m, grasp point at least this above the table */
+        double approach_height;    /* m */
+        double grasp_band;         /* m, half width */
+        double lift_height;        /* m */
+        double reach_tol, grasp_tol, drop_tol; /* m */
+        double yaw_tol;            /* rad */
+        double dwell;              /* s inside a tolerance before moving on */
+        double gripper_open_tol;   /* 0..1 */
+        double gripper_empty;      /* 0..1, closed reading with nothing in the fingers */
+        double gripper_settle;     /* s */
+        double gripper_max;        /* s */
+        double pick_timeout;       /* s */
+        double transition_reach;   /* m */
+        double transition_clearance; /* m */
+        int    alloc_mode;         /* CONFIG_ALLOC_CLASS | CONFIG_ALLOC_NEAREST */
+        int    arm_class[2];       /* detection class each arm sorts (0 bolt, 1 nut) */
+        double assoc_radius;       /* m */
+        int    confirm_hits;
+        double vanish_timeout;     /* s */
+        double forget_timeout;     /* s */
+        double retry_cooldown;     /* s */
+        int    max_retries;
+        v3_t   pick_min, pick_max; /* m, world box where objects are picked */
+        double reach_max;          /* m, horizontal reach from a base */
+    } control;
+
+    /* Safety layer of duet-control (src/core/safety.h). */
+    struct {
+        double link_clearance;     /* m, C */
+        double reaction_time;      /* s, T_r */
+        double stopping_time;      /* s, T_s */
+        double stopping_distance;  /* m, S_s */
+        double position_uncertainty; /* m, Z */
+        double slow_margin;        /* m, d_slow - d_stop */
+        double retreat_speed;      /* m/s */
+        double state_max_age;      /* s */
+        double det_max_age;        /* s */
+        double ws_horizon;         /* s */
+        double joint_margin;       /* rad */
+        double manip_slow;         /* m^3 */
+        double manip_min_scale;    /* 0..1 */
+    } safety;
 } duet_config_t;
 
 /* Loads and validates path into cfg (fully overwritten). Returns 0 on success; on
