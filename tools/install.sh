@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Installs duet on the cell computer: binaries, model, config (kept if present),
+# systemd units, the duet user and the credentials file's permissions.
+#   sudo make install [PREFIX=/usr/local]      (DESTDIR=... for staging)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PREFIX=${1:-/usr/local}
+DESTDIR=${DESTDIR:-}
+CONFDIR=${CONFDIR:-/etc/duet}
+UNITDIR=${UNITDIR:-/etc/systemd/system}
+BINDIR=$PREFIX/bin
+DATADIR=$PREFIX/share/duet
+DOCDIR=$PREFIX/share/doc/duet
+
+install -d "$DESTDIR$BINDIR" "$DESTDIR$DATADIR/models" "$DESTDIR$DOCDIR" "$DESTDIR$CONFDIR" "$DESTDIR$UNITDIR"
+for b in build/bin/duet-*; do
+  [ -x "$b" ] && install -m 0755 "$b" "$DESTDIR$BINDIR/"
+done
+[ -d models ] && find models -maxdepth 1 -type f -exec install -m 0644 {} "$DESTDIR$DATADIR/models/" \;
+install -m 0644 README.md "$DESTDIR$DOCDIR/"
+for c in config/common.conf config/cell.conf; do
+  # Never overwrite the cell's own tuning.
+  [ -e "$DESTDIR$CONFDIR/$(basename "$c")" ] || install -m 0644 "$c" "$DESTDIR$CONFDIR/"
+done
+for u in tools/systemd/*.service tools/systemd/*.target; do
+  sed -e "s|@BINDIR@|$BINDIR|g" -e "s|@CONFDIR@|$CONFDIR|g" -e "s|@DATADIR@|$DATADIR|g" \
+      -e "s|@DOCDIR@|$DOCDIR|g" "$u" > "$DESTDIR$UNITDIR/$(basename "$u")"
+  chmod 0644 "$DESTDIR$UNITDIR/$(basename "$u")"
+done
+
+if [ -z "$DESTDIR" ]; then
+  id duet >/dev/null 2>&1 || useradd --system --home-dir /var/lib/duet --shell /usr/sbin/nologin duet
+  cred="$CONFDIR/kortex-credentials"
+  if [ ! -e "$cred" ]; then
+    install -m 0600 -o duet -g duet /dev/null "$cred"
+    echo "install: write 'user:password' for the arms into $cred (mode 0600, owner duet)"
+  fi
+  chown duet:duet "$cred"; chmod 0600 "$cred"
+  systemctl daemon-reload 2>/dev/null || true
+  echo "install: done. Edit $CONFDIR/cell.conf, then: systemctl enable --now duet.target"
+fi
