@@ -38,22 +38,23 @@ $(FUZZ_BIN): $(FUZZ_SRCS) $(KORTEX_PB_C) $(KORTEX_STAMP) src/kortex/kortex_codec
 	  $(PKG_C) $(FUZZ_SRCS) $(KORTEX_PB_C) -o $@ $(shell pkg-config --libs libprotobuf-c)
 
 # Seeds are generated (valid frames of every message) by the target itself.
-FUZZ_SEED_CMD = mkdir -p $(FUZZ_CORPUS) && $(FUZZ_BIN) -runs=0 >/dev/null 2>&1; \
+FUZZ_SEED_CMD = mkdir -p $(FUZZ_CORPUS) && \
 	FUZZ_KORTEX_WRITE_SEEDS=$(FUZZ_CORPUS) $(FUZZ_BIN) -runs=0 >/dev/null 2>&1 || true
+# Crash reproducers go to build/fuzz/, never into the source tree.
+FUZZ_RUN_FLAGS := -max_len=4096 -rss_limit_mb=1024 -artifact_prefix=$(B)/fuzz/
 
 .PHONY: fuzz fuzz-check
 # Long run: FUZZ_TIME seconds (default 1 h).
 FUZZ_TIME ?= 3600
 fuzz: $(FUZZ_BIN)
 	@$(FUZZ_SEED_CMD)
-	$(FUZZ_BIN) -max_total_time=$(FUZZ_TIME) -max_len=4096 -rss_limit_mb=1024 $(FUZZ_CORPUS)
+	$(FUZZ_BIN) -max_total_time=$(FUZZ_TIME) $(FUZZ_RUN_FLAGS) $(FUZZ_CORPUS)
 
 # Bounded run for `make check` (about 60 s).
 FUZZ_CHECK_TIME ?= 60
 fuzz-check: $(FUZZ_BIN)
 	@$(FUZZ_SEED_CMD)
 	@echo "=== fuzz_kortex ($(FUZZ_CHECK_TIME) s)"
-	@$(FUZZ_BIN) -max_total_time=$(FUZZ_CHECK_TIME) -max_len=4096 -rss_limit_mb=1024 \
-	  -print_final_stats=1 $(FUZZ_CORPUS) 2>&1 | grep -E 'Done|stat::number_of_executed_units|ERROR|SUMMARY|crash' ; \
+	@$(FUZZ_BIN) -max_total_time=$(FUZZ_CHECK_TIME) $(FUZZ_RUN_FLAGS) -print_final_stats=1 $(FUZZ_CORPUS) 2>&1 | grep -E 'Done|stat::number_of_executed_units|ERROR|SUMMARY|crash' ; \
 	  test $${PIPESTATUS[0]} -eq 0
-# TEST_EXTRA += fuzz-check  (enabled once the target is in)
+TEST_EXTRA += fuzz-check
