@@ -380,6 +380,99 @@ static void test_huge_and_extreme_inputs(void **state)
     assert_true(finite_result(r) && r.dist <= 1e-12 * DBL_MAX && fabs(r.s - 0.5) < 1e-12);
 }
 
+
+/* ---- fixed point */
+static v3fx_t fx_of(v3_t p) { return v3fx_from_m(p); }
+
+static void test_fx_vs_double(void **state)
+{
+    (void)state;
+    const int N = 1000000;
+    const double U = 1.0 / (1 << SEGDIST_FX_SHIFT);
+    double max_err_u[NCAT] = { 0 }, max_cons_u = 0;
+    long kind_mismatch = 0;
+    for (int i = 0; i < N; i++) {
+        int cat = i % 4 == 0 ? 0 : (int)(rnext() % NCAT);
+        v3_t p0, p1, q0, q1;
+        rand_pair(cat, &p0, &p1, &q0, &q1);
+        /* Scale the +-1 m categories to +-4 m; clamp the 8 m one to +-8 m (the contract). */
+        double sc = cat == 7 ? 1.0 : 4.0;
+        v3fx_t a0 = fx_of(v3_scale(p0, sc)), a1 = fx_of(v3_scale(p1, sc)), b0 = fx_of(v3_scale(q0, sc)),
+               b1 = fx_of(v3_scale(q1, sc));
+        segdist_fx_t f = segdist_fx(a0, a1, b0, b1);
+        segdist_t d = segdist(v3fx_to_m(a0), v3fx_to_m(a1), v3fx_to_m(b0), v3fx_to_m(b1));
+        double err = fabs((double)f.dist * U - d.dist) / U;
+        if (err > max_err_u[cat]) max_err_u[cat] = err;
+        assert_true(f.s >= 0 && f.s <= (1 << 30) && f.t >= 0 && f.t <= (1 << 30) && f.dist >= 0);
+        double cons = fabs(v3_dist(v3fx_to_m(f.cp), v3fx_to_m(f.cq)) - (double)f.dist * U) / U;
+        if (cons > max_cons_u) max_cons_u = cons;
+        if (d.dist > 8 * U && (f.kind == SEGDIST_INTERSECTING || d.kind == SEGDIST_INTERSECTING))
+            kind_mismatch++;
+        if (f.kind == SEGDIST_PARALLEL && d.kind == SEGDIST_SKEW && d.dist > 8 * U)
+            kind_mismatch++;
+    }
+    double worst = 0;
+    for (int c = 0; c < NCAT; c++) {
+        print_message("  %-24s max |fx - double| = %.3f U\n", cat_name[c], max_err_u[c]);
+        worst = fmax(worst, max_err_u[c]);
+    }
+    print_message("fixed vs double over 10^6 pairs within +-8 m: max %.3f U = %.3g m (bound %d U), "
+                  "|cp-cq| vs dist %.3f U, kind mismatches %ld\n",
+                  worst, worst * U, SEGDIST_FX_ERR_BOUND_U, max_cons_u, kind_mismatch);
+    assert_true(worst <= SEGDIST_FX_ERR_BOUND_U);
+    assert_int_equal(kind_mismatch, 0);
+}
+
+static void test_fx_edges_and_extremes(void **state)
+{
+    (void)state;
+    const double U = 1.0 / (1 << SEGDIST_FX_SHIFT);
+    /* The exact edge table, in fixed point (the cases within the grid's resolution). */
+    for (size_t i = 0; i < sizeof edges / sizeof edges[0]; i++) {
+        const edge_case_t *c = &edges[i];
+        segdist_fx_t f = segdist_fx(fx_of(c->p0), fx_of(c->p1), fx_of(c->q0), fx_of(c->q1));
+        segdist_t d = segdist(v3fx_to_m(fx_of(c->p0)), v3fx_to_m(fx_of(c->p1)), v3fx_to_m(fx_of(c->q0)),
+                              v3fx_to_m(fx_of(c->q1)));
+        if (fabs((double)f.dist * U - d.dist) > 2 * U)
+            print_error("fx edge '%s': %lld U vs %.9g m\n", c->name, (long long)f.dist, d.dist);
+        assert_true(fabs((double)f.dist * U - d.dist) <= 2 * U);
+    }
+    /* Exact answers on the grid. */
+    segdist_fx_t f = segdist_fx(fx_of(v3(-1, 0, 0)), fx_of(v3(1, 0, 0)), fx_of(v3(0, -1, 1)), fx_of(v3(0, 1, 1)));
+    assert_true(f.dist == (1 << 20) && f.s == (1 << 29) && f.t == (1 << 29) && f.kind == SEGDIST_SKEW);
+    f = segdist_fx(fx_of(v3(-1, 0, 0)), fx_of(v3(1, 0, 0)), fx_of(v3(0.5, 0, 0)), fx_of(v3(0.5, 1, 0)));
+    assert_true(f.dist == 0 && f.kind == SEGDIST_INTERSECTING && f.t == 0);
+    f = segdist_fx(fx_of(v3(-1, 0, 0)), fx_of(v3(1, 0, 0)), fx_of(v3(2, 1, 0)), fx_of(v3(3, 1, 0)));
+    assert_true(llabs(f.dist - (int64_t)llround(1.4142135623730951 * (1 << 20))) <= 1 && f.kind == SEGDIST_PARALLEL);
+    v3fx_t z = { 0, 0, 0 };
+    f = segdist_fx(z, z, z, z);
+    assert_true(f.dist == 0 && f.kind == SEGDIST_PARALLEL);
+    /* Extreme int32 inputs: no overflow (checked under -fsanitize=undefined too), sane result. */
+    const int32_t M = INT32_MAX, m = INT32_MIN;
+    v3fx_t A = { m, m, m }, B = { M, M, M }, C = { M, m, 0 }, D = { m, M, 0 };
+    f = segdist_fx(A, B, C, D);
+    assert_true(f.dist >= 0 && f.dist <= (INT64_C(1) << 26));
+    f = segdist_fx(A, A, B, B);
+    double want = sqrt(3.0) * ((double)M - (double)m);
+    assert_true(fabs((double)f.dist - want) <= 1e-6 * want);
+    for (int i = 0; i < 100000; i++) {
+        v3fx_t P[4];
+        for (int k = 0; k < 4; k++) {
+            P[k].x = (int32_t)(uint32_t)rnext(); P[k].y = (int32_t)(uint32_t)rnext(); P[k].z = (int32_t)(uint32_t)rnext();
+        }
+        f = segdist_fx(P[0], P[1], P[2], P[3]);
+        segdist_t d = segdist(v3fx_to_m(P[0]), v3fx_to_m(P[1]), v3fx_to_m(P[2]), v3fx_to_m(P[3]));
+        assert_true(f.dist >= 0 && f.s >= 0 && f.s <= (1 << 30) && f.t >= 0 && f.t <= (1 << 30));
+        /* Beyond +-16 m precision degrades to 2^k0 U (k0 <= 8): a loose check. */
+        assert_true(fabs((double)f.dist * U - d.dist) <= 2e-3 + 1e-6 * d.dist);
+    }
+    /* Conversions round and saturate. */
+    v3fx_t c = v3fx_from_m(v3(1.0, -0.5 / (1 << 20) * 0.999, 1e9));
+    assert_true(c.x == (1 << 20) && c.y == 0 && c.z == INT32_MAX);
+    c = v3fx_from_m(v3(-1e9, NAN, -INFINITY));
+    assert_true(c.x == -INT32_MAX && c.y == 0 && c.z == -INT32_MAX);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -388,6 +481,8 @@ int main(void)
         cmocka_unit_test(test_oracle_vs_brute_force),
         cmocka_unit_test(test_properties),
         cmocka_unit_test(test_huge_and_extreme_inputs),
+        cmocka_unit_test(test_fx_vs_double),
+        cmocka_unit_test(test_fx_edges_and_extremes),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
