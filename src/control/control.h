@@ -1,0 +1,82 @@
+/* control: every decision of duet-control in one deterministic object, fed by
+ * timestamped inputs. No LCM calls, no I/O, no clock reads, no allocation after
+ * control_create: the process shell (main.c) validates nothing itself, it hands each
+ * decoded message and its monotonic receive time to control_feed_*(), calls
+ * control_step() at the loop rate and publishes what it returns. Replaying the same
+ * sequence of (time, message) events therefore reproduces every command exactly.
+ *
+ * Frames (paper.md section 5): "world" is the left base frame. Detections carry
+ * xyz_base_left (mapped to world by cell.world_from_left). Arm states are in each arm's
+ * own base; commands go out in each arm's own base (the right arm's twist rotated by
+ * R_rl, Eq. 21). PLANNER_STATUS vectors are world frame.
+ *
+ * Threading: one thread owns a control_t.
+ */
+#ifndef DUET_CONTROL_H
+#define DUET_CONTROL_H
+
+#include <stdint.h>
+
+#include "common/config.h"
+#include "duet_arm_state_t.h"
+#include "duet_detection_list_t.h"
+#include "duet_gripper_cmd_t.h"
+#include "duet_planner_status_t.h"
+#include "duet_twist_cmd_t.h"
+
+typedef struct control control_t;
+
+/* Why an input was rejected (CONTROL_OK = accepted). */
+typedef enum {
+    CONTROL_OK = 0,
+    CONTROL_REJ_WRONG_ARM = 1,   /* arm field does not match the channel */
+    CONTROL_REJ_NONFINITE = 2,   /* NaN or inf in a field used */
+    CONTROL_REJ_ABSURD = 3,      /* finite but outside any physical range */
+    CONTROL_REJ_TOO_MANY = 4,    /* more detections than ALLOC_MAX_DETS */
+    CONTROL_REJ_OLD = 5,         /* seq or feedback time went backwards */
+    CONTROL_REJ_NKINDS = 6
+} control_reject_t;
+
+typedef struct {
+    int64_t ticks;
+    int64_t rx_state[2], rx_detections;
+    int64_t rejected[CONTROL_REJ_NKINDS];   /* messages, by reason */
+    int64_t rejected_detections;            /* single detections skipped in accepted lists */
+    int64_t safety_stops[2];                /* ticks an arm spent in SAFETY_STOP */
+    int64_t placed, grasp_failures, aborts;
+    double  d_min_seen;                     /* m, smallest d_min since start (1e9 before) */
+} control_stats_t;
+
+/* What one tick sends. Commands are always filled (a stopped arm gets a zero twist);
+ * the shell publishes twist[] every tick, gripper[] when send_gripper[i], status when
+ * send_status. status.arms[i].safety_reason points to static strings. The shell fills
+ * status.tick_us (compute time) itself. */
+typedef struct {
+    duet_twist_cmd_t      twist[2];
+    duet_gripper_cmd_t    gripper[2];
+    int                   send_gripper[2];
+    int                   send_status;
+    duet_planner_status_t status;
+} control_out_t;
+
+/* Builds the planner from a loaded config. Returns NULL (and a reason in err) when a
+ * parameter is unusable. The caller owns the result: control_destroy(). */
+control_t *control_create(const duet_config_t *cfg, char *err, int err_len);
+void       control_destroy(control_t *c);   /* NULL is fine */
+
+/* Inputs. arm is the channel's arm (0 left, 1 right); t_us is the monotonic receive
+ * time (us). Return CONTROL_OK or the reason the message was rejected (counted). */
+control_reject_t control_feed_arm_state(control_t *c, int arm, const duet_arm_state_t *m,
+                                        int64_t t_us);
+control_reject_t control_feed_detections(control_t *c, const duet_detection_list_t *m,
+                                         int64_t t_us);
+
+/* One tick at monotonic time t_us; utime is the wall clock stamped on the outputs. */
+void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out);
+
+const control_stats_t *control_stats(const control_t *c);
+const char *control_reject_name(control_reject_t r);
+/* The loop period (us) from config. */
+int64_t control_period_us(const control_t *c);
+
+#endif

@@ -1,0 +1,292 @@
+/* duet-control: the planner process. Subscribes ARM_STATE_LEFT/RIGHT and DETECTIONS,
+ * runs control_step() at control.rate_hz and publishes ARM_TWIST_*, ARM_GRIPPER_* and
+ * PLANNER_STATUS. Every decision is in control.c; this file only moves bytes.
+ *
+ *   duet-control [--config PATH]
+ *   duet-control [--config PATH] --replay LOGFILE
+ *
+ * --replay feeds the ARM_STATE_* and DETECTIONS events of an lcm-logger file, with their
+ * log timestamps as receive times, ticking at the configured rate, publishes nothing,
+ * and prints one line "replay ticks=... hash=..." (FNV-1a of every command): the same
+ * log gives the same line.
+ */
+#include <inttypes.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <lcm/eventlog.h>
+#include <lcm/lcm.h>
+
+#include "common/bus.h"
+#include "common/clock.h"
+#include "common/config.h"
+#include "common/log.h"
+#include "common/proc.h"
+#include "control/control.h"
+
+/* Encode buffers, sized once: no allocation while ticking. */
+static uint8_t g_buf_status[16384];
+static uint8_t g_buf_small[512];
+
+typedef struct {
+    control_t *ctl;
+    bus_heartbeat_t *hb;
+    log_limit_t lim[CONTROL_REJ_NKINDS];
+    log_limit_t lim_decode;
+} app_t;
+
+static void note_reject(app_t *app, control_reject_t r, const char *what)
+{
+    if (app->hb)
+        app->hb->rx_rejected++;
+    if (log_every(&app->lim[r], 5000000))
+        log_warn("rejected %s: %s (%" PRId64 " more since last report)", what,
+                 control_reject_name(r), app->lim[r].suppressed);
+}
+
+static void feed_raw(app_t *app, const char *channel, const void *data, int len, int64_t t_us)
+{
+    if (strcmp(channel, BUS_CH_DETECTIONS) == 0) {
+        duet_detection_list_t m;
+        if (duet_detection_list_t_decode(data, 0, len, &m) < 0) {
+            if (log_every(&app->lim_decode, 5000000))
+                log_warn("undecodable %s message", channel);
+            if (app->hb)
+                app->hb->rx_rejected++;
+            return;
+        }
+        control_reject_t r = control_feed_detections(app->ctl, &m, t_us);
+        duet_detection_list_t_decode_cleanup(&m);
+        if (r != CONTROL_OK)
+            note_reject(app, r, channel);
+        else if (app->hb)
+            app->hb->rx_messages++;
+        return;
+    }
+    for (int arm = 0; arm < 2; arm++) {
+        if (strcmp(channel, bus_ch_arm_state(arm)) != 0)
+            continue;
+        duet_arm_state_t m;
+        if (duet_arm_state_t_decode(data, 0, len, &m) < 0) {
+            if (log_every(&app->lim_decode, 5000000))
+                log_warn("undecodable %s message", channel);
+            if (app->hb)
+                app->hb->rx_rejected++;
+            return;
+        }
+        control_reject_t r = control_feed_arm_state(app->ctl, arm, &m, t_us);
+        duet_arm_state_t_decode_cleanup(&m);
+        if (r != CONTROL_OK)
+            note_reject(app, r, channel);
+        else if (app->hb)
+            app->hb->rx_messages++;
+    }
+}
+
+static void on_msg(const lcm_recv_buf_t *rbuf, const char *channel, void *user)
+{
+    feed_raw((app_t *)user, channel, rbuf->data, (int)rbuf->data_size, clock_mono_us());
+}
+
+static void publish_out(lcm_t *lcm, const control_out_t *out)
+{
+    for (int i = 0; i < 2; i++) {
+        int n = duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]);
+        if (n > 0)
+            lcm_publish(lcm, bus_ch_arm_twist(i), g_buf_small, (unsigned)n);
+        if (out->send_gripper[i]) {
+            n = duet_gripper_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->gripper[i]);
+            if (n > 0)
+                lcm_publish(lcm, bus_ch_arm_gripper(i), g_buf_small, (unsigned)n);
+        }
+    }
+    if (out->send_status) {
+        int n = duet_planner_status_t_encode(g_buf_status, 0, sizeof g_buf_status, &out->status);
+        if (n > 0)
+            lcm_publish(lcm, BUS_CH_PLANNER_STATUS, g_buf_status, (unsigned)n);
+    }
+}
+
+/* Logs FSM and safety changes: one line per event, never per tick. */
+static void log_changes(const control_out_t *out, int8_t prev_state[2], int8_t prev_safety[2])
+{
+    static const char *names[8] = { "IDLE", "PICK", "PICK_LOCK", "GRIP", "PLACE",
+                                    "PLACE_LOCK", "UNGRIP", "DONE" };
+    for (int i = 0; i < 2; i++) {
+        const duet_arm_plan_t *p = &out->status.arms[i];
+        if (p->state != prev_state[i] && p->state >= 0 && p->state < 8)
+            log_info("%s arm: %s (object %d)", bus_arm_name(i), names[p->state], (int)p->object_id);
+        if (p->safety != prev_safety[i])
+            log_info("%s arm: safety %s%s%s", bus_arm_name(i),
+                     p->safety == 0 ? "ok" : p->safety == 1 ? "slow" : "stop",
+                     p->safety_reason[0] ? ": " : "", p->safety_reason);
+        prev_state[i] = p->state;
+        prev_safety[i] = p->safety;
+    }
+}
+
+static uint64_t fnv(uint64_t h, const void *p, size_t n)
+{
+    const uint8_t *b = p;
+    for (size_t i = 0; i < n; i++) {
+        h ^= b[i];
+        h *= 1099511628211ULL;
+    }
+    return h;
+}
+
+static int run_replay(control_t *ctl, const char *path)
+{
+    lcm_eventlog_t *log = lcm_eventlog_create(path, "r");
+    if (!log) {
+        log_error("cannot open log %s", path);
+        return 1;
+    }
+    app_t app;
+    memset(&app, 0, sizeof app);
+    app.ctl = ctl;
+    control_out_t out;
+    int64_t period = control_period_us(ctl), next = -1, ticks = 0;
+    uint64_t h = 1469598103934665603ULL;
+    lcm_eventlog_event_t *ev;
+    while ((ev = lcm_eventlog_read_next_event(log)) != NULL) {
+        int64_t ts = ev->timestamp;
+        if (next < 0)
+            next = ts;
+        while (next <= ts) {
+            control_step(ctl, next, next, &out);
+            for (int i = 0; i < 2; i++) {
+                h = fnv(h, out.twist[i].linear, sizeof out.twist[i].linear);
+                h = fnv(h, out.twist[i].angular, sizeof out.twist[i].angular);
+                h = fnv(h, &out.gripper[i].position, sizeof out.gripper[i].position);
+            }
+            next += period;
+            ticks++;
+        }
+        feed_raw(&app, ev->channel, ev->data, ev->datalen, ts);
+        lcm_eventlog_free_event(ev);
+    }
+    lcm_eventlog_destroy(log);
+    const control_stats_t *st = control_stats(ctl);
+    printf("replay ticks=%" PRId64 " placed=%" PRId64 " d_min_seen=%.4f hash=%016" PRIx64 "\n",
+           ticks, st->placed, st->d_min_seen, h);
+    return 0;
+}
+
+static void usage(void)
+{
+    fprintf(stderr, "usage: duet-control [--config PATH] [--replay LOGFILE]\n");
+}
+
+int main(int argc, char **argv)
+{
+    const char *cfg_path = config_default_path(), *replay = NULL;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--config") == 0 && i + 1 < argc) {
+            cfg_path = argv[++i];
+        } else if (strcmp(argv[i], "--replay") == 0 && i + 1 < argc) {
+            replay = argv[++i];
+        } else if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0) {
+            usage();
+            return 0;
+        } else {
+            usage();
+            return 2;
+        }
+    }
+    log_init("duet-control", LOG_INFO);
+    static duet_config_t cfg;
+    config_load_or_exit(cfg_path, &cfg);
+    char err[256];
+    control_t *ctl = control_create(&cfg, err, sizeof err);
+    if (!ctl) {
+        log_error("%s", err);
+        return 2;
+    }
+    if (replay) {
+        int rc = run_replay(ctl, replay);
+        control_destroy(ctl);
+        return rc;
+    }
+
+    proc_install_signals();
+    lcm_t *lcm = bus_open(cfg.lcm.url);
+    if (!lcm) {
+        control_destroy(ctl);
+        return 1;
+    }
+    static bus_heartbeat_t hb;
+    bus_heartbeat_init(&hb, lcm, "duet-control");
+    static app_t app;
+    app.ctl = ctl;
+    app.hb = &hb;
+    lcm_subscription_t *subs[3];
+    subs[0] = lcm_subscribe(lcm, bus_ch_arm_state(0), on_msg, &app);
+    subs[1] = lcm_subscribe(lcm, bus_ch_arm_state(1), on_msg, &app);
+    subs[2] = lcm_subscribe(lcm, BUS_CH_DETECTIONS, on_msg, &app);
+    for (int i = 0; i < 3; i++)
+        if (subs[i])
+            lcm_subscription_set_queue_capacity(subs[i], 64);
+    log_info("mode %s, %.0f Hz, allocation %s, config %s",
+             cfg.control.mode == CONFIG_MODE_APF ? "apf" : "iapf", cfg.control.rate_hz,
+             cfg.control.alloc_mode == CONFIG_ALLOC_NEAREST ? "nearest" : "class", cfg_path);
+    proc_ready("duet-control");
+
+    clock_rate_t rate;
+    clock_rate_init(&rate, cfg.control.rate_hz);
+    static control_out_t out;
+    int8_t prev_state[2] = { -1, -1 }, prev_safety[2] = { -1, -1 };
+    int64_t overruns_logged = 0;
+    while (!proc_should_stop()) {
+        /* Wait for the deadline, dispatching messages as they come (never past it). */
+        int64_t rem;
+        while ((rem = clock_rate_remaining_us(&rate)) > 0 && !proc_should_stop())
+            if (bus_handle_for(lcm, rem) < 0)
+                break;
+        if (proc_should_stop())
+            break;
+        int64_t t0 = clock_mono_us();
+        control_step(ctl, t0, clock_wall_us(), &out);
+        int64_t t1 = clock_mono_us();
+        out.status.tick_us = (float)(t1 - t0);
+        publish_out(lcm, &out);
+        clock_rate_advance(&rate);
+        log_changes(&out, prev_state, prev_safety);
+
+        int ok = out.status.arms[0].safety != 2 && out.status.arms[1].safety != 2;
+        if (ok)
+            bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_OK, "running");
+        else
+            bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_DEGRADED, "left %s, right %s",
+                              out.status.arms[0].safety_reason[0] ? out.status.arms[0].safety_reason : "ok",
+                              out.status.arms[1].safety_reason[0] ? out.status.arms[1].safety_reason : "ok");
+        bus_heartbeat_poll(&hb);
+        /* The loop itself is healthy even while the arms are stopped for safety. */
+        proc_watchdog();
+        if (rate.overruns > overruns_logged && rate.overruns % 100 == 1) {
+            log_warn("control loop overran %" PRId64 " times", rate.overruns);
+            overruns_logged = rate.overruns;
+        }
+    }
+
+    /* Leave the arms still: one last zero twist each. */
+    for (int i = 0; i < 2; i++) {
+        memset(out.twist[i].linear, 0, sizeof out.twist[i].linear);
+        memset(out.twist[i].angular, 0, sizeof out.twist[i].angular);
+        out.twist[i].utime = clock_wall_us();
+        int n = duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out.twist[i]);
+        if (n > 0)
+            lcm_publish(lcm, bus_ch_arm_twist(i), g_buf_small, (unsigned)n);
+    }
+    proc_stopping();
+    bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_STOPPING, "stopping");
+    for (int i = 0; i < 3; i++)
+        if (subs[i])
+            lcm_unsubscribe(lcm, subs[i]);
+    lcm_destroy(lcm);
+    control_destroy(ctl);
+    log_info("stopped");
+    return 0;
+}

@@ -1,0 +1,13 @@
+# duet-control: the planner process (src/control) and its benchmark.
+CONTROL_OBJS := $(call objs_of,src/control/control.c)
+BINS += $(B)/bin/duet-control
+$(B)/bin/duet-control: $(call objs_of,src/control/main.c) $(CONTROL_OBJS) $(C_LIBS)
+	$(link)
+
+# Tests that drive control_step() directly link the planner object.
+$(B)/test/test_control_process: $(CONTROL_OBJS)
+$(B)/test/test_core_fsm: $(CONTROL_OBJS)
+
+BENCHES += $(B)/bench/bench_control
+$(B)/bench/bench_control: $(call objs_of,tools/bench/bench_control.c) $(CONTROL_OBJS) $(C_LIBS)
+	$(link)
