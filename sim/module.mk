@@ -18,8 +18,7 @@ $(B)/bin/duet-sim: EXTRA_LDLIBS += $(SIM_LDLIBS)
 
 # Unit tests of the simulator: every test/unit/test_sim_*.c links the sim library.
 SIM_UNIT_TESTS := $(patsubst test/unit/%.c,$(B)/test/%,$(wildcard test/unit/test_sim_*.c))
-$(SIM_UNIT_TESTS): $(LIB_SIM)
-$(B)/test/test_sim_camera: $(SIM_RENDER_LIB)
+$(SIM_UNIT_TESTS): $(LIB_SIM) $(SIM_RENDER_LIB)
 $(SIM_UNIT_TESTS): EXTRA_LDLIBS += $(SIM_LDLIBS)
 SIM_INTEG_TESTS := $(patsubst test/integration/%.c,$(B)/test/%,$(wildcard test/integration/test_sim_*.c))
 $(SIM_INTEG_TESTS): $(LIB_SIM) $(SIM_RENDER_LIB)

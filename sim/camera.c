@@ -1,0 +1,423 @@
+/* camera: see camera.h. */
+#include "camera.h"
+
+#include <math.h>
+#include <setjmp.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <jpeglib.h>
+#include <png.h>
+
+#include "core/kin.h"
+
+struct sim_camera {
+    render_camera_t cam;
+    render_light_t light;
+    int quality;
+    int npix;
+    uint8_t *rgb;
+    uint16_t *depth;
+    float *zbuf;
+    render_prim_t prims[RENDER_MAX_PRIMS];
+    uint8_t *jpg, *png;
+    size_t jpg_cap, png_cap, jpg_len, png_len;
+};
+
+sim_camera_t *sim_camera_create(const duet_config_t *cfg, int jpeg_quality)
+{
+    sim_camera_t *c = calloc(1, sizeof *c);
+    if (!c)
+        return NULL;
+    if (render_camera_from_config(cfg, &c->cam) != 0 || c->cam.width <= 0 || c->cam.height <= 0)
+        goto fail;
+    c->light = render_light_default();
+    c->quality = jpeg_quality < 1 ? 1 : (jpeg_quality > 100 ? 100 : jpeg_quality);
+    c->npix = c->cam.width * c->cam.height;
+    c->rgb = malloc((size_t)c->npix * 3);
+    c->depth = malloc((size_t)c->npix * sizeof(uint16_t));
+    c->zbuf = malloc((size_t)c->npix * sizeof(float));
+    if (!c->rgb || !c->depth || !c->zbuf)
+        goto fail;
+    return c;
+fail:
+    sim_camera_destroy(c);
+    return NULL;
+}
+
+void sim_camera_destroy(sim_camera_t *c)
+{
+    if (!c)
+        return;
+    free(c->rgb);
+    free(c->depth);
+    free(c->zbuf);
+    free(c->jpg);
+    free(c->png);
+    free(c);
+}
+
+const render_camera_t *sim_camera_model(const sim_camera_t *c) { return &c->cam; }
+const uint8_t *sim_camera_rgb(const sim_camera_t *c) { return c->rgb; }
+const uint16_t *sim_camera_depth(const sim_camera_t *c) { return c->depth; }
+
+static void set_rgb(uint8_t d[3], int r, int g, int b)
+{
+    d[0] = (uint8_t)r;
+    d[1] = (uint8_t)g;
+    d[2] = (uint8_t)b;
+}
+
+/* A capsule primitive from a to b (world). */
+static void capsule(render_prim_t *p, v3_t a, v3_t b, double r)
+{
+    v3_t d = v3_sub(b, a);
+    double len = v3_norm(d);
+    v3_t z = v3_unit_or(d, v3(0, 0, 1));
+    v3_t ref = fabs(z.x) < 0.9 ? v3(1, 0, 0) : v3(0, 1, 0);
+    v3_t x = v3_unit_or(v3_cross(ref, z), v3(1, 0, 0));
+    v3_t y = v3_cross(z, x);
+    m3_t R;
+    R.m[0][0] = x.x; R.m[0][1] = y.x; R.m[0][2] = z.x;
+    R.m[1][0] = x.y; R.m[1][1] = y.y; R.m[1][2] = z.y;
+    R.m[2][0] = x.z; R.m[2][1] = y.z; R.m[2][2] = z.z;
+    p->kind = RENDER_CAPSULE;
+    p->world_from_obj = tf_make(R, v3_scale(v3_add(a, b), 0.5));
+    p->dim[0] = r;
+    p->dim[1] = len > 1e-4 ? len : 1e-4;
+}
+
+int sim_camera_scene(const world_t *w, render_prim_t *prims, int max)
+{
+    const world_params_t *wp = world_params(w);
+    int n = 0;
+#define NEWP() (n < max ? memset(&prims[n], 0, sizeof prims[0]), &prims[n++] : NULL)
+    render_prim_t *p = NEWP();
+    if (!p)
+        return n;
+    /* Table: a wooden top. */
+    p->kind = RENDER_BOX;
+    p->world_from_obj = tf_make(m3_identity(), v3((wp->table_min.x + wp->table_max.x) / 2,
+                                                  (wp->table_min.y + wp->table_max.y) / 2, wp->table_z - 0.025));
+    p->dim[0] = wp->table_max.x - wp->table_min.x;
+    p->dim[1] = wp->table_max.y - wp->table_min.y;
+    p->dim[2] = 0.05;
+    set_rgb(p->rgb, 176, 134, 90);
+    set_rgb(p->rgb2, 140, 100, 62);
+    p->texture = RENDER_TEX_WOOD;
+    p->tex_scale = 0.012;
+    /* Bins: four grey walls each. */
+    for (int b = 0; b < WORLD_NARMS; b++) {
+        v3_t c = wp->bin_center[b];
+        double t = 0.005, hs = wp->bin_size / 2, h = wp->bin_height;
+        for (int k = 0; k < 4; k++) {
+            if (!(p = NEWP()))
+                return n;
+            int along_x = k < 2;
+            double sgn = (k % 2) ? -1.0 : 1.0;
+            p->kind = RENDER_BOX;
+            p->world_from_obj = tf_make(m3_identity(),
+                                        v3(c.x + (along_x ? 0 : sgn * (hs + t / 2)),
+                                           c.y + (along_x ? sgn * (hs + t / 2) : 0), wp->table_z + h / 2));
+            p->dim[0] = along_x ? wp->bin_size + 2 * t : t;
+            p->dim[1] = along_x ? t : wp->bin_size + 2 * t;
+            p->dim[2] = h;
+            if (b == 0)
+                set_rgb(p->rgb, 60, 90, 160);
+            else
+                set_rgb(p->rgb, 160, 70, 50);
+        }
+    }
+    /* Parts. */
+    static const uint8_t steel[3] = { 178, 180, 186 }, dark[3] = { 150, 152, 158 };
+    for (int i = 0; i < world_object_count(w); i++) {
+        world_object_t o;
+        world_object(w, i, &o);
+        render_fastener_t f;
+        f.across_flats = o.across_flats;
+        f.hole_or_shank = o.diameter;
+        f.shank_length = o.length;
+        if (o.cls == WORLD_CLASS_NUT) {
+            f.height = o.height;
+            if (render_add_nut(prims, &n, max, o.pose, &f, steel, i + 1) != 0)
+                return n;
+        } else {
+            f.height = o.height / 0.72; /* render.h draws the head 0.72 x height */
+            if (render_add_bolt(prims, &n, max, o.pose, &f, dark, i + 1) != 0)
+                return n;
+        }
+    }
+    /* Arms: capsules on the chain segments, the gripper body and its fingers. */
+    for (int a = 0; a < WORLD_NARMS; a++) {
+        double q[KIN_NJ];
+        v3_t pts[KIN_NPTS];
+        world_joint_state(w, a, q, NULL);
+        kin_chain_points(q, KIN_TOOL_GRIPPER, wp->world_from_base[a], pts);
+        for (int s = 0; s < KIN_NSEG; s++) {
+            if (!(p = NEWP()))
+                return n;
+            v3_t b = pts[s + 1];
+            if (s == KIN_NSEG - 1) { /* gripper body ends where the fingers start */
+                v3_t d = v3_sub(pts[s + 1], pts[s]);
+                double len = v3_norm(d);
+                double keep = len - 0.05 - world_link_radius(s);
+                b = v3_axpy(keep > 0.005 ? keep / len : 0.005 / len, d, pts[s]);
+            }
+            capsule(p, pts[s], b, world_link_radius(s));
+            if (s == KIN_NSEG - 1)
+                set_rgb(p->rgb, 40, 40, 45);
+            else
+                set_rgb(p->rgb, 205, 205, 210);
+            p->specular = 0.2;
+            p->id = 1000 + 100 * a + s;
+        }
+        tf_t fp[2];
+        v3_t fs[2];
+        world_finger_boxes(w, a, fp, fs);
+        for (int f = 0; f < 2; f++) {
+            if (!(p = NEWP()))
+                return n;
+            p->kind = RENDER_BOX;
+            p->world_from_obj = fp[f];
+            p->dim[0] = fs[f].x;
+            p->dim[1] = fs[f].y;
+            p->dim[2] = fs[f].z;
+            set_rgb(p->rgb, 30, 30, 30);
+            p->id = 1000 + 100 * a + 50 + f;
+        }
+    }
+#undef NEWP
+    return n;
+}
+
+int sim_camera_render(sim_camera_t *c, const world_t *w)
+{
+    int n = sim_camera_scene(w, c->prims, RENDER_MAX_PRIMS);
+    return render_frame(&c->cam, &c->light, c->prims, n, c->rgb, c->depth, NULL, c->zbuf) < 0 ? -1 : 0;
+}
+
+int sim_camera_encode(sim_camera_t *c, int64_t utime, int64_t seq, duet_image_t *msg)
+{
+    if (sim_jpeg_encode(c->rgb, c->cam.width, c->cam.height, c->quality, &c->jpg, &c->jpg_cap, &c->jpg_len) != 0)
+        return -1;
+    if (sim_png16_encode(c->depth, c->cam.width, c->cam.height, 1, &c->png, &c->png_cap, &c->png_len) != 0)
+        return -1;
+    memset(msg, 0, sizeof *msg);
+    msg->utime = utime;
+    msg->seq = seq;
+    msg->width = c->cam.width;
+    msg->height = c->cam.height;
+    msg->fx = c->cam.fx;
+    msg->fy = c->cam.fy;
+    msg->cx = c->cam.cx;
+    msg->cy = c->cam.cy;
+    msg->color_encoding = DUET_IMAGE_T_COLOR_JPEG;
+    msg->color_size = (int32_t)c->jpg_len;
+    msg->color = c->jpg;
+    msg->depth_encoding = DUET_IMAGE_T_DEPTH_Z16_PNG;
+    msg->depth_scale = c->cam.depth_scale;
+    msg->depth_size = (int32_t)c->png_len;
+    msg->depth = c->png;
+    return 0;
+}
+
+/* ---- JPEG (libjpeg) ------------------------------------------------------ */
+typedef struct {
+    struct jpeg_error_mgr mgr;
+    jmp_buf jb;
+} jerr_t;
+
+static void jpeg_fail(j_common_ptr ci)
+{
+    jerr_t *e = (jerr_t *)ci->err;
+    longjmp(e->jb, 1);
+}
+
+static void jpeg_quiet(j_common_ptr ci, int level)
+{
+    (void)ci;
+    (void)level;
+}
+
+int sim_jpeg_encode(const uint8_t *rgb, int w, int h, int quality, uint8_t **buf, size_t *cap,
+                    size_t *len)
+{
+    struct jpeg_compress_struct ci;
+    jerr_t err;
+    unsigned char *out = NULL;
+    unsigned long outlen = 0;
+    ci.err = jpeg_std_error(&err.mgr);
+    err.mgr.error_exit = jpeg_fail;
+    err.mgr.emit_message = jpeg_quiet;
+    if (setjmp(err.jb)) {
+        jpeg_destroy_compress(&ci);
+        free(out);
+        return -1;
+    }
+    jpeg_create_compress(&ci);
+    jpeg_mem_dest(&ci, &out, &outlen);
+    ci.image_width = (JDIMENSION)w;
+    ci.image_height = (JDIMENSION)h;
+    ci.input_components = 3;
+    ci.in_color_space = JCS_RGB;
+    jpeg_set_defaults(&ci);
+    jpeg_set_quality(&ci, quality, TRUE);
+    ci.dct_method = JDCT_IFAST;
+    jpeg_start_compress(&ci, TRUE);
+    while (ci.next_scanline < ci.image_height) {
+        JSAMPROW row = (JSAMPROW)(rgb + (size_t)ci.next_scanline * (size_t)w * 3);
+        jpeg_write_scanlines(&ci, &row, 1);
+    }
+    jpeg_finish_compress(&ci);
+    jpeg_destroy_compress(&ci);
+    if (outlen > *cap) {
+        uint8_t *nb = realloc(*buf, outlen);
+        if (!nb) {
+            free(out);
+            return -1;
+        }
+        *buf = nb;
+        *cap = outlen;
+    }
+    memcpy(*buf, out, outlen);
+    *len = outlen;
+    free(out);
+    return 0;
+}
+
+int sim_jpeg_decode(const uint8_t *buf, size_t len, int w, int h, uint8_t *rgb)
+{
+    struct jpeg_decompress_struct ci;
+    jerr_t err;
+    ci.err = jpeg_std_error(&err.mgr);
+    err.mgr.error_exit = jpeg_fail;
+    err.mgr.emit_message = jpeg_quiet;
+    if (setjmp(err.jb)) {
+        jpeg_destroy_decompress(&ci);
+        return -1;
+    }
+    jpeg_create_decompress(&ci);
+    jpeg_mem_src(&ci, (const unsigned char *)buf, (unsigned long)len);
+    if (jpeg_read_header(&ci, TRUE) != JPEG_HEADER_OK || (int)ci.image_width != w || (int)ci.image_height != h) {
+        jpeg_destroy_decompress(&ci);
+        return -1;
+    }
+    ci.out_color_space = JCS_RGB;
+    jpeg_start_decompress(&ci);
+    while (ci.output_scanline < ci.output_height) {
+        JSAMPROW row = (JSAMPROW)(rgb + (size_t)ci.output_scanline * (size_t)w * 3);
+        jpeg_read_scanlines(&ci, &row, 1);
+    }
+    jpeg_finish_decompress(&ci);
+    jpeg_destroy_decompress(&ci);
+    return 0;
+}
+
+/* ---- PNG (libpng) -------------------------------------------------------- */
+typedef struct {
+    uint8_t **buf;
+    size_t *cap;
+    size_t len;
+    int oom;
+} pngw_t;
+
+static void png_write_mem(png_structp png, png_bytep data, png_size_t n)
+{
+    pngw_t *m = png_get_io_ptr(png);
+    if (m->oom)
+        return;
+    if (m->len + n > *m->cap) {
+        size_t nc = (*m->cap ? *m->cap : 65536);
+        while (nc < m->len + n)
+            nc *= 2;
+        uint8_t *nb = realloc(*m->buf, nc);
+        if (!nb) {
+            m->oom = 1;
+            return;
+        }
+        *m->buf = nb;
+        *m->cap = nc;
+    }
+    memcpy(*m->buf + m->len, data, n);
+    m->len += n;
+}
+
+static void png_flush_mem(png_structp png) { (void)png; }
+
+int sim_png16_encode(const uint16_t *v, int w, int h, int level, uint8_t **buf, size_t *cap, size_t *len)
+{
+    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, NULL, NULL, NULL);
+    if (!png)
+        return -1;
+    png_infop info = png_create_info_struct(png);
+    if (!info) {
+        png_destroy_write_struct(&png, NULL);
+        return -1;
+    }
+    pngw_t m = { buf, cap, 0, 0 };
+    if (setjmp(png_jmpbuf(png))) {
+        png_destroy_write_struct(&png, &info);
+        return -1;
+    }
+    png_set_write_fn(png, &m, png_write_mem, png_flush_mem);
+    png_set_IHDR(png, info, (png_uint_32)w, (png_uint_32)h, 16, PNG_COLOR_TYPE_GRAY, PNG_INTERLACE_NONE,
+                 PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+    /* Level 1 and the Up filter: depth is smooth, so this is both fast and small. */
+    png_set_compression_level(png, level);
+    png_set_filter(png, 0, PNG_FILTER_UP);
+    png_write_info(png, info);
+    png_set_swap(png); /* host little-endian samples -> PNG big-endian */
+    for (int y = 0; y < h; y++)
+        png_write_row(png, (png_const_bytep)(v + (size_t)y * (size_t)w));
+    png_write_end(png, NULL);
+    png_destroy_write_struct(&png, &info);
+    if (m.oom)
+        return -1;
+    *len = m.len;
+    return 0;
+}
+
+typedef struct {
+    const uint8_t *p;
+    size_t n, off;
+} pngr_t;
+
+static void png_read_mem(png_structp png, png_bytep data, png_size_t n)
+{
+    pngr_t *r = png_get_io_ptr(png);
+    if (r->off + n > r->n)
+        png_error(png, "truncated");
+    memcpy(data, r->p + r->off, n);
+    r->off += n;
+}
+
+int sim_png16_decode(const uint8_t *buf, size_t len, int w, int h, uint16_t *v)
+{
+    png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, NULL, NULL, NULL);
+    if (!png)
+        return -1;
+    png_infop info = png_create_info_struct(png);
+    if (!info) {
+        png_destroy_read_struct(&png, NULL, NULL);
+        return -1;
+    }
+    pngr_t r = { buf, len, 0 };
+    if (setjmp(png_jmpbuf(png))) {
+        png_destroy_read_struct(&png, &info, NULL);
+        return -1;
+    }
+    png_set_read_fn(png, &r, png_read_mem);
+    png_read_info(png, info);
+    if ((int)png_get_image_width(png, info) != w || (int)png_get_image_height(png, info) != h ||
+        png_get_bit_depth(png, info) != 16 || png_get_color_type(png, info) != PNG_COLOR_TYPE_GRAY) {
+        png_destroy_read_struct(&png, &info, NULL);
+        return -1;
+    }
+    png_set_swap(png);
+    for (int y = 0; y < h; y++)
+        png_read_row(png, (png_bytep)(v + (size_t)y * (size_t)w), NULL);
+    png_read_end(png, NULL);
+    png_destroy_read_struct(&png, &info, NULL);
+    return 0;
+}

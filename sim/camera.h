@@ -1,0 +1,53 @@
+/* camera: the simulated overhead RGB-D camera of duet-sim. Builds the render list
+ * from the world (table, bins, arms, grippers, parts), renders it with sim/render.h
+ * and encodes a CAMERA frame (duet_image_t) that survives LCM at 30 Hz with default
+ * socket buffers: colour as JPEG (COLOR_JPEG, libjpeg), depth as a 16-bit greyscale
+ * PNG (DEPTH_Z16_PNG, libpng + zlib: lossless, big-endian samples as PNG stores them,
+ * decodable with OpenCV's imdecode(IMREAD_UNCHANGED) or libpng).
+ *
+ * Ownership: sim_camera_create() allocates every buffer once; the caller frees with
+ * sim_camera_destroy(). The image message filled by sim_camera_encode() points into
+ * the camera's buffers, valid until the next encode. Not thread-safe per camera.
+ */
+#ifndef DUET_SIM_CAMERA_H
+#define DUET_SIM_CAMERA_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "common/config.h"
+#include "render.h"
+#include "world.h"
+#include "duet_image_t.h"
+
+typedef struct sim_camera sim_camera_t;
+
+/* NULL when out of memory or the camera config is unusable. jpeg_quality 1..100. */
+sim_camera_t *sim_camera_create(const duet_config_t *cfg, int jpeg_quality);
+void          sim_camera_destroy(sim_camera_t *c);
+
+/* Appends the world's primitives to prims (at most max). Render ids: part i has id
+ * i + 1; arm links 1000 + 100 * arm + segment; everything else 0. Returns the count. */
+int  sim_camera_scene(const world_t *w, render_prim_t *prims, int max);
+
+/* Renders the world into the camera's colour and depth images. Returns 0 or -1. */
+int  sim_camera_render(sim_camera_t *c, const world_t *w);
+/* Encodes the last rendered images into *msg (stamped utime, seq). Returns 0 or -1. */
+int  sim_camera_encode(sim_camera_t *c, int64_t utime, int64_t seq, duet_image_t *msg);
+
+const render_camera_t *sim_camera_model(const sim_camera_t *c);
+const uint8_t  *sim_camera_rgb(const sim_camera_t *c);   /* w*h*3, RGB */
+const uint16_t *sim_camera_depth(const sim_camera_t *c); /* w*h, depth_scale units */
+
+/* Encoders (also used by tests). *buf is grown with realloc as needed (*cap bytes);
+ * the caller frees it. Return 0 and *len, or -1. */
+int  sim_jpeg_encode(const uint8_t *rgb, int w, int h, int quality, uint8_t **buf,
+                     size_t *cap, size_t *len);
+int  sim_png16_encode(const uint16_t *v, int w, int h, int level, uint8_t **buf,
+                      size_t *cap, size_t *len);
+/* Decoders for tests and tools: into caller buffers of w*h*3 / w*h. Return 0 or -1
+ * (also when the size differs from w x h). */
+int  sim_jpeg_decode(const uint8_t *buf, size_t len, int w, int h, uint8_t *rgb);
+int  sim_png16_decode(const uint8_t *buf, size_t len, int w, int h, uint16_t *v);
+
+#endif

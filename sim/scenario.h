@@ -1,0 +1,51 @@
+/* scenario: the parts on the table at the start of a run, from a file in
+ * config/scenarios/ or from a seeded random generator.
+ *
+ * File format (libconfig):
+ *   name = "mixed6";
+ *   objects = (
+ *     { class = "nut";  size = 8;  pose = [0.30, 0.10, 15.0]; },
+ *     { class = "bolt"; size = 10; length = 0.04; pose = [0.38, 0.15, -40.0]; }
+ *   );
+ * class "nut" | "bolt"; size: the M size (6, 8, 10, 12); length (bolts, optional): m,
+ * shank length; pose: [x m, y m, yaw deg] on the table in the world (left base) frame.
+ *
+ * Random scenes: parts anywhere in the region, no two overlapping, and a share of
+ * "near-goal conflicts": a nut and a bolt (going to different arms) close together in
+ * the shared middle of the table, so both arms want the same place at once.
+ * Deterministic: the same seed gives the same scene on every machine (own PRNG).
+ */
+#ifndef DUET_SIM_SCENARIO_H
+#define DUET_SIM_SCENARIO_H
+
+#include <stdint.h>
+
+#include "world.h"
+
+typedef struct {
+    char name[64];
+    int  n;
+    world_object_spec_t obj[WORLD_MAX_OBJECTS];
+} scenario_t;
+
+typedef struct {
+    double xmin, xmax, ymin, ymax;   /* m, world: where parts may be placed */
+    double mid_xmin, mid_xmax;       /* m, world: the shared middle (conflicts) */
+    double conflict_share;           /* 0..1: fraction of parts placed in conflict pairs */
+} scenario_region_t;
+
+/* The default region for the paper's cell: reachable by both arms, in the camera's
+ * view, clear of the bins. */
+void scenario_region_default(scenario_region_t *r);
+
+/* Loads a scenario file. Returns 0, or -1 with "file:line: problem" in err. */
+int  scenario_load(const char *path, scenario_t *out, char *err, int err_len);
+/* n random parts (n <= WORLD_MAX_OBJECTS) from seed. Returns 0, or -1 when n is out
+ * of range or the parts cannot be placed without overlap. */
+int  scenario_random(uint64_t seed, int n, const scenario_region_t *r, scenario_t *out);
+/* Adds every part to the world. Returns 0, or -1 if one was refused. */
+int  scenario_apply(const scenario_t *s, world_t *w);
+/* Radius (m) of the footprint of a part lying on the table (for spacing). */
+double scenario_footprint(const world_object_spec_t *o);
+
+#endif

@@ -1,0 +1,145 @@
+/* simloop: see simloop.h. */
+#include "simloop.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+int simloop_init(simloop_t *s, const duet_config_t *cfg, const scenario_t *sc, int with_camera,
+                 char *err, int err_len)
+{
+    memset(s, 0, sizeof *s);
+    if (cell_params_from_config(cfg, &s->cell, err, err_len) != 0)
+        return -1;
+    s->world = world_create(&s->cell.world);
+    if (!s->world) {
+        snprintf(err, (size_t)err_len, "cannot create the ODE world");
+        return -1;
+    }
+    if (sc && scenario_apply(sc, s->world) != 0) {
+        snprintf(err, (size_t)err_len, "scenario %s: a part could not be placed", sc->name);
+        goto fail;
+    }
+    s->settle_s = 0.5;
+    world_settle(s->world, s->settle_s);
+    for (int a = 0; a < WORLD_NARMS; a++) {
+        double q[KIN_NJ];
+        world_joint_state(s->world, a, q, NULL);
+        arm_fw_init(&s->fw[a], &s->cell.fw[a], q);
+        s->stopped_us[a] = 0;
+    }
+    if (with_camera && cfg->sim.camera_hz > 0) {
+        s->cam = sim_camera_create(cfg, cfg->sim.jpeg_quality > 0 ? cfg->sim.jpeg_quality : 85);
+        if (!s->cam) {
+            snprintf(err, (size_t)err_len, "cannot create the camera (camera section)");
+            goto fail;
+        }
+        s->camera_period = 1.0 / cfg->sim.camera_hz;
+    }
+    return 0;
+fail:
+    simloop_free(s);
+    return -1;
+}
+
+void simloop_free(simloop_t *s)
+{
+    sim_camera_destroy(s->cam);
+    world_destroy(s->world);
+    s->cam = NULL;
+    s->world = NULL;
+}
+
+double simloop_time(const simloop_t *s) { return world_time(s->world) - s->settle_s; }
+
+int simloop_step(simloop_t *s)
+{
+    double dt = world_dt(s->world);
+    for (int a = 0; a < WORLD_NARMS; a++) {
+        double q[KIN_NJ], qd[KIN_NJ], cmd[KIN_NJ];
+        world_joint_state(s->world, a, q, qd);
+        arm_fw_tick(&s->fw[a], q, qd, dt, cmd);
+        world_set_joint_velocity(s->world, a, cmd);
+        world_set_gripper(s->world, a, s->fw[a].grip_target, s->fw[a].grip_speed);
+    }
+    int began = world_step(s->world);
+    if (began) {
+        s->collisions += began;
+        for (int a = 0; a < WORLD_NARMS; a++)
+            arm_fw_fault(&s->fw[a], ARM_FW_FAULT_COLLISION);
+    }
+    int64_t now = (int64_t)llround(simloop_time(s) * 1e6);
+    for (int a = 0; a < WORLD_NARMS; a++) {
+        int moving = v3_norm(s->fw[a].tool_v) > 1e-3 || v3_norm(s->fw[a].tool_w) > 1e-2;
+        if (moving)
+            s->stopped_us[a] = -1;
+        else if (s->stopped_us[a] < 0)
+            s->stopped_us[a] = now;
+    }
+    return began;
+}
+
+int simloop_camera_due(simloop_t *s)
+{
+    if (!s->cam || s->camera_period <= 0)
+        return 0;
+    double t = simloop_time(s);
+    if (t + 1e-9 < s->next_camera)
+        return 0;
+    s->next_camera += s->camera_period;
+    if (s->next_camera < t) /* never burst to catch up */
+        s->next_camera = t + s->camera_period;
+    s->camera_seq++;
+    return sim_camera_render(s->cam, s->world) == 0;
+}
+
+void simloop_truth(simloop_t *s, int64_t utime, const int64_t last_cmd_us[WORLD_NARMS], duet_sim_truth_t *msg)
+{
+    memset(msg, 0, sizeof *msg);
+    msg->utime = utime;
+    msg->sim_time_us = (int64_t)llround(simloop_time(s) * 1e6);
+    double axes = 0;
+    msg->d_min = world_arm_distance(s->world, &axes);
+    msg->d_min_axes = axes;
+    msg->contacts = world_arm_contacts(s->world);
+    world_sort_counts(s->world, &msg->sorted, &msg->remaining);
+    for (int a = 0; a < WORLD_NARMS; a++) {
+        const arm_fw_t *fw = &s->fw[a];
+        msg->arm_faulted[a] = !arm_fw_can_move(fw);
+        v3_t p = tf_apply(s->cell.world.world_from_base[a], fw->tool.t);
+        msg->tool_xyz[a][0] = p.x;
+        msg->tool_xyz[a][1] = p.y;
+        msg->tool_xyz[a][2] = p.z;
+        msg->tool_speed[a] = v3_norm(fw->tool_v);
+        msg->last_cmd_sim_us[a] = last_cmd_us ? last_cmd_us[a] : -1;
+        msg->stopped_sim_us[a] = s->stopped_us[a];
+    }
+    int n = world_object_count(s->world);
+    for (int i = 0; i < n; i++) {
+        world_object_t o;
+        world_object(s->world, i, &o);
+        duet_sim_object_t *t = &s->truth_obj[i];
+        memset(t, 0, sizeof *t);
+        t->id = o.id;
+        t->cls = (int8_t)o.cls;
+        t->state = (int8_t)o.state;
+        t->xyz[0] = o.pose.t.x;
+        t->xyz[1] = o.pose.t.y;
+        t->xyz[2] = o.pose.t.z;
+        /* Yaw about world z of the object's reference axis: a bolt's axis (x), a nut
+         * flat's normal (x): the same axis in both render conventions. */
+        v3_t ax = m3_col(o.pose.R, 0);
+        t->yaw = atan2(ax.y, ax.x);
+        t->size = o.size;
+        t->times_grasped = o.times_grasped;
+    }
+    msg->num_objects = n;
+    msg->objects = s->truth_obj;
+}
+
+int simloop_all_sorted(const simloop_t *s)
+{
+    int sorted, rem;
+    world_sort_counts(s->world, &sorted, &rem);
+    return sorted > 0 && rem == 0;
+}
