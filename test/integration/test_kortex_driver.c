@@ -1,0 +1,347 @@
+/* duet-kortex as a real process over LCM (private netns), against a Kortex server
+ * in this test (kortex_server + the minimal kinematic arm of test_kortex_arm.h):
+ * ARM_STATE rate, link and normalised joints; twist conversion and clamping; the
+ * deadman stopping the arm within 150 ms of the last command; gripper; Home;
+ * ROBOT_IN_FAULT reported in ARM_STATE; server restart -> reconnect and resume;
+ * a wrong password and a world-readable credentials file refused clearly. */
+#define _DEFAULT_SOURCE
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <limits.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "common/bus.h"
+#include "common/clock.h"
+#include "duet_arm_action_t.h"
+#include "duet_arm_state_t.h"
+#include "duet_gripper_cmd_t.h"
+#include "duet_twist_cmd_t.h"
+#include "harness/harness.h"
+#include "unit/test_kortex_arm.h"
+
+#define DEG (M_PI / 180.0)
+
+typedef struct {
+    int n;
+    duet_arm_state_t last;     /* scalars only are kept (fault_text copied) */
+    char fault_text[256];
+    int64_t first_us, last_us;
+} states_t;
+
+static states_t g_st[2];
+static karm_t g_arm;
+static lcm_t *g_lcm;
+
+static void on_state(const lcm_recv_buf_t *rb, const char *ch, const duet_arm_state_t *m, void *u)
+{
+    states_t *s = u;
+    (void)rb;
+    (void)ch;
+    s->last = *m;
+    snprintf(s->fault_text, sizeof s->fault_text, "%s", m->fault_text);
+    s->last.fault_text = s->fault_text;
+    if (s->n == 0) s->first_us = clock_mono_us();
+    s->last_us = clock_mono_us();
+    s->n++;
+}
+
+/* Serves the arm and the bus for up to ms, or until cond() holds. */
+static int serve(int ms, int (*cond)(void))
+{
+    int64_t end = clock_mono_us() + (int64_t)ms * 1000;
+    while (clock_mono_us() < end) {
+        karm_step(&g_arm, 1);
+        lcm_handle_timeout(g_lcm, 1);
+        if (cond && cond()) return 1;
+    }
+    return cond ? cond() : 1;
+}
+
+static int left_connected_fresh(void)
+{
+    return g_st[0].n > 0 && g_st[0].last.link == DUET_ARM_STATE_T_LINK_CONNECTED && g_st[0].last.fresh;
+}
+static int left_not_connected(void)
+{
+    return g_st[0].n > 0 && g_st[0].last.link != DUET_ARM_STATE_T_LINK_CONNECTED && !g_st[0].last.fresh;
+}
+static int g_twist_target;
+static int twist_arrived(void) { return g_arm.n_twist >= g_twist_target; }
+/* Serves until the next SendTwistCommand arrives (before the deadman's zero twist). */
+static void wait_twist(void)
+{
+    g_twist_target = g_arm.n_twist + 1;
+    assert_true(serve(300, twist_arrived));
+}
+
+static int left_faulted(void) { return g_st[0].n > 0 && g_st[0].last.faulted; }
+static int left_not_faulted(void) { return g_st[0].n > 0 && !g_st[0].last.faulted; }
+
+static void publish_twist(double vx, double vy, double vz, double wx, double wy, double wz)
+{
+    static int64_t seq;
+    duet_twist_cmd_t t;
+    memset(&t, 0, sizeof t);
+    t.utime = clock_wall_us();
+    t.seq = ++seq;
+    t.arm = 0;
+    t.linear[0] = vx; t.linear[1] = vy; t.linear[2] = vz;
+    t.angular[0] = wx; t.angular[1] = wy; t.angular[2] = wz;
+    duet_twist_cmd_t_publish(g_lcm, "ARM_TWIST_LEFT", &t);
+}
+
+static void write_text(const char *path, const char *text, mode_t mode)
+{
+    FILE *fp = fopen(path, "w");
+    assert_non_null(fp);
+    fputs(text, fp);
+    fclose(fp);
+    assert_int_equal(chmod(path, mode), 0);
+}
+
+/* A config: a copy of the repository's common.conf (libconfig resolves @include
+ * relative to the including file's directory) plus an arms section for this test. */
+static void write_config(const char *path, const char *cred, int port_left, int port_right)
+{
+    char copy[PATH_MAX], text[PATH_MAX + 512], line[1024];
+    const char *slash = strrchr(path, '/');
+    FILE *in = fopen("config/common.conf", "r"), *out;
+    assert_non_null(in);
+    snprintf(copy, sizeof copy, "%.*s/common.conf", (int)(slash - path), path);
+    out = fopen(copy, "w");
+    assert_non_null(out);
+    while (fgets(line, sizeof line, in)) fputs(line, out);
+    fclose(in);
+    fclose(out);
+    snprintf(text, sizeof text,
+             "@include \"common.conf\"\n"
+             "arms = {\n"
+             "  credentials_file = \"%s\";\n"
+             "  left  = { host = \"127.0.0.1\"; port = %d; };\n"
+             "  right = { host = \"127.0.0.1\"; port = %d; };\n"
+             "};\n",
+             cred, port_left, port_right);
+    write_text(path, text, 0644);
+}
+
+static void test_driver(void **state)
+{
+    char conf[512], cred[512];
+    const char *dir = harness_tmpdir();
+    harness_proc_t *drv;
+    int port, i;
+    (void)state;
+
+    karm_init(&g_arm);
+    port = karm_start(&g_arm, 0, "admin", "test-password");
+    assert_true(port > 0);
+    snprintf(cred, sizeof cred, "%s/cred", dir);
+    write_text(cred, "admin:test-password\n", 0600);
+    snprintf(conf, sizeof conf, "%s/test.conf", dir);
+    write_config(conf, cred, port, port);
+
+    g_lcm = bus_open(NULL);
+    assert_non_null(g_lcm);
+    duet_arm_state_t_subscribe(g_lcm, "ARM_STATE_LEFT", on_state, &g_st[0]);
+    {
+        const char *argv[] = { harness_bin("duet-kortex"), "--arm", "left", "--config", conf, NULL };
+        drv = harness_spawn(argv, "ready duet-kortex-left", 5000000);
+    }
+    assert_non_null(drv);
+
+    /* Connected, fresh, at >= 40 Hz, joints normalised to (-pi, pi]. */
+    assert_true(serve(3000, left_connected_fresh));
+    {
+        int n0 = g_st[0].n;
+        serve(1000, NULL);
+        printf("ARM_STATE rate: %d Hz\n", g_st[0].n - n0);
+        assert_true(g_st[0].n - n0 >= 40);
+    }
+    for (i = 0; i < 6; i++) assert_true(g_st[0].last.q[i] > -M_PI && g_st[0].last.q[i] <= M_PI);
+    assert_true(fabs(g_st[0].last.q[0] - (-10.0 * DEG)) < 1e-4);   /* 350 deg on the wire */
+    assert_true(fabs(g_st[0].last.q[4] - (-60.0 * DEG)) < 1e-4);   /* 300 deg */
+    assert_true(fabs(g_st[0].last.tool_euler[0] - M_PI) < 1e-4);   /* 180 deg */
+    assert_false(g_st[0].last.faulted);
+    assert_string_equal(g_st[0].last.fault_text, "");
+    assert_false(harness_saw_line(drv, "test-password"));
+
+    /* Twist: m/s stays, rad/s becomes deg/s, BASE frame. */
+    {
+        publish_twist(0.05, -0.02, 0.01, 0.0, 0.1, 0.5);
+        wait_twist();
+        assert_int_equal(g_arm.last_twist.reference_frame, KORTEX_REF_FRAME_BASE);
+        assert_true(fabs(g_arm.last_twist.linear[0] - 0.05) < 1e-6);
+        assert_true(fabs(g_arm.last_twist.linear[1] + 0.02) < 1e-6);
+        assert_true(fabs(g_arm.last_twist.linear[2] - 0.01) < 1e-6);
+        assert_true(fabs(g_arm.last_twist.angular[1] - 0.1 / DEG) < 1e-3);
+        assert_true(fabs(g_arm.last_twist.angular[2] - 0.5 / DEG) < 1e-3);
+    }
+    /* Over the limits (0.3 m/s, 0.85 rad/s in common.conf): scaled, direction kept. */
+    {
+        double nl;
+        serve(200, NULL); /* deadman of the previous one */
+        publish_twist(0.9, 1.2, 0.0, 0.0, 0.0, 3.0);
+        wait_twist();
+        nl = hypot(g_arm.last_twist.linear[0], g_arm.last_twist.linear[1]);
+        assert_true(fabs(nl - 0.3) < 1e-5);
+        assert_true(fabs(g_arm.last_twist.linear[1] / g_arm.last_twist.linear[0] - 1.2 / 0.9) < 1e-4);
+        assert_true(fabs(g_arm.last_twist.angular[2] - 0.85 / DEG) < 1e-3);
+    }
+
+    /* Deadman: a 100 Hz stream, then silence -> zero twist and Stop within 150 ms. */
+    {
+        int n_stop0, k;
+        serve(200, NULL); /* the previous twist's deadman */
+        n_stop0 = g_arm.n_stop;
+        int64_t last_pub = 0, stop_at;
+        for (k = 0; k < 30; k++) {
+            publish_twist(0.02, 0.0, 0.0, 0.0, 0.0, 0.0);
+            last_pub = clock_mono_us();
+            serve(10, NULL);
+        }
+        assert_true(g_arm.twist[0] > 0.0);
+        while (g_arm.n_stop == n_stop0 && clock_mono_us() - last_pub < 1000000) karm_step(&g_arm, 1);
+        assert_true(g_arm.n_stop > n_stop0);
+        stop_at = g_arm.last_stop_us;
+        printf("deadman: Stop %.1f ms after the last twist was published\n", (double)(stop_at - last_pub) / 1e3);
+        assert_true(stop_at - last_pub <= 150000);
+        assert_true(stop_at - last_pub >= 90000); /* and not before the deadman time */
+        assert_true(g_arm.twist[0] == 0.0 && g_arm.last_twist.linear[0] == 0.0f);
+        serve(300, NULL);
+        assert_int_equal(g_arm.n_stop, n_stop0 + 1); /* once, not repeatedly */
+    }
+
+    /* Gripper: position mode, finger 1, and back in ARM_STATE. */
+    {
+        duet_gripper_cmd_t gcmd;
+        memset(&gcmd, 0, sizeof gcmd);
+        gcmd.utime = clock_wall_us();
+        gcmd.arm = 0;
+        gcmd.position = 0.7;
+        duet_gripper_cmd_t_publish(g_lcm, "ARM_GRIPPER_LEFT", &gcmd);
+        serve(300, NULL);
+        assert_int_equal(g_arm.last_gripper.mode, KORTEX_GRIPPER_POSITION);
+        assert_int_equal(g_arm.last_gripper.gripper.finger[0].finger_identifier, 1);
+        assert_true(fabs(g_arm.gripper - 0.7) < 1e-6);
+        assert_true(fabs(g_st[0].last.gripper - 0.7) < 1e-4);
+    }
+
+    /* Home: ReadAllActions -> "Home" -> ExecuteActionFromReference -> ACTION_END. */
+    {
+        duet_arm_action_t act;
+        memset(&act, 0, sizeof act);
+        act.utime = clock_wall_us();
+        act.arm = 0;
+        act.action = DUET_ARM_ACTION_T_HOME;
+        duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &act);
+        serve(500, NULL);
+        assert_int_equal(g_arm.n_home, 1);
+        assert_int_equal(harness_wait_line(drv, "home: done", 1000000), 0);
+    }
+
+    /* ROBOT_IN_FAULT error frame: reported in ARM_STATE, then cleared. */
+    {
+        duet_arm_action_t act;
+        g_arm.fault = 1;
+        publish_twist(0.01, 0.0, 0.0, 0.0, 0.0, 0.0);
+        assert_true(serve(1000, left_faulted));
+        assert_non_null(strstr(g_st[0].last.fault_text, "ROBOT_IN_FAULT"));
+        assert_int_equal(harness_wait_line(drv, "ROBOT_IN_FAULT", 1000000), 0);
+        memset(&act, 0, sizeof act);
+        act.utime = clock_wall_us();
+        act.arm = 0;
+        act.action = DUET_ARM_ACTION_T_CLEAR_FAULTS;
+        duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &act);
+        assert_true(serve(1000, left_not_faulted));
+        assert_int_equal(g_arm.fault, 0);
+        serve(200, NULL); /* let the deadman settle the short twist */
+    }
+
+    /* Server restart: link down and stale at once, then reconnect and resume. */
+    {
+        int64_t t0;
+        int n0;
+        karm_stop_server(&g_arm);
+        t0 = clock_mono_us();
+        assert_true(serve(1000, left_not_connected));
+        printf("link down reported after %.1f ms\n", (double)(clock_mono_us() - t0) / 1e3);
+        serve(500, NULL); /* a few failed attempts */
+        assert_true(g_st[0].last.link != DUET_ARM_STATE_T_LINK_CONNECTED && !g_st[0].last.fresh);
+        assert_int_equal(karm_start(&g_arm, port, "admin", "test-password"), port);
+        t0 = clock_mono_us();
+        assert_true(serve(3000, left_connected_fresh));
+        printf("reconnected after %.1f ms\n", (double)(clock_mono_us() - t0) / 1e3);
+        (void)n0;
+        publish_twist(0.03, 0.0, 0.0, 0.0, 0.0, 0.0);
+        wait_twist();
+        assert_true(fabs(g_arm.last_twist.linear[0] - 0.03) < 1e-6);
+        serve(300, NULL);
+    }
+
+    harness_signal(drv, 15);
+    assert_int_equal(harness_wait_exit(drv, 3000000), 0);
+    karm_stop_server(&g_arm);
+    lcm_destroy(g_lcm);
+}
+
+static void test_bad_credentials(void **state)
+{
+    char conf[512], cred[512];
+    const char *dir = harness_tmpdir();
+    harness_proc_t *drv;
+    int port;
+    (void)state;
+
+    memset(&g_st[1], 0, sizeof g_st[1]);
+    karm_init(&g_arm);
+    port = karm_start(&g_arm, 0, "admin", "right-password");
+    snprintf(cred, sizeof cred, "%s/cred-wrong", dir);
+    write_text(cred, "admin:not-the-password\n", 0600);
+    snprintf(conf, sizeof conf, "%s/wrong.conf", dir);
+    write_config(conf, cred, port, port);
+    g_lcm = bus_open(NULL);
+    duet_arm_state_t_subscribe(g_lcm, "ARM_STATE_RIGHT", on_state, &g_st[1]);
+    {
+        const char *argv[] = { harness_bin("duet-kortex"), "--arm", "right", "--config", conf, NULL };
+        drv = harness_spawn(argv, "ready duet-kortex-right", 5000000);
+    }
+    assert_non_null(drv);
+    serve(800, NULL);
+    assert_true(harness_saw_line(drv, "INVALID_PASSWORD"));
+    assert_false(harness_saw_line(drv, "not-the-password"));
+    assert_true(g_st[1].n > 10);
+    assert_true(g_st[1].last.link != DUET_ARM_STATE_T_LINK_CONNECTED);
+    assert_false(g_st[1].last.fresh);
+    assert_non_null(strstr(g_st[1].last.fault_text, "INVALID_PASSWORD"));
+    harness_signal(drv, 15);
+    assert_int_equal(harness_wait_exit(drv, 3000000), 0);
+
+    /* A credentials file others can read: refused at start, with the fix named. */
+    chmod(cred, 0644);
+    {
+        const char *argv[] = { harness_bin("duet-kortex"), "--arm", "right", "--config", conf, NULL };
+        drv = harness_spawn(argv, NULL, 0);
+    }
+    assert_non_null(drv);
+    assert_int_equal(harness_wait_exit(drv, 3000000), 2);
+    assert_true(harness_saw_line(drv, "chmod 600"));
+    karm_stop_server(&g_arm);
+    lcm_destroy(g_lcm);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_driver),
+        cmocka_unit_test(test_bad_credentials),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
