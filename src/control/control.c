@@ -48,7 +48,11 @@ struct control {
     int64_t       period_us;
     int           status_every;
     v3_t          v_prev[2], w_prev[2]; /* world, last command sent */
+    v3_t          v_plan[2], w_plan[2]; /* world, last planner command (before safety) */
     double        hold_yaw[2];
+    int           grasp_obj_id[2];    /* object the cached grasp yaw belongs to */
+    double        grasp_obj_yaw[2];   /* rad, its yaw when chosen */
+    double        grasp_yaw[2];       /* rad, the chosen tool yaw */
     int           hold_yaw_set[2];
     double        grip_sent[2];
     int64_t       grip_sent_tick[2];
@@ -172,6 +176,7 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
         pd_reset(&c->pd[i]);
         iapf_vel_reset(&c->in[i].vel);
         c->grip_sent[i] = -1.0;
+        c->grasp_obj_id[i] = -1;
         c->grip_sent_tick[i] = -1000000;
     }
     c->period_us = (int64_t)(1e6 / rate + 0.5);
@@ -293,6 +298,17 @@ static double period_of_class(int cls)
          : cls == DUET_DETECTION_T_CLASS_NUT ? PD_PERIOD_NUT : PD_PERIOD_NONE;
 }
 
+/* Change of the arm's azimuth about its base z axis (rad) from `from` to `to` (world
+ * points): what joint 1 turns through between them. */
+static double azimuth_change(const control_t *c, int arm, v3_t to, v3_t from)
+{
+    tf_t bw = tf_inverse(c->world_from_base[arm]);
+    v3_t a = tf_apply(bw, from), b = tf_apply(bw, to);
+    if (hypot(a.x, a.y) < 1e-3 || hypot(b.x, b.y) < 1e-3)
+        return 0.0;
+    return ang_wrap(atan2(b.y, b.x) - atan2(a.y, a.x));
+}
+
 void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
 {
     const duet_config_t *cfg = &c->cfg;
@@ -362,14 +378,27 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
             f->target_valid = 1;
             f->object_id = t->id;
             f->target = v3(t->xyz.x, t->xyz.y, z > zmin ? z : zmin);
-            /* Tool down: joint 6 turns opposite to the tool yaw (pd.h). */
-            double q6_per_yaw = tool[i].R.m[2][2] < 0.0 ? -1.0 : 1.0;
-            double lo[KIN_NJ], hi[KIN_NJ];
-            kin_joint_limits(lo, hi);
-            f->target_yaw = pd_grasp_yaw(t->yaw, period_of_class(t->cls),
-                                         cfg->control.grasp_yaw_offset, yaw_cur,
-                                         c->in[i].q[5], lo[5], hi[5], cfg->control.yaw_margin,
-                                         q6_per_yaw);
+            /* The grasp yaw is chosen once per object (and again only if its detected
+             * yaw moves by more than 0.2 rad): re-choosing every tick could flip between
+             * equivalent yaws as the arm moves. Tool down: joint 6 turns opposite to the
+             * tool yaw (pd.h), and with the yaw held it follows joint 1 (the arm swings
+             * about its base z axis), so joint 6 at the grasp is predicted from the
+             * azimuth change to the target. */
+            double period = period_of_class(t->cls);
+            double dyaw = t->yaw - c->grasp_obj_yaw[i];
+            dyaw = dyaw - period * floor(dyaw / period + 0.5);
+            if (c->grasp_obj_id[i] != t->id || fabs(dyaw) > 0.2) {
+                double q6_per_yaw = tool[i].R.m[2][2] < 0.0 ? -1.0 : 1.0;
+                double lo[KIN_NJ], hi[KIN_NJ];
+                kin_joint_limits(lo, hi);
+                double q6_at = c->in[i].q[5] - q6_per_yaw * azimuth_change(c, i, f->target, tool[i].t);
+                c->grasp_yaw[i] = pd_grasp_yaw(t->yaw, period, cfg->control.grasp_yaw_offset,
+                                               yaw_cur, q6_at, lo[5], hi[5],
+                                               cfg->control.yaw_margin, q6_per_yaw);
+                c->grasp_obj_id[i] = t->id;
+                c->grasp_obj_yaw[i] = t->yaw;
+            }
+            f->target_yaw = c->grasp_yaw[i];
         }
     }
     fsm_step(&c->fp, c->fsm, fin);
@@ -392,8 +421,29 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
             break;
         default: break;
         }
-        if (a->state != FSM_IDLE && a->state != FSM_DONE)
+        if (a->state == FSM_PICK || a->state == FSM_PICK_LOCK || a->state == FSM_GRIP) {
             c->hold_yaw[i] = a->target_yaw;
+        } else if (c->in[i].have) {
+            /* No object to align with: keep the yaw unless joint 6 would end up within
+             * 1 rad of a limit at the goal; then turn to centre it there. */
+            double q6_per_yaw = tool[i].R.m[2][2] < 0.0 ? -1.0 : 1.0;
+            double yaw_cur = fin[i].tool_yaw;
+            double base = c->in[i].q[5] - q6_per_yaw * azimuth_change(c, i, a->task_goal, tool[i].t);
+            double q6_hold = base + q6_per_yaw * ang_wrap(c->hold_yaw[i] - yaw_cur);
+            /* Only near a limit (within 0.3 rad at the goal), and then only as far as
+             * needed to get 0.8 rad back: large wrist turns during a transfer make the
+             * arm's IK swing the other joints too. */
+            double lim = 2.60 - 0.3;
+            if (fabs(q6_hold) > lim) {
+                double want = q6_hold > 0.0 ? lim - 0.8 : -(lim - 0.8);
+                double turn = q6_per_yaw * (want - base);
+                if (turn > 3.0)
+                    turn = 3.0;
+                if (turn < -3.0)
+                    turn = -3.0;
+                c->hold_yaw[i] = ang_wrap(yaw_cur + turn);
+            }
+        }
     }
 
     /* Forces, orientation, safety, per arm. */
@@ -424,13 +474,17 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
         ii.d_min = d_min;
         ii.away = away[i];
         iapf_forces_t F;
-        v3_t v = iapf_command(&c->ip, &ch, &ii, &a->zcon, c->v_prev[i], dt, &F);
+        /* The planner's rate limit runs on its own previous command: run on the output
+         * instead, a safety scale s would pin the speed near a_max dt s / (1 - s). */
+        v3_t v = iapf_command(&c->ip, &ch, &ii, &a->zcon, c->v_plan[i], dt, &F);
+        c->v_plan[i] = v;
 
         double goal_yaw = c->hold_yaw[i];
         v3_t yaw_err_v;
         v3_t w = pd_omega(&c->pp, &c->pd[i], pd_tool_down(goal_yaw), tool[i].R, dt, &yaw_err_v);
-        v3_t dw = v3_clamp_norm(v3_sub(w, c->w_prev[i]), cfg->limits.angular_accel * dt);
-        w = v3_clamp_norm(v3_add(c->w_prev[i], dw), cfg->limits.angular);
+        v3_t dw = v3_clamp_norm(v3_sub(w, c->w_plan[i]), cfg->limits.angular_accel * dt);
+        w = v3_clamp_norm(v3_add(c->w_plan[i], dw), cfg->limits.angular);
+        c->w_plan[i] = w;
 
         safety_arm_in_t si;
         si.v = v;
@@ -449,6 +503,12 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
         safety_apply(&c->sp, d_min, d_stop, d_slow, &si, &so);
         if (so.level == SAFETY_STOP)
             c->st.safety_stops[i]++;
+        /* Speeding up again after the safety layer held an arm back is limited by the
+         * acceleration limits too; slowing down is never delayed. */
+        double vmax = v3_norm(c->v_prev[i]) + cfg->limits.linear_accel * dt;
+        double wmax = v3_norm(c->w_prev[i]) + cfg->limits.angular_accel * dt;
+        so.v = v3_clamp_norm(so.v, vmax);
+        so.w = v3_clamp_norm(so.w, wmax);
         c->v_prev[i] = so.v;
         c->w_prev[i] = so.w;
 

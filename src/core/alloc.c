@@ -20,7 +20,7 @@ void alloc_defaults(alloc_params_t *p)
     p->region_max = v3(0.71, 0.40, 0.08);
     p->arm_base[0] = v3(0.0, 0.0, 0.0);
     p->arm_base[1] = v3(0.761, 0.0, 0.0);
-    p->reach_max = 0.60;
+    p->reach_max = 0.48;
 }
 
 void alloc_init(alloc_t *a, const alloc_params_t *p)

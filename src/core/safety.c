@@ -81,7 +81,7 @@ static int solve6(double A[6][6], double b[6], double x[6])
     return 0;
 }
 
-void safety_joint_rates(const double J[6][KIN_NJ], v3_t v_base, v3_t w_base, double qd[KIN_NJ])
+static void joint_rates(const double J[6][KIN_NJ], v3_t v_base, v3_t w_base, double qd[KIN_NJ])
 {
     /* qd = J^T (J J^T + lambda^2 I)^-1 t: well defined at singularities too. */
     const double lambda2 = 1e-4;
@@ -105,6 +105,11 @@ void safety_joint_rates(const double J[6][KIN_NJ], v3_t v_base, v3_t w_base, dou
             s += J[r][i] * y[r];
         qd[i] = isfinite(s) ? s : 0.0;
     }
+}
+
+void safety_joint_rates(double J[6][KIN_NJ], v3_t v_base, v3_t w_base, double qd[KIN_NJ])
+{
+    joint_rates((const double(*)[KIN_NJ])J, v_base, w_base, qd);
 }
 
 /* Yoshikawa manipulability of the translational block, sqrt(det(Jv Jv^T)) (m^3): the same
@@ -193,28 +198,48 @@ void safety_apply(const safety_params_t *p, double d_min, double d_stop, double 
         set_level(out, SAFETY_SLOW, "near singularity");
     }
 
-    /* Joint limits: only motion toward a near limit is slowed. */
+    /* Joint limits: only the joints moving toward a near limit are slowed (their rate
+     * scaled by distance / joint_margin), and the twist is rebuilt from the joint rates,
+     * so motion that turns a joint away from its limit is not held back. */
     {
         double lo[KIN_NJ], hi[KIN_NJ], qd[KIN_NJ];
         kin_joint_limits(lo, hi);
-        safety_joint_rates(in->J, m3_apply(in->R_base_from_world, v),
-                           m3_apply(in->R_base_from_world, w), qd);
+        joint_rates(in->J, m3_apply(in->R_base_from_world, v),
+                    m3_apply(in->R_base_from_world, w), qd);
         double s = 1.0;
+        int touched = 0;
         for (int i = 0; i < KIN_NJ; i++) {
             if (!isfinite(in->q[i]))
                 continue;
             double m = qd[i] > 0.0 ? hi[i] - in->q[i] : (qd[i] < 0.0 ? in->q[i] - lo[i] : INFINITY);
             if (m < p->joint_margin) {
                 double si = clampd(m / p->joint_margin, 0.0, 1.0);
+                qd[i] *= si;
+                touched = 1;
                 if (si < s)
                     s = si;
             }
         }
-        if (s < 1.0) {
-            v = v3_scale(v, s);
-            w = v3_scale(w, s);
+        if (touched) {
+            double t[6];
+            for (int r = 0; r < 6; r++) {
+                t[r] = 0.0;
+                for (int k = 0; k < KIN_NJ; k++)
+                    t[r] += in->J[r][k] * qd[k];
+            }
+            m3_t Rwb = m3_transpose(in->R_base_from_world);
+            v3_t vn = m3_apply(Rwb, v3(t[0], t[1], t[2])), wn = m3_apply(Rwb, v3(t[3], t[4], t[5]));
+            /* Never faster than asked. */
+            if (v3_norm(vn) > v3_norm(v))
+                vn = v3_clamp_norm(vn, v3_norm(v));
+            if (v3_norm(wn) > v3_norm(w))
+                wn = v3_clamp_norm(wn, v3_norm(w));
+            if (v3_isfinite(vn) && v3_isfinite(wn)) {
+                v = vn;
+                w = wn;
+            }
             out->scale = out->scale < s ? out->scale : s;
-            set_level(out, s > 0.0 ? SAFETY_SLOW : SAFETY_STOP, "near joint limit");
+            set_level(out, SAFETY_SLOW, "near joint limit");
         }
     }
 

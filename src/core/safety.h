@@ -80,7 +80,7 @@ void   safety_apply(const safety_params_t *p, double d_min, double d_stop, doubl
                     const safety_arm_in_t *in, safety_out_t *out);
 /* Joint velocities (rad/s) for a base-frame twist (v, w) by damped least squares
  * (lambda = 0.01): used for the joint-limit check; exposed for tests. */
-void   safety_joint_rates(const double J[6][KIN_NJ], v3_t v_base, v3_t w_base,
-                          double qd[KIN_NJ]);
+void   safety_joint_rates(double J[6][KIN_NJ], v3_t v_base, v3_t w_base,
+                          double qd[KIN_NJ]);   /* J is not modified */
 
 #endif

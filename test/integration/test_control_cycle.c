@@ -1,0 +1,341 @@
+/* control: closed-loop pick-and-place of both arms through control_step(), with the
+ * real Gen3 Lite kinematics. A kinematic cell stands in for the arms and the camera:
+ * each tick the commanded twist (own base) is turned into joint rates by damped least
+ * squares and integrated; the gripper moves at a finite speed and stops on a part;
+ * a grasped part follows the tool; a part released within a bin's reach counts as
+ * sorted. Detections are the parts on the table, with a little noise and flicker.
+ * Checks: every part sorted, each by the arm of its class, and the inter-arm distance
+ * never below the static part of d_stop. No processes, no bus. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "common/config.h"
+#include "control/control.h"
+#include "core/armdist.h"
+#include "core/kin.h"
+#include "core/safety.h"
+
+static uint64_t rng = 0x1234567887654321ull;
+static double urand(double lo, double hi)
+{
+    rng ^= rng >> 12;
+    rng ^= rng << 25;
+    rng ^= rng >> 27;
+    return lo + (hi - lo) * ((double)((rng * 0x2545F4914F6CDD1Dull) >> 11) * (1.0 / 9007199254740992.0));
+}
+
+#define MAXP 8
+typedef struct {
+    v3_t xyz;        /* world */
+    int cls;
+    int state;       /* 0 table, 1 held by arm, 2 sorted, 3 dropped wrong */
+    int by;          /* arm holding / that sorted it */
+    double yaw;
+} part_t;
+
+typedef struct {
+    duet_config_t cfg;
+    control_t *ctl;
+    double q[2][6];
+    double grip[2];
+    double grip_cmd[2];
+    part_t parts[MAXP];
+    int nparts;
+    int64_t t;
+    double d_min_seen;
+    int ticks_below_dstop;
+    int sorted_by_wrong_arm;
+    int placed[2];
+} cell_t;
+
+static void cell_init(cell_t *c, int mode_apf, int alloc_nearest)
+{
+    memset(c, 0, sizeof *c);
+    config_load_or_exit("config/sim.conf", &c->cfg);
+    c->cfg.control.mode = mode_apf ? CONFIG_MODE_APF : CONFIG_MODE_IAPF;
+    c->cfg.control.alloc_mode = alloc_nearest ? CONFIG_ALLOC_NEAREST : CONFIG_ALLOC_CLASS;
+    char err[256];
+    c->ctl = control_create(&c->cfg, err, sizeof err);
+    assert_non_null(c->ctl);
+    /* A folded, tool-down start: the controller brings the tools home first. */
+    const double q0[6] = { 0.0, 0.35, 2.1, -1.57, -0.8, 1.57 };
+    for (int a = 0; a < 2; a++)
+        memcpy(c->q[a], q0, sizeof q0);
+    c->t = 1000000;
+    c->d_min_seen = 1e9;
+}
+
+static tf_t tool_world(const cell_t *c, int a)
+{
+    return tf_mul(config_world_from_base(&c->cfg, a), kin_fk(c->q[a], KIN_TOOL_GRIPPER, NULL));
+}
+
+static void feed(cell_t *c, int64_t n)
+{
+    for (int a = 0; a < 2; a++) {
+        duet_arm_state_t s;
+        memset(&s, 0, sizeof s);
+        s.utime = s.feedback_utime = c->t;
+        s.seq = n;
+        s.arm = (int8_t)a;
+        s.link = DUET_ARM_STATE_T_LINK_CONNECTED;
+        s.fresh = 1;
+        memcpy(s.q, c->q[a], sizeof s.q);
+        for (int j = 0; j < 6; j++)
+            s.q[j] = ang_wrap(s.q[j]);
+        s.gripper = c->grip[a];
+        s.fault_text = (char *)"";
+        assert_int_equal(control_feed_arm_state(c->ctl, a, &s, c->t), CONTROL_OK);
+    }
+    /* Camera at 20 FPS: parts on the table, 1 mm noise, 10 % of sightings missed. */
+    if (n % 5 == 0) {
+        duet_detection_t d[MAXP];
+        int k = 0;
+        for (int i = 0; i < c->nparts; i++) {
+            if (c->parts[i].state != 0 || urand(0, 1) < 0.1)
+                continue;
+            memset(&d[k], 0, sizeof d[k]);
+            d[k].cls = (int8_t)c->parts[i].cls;
+            d[k].score = 0.9f;
+            d[k].xyz_base_left[0] = c->parts[i].xyz.x + urand(-0.001, 0.001);
+            d[k].xyz_base_left[1] = c->parts[i].xyz.y + urand(-0.001, 0.001);
+            d[k].xyz_base_left[2] = c->parts[i].xyz.z;
+            d[k].yaw = c->parts[i].yaw;
+            d[k].size = 0.015;
+            k++;
+        }
+        duet_detection_list_t dl;
+        memset(&dl, 0, sizeof dl);
+        dl.num = k;
+        dl.detections = d;
+        assert_int_equal(control_feed_detections(c->ctl, &dl, c->t), CONTROL_OK);
+    }
+}
+
+static void physics(cell_t *c, const control_out_t *o, double dt)
+{
+    for (int a = 0; a < 2; a++) {
+        double J[6][KIN_NJ], qd[KIN_NJ];
+        kin_jacobian(c->q[a], KIN_TOOL_GRIPPER, J);
+        v3_t v = v3_from_array(o->twist[a].linear), w = v3_from_array(o->twist[a].angular);
+        /* Cartesian limits of the simulated arm: 0.3 m/s, 0.85 rad/s. */
+        assert_true(v3_norm(v) <= 0.3 + 1e-9);
+        assert_true(v3_norm(w) <= 0.85 + 1e-9);
+        safety_joint_rates(J, v, w, qd);
+        for (int j = 0; j < 6; j++) {
+            double lim = 1.6;
+            qd[j] = qd[j] > lim ? lim : (qd[j] < -lim ? -lim : qd[j]);
+            c->q[a][j] += qd[j] * dt;
+        }
+        kin_clamp_to_limits(c->q[a]);
+        c->grip_cmd[a] = o->gripper[a].position;
+        /* Gripper: 1 full stroke per second; stops at 0.6 on a part. */
+        tf_t tw = tool_world(c, a);
+        double target = c->grip_cmd[a];
+        int on_part = -1;
+        for (int i = 0; i < c->nparts; i++) {
+            part_t *p = &c->parts[i];
+            if ((p->state == 0 && v3_dist(p->xyz, tw.t) < 0.012) || (p->state == 1 && p->by == a))
+                on_part = i;
+        }
+        if (on_part >= 0 && target > 0.6)
+            target = 0.6;
+        double step = 1.0 * dt;
+        double e = target - c->grip[a];
+        c->grip[a] += e > step ? step : (e < -step ? -step : e);
+        if (on_part >= 0) {
+            part_t *p = &c->parts[on_part];
+            if (p->state == 0 && c->grip[a] >= 0.59) {
+                p->state = 1;
+                p->by = a;
+            }
+            if (p->state == 1 && c->grip[a] < 0.3) {
+                /* Released: in a bin if over one of the drops, else back on the table. */
+                for (int b = 0; b < 2; b++) {
+                    v3_t drop = tf_apply(config_world_from_base(&c->cfg, b), c->cfg.arm[b].drop);
+                    if (hypot(tw.t.x - drop.x, tw.t.y - drop.y) < 0.05) {
+                        p->state = 2;
+                        c->placed[a]++;
+                        if (c->cfg.control.alloc_mode == CONFIG_ALLOC_CLASS && c->cfg.control.arm_class[a] != p->cls)
+                            c->sorted_by_wrong_arm++;
+                    }
+                }
+                if (p->state == 1) {
+                    p->state = 0;
+                    p->xyz = v3(tw.t.x, tw.t.y, 0.01);
+                }
+            }
+            if (p->state == 1)
+                p->xyz = tw.t;
+        }
+    }
+}
+
+static int remaining(const cell_t *c)
+{
+    int n = 0;
+    for (int i = 0; i < c->nparts; i++)
+        n += c->parts[i].state != 2;
+    return n;
+}
+
+/* Runs until every part is sorted or max_ticks pass. Returns the ticks used. */
+static int64_t run(cell_t *c, int64_t max_ticks, double *dstop_static)
+{
+    static control_out_t out;
+    double dt = (double)control_period_us(c->ctl) * 1e-6;
+    *dstop_static = c->cfg.safety.link_clearance + c->cfg.safety.stopping_distance +
+                    c->cfg.safety.position_uncertainty;
+    int64_t n;
+    for (n = 0; n < max_ticks && remaining(c) > 0; n++) {
+        feed(c, n);
+        control_step(c->ctl, c->t, c->t, &out);
+        if (out.status.d_min >= 0.0 && out.status.d_min < c->d_min_seen)
+            c->d_min_seen = out.status.d_min;
+        if (out.status.d_min >= 0.0 && out.status.d_min < out.status.d_stop)
+            c->ticks_below_dstop++;
+        /* At most one lock holder, every tick. */
+        assert_false(out.status.arms[0].lock && out.status.arms[1].lock);
+        if (getenv("CYCLE_DEBUG") && n % atoi(getenv("CYCLE_DEBUG")) == 0)
+            for (int a = 0; a < 2; a++) {
+                const duet_arm_plan_t *P = &out.status.arms[a];
+                fprintf(stderr, "t=%6.2f %c st=%d obj=%d saf=%d(%s) tool=(%.3f %.3f %.3f) goal=(%.3f %.3f %.3f) err=%.3f yawerr=%.2f v=(%.3f %.3f %.3f) grip=%.2f dmin=%.3f\n",
+                        n * 0.01, a ? 'R' : 'L', P->state, P->object_id, P->safety, P->safety_reason,
+                        P->tool_xyz[0], P->tool_xyz[1], P->tool_xyz[2], P->goal_xyz[0], P->goal_xyz[1], P->goal_xyz[2],
+                        P->pos_err, P->yaw_err, P->v_cmd[0], P->v_cmd[1], P->v_cmd[2], c->grip[a], out.status.d_min);
+        if (getenv("CYCLE_DEBUG") && n % atoi(getenv("CYCLE_DEBUG")) == 0)
+            for (int a = 0; a < 2; a++)
+                fprintf(stderr, "   q%c = %.2f %.2f %.2f %.2f %.2f %.2f\n", a ? 'R' : 'L', c->q[a][0], c->q[a][1], c->q[a][2], c->q[a][3], c->q[a][4], c->q[a][5]);
+            }
+        physics(c, &out, dt);
+        c->t += control_period_us(c->ctl);
+    }
+    return n;
+}
+
+static void add_part(cell_t *c, double x, double y, int cls, double yaw)
+{
+    part_t *p = &c->parts[c->nparts++];
+    p->xyz = v3(x, y, 0.01);
+    p->cls = cls;
+    p->yaw = yaw;
+    p->state = 0;
+    p->by = -1;
+}
+
+static void report(const char *name, cell_t *c, int64_t ticks)
+{
+    const control_stats_t *s = control_stats(c->ctl);
+    fprintf(stderr, "%s: %lld ticks (%.1f s), placed L%d R%d, remaining %d, d_min %.3f m, "
+            "ticks below d_stop %d, safety stop ticks L%lld R%lld, fails %lld, aborts %lld\n",
+            name, (long long)ticks, ticks * 0.01, c->placed[0], c->placed[1], remaining(c),
+            c->d_min_seen, c->ticks_below_dstop, (long long)s->safety_stops[0],
+            (long long)s->safety_stops[1], (long long)s->grasp_failures, (long long)s->aborts);
+}
+
+/* Four parts spread over the table, two of each class, some on the "wrong" side. */
+static void test_cycle_iapf_class(void **state)
+{
+    (void)state;
+    static cell_t c;
+    cell_init(&c, 0, 0);
+    add_part(&c, 0.30, -0.15, 1, 0.3);   /* nut, left side */
+    add_part(&c, 0.45, -0.10, 0, 1.0);   /* bolt, right side */
+    add_part(&c, 0.38, 0.12, 1, -0.5);   /* nut, middle */
+    add_part(&c, 0.50, 0.15, 0, 2.0);    /* bolt */
+    double dstop0;
+    int64_t ticks = run(&c, 60000, &dstop0);
+    report("iapf/class", &c, ticks);
+    assert_int_equal(remaining(&c), 0);
+    assert_int_equal(c.sorted_by_wrong_arm, 0);
+    assert_true(c.d_min_seen >= dstop0);
+    control_destroy(c.ctl);
+}
+
+/* Near-goal conflict: both parts in the middle of the table, close to each other. */
+static void test_cycle_near_goal_conflict(void **state)
+{
+    (void)state;
+    static cell_t c;
+    cell_init(&c, 0, 0);
+    add_part(&c, 0.37, -0.02, 1, 0.0);   /* nut for the left arm */
+    add_part(&c, 0.40, 0.03, 0, 0.7);    /* bolt for the right arm */
+    double dstop0;
+    int64_t ticks = run(&c, 40000, &dstop0);
+    report("iapf/conflict", &c, ticks);
+    assert_int_equal(remaining(&c), 0);
+    assert_true(c.d_min_seen >= dstop0);
+    control_destroy(c.ctl);
+}
+
+/* The classic APF baseline must complete the same task (the comparison is about how). */
+static void test_cycle_apf_nearest(void **state)
+{
+    (void)state;
+    static cell_t c;
+    cell_init(&c, 1, 1);
+    add_part(&c, 0.30, -0.15, 1, 0.3);
+    add_part(&c, 0.45, -0.10, 0, 1.0);
+    add_part(&c, 0.38, 0.12, 1, -0.5);
+    double dstop0;
+    int64_t ticks = run(&c, 60000, &dstop0);
+    report("apf/nearest", &c, ticks);
+    assert_int_equal(remaining(&c), 0);
+    assert_true(c.d_min_seen >= dstop0);
+    control_destroy(c.ctl);
+}
+
+/* Six parts at random places on the table (seeded): three of each class. */
+static void test_cycle_random_six(void **state)
+{
+    (void)state;
+    static cell_t c;
+    const char *seed = getenv("CYCLE_SEED");
+    int runs = getenv("CYCLE_RUNS") ? atoi(getenv("CYCLE_RUNS")) : 1;
+    int failed = 0;
+    for (int r = 0; r < runs; r++) {
+        rng = 0x9E3779B97F4A7C15ull ^ (uint64_t)((seed ? atoi(seed) : 7) + r * 7919);
+        cell_init(&c, 0, 0);
+        for (int k = 0; k < 6; k++) {
+            double x, y;
+            int ok;
+            do {
+                /* Keep parts 5 cm apart and within reach of both bases. */
+                x = urand(0.22, 0.54);
+                y = urand(-0.20, 0.20);
+                /* Within tool-down reach (control.reach_max_m) of its class's arm. */
+                ok = (k % 2 == 1) ? hypot(x, y) < 0.46 : hypot(0.761 - x, y) < 0.46;
+                for (int j = 0; j < c.nparts; j++)
+                    if (hypot(c.parts[j].xyz.x - x, c.parts[j].xyz.y - y) < 0.05)
+                        ok = 0;
+            } while (!ok);
+            add_part(&c, x, y, k % 2, urand(-3.0, 3.0));
+        }
+        double dstop0;
+        int64_t ticks = run(&c, 120000, &dstop0);
+        report("iapf/random6", &c, ticks);
+        if (remaining(&c) != 0 || c.d_min_seen < dstop0)
+            failed++;
+        control_destroy(c.ctl);
+    }
+    assert_int_equal(failed, 0);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_cycle_iapf_class),
+        cmocka_unit_test(test_cycle_near_goal_conflict),
+        cmocka_unit_test(test_cycle_apf_nearest),
+        cmocka_unit_test(test_cycle_random_six),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
