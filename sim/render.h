@@ -32,15 +32,20 @@
  *                    A nut is one RENDER_HEX with a hole; a bolt head is one without.
  * render_add_nut() / render_add_bolt() build those from fastener sizes.
  *
- * Shading: Lambert with one directional light plus ambient, flat per facet
+ * Shading: Lambert with one directional light plus ambient and an optional
+ * Blinn-Phong highlight (`specular`), flat per facet
  * (cylinders are tessellated finely enough to look round at this scale).
  * Textures: RENDER_TEX_WOOD is a procedural wood grain on the faces whose normal is
  * along the object's +z or -z (a table top), mixing `rgb` and `rgb2`, grain along the
  * object's x axis; `tex_scale` (m) is the ring spacing and `tex_seed` varies the
  * pattern. RENDER_TEX_NOISE adds a fixed per-surface speckle.
  *
- * Speed: about 2-5 ms for a 640x480 frame with a table, two arms and 20 parts on one
- * core of this machine (see test_render_* and the sim benchmark).
+ * Zero-initialise a render_prim_t ({0}) and set the fields you need: the zero value of
+ * every optional field is the plain default.
+ *
+ * Speed (one core of this 2-core VM, -O2): a full 640x480 frame with the wood table,
+ * an arm and 8 parts ~13 ms (the per-pixel wood texture is ~10 ms of it; 2.5 ms with a
+ * flat table); with render_frame_over() and a cached table layer ~2-3 ms.
  */
 #ifndef DUET_RENDER_H
 #define DUET_RENDER_H
@@ -72,6 +77,7 @@ typedef struct {
     int      texture;          /* RENDER_TEX_* */
     double   tex_scale;        /* m, texture period (wood ring spacing); <= 0: 0.012 */
     uint32_t tex_seed;         /* pattern variation */
+    double   specular;         /* 0..1, white highlight strength (metal ~0.5, wood 0) */
     int      id;               /* written to the id image where this primitive is
                                   visible (caller's choice, e.g. object index + 1;
                                   0 is reserved for "nothing") */
@@ -115,6 +121,18 @@ render_light_t render_light_default(void);
 int render_frame(const render_camera_t *cam, const render_light_t *light,
                  const render_prim_t *prims, int n,
                  uint8_t *rgb, uint16_t *depth, uint16_t *id, float *zbuf);
+
+/* Like render_frame(), but starts from a pre-rendered static layer instead of the
+ * background colour: base_rgb and base_zbuf (and base_id, may be NULL) are the rgb,
+ * zbuf and id outputs of an earlier render_frame() call with the same camera and
+ * light, light.noise = 0, and only the static primitives (the table, the bins).
+ * Render that layer once at start-up; each frame then costs a copy plus the moving
+ * primitives (the textured table alone is most of a full frame's time).
+ * Returns as render_frame(); -1 also when base_rgb or base_zbuf is NULL. */
+int render_frame_over(const render_camera_t *cam, const render_light_t *light,
+                      const render_prim_t *prims, int n,
+                      const uint8_t *base_rgb, const float *base_zbuf, const uint16_t *base_id,
+                      uint8_t *rgb, uint16_t *depth, uint16_t *id, float *zbuf);
 
 /* Projects a world point. Returns 1 and (u, v) pixel coordinates (convention above)
  * and the depth z_cam (m) when it lies in front of the camera (z > 0), else 0. */

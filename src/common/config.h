@@ -19,6 +19,7 @@
 
 enum { CONFIG_MODE_IAPF = 0, CONFIG_MODE_APF = 1 };
 enum { CONFIG_ALLOC_CLASS = 0, CONFIG_ALLOC_NEAREST = 1 };
+enum { CONFIG_SOURCE_LCM = 0, CONFIG_SOURCE_IMAGES = 1, CONFIG_SOURCE_VIDEO = 2, CONFIG_SOURCE_V4L2 = 3 };
 
 typedef struct {
     char   host[64];          /* arms.<arm>.host: Kortex address of this arm */
@@ -146,6 +147,24 @@ typedef struct {
         double manip_slow;         /* m^3 */
         double manip_min_scale;    /* 0..1 */
     } safety;
+    /* duet-detector (vision/detector.h). Every key is optional (defaults in config.c). */
+    struct {
+        char   model[CONFIG_STR];  /* ONNX file (models/duet-obb-640x480.onnx) */
+        int    input_width;        /* px, network input (the model's static size) */
+        int    input_height;
+        int    roi_x, roi_y;       /* px, crop of the source frame fed to the network; */
+        int    roi_w, roi_h;       /* roi_w/roi_h 0 = the whole frame */
+        double score[3];           /* per class (bolt, nut, reference) score threshold 0..1 */
+        double nms_iou;            /* rotated NMS IoU threshold 0..1 */
+        int    max_detections;     /* per frame */
+        int    threads;            /* OpenCV threads */
+        int    source;             /* CONFIG_SOURCE_* */
+        char   source_path[CONFIG_STR]; /* images: file or folder; video: file; v4l2: device */
+        char   depth_path[CONFIG_STR];  /* images: depth PNG folder; v4l2: depth device; "" none */
+        double file_rate_hz;       /* frames per second from files (0: as fast as possible) */
+        int    loop;               /* 1: files start over at the end, 0: stop */
+        int    refine;             /* 1: measure yaw in the image (nut hexagon, bolt axis) */
+    } detector;
 } duet_config_t;
 
 /* Loads and validates path into cfg (fully overwritten). Returns 0 on success; on

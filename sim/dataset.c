@@ -1,0 +1,691 @@
+/* dataset: see dataset.h. */
+#include "dataset.h"
+
+#include <errno.h>
+#include <math.h>
+#include <png.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/types.h>
+
+#include "common/log.h"
+
+#define DS_PI 3.14159265358979323846
+
+/* ------------------------------------------------------------------------- */
+/* Deterministic random numbers (splitmix64). */
+
+typedef struct { uint64_t s; } rng_t;
+
+static uint64_t rng_next(rng_t *r)
+{
+    uint64_t z = (r->s += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+}
+
+static double rng_uniform(rng_t *r, double lo, double hi)
+{
+    return lo + (hi - lo) * ((double)(rng_next(r) >> 11) * (1.0 / 9007199254740992.0));
+}
+
+static int rng_int(rng_t *r, int lo, int hi) /* inclusive */
+{
+    return lo + (int)(rng_next(r) % (uint64_t)(hi - lo + 1));
+}
+
+static void set_rgb(uint8_t out[3], double r, double g, double b)
+{
+    double v[3] = {r, g, b};
+    for (int k = 0; k < 3; k++)
+        out[k] = (uint8_t)(v[k] < 0 ? 0 : v[k] > 255 ? 255 : v[k]);
+}
+
+/* ------------------------------------------------------------------------- */
+
+void dataset_region(const duet_config_t *cfg, double *xmin, double *xmax, double *ymin, double *ymax)
+{
+    /* Back-project the image corners onto the table plane, keep the bounding box of
+     * the footprint, shrink it by a margin so parts are fully in view. */
+    render_camera_t cam;
+    render_camera_from_config(cfg, &cam);
+    double x0 = 1e9, x1 = -1e9, y0 = 1e9, y1 = -1e9;
+    double us[2] = {0.0, (double)cam.width}, vs[2] = {0.0, (double)cam.height};
+    for (int a = 0; a < 2; a++)
+        for (int b = 0; b < 2; b++) {
+            v3_t ray_c = v3((us[a] - cam.cx) / cam.fx, (vs[b] - cam.cy) / cam.fy, 1.0);
+            v3_t ray_w = tf_rotate(cam.world_from_camera, ray_c);
+            v3_t o = cam.world_from_camera.t;
+            double t = fabs(ray_w.z) > 1e-9 ? (cfg->cell.table_z - o.z) / ray_w.z : 0.0;
+            v3_t p = v3_axpy(t, ray_w, o);
+            if (p.x < x0) x0 = p.x;
+            if (p.x > x1) x1 = p.x;
+            if (p.y < y0) y0 = p.y;
+            if (p.y > y1) y1 = p.y;
+        }
+    const double margin = 0.03;
+    *xmin = x0 + margin; *xmax = x1 - margin;
+    *ymin = y0 + margin; *ymax = y1 - margin;
+}
+
+static int overlaps(const dataset_scene_t *s, double x, double y, double r)
+{
+    for (int i = 0; i < s->nobj; i++) {
+        double dx = s->obj[i].center.x - x, dy = s->obj[i].center.y - y;
+        double ri = hypot(s->obj[i].half_extent[0], s->obj[i].half_extent[1]);
+        if (dx * dx + dy * dy < (r + ri + 0.004) * (r + ri + 0.004))
+            return 1;
+    }
+    return 0;
+}
+
+static void metal_colour(rng_t *r, uint8_t rgb[3], double *spec)
+{
+    int kind = rng_int(r, 0, 9);
+    double g = rng_uniform(r, 140, 205);
+    if (kind <= 5) {            /* bright zinc / stainless */
+        set_rgb(rgb, g, g + rng_uniform(r, -4, 4), g + rng_uniform(r, 0, 10));
+        *spec = rng_uniform(r, 0.3, 0.7);
+    } else if (kind <= 7) {     /* yellow zinc */
+        set_rgb(rgb, g + 15, g, g * 0.65);
+        *spec = rng_uniform(r, 0.3, 0.6);
+    } else {                    /* black oxide */
+        g = rng_uniform(r, 45, 80);
+        set_rgb(rgb, g, g, g + 4);
+        *spec = rng_uniform(r, 0.2, 0.5);
+    }
+}
+
+static render_prim_t *add_prim(dataset_scene_t *s)
+{
+    if (s->nprims >= RENDER_MAX_PRIMS)
+        return NULL;
+    render_prim_t *p = &s->prims[s->nprims++];
+    memset(p, 0, sizeof *p);
+    return p;
+}
+
+/* A nut lying flat, or a bolt resting on a head flat and its shank tip. */
+static int place_part(dataset_scene_t *s, rng_t *r, int cls, double x, double y, double tz, int id)
+{
+    static const int sizes[4] = {6, 8, 10, 12};
+    int metric = sizes[rng_int(r, 0, 3)];
+    render_fastener_t f;
+    render_fastener_iso(metric, &f);
+    double yaw = rng_uniform(r, -DS_PI, DS_PI);
+    uint8_t rgb[3];
+    double spec;
+    metal_colour(r, rgb, &spec);
+    dataset_object_t *o = &s->obj[s->nobj];
+    memset(o, 0, sizeof *o);
+    o->cls = cls;
+    o->metric = metric;
+    o->id = id;
+    o->prim_first = s->nprims;
+    double rc = f.across_flats / sqrt(3.0);
+    if (cls == DATASET_NUT) {
+        tf_t T = tf_make(m3_rotz(yaw), v3(x, y, tz + f.height / 2));
+        if (render_add_nut(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, &f, rgb, id))
+            return -1;
+        o->world_from_obj = T;
+        o->center = T.t;
+        o->yaw = atan2(sin(6 * yaw), cos(6 * yaw)) / 6.0; /* modulo 60 deg, (-30, 30] */
+        o->size = f.across_flats;
+        o->half_extent[0] = rc;
+        o->half_extent[1] = rc;
+        o->half_extent[2] = f.height / 2;
+    } else {
+        if (rng_int(r, 0, 2) == 0)
+            f.shank_length = rng_uniform(r, 0.016, 0.05);
+        double hh = f.height * 0.72;   /* as render_add_bolt */
+        double L = hh + f.shank_length;
+        /* Tilt about the bolt's y so that the head's lower flat edge (pivot) and the
+         * shank tip both touch the table. */
+        double beta = atan2((f.across_flats - f.hole_or_shank) / 2.0, L - hh);
+        m3_t R = m3_mul(m3_rotz(yaw), m3_roty(beta));
+        v3_t pivot = m3_apply(R, v3(-L / 2 + hh, 0, -f.across_flats / 2));
+        tf_t T = tf_make(R, v3(x, y, tz - pivot.z));
+        if (render_add_bolt(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, &f, rgb, id))
+            return -1;
+        o->world_from_obj = T;
+        o->center = T.t;
+        o->yaw = yaw;
+        o->size = f.hole_or_shank;
+        o->half_extent[0] = L / 2;
+        o->half_extent[1] = rc;
+        o->half_extent[2] = f.across_flats / 2;
+    }
+    for (int k = o->prim_first; k < s->nprims; k++)
+        s->prims[k].specular = spec;
+    o->prim_count = s->nprims - o->prim_first;
+    s->nobj++;
+    return 0;
+}
+
+/* Reference objects: a steel pin lying down, a disc (washer-like) or a ball. */
+static int place_reference(dataset_scene_t *s, rng_t *r, double x, double y, double tz, int id)
+{
+    uint8_t rgb[3];
+    double spec;
+    metal_colour(r, rgb, &spec);
+    if (rng_int(r, 0, 4) == 0)
+        set_rgb(rgb, rng_uniform(r, 160, 210), rng_uniform(r, 110, 150), rng_uniform(r, 50, 80)); /* brass */
+    dataset_object_t *o = &s->obj[s->nobj];
+    memset(o, 0, sizeof *o);
+    o->cls = DATASET_REFERENCE;
+    o->id = id;
+    o->prim_first = s->nprims;
+    double yaw = rng_uniform(r, -DS_PI, DS_PI);
+    render_prim_t *p = add_prim(s);
+    if (!p)
+        return -1;
+    int kind = rng_int(r, 0, 2);
+    if (kind == 0) {            /* pin: cylinder axis along x, lying */
+        double rad = rng_uniform(r, 0.0025, 0.006), len = rng_uniform(r, 0.02, 0.05);
+        m3_t R = m3_mul(m3_rotz(yaw), m3_roty(DS_PI / 2));
+        p->kind = RENDER_CYLINDER;
+        p->world_from_obj = tf_make(R, v3(x, y, tz + rad));
+        p->dim[0] = rad; p->dim[1] = len;
+        o->half_extent[0] = len / 2; o->half_extent[1] = rad; o->half_extent[2] = rad;
+    } else if (kind == 1) {     /* disc */
+        double rad = rng_uniform(r, 0.006, 0.014), th = rng_uniform(r, 0.0012, 0.003);
+        p->kind = RENDER_CYLINDER;
+        p->world_from_obj = tf_make(m3_rotz(yaw), v3(x, y, tz + th / 2));
+        p->dim[0] = rad; p->dim[1] = th;
+        o->half_extent[0] = rad; o->half_extent[1] = rad; o->half_extent[2] = th / 2;
+    } else {                    /* ball */
+        double rad = rng_uniform(r, 0.004, 0.009);
+        p->kind = RENDER_SPHERE;
+        p->world_from_obj = tf_make(m3_rotz(yaw), v3(x, y, tz + rad));
+        p->dim[0] = rad;
+        o->half_extent[0] = rad; o->half_extent[1] = rad; o->half_extent[2] = rad;
+    }
+    memcpy(p->rgb, rgb, 3);
+    memcpy(p->rgb2, rgb, 3);
+    p->specular = spec;
+    p->id = id;
+    o->world_from_obj = p->world_from_obj;
+    o->center = p->world_from_obj.t;
+    o->yaw = yaw;
+    o->size = 0.0;
+    o->prim_first = s->nprims - 1;
+    o->prim_count = 1;
+    s->nobj++;
+    return 0;
+}
+
+/* Unlabelled clutter: coloured blocks and tape rolls. */
+static void place_distractor(dataset_scene_t *s, rng_t *r, double x, double y, double tz)
+{
+    render_prim_t *p = add_prim(s);
+    if (!p)
+        return;
+    double yaw = rng_uniform(r, -DS_PI, DS_PI);
+    set_rgb(p->rgb, rng_uniform(r, 20, 240), rng_uniform(r, 20, 240), rng_uniform(r, 20, 240));
+    memcpy(p->rgb2, p->rgb, 3);
+    if (rng_int(r, 0, 1) == 0) {
+        p->kind = RENDER_BOX;
+        p->dim[0] = rng_uniform(r, 0.02, 0.08);
+        p->dim[1] = rng_uniform(r, 0.02, 0.08);
+        p->dim[2] = rng_uniform(r, 0.01, 0.05);
+        p->world_from_obj = tf_make(m3_rotz(yaw), v3(x, y, tz + p->dim[2] / 2));
+    } else {
+        p->kind = RENDER_CYLINDER;
+        p->dim[0] = rng_uniform(r, 0.015, 0.045);
+        p->dim[1] = rng_uniform(r, 0.01, 0.05);
+        p->world_from_obj = tf_make(m3_rotz(yaw), v3(x, y, tz + p->dim[1] / 2));
+    }
+    p->id = 0;
+}
+
+/* A capsule between two world points. */
+static void add_capsule(dataset_scene_t *s, v3_t a, v3_t b, double rad, const uint8_t rgb[3])
+{
+    render_prim_t *p = add_prim(s);
+    if (!p)
+        return;
+    v3_t d = v3_sub(b, a);
+    double len = v3_norm(d);
+    v3_t z = v3_unit_or(d, v3(0, 0, 1));
+    v3_t x = v3_unit_or(v3_cross(fabs(z.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0), z), v3(1, 0, 0));
+    v3_t y = v3_cross(z, x);
+    m3_t R;
+    R.m[0][0] = x.x; R.m[0][1] = y.x; R.m[0][2] = z.x;
+    R.m[1][0] = x.y; R.m[1][1] = y.y; R.m[1][2] = z.y;
+    R.m[2][0] = x.z; R.m[2][1] = y.z; R.m[2][2] = z.z;
+    p->kind = RENDER_CAPSULE;
+    p->world_from_obj = tf_make(R, v3_scale(v3_add(a, b), 0.5));
+    p->dim[0] = rad;
+    p->dim[1] = len;
+    memcpy(p->rgb, rgb, 3);
+    memcpy(p->rgb2, rgb, 3);
+    p->specular = 0.15;
+    p->id = 0;
+}
+
+/* An arm reaching in from one of the bases: upper arm, forearm, wrist pointing down,
+ * two fingers. */
+static void place_arm(dataset_scene_t *s, rng_t *r, const duet_config_t *cfg, double x, double y)
+{
+    int arm = rng_int(r, 0, 1);
+    tf_t wb = config_world_from_base(cfg, arm);
+    v3_t base = v3_add(wb.t, v3(0, 0, 0.24));
+    double g = rng_uniform(r, 170, 235);
+    uint8_t light[3], dark[3];
+    set_rgb(light, g, g, g + 3);
+    set_rgb(dark, 50, 52, 56);
+    double tz = cfg->cell.table_z;
+    double hz = tz + rng_uniform(r, 0.015, 0.12);   /* fingertips height */
+    v3_t wrist = v3(x, y, hz + 0.12);
+    v3_t elbow = v3_scale(v3_add(base, wrist), 0.5);
+    elbow.z = tz + rng_uniform(r, 0.25, 0.4);   /* the elbow stays well below the camera */
+    add_capsule(s, base, elbow, 0.045, light);
+    add_capsule(s, elbow, wrist, 0.04, light);
+    add_capsule(s, wrist, v3(x, y, hz + 0.05), 0.035, dark);
+    /* Fingers: two boxes either side of the tool axis. */
+    double yaw = rng_uniform(r, -DS_PI, DS_PI), gap = rng_uniform(r, 0.02, 0.085);
+    for (int k = -1; k <= 1; k += 2) {
+        render_prim_t *p = add_prim(s);
+        if (!p)
+            return;
+        p->kind = RENDER_BOX;
+        p->dim[0] = 0.012; p->dim[1] = 0.022; p->dim[2] = 0.05;
+        v3_t off = m3_apply(m3_rotz(yaw), v3(k * (gap / 2 + 0.006), 0, 0));
+        p->world_from_obj = tf_make(m3_rotz(yaw), v3_add(v3(x, y, hz + 0.025), off));
+        memcpy(p->rgb, dark, 3);
+        memcpy(p->rgb2, dark, 3);
+        p->specular = 0.1;
+    }
+}
+
+int dataset_scene_random(const duet_config_t *cfg, uint64_t seed, dataset_scene_t *s)
+{
+    if (!cfg || !s)
+        return -1;
+    memset(s, 0, sizeof *s);
+    rng_t r = {seed * 0x2545F4914F6CDD1DULL + 12345};
+    render_camera_from_config(cfg, &s->cam);
+    double tz = cfg->cell.table_z;
+
+    /* Light. */
+    s->light = render_light_default();
+    double el = rng_uniform(&r, 0.9, 1.5), az = rng_uniform(&r, -DS_PI, DS_PI);
+    s->light.to_light_world = v3(cos(el) * cos(az), cos(el) * sin(az), sin(el));
+    s->light.ambient = rng_uniform(&r, 0.25, 0.5);
+    s->light.diffuse = rng_uniform(&r, 0.45, 0.8);
+    s->light.noise = rng_uniform(&r, 0.0, 0.04);
+    s->light.noise_seed = (uint32_t)rng_next(&r);
+
+    /* Table: wood most of the time, else a plain speckled top. */
+    render_prim_t *t = add_prim(s);
+    t->kind = RENDER_BOX;
+    t->dim[0] = 2.0; t->dim[1] = 1.6; t->dim[2] = 0.04;
+    m3_t trot = m3_rotz(rng_int(&r, 0, 3) == 0 ? rng_uniform(&r, -DS_PI, DS_PI) : rng_uniform(&r, -0.15, 0.15));
+    t->world_from_obj = tf_make(trot, v3(0.38, 0.2, tz - 0.02));
+    if (rng_int(&r, 0, 5) > 0) {
+        double h = rng_uniform(&r, 0.0, 1.0);
+        set_rgb(t->rgb, 150 + 80 * h, 100 + 60 * h, 55 + 45 * h);
+        double d = rng_uniform(&r, 0.5, 0.8);
+        set_rgb(t->rgb2, t->rgb[0] * d, t->rgb[1] * d * 0.95, t->rgb[2] * d * 0.9);
+        t->texture = RENDER_TEX_WOOD;
+        t->tex_scale = rng_uniform(&r, 0.006, 0.03);
+    } else {
+        double g = rng_uniform(&r, 60, 230);
+        set_rgb(t->rgb, g, g * rng_uniform(&r, 0.9, 1.05), g * rng_uniform(&r, 0.85, 1.05));
+        set_rgb(t->rgb2, t->rgb[0] * 0.8, t->rgb[1] * 0.8, t->rgb[2] * 0.8);
+        t->texture = RENDER_TEX_NOISE;
+    }
+    t->tex_seed = (uint32_t)rng_next(&r);
+
+    double x0, x1, y0, y1;
+    dataset_region(cfg, &x0, &x1, &y0, &y1);
+
+    /* Parts, sometimes clustered (near-goal conflicts put parts close together). */
+    int nparts = rng_int(&r, 3, 16);
+    int cluster = rng_int(&r, 0, 2) == 0;
+    double ccx = rng_uniform(&r, x0 + 0.08, x1 - 0.08), ccy = rng_uniform(&r, y0 + 0.08, y1 - 0.08);
+    int id = 1;
+    for (int i = 0; i < nparts && s->nobj < DATASET_MAX_OBJECTS - 8; i++) {
+        int cls = rng_int(&r, 0, 1) ? DATASET_NUT : DATASET_BOLT;
+        for (int tries = 0; tries < 30; tries++) {
+            double x, y;
+            if (cluster && i < 6) {
+                x = ccx + rng_uniform(&r, -0.05, 0.05);
+                y = ccy + rng_uniform(&r, -0.05, 0.05);
+            } else {
+                x = rng_uniform(&r, x0, x1);
+                y = rng_uniform(&r, y0, y1);
+            }
+            if (overlaps(s, x, y, cls == DATASET_BOLT ? 0.03 : 0.012))
+                continue;
+            place_part(s, &r, cls, x, y, tz, id++);
+            break;
+        }
+    }
+    int nref = rng_int(&r, 0, 3);
+    for (int i = 0; i < nref; i++) {
+        for (int tries = 0; tries < 30; tries++) {
+            double x = rng_uniform(&r, x0, x1), y = rng_uniform(&r, y0, y1);
+            if (overlaps(s, x, y, 0.03))
+                continue;
+            place_reference(s, &r, x, y, tz, id++);
+            break;
+        }
+    }
+    int ndis = rng_int(&r, 0, 3);
+    for (int i = 0; i < ndis; i++) {
+        for (int tries = 0; tries < 30; tries++) {
+            double x = rng_uniform(&r, x0 - 0.05, x1 + 0.05), y = rng_uniform(&r, y0 - 0.05, y1 + 0.05);
+            if (overlaps(s, x, y, 0.06))
+                continue;
+            place_distractor(s, &r, x, y, tz);
+            break;
+        }
+    }
+    s->first_occluder = s->nprims;
+    if (rng_int(&r, 0, 2) == 0)
+        place_arm(s, &r, cfg, rng_uniform(&r, x0, x1), rng_uniform(&r, y0, y1));
+    return 0;
+}
+
+int dataset_render(const dataset_scene_t *s, uint8_t *rgb, uint16_t *depth, uint16_t *id,
+                   uint16_t *id_free, float *zbuf)
+{
+    if (!s || !rgb || !depth || !id || !id_free || !zbuf)
+        return -1;
+    size_t npx = (size_t)s->cam.width * (size_t)s->cam.height;
+    if (s->first_occluder < s->nprims) {
+        /* The id image without occluders (colour discarded). */
+        render_light_t l = s->light;
+        l.noise = 0.0;
+        if (render_frame(&s->cam, &l, s->prims, s->first_occluder, rgb, NULL, id_free, zbuf) < 0)
+            return -1;
+    }
+    if (render_frame(&s->cam, &s->light, s->prims, s->nprims, rgb, depth, id, zbuf) < 0)
+        return -1;
+    if (s->first_occluder >= s->nprims)
+        memcpy(id_free, id, npx * sizeof *id);
+    return 0;
+}
+
+static void proj(const dataset_scene_t *s, v3_t p, double *u, double *v)
+{
+    double z;
+    if (!render_project(&s->cam, p, u, v, &z)) {
+        *u = -1e6;
+        *v = -1e6;
+    }
+}
+
+int dataset_labels(const dataset_scene_t *s, const uint16_t *id, const uint16_t *id_free,
+                   dataset_label_t *out, int max)
+{
+    if (!s || !id || !id_free || !out)
+        return 0;
+    int W = s->cam.width, H = s->cam.height;
+    int cnt_vis[DATASET_MAX_OBJECTS + 1], cnt_free[DATASET_MAX_OBJECTS + 1];
+    int id_to_obj[256];
+    for (int k = 0; k < 256; k++)
+        id_to_obj[k] = -1;
+    for (int i = 0; i < s->nobj; i++)
+        if (s->obj[i].id > 0 && s->obj[i].id < 256)
+            id_to_obj[s->obj[i].id] = i;
+    memset(cnt_vis, 0, sizeof cnt_vis);
+    memset(cnt_free, 0, sizeof cnt_free);
+    for (int k = 0; k < W * H; k++) {
+        if (id[k] > 0 && id[k] < 256 && id_to_obj[id[k]] >= 0)
+            cnt_vis[id_to_obj[id[k]]]++;
+        if (id_free[k] > 0 && id_free[k] < 256 && id_to_obj[id_free[k]] >= 0)
+            cnt_free[id_to_obj[id_free[k]]]++;
+    }
+    int n = 0;
+    for (int i = 0; i < s->nobj && n < max; i++) {
+        const dataset_object_t *o = &s->obj[i];
+        double cu, cv;
+        proj(s, o->center, &cu, &cv);
+        /* Outside the frame (or too near its border to be whole): no label. */
+        if (cu < 4 || cv < 4 || cu > W - 4 || cv > H - 4 || cnt_free[i] == 0)
+            continue;
+        double vis = (double)cnt_vis[i] / (double)cnt_free[i];
+        if (vis < 0.45)
+            continue;
+        dataset_label_t *L = &out[n];
+        L->cls = o->cls;
+        L->u = cu;
+        L->v = cv;
+        L->visible = vis;
+        L->obj = i;
+        double half_w, half_h, ang;
+        if (o->cls == DATASET_NUT) {
+            /* Square of the projected across-corners width, along the image axes. */
+            double z;
+            render_project(&s->cam, o->center, NULL, NULL, &z);
+            half_w = half_h = s->cam.fx * o->half_extent[0] / z;
+            ang = 0.0;
+        } else {
+            /* Rectangle along the projected long axis, spanning the projected corners
+             * of the object's bounding box. */
+            v3_t ax = m3_col(o->world_from_obj.R, 0);
+            if (o->cls == DATASET_REFERENCE && o->half_extent[0] == o->half_extent[1])
+                ax = v3(cos(o->yaw), sin(o->yaw), 0);
+            if (o->cls == DATASET_REFERENCE && s->prims[o->prim_first].kind == RENDER_CYLINDER &&
+                o->half_extent[0] != o->half_extent[1])
+                ax = m3_col(o->world_from_obj.R, 2);  /* pin: its cylinder axis */
+            v3_t up = v3(0, 0, 1);
+            v3_t side = v3_unit_or(v3_cross(up, ax), v3(0, 1, 0));
+            v3_t axh = v3_unit_or(v3_cross(side, up), v3(1, 0, 0));
+            double ua, va, ub, vb;
+            proj(s, v3_axpy(-o->half_extent[0], axh, o->center), &ua, &va);
+            proj(s, v3_axpy(o->half_extent[0], axh, o->center), &ub, &vb);
+            ang = atan2(vb - va, ub - ua);
+            double ca = cos(ang), sa = sin(ang);
+            double lo0 = 1e9, hi0 = -1e9, lo1 = 1e9, hi1 = -1e9;
+            for (int a = -1; a <= 1; a += 2)
+                for (int b = -1; b <= 1; b += 2)
+                    for (int c = -1; c <= 1; c += 2) {
+                        v3_t p = o->center;
+                        p = v3_axpy(a * o->half_extent[0], axh, p);
+                        p = v3_axpy(b * o->half_extent[1], side, p);
+                        p = v3_axpy(c * o->half_extent[2], up, p);
+                        double pu, pv;
+                        proj(s, p, &pu, &pv);
+                        double e0 = (pu - cu) * ca + (pv - cv) * sa;
+                        double e1 = -(pu - cu) * sa + (pv - cv) * ca;
+                        if (e0 < lo0) lo0 = e0;
+                        if (e0 > hi0) hi0 = e0;
+                        if (e1 < lo1) lo1 = e1;
+                        if (e1 > hi1) hi1 = e1;
+                    }
+            /* Symmetric about the projected centre (the label's centre is the centre). */
+            half_w = fmax(-lo0, hi0);
+            half_h = fmax(-lo1, hi1);
+            /* The visible extent of the side silhouette is slightly smaller than the
+             * box's projected corners; use the mean of top and full extents. */
+            (void)0;
+        }
+        double ca = cos(ang), sa = sin(ang);
+        const double sg[4][2] = {{-1, -1}, {1, -1}, {1, 1}, {-1, 1}};
+        for (int k = 0; k < 4; k++) {
+            double du = sg[k][0] * half_w, dv = sg[k][1] * half_h;
+            L->corners[k][0] = cu + du * ca - dv * sa;
+            L->corners[k][1] = cv + du * sa + dv * ca;
+        }
+        n++;
+    }
+    return n;
+}
+
+/* ------------------------------------------------------------------------- */
+/* Files. */
+
+static int write_png(const char *path, const void *data, int w, int h, int gray16)
+{
+    FILE *f = fopen(path, "wb");
+    if (!f)
+        return -1;
+    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, NULL, NULL, NULL);
+    png_infop info = png ? png_create_info_struct(png) : NULL;
+    if (!png || !info) {
+        png_destroy_write_struct(&png, &info);
+        fclose(f);
+        return -1;
+    }
+    if (setjmp(png_jmpbuf(png))) {
+        png_destroy_write_struct(&png, &info);
+        fclose(f);
+        return -1;
+    }
+    png_init_io(png, f);
+    png_set_compression_level(png, 3);
+    png_set_IHDR(png, info, (png_uint_32)w, (png_uint_32)h, gray16 ? 16 : 8,
+                 gray16 ? PNG_COLOR_TYPE_GRAY : PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
+                 PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+    png_write_info(png, info);
+    if (gray16) {
+        uint16_t one = 1;
+        if (*(const uint8_t *)&one == 1)
+            png_set_swap(png);   /* PNG stores 16-bit samples big-endian */
+    }
+    size_t stride = (size_t)w * (gray16 ? 2 : 3);
+    for (int y = 0; y < h; y++)
+        png_write_row(png, (png_const_bytep)data + (size_t)y * stride);
+    png_write_end(png, NULL);
+    png_destroy_write_struct(&png, &info);
+    return fclose(f) == 0 ? 0 : -1;
+}
+
+int dataset_write_png_rgb(const char *path, const uint8_t *rgb, int w, int h)
+{
+    return (path && rgb && w > 0 && h > 0) ? write_png(path, rgb, w, h, 0) : -1;
+}
+
+int dataset_write_png_gray16(const char *path, const uint16_t *v, int w, int h)
+{
+    return (path && v && w > 0 && h > 0) ? write_png(path, v, w, h, 1) : -1;
+}
+
+static int mkdir_p(const char *path)
+{
+    if (mkdir(path, 0755) == 0 || errno == EEXIST)
+        return 0;
+    return -1;
+}
+
+int dataset_export(const duet_config_t *cfg, int n, const char *dir, uint64_t seed)
+{
+    if (!cfg || !dir || n < 0) {
+        log_error("dataset: bad arguments");
+        return -1;
+    }
+    char path[1024];
+    const char *sub[4] = {"images", "depth", "labels", "truth"};
+    if (mkdir_p(dir)) {
+        log_error("dataset: cannot create %s: %s", dir, strerror(errno));
+        return -1;
+    }
+    for (int k = 0; k < 4; k++) {
+        snprintf(path, sizeof path, "%s/%s", dir, sub[k]);
+        if (mkdir_p(path)) {
+            log_error("dataset: cannot create %s: %s", path, strerror(errno));
+            return -1;
+        }
+    }
+    dataset_scene_t *s = malloc(sizeof *s);
+    int W = cfg->camera.width, H = cfg->camera.height;
+    size_t npx = (size_t)W * (size_t)H;
+    uint8_t *rgb = malloc(npx * 3);
+    uint16_t *depth = malloc(npx * 2), *id = malloc(npx * 2), *id_free = malloc(npx * 2);
+    float *zbuf = malloc(npx * sizeof(float));
+    int rc = -1;
+    if (!s || !rgb || !depth || !id || !id_free || !zbuf) {
+        log_error("dataset: out of memory");
+        goto done;
+    }
+    snprintf(path, sizeof path, "%s/classes.txt", dir);
+    FILE *f = fopen(path, "w");
+    if (!f) {
+        log_error("dataset: cannot write %s: %s", path, strerror(errno));
+        goto done;
+    }
+    fprintf(f, "bolt\nnut\nreference\n");
+    fclose(f);
+    snprintf(path, sizeof path, "%s/camera.txt", dir);
+    f = fopen(path, "w");
+    if (!f) {
+        log_error("dataset: cannot write %s: %s", path, strerror(errno));
+        goto done;
+    }
+    {
+        render_camera_t cam;
+        render_camera_from_config(cfg, &cam);
+        double m[16];
+        tf_to_m44(cam.world_from_camera, m);
+        fprintf(f, "%d %d %.6f %.6f %.6f %.6f %.6g\n", W, H, cam.fx, cam.fy, cam.cx, cam.cy, cam.depth_scale);
+        for (int k = 0; k < 16; k++)
+            fprintf(f, "%.9g%c", m[k], k % 4 == 3 ? '\n' : ' ');
+    }
+    fclose(f);
+
+    for (int i = 0; i < n; i++) {
+        uint64_t sd = seed + (uint64_t)i;
+        dataset_scene_random(cfg, sd, s);
+        if (dataset_render(s, rgb, depth, id, id_free, zbuf)) {
+            log_error("dataset: render failed for scene %d", i);
+            goto done;
+        }
+        dataset_label_t labels[DATASET_MAX_OBJECTS];
+        int nl = dataset_labels(s, id, id_free, labels, DATASET_MAX_OBJECTS);
+        snprintf(path, sizeof path, "%s/images/%06d.png", dir, i);
+        if (dataset_write_png_rgb(path, rgb, W, H)) {
+            log_error("dataset: cannot write %s", path);
+            goto done;
+        }
+        snprintf(path, sizeof path, "%s/depth/%06d.png", dir, i);
+        if (dataset_write_png_gray16(path, depth, W, H)) {
+            log_error("dataset: cannot write %s", path);
+            goto done;
+        }
+        snprintf(path, sizeof path, "%s/labels/%06d.txt", dir, i);
+        FILE *fl = fopen(path, "w");
+        snprintf(path, sizeof path, "%s/truth/%06d.txt", dir, i);
+        FILE *ft = fopen(path, "w");
+        if (!fl || !ft) {
+            if (fl) fclose(fl);
+            if (ft) fclose(ft);
+            log_error("dataset: cannot write labels of scene %d in %s", i, dir);
+            goto done;
+        }
+        fprintf(ft, "# cls metric u v x y z yaw size visible\n");
+        for (int k = 0; k < nl; k++) {
+            const dataset_label_t *L = &labels[k];
+            const dataset_object_t *o = &s->obj[L->obj];
+            fprintf(fl, "%d", L->cls);
+            for (int c = 0; c < 4; c++) {
+                double u = L->corners[c][0] / W, v = L->corners[c][1] / H;
+                u = u < 0 ? 0 : u > 1 ? 1 : u;
+                v = v < 0 ? 0 : v > 1 ? 1 : v;
+                fprintf(fl, " %.6f %.6f", u, v);
+            }
+            fprintf(fl, "\n");
+            fprintf(ft, "%d %d %.3f %.3f %.6f %.6f %.6f %.6f %.6f %.3f\n", L->cls, o->metric, L->u, L->v,
+                    o->center.x, o->center.y, o->center.z, o->yaw, o->size, L->visible);
+        }
+        int e1 = fclose(fl), e2 = fclose(ft);
+        if (e1 || e2) {
+            log_error("dataset: cannot write labels of scene %d in %s", i, dir);
+            goto done;
+        }
+    }
+    rc = 0;
+done:
+    free(s);
+    free(rgb);
+    free(depth);
+    free(id);
+    free(id_free);
+    free(zbuf);
+    return rc;
+}

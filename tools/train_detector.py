@@ -1,0 +1,270 @@
+#!/usr/bin/env python3
+"""Train duet's nut/bolt YOLOv8-OBB detector and export it for OpenCV 4.6 DNN.
+
+Never part of CI. Runs inside build/venv-train (vision/requirements-train.txt, made by
+`make train-venv`). Offline: the model is built from a yaml (no pretrained download),
+ultralytics' settings, fonts and plots stay in the build tree.
+
+  tools/train_detector.py --data build/vision/ds_train [--photos DIR] \
+      --out models/duet-obb --epochs 30 --time-limit-min 35
+
+--data and --photos are folders with images/*.png|jpg and labels/*.txt in the
+ultralytics OBB format (`class x1 y1 ... x4 y4`, normalised): what
+`duet-export-dataset` / `duet-sim --export-dataset` write, or labelled real photos.
+
+The network (see models/README.md for why):
+- YOLOv8n-OBB layout, width multiplier --width (0.0625: 8..64 channels), ReLU instead
+  of SiLU (OpenCV 4.6 fuses ReLU into the convolution but runs SiLU as a separate
+  Sigmoid and multiply), DFL with reg_max 4 (objects are < 64 px, a smaller box branch).
+- Trained at full resolution (no rescaling of the 640x480 frames): the detector runs at
+  scale 1 on the full frame or on a crop (detector.roi), so the sizes it sees in
+  pixels are the ones it learned.
+
+Export: ONNX opset 12, simplified, static, for each requested input size (HxW); then
+the OpenCV 4.6 graph fix: the stride constant of the box decode (/model.22/Mul_5 in
+stock YOLOv8, found here by its shape) is a [1, N] tensor multiplied with [1, 4, N]
+boxes, a broadcast OpenCV 4.6 cannot run; it is replaced by the same values broadcast
+to [1, 4, N]. The fixed file is checked against onnxruntime on random and real inputs.
+"""
+import argparse
+import glob
+import json
+import os
+import random
+import shutil
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+
+
+def setup_offline(workdir):
+    cfg = os.path.join(workdir, "yolo-config")
+    os.makedirs(cfg, exist_ok=True)
+    os.environ["YOLO_OFFLINE"] = "1"
+    os.environ["YOLO_CONFIG_DIR"] = cfg
+    os.environ["MPLCONFIGDIR"] = cfg
+    # The dataset check downloads Arial.ttf unless a font is already there.
+    font = os.path.join(cfg, "Arial.ttf")
+    if not os.path.exists(font):
+        for cand in ("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+                     "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf"):
+            if os.path.exists(cand):
+                shutil.copy(cand, font)
+                break
+    return cfg
+
+
+def model_yaml(path, width, nc=3, reg_max=4, act="nn.ReLU()"):
+    import ultralytics
+    base = open(os.path.join(os.path.dirname(ultralytics.__file__),
+                             "cfg/models/v8/yolov8-obb.yaml")).read()
+    y = base.replace("nc: 80", "nc: %d" % nc)
+    y = y.replace("n: [0.33, 0.25, 1024]", "n: [0.33, %g, 1024]" % width)
+    y = "# duet detector: YOLOv8n-OBB layout, width %g, %s, reg_max %d\n" % (width, act, reg_max) + \
+        "activation: %s\nreg_max: %d\n" % (act, reg_max) + y
+    with open(path, "w") as f:
+        f.write(y)
+    return path
+
+
+def list_images(folder):
+    out = []
+    for ext in ("png", "jpg", "jpeg"):
+        out += glob.glob(os.path.join(folder, "images", "*." + ext))
+    return sorted(out)
+
+
+def write_data_yaml(workdir, data_dirs, val_frac, seed):
+    imgs = []
+    for d in data_dirs:
+        imgs += list_images(d)
+    if not imgs:
+        sys.exit("train_detector: no images under %s" % ", ".join(d + "/images" for d in data_dirs))
+    rnd = random.Random(seed)
+    rnd.shuffle(imgs)
+    nval = max(1, int(len(imgs) * val_frac))
+    val, train = imgs[:nval], imgs[nval:]
+    tl = os.path.join(workdir, "train.txt")
+    vl = os.path.join(workdir, "val.txt")
+    open(tl, "w").write("\n".join(os.path.abspath(p) for p in train) + "\n")
+    open(vl, "w").write("\n".join(os.path.abspath(p) for p in val) + "\n")
+    y = os.path.join(workdir, "data.yaml")
+    with open(y, "w") as f:
+        f.write("path: %s\ntrain: %s\nval: %s\nnames:\n  0: bolt\n  1: nut\n  2: reference\n"
+                % (workdir, tl, vl))
+    return y, len(train), len(val)
+
+
+def broadcast_stride_fix(path_in, path_out):
+    """The OpenCV 4.6 graph fix; returns the names of the Mul nodes changed."""
+    import numpy as np
+    import onnx
+    from onnx import numpy_helper, shape_inference
+    m = onnx.load(path_in)
+    inits = {i.name: i for i in m.graph.initializer}
+    inferred = shape_inference.infer_shapes(m)
+    shapes = {}
+    for vi in list(inferred.graph.value_info) + list(inferred.graph.input) + list(inferred.graph.output):
+        shapes[vi.name] = [d.dim_value for d in vi.type.tensor_type.shape.dim]
+    fixed = []
+    for node in m.graph.node:
+        if node.op_type != "Mul":
+            continue
+        for k, name in enumerate(node.input):
+            if name not in inits:
+                continue
+            c = numpy_helper.to_array(inits[name])
+            other = shapes.get(node.input[1 - k])
+            if c.ndim == 2 and c.shape[0] == 1 and other and len(other) == 3 \
+                    and other[2] == c.shape[1] and other[1] > 1:
+                b = np.ascontiguousarray(np.broadcast_to(c[:, None, :], (1, other[1], c.shape[1])))
+                inits[name].CopyFrom(numpy_helper.from_array(b.astype(c.dtype), name))
+                fixed.append(node.name)
+    onnx.save(m, path_out)
+    return fixed
+
+
+def check_against_onnxruntime(path_ref, path_fixed, h, w, images):
+    """Max abs difference between the original graph and the fixed one (onnxruntime
+    runs both; OpenCV's own check is in test_vision_model)."""
+    import numpy as np
+    import onnxruntime as ort
+    from PIL import Image
+    a = ort.InferenceSession(path_ref, providers=["CPUExecutionProvider"])
+    b = ort.InferenceSession(path_fixed, providers=["CPUExecutionProvider"])
+    name = a.get_inputs()[0].name
+    xs = [np.random.RandomState(0).rand(1, 3, h, w).astype(np.float32)]
+    for p in images[:3]:
+        im = np.asarray(Image.open(p).convert("RGB").resize((w, h)), dtype=np.float32) / 255.0
+        xs.append(im.transpose(2, 0, 1)[None].copy())
+    worst = 0.0
+    for x in xs:
+        ya = a.run(None, {name: x})[0]
+        yb = b.run(None, {name: x})[0]
+        worst = max(worst, float(np.abs(ya - yb).max()))
+    return worst
+
+
+def export(weights, out_prefix, sizes, sample_images):
+    from ultralytics import YOLO
+    results = []
+    for (h, w) in sizes:
+        model = YOLO(weights, task="obb")
+        f = model.export(format="onnx", imgsz=(h, w), opset=12, simplify=True, dynamic=False,
+                         verbose=False)
+        raw = "%s-%dx%d.raw.onnx" % (out_prefix, w, h)
+        shutil.move(f, raw)
+        dst = "%s-%dx%d.onnx" % (out_prefix, w, h)
+        fixed = broadcast_stride_fix(raw, dst)
+        if not fixed:
+            sys.exit("train_detector: the stride Mul to broadcast was not found in %s" % raw)
+        diff = check_against_onnxruntime(raw, dst, h, w, sample_images)
+        if diff > 1e-3:
+            sys.exit("train_detector: fixed graph differs from the exported one by %g" % diff)
+        os.remove(raw)
+        print("exported %s (fixed %s; |fixed - exported| <= %.2g in onnxruntime)"
+              % (dst, ",".join(fixed), diff))
+        results.append({"file": dst, "input": [h, w], "fixed_nodes": fixed, "ort_max_diff": diff})
+    return results
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", action="append", required=True, help="exported dataset folder (repeatable)")
+    ap.add_argument("--photos", action="append", default=[], help="labelled real photos folder (repeatable)")
+    ap.add_argument("--out", default=os.path.join(ROOT, "models", "duet-obb"), help="output prefix")
+    ap.add_argument("--workdir", default=os.path.join(ROOT, "build", "vision", "train"))
+    ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--time-limit-min", type=float, default=0.0,
+                    help="train for this many minutes (ultralytics fits the epochs to it); 0: --epochs")
+    ap.add_argument("--imgsz", type=int, default=640)
+    ap.add_argument("--batch", type=int, default=16)
+    ap.add_argument("--width", type=float, default=0.0625)
+    ap.add_argument("--reg-max", type=int, default=4)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--limit", type=int, default=0, help="use at most this many images (quick checks)")
+    ap.add_argument("--val-frac", type=float, default=0.08)
+    ap.add_argument("--export-sizes", default="480x640,384x512", help="HxW list")
+    ap.add_argument("--export-only", default="", help="skip training: export these weights")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    args.workdir = os.path.abspath(args.workdir)
+    args.out = os.path.abspath(args.out)
+
+    os.makedirs(args.workdir, exist_ok=True)
+    setup_offline(args.workdir)
+    import torch
+    import ultralytics
+    import ultralytics.utils.torch_utils as tu
+    from ultralytics import YOLO
+    # On CPU ultralytics uses cpu_count - 1 threads (1 here); 2 halves epoch time.
+    tu.NUM_THREADS = args.threads
+    torch.set_num_threads(args.threads)
+
+    sizes = [tuple(int(v) for v in s.split("x")) for s in args.export_sizes.split(",") if s]
+    data_dirs = args.data + args.photos
+    if args.limit:
+        # A subset in its own folder of links (quick learnability checks).
+        sub = os.path.join(args.workdir, "subset")
+        shutil.rmtree(sub, ignore_errors=True)
+        os.makedirs(os.path.join(sub, "images"))
+        os.makedirs(os.path.join(sub, "labels"))
+        imgs = []
+        for d in data_dirs:
+            imgs += list_images(d)
+        random.Random(args.seed).shuffle(imgs)
+        for p in imgs[:args.limit]:
+            b = os.path.basename(p)
+            d = os.path.dirname(os.path.dirname(p))
+            tag = str(abs(hash(d)) % 10000) + "_"
+            os.symlink(os.path.abspath(p), os.path.join(sub, "images", tag + b))
+            lab = os.path.join(d, "labels", os.path.splitext(b)[0] + ".txt")
+            os.symlink(os.path.abspath(lab), os.path.join(sub, "labels", tag + os.path.splitext(b)[0] + ".txt"))
+        data_dirs = [sub]
+    data_yaml, ntrain, nval = write_data_yaml(args.workdir, data_dirs, args.val_frac, args.seed)
+    sample = list_images(data_dirs[0])
+
+    card = {"ultralytics": ultralytics.__version__, "torch": torch.__version__,
+            "train_images": ntrain, "val_images": nval, "data": args.data, "photos": args.photos,
+            "width": args.width, "reg_max": args.reg_max, "imgsz": args.imgsz}
+    if args.export_only:
+        weights = args.export_only
+    else:
+        yml = model_yaml(os.path.join(args.workdir, "duet-obb-n.yaml"), args.width, reg_max=args.reg_max)
+        model = YOLO(yml, task="obb")
+        t0 = time.time()
+        model.train(data=data_yaml, epochs=args.epochs, imgsz=args.imgsz, batch=args.batch,
+                    device="cpu", workers=0, pretrained=False, amp=False, plots=False,
+                    project=args.workdir, name="run", exist_ok=True, seed=args.seed,
+                    # A time bound makes ultralytics fit the epoch count (and the LR
+                    # schedule) to it after the first epoch; 0 = train --epochs.
+                    time=(args.time_limit_min / 60.0) if args.time_limit_min > 0 else None,
+                    patience=100, cache="ram",
+                    # Geometry: the camera is fixed and parts lie flat, so no perspective or
+                    # shear; small scale jitter (sizes in pixels carry the part size).
+                    degrees=0.0, scale=0.1, translate=0.1, shear=0.0, perspective=0.0,
+                    flipud=0.5, fliplr=0.5, mosaic=1.0, close_mosaic=3, mixup=0.0,
+                    hsv_h=0.02, hsv_s=0.5, hsv_v=0.4, verbose=True, val=True)
+        card["train_seconds"] = round(time.time() - t0, 1)
+        weights = os.path.join(args.workdir, "run", "weights", "best.pt")
+        metrics = model.val(data=data_yaml, imgsz=args.imgsz, batch=args.batch, device="cpu",
+                            plots=False, workers=0)
+        card["val_map50"] = float(metrics.box.map50)
+        card["val_map50_95"] = float(metrics.box.map)
+        try:
+            card["val_map50_per_class"] = {n: float(v) for n, v in
+                                           zip(["bolt", "nut", "reference"], metrics.box.ap50)}
+        except Exception:  # older/newer metrics layouts
+            pass
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    shutil.copy(weights, args.out + ".pt")
+    card["exports"] = export(args.out + ".pt", args.out, sizes, sample)
+    with open(args.out + ".json", "w") as f:
+        json.dump(card, f, indent=2)
+    print(json.dumps(card, indent=2))
+
+
+if __name__ == "__main__":
+    main()
