@@ -345,9 +345,21 @@ static void png_write_mem(png_structp png, png_bytep data, png_size_t n)
 
 static void png_flush_mem(png_structp png) { (void)png; }
 
+static void png_err(png_structp png, png_const_charp msg)
+{
+    (void)msg;
+    png_longjmp(png, 1);
+}
+
+static void png_warn(png_structp png, png_const_charp msg)
+{
+    (void)png;
+    (void)msg;
+}
+
 int sim_png16_encode(const uint16_t *v, int w, int h, int level, uint8_t **buf, size_t *cap, size_t *len)
 {
-    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, NULL, NULL, NULL);
+    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, NULL, png_err, png_warn);
     if (!png)
         return -1;
     png_infop info = png_create_info_struct(png);
@@ -394,7 +406,7 @@ static void png_read_mem(png_structp png, png_bytep data, png_size_t n)
 
 int sim_png16_decode(const uint8_t *buf, size_t len, int w, int h, uint16_t *v)
 {
-    png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, NULL, NULL, NULL);
+    png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, NULL, png_err, png_warn);
     if (!png)
         return -1;
     png_infop info = png_create_info_struct(png);

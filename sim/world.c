@@ -331,7 +331,11 @@ world_t *world_create(const world_params_t *p)
     if (!(w->p.gripper_full_speed > 0))
         w->p.gripper_full_speed = 0.1;
     w->world = dWorldCreate();
-    w->space = dHashSpaceCreate(0);
+    /* Determinism: QuickStep reorders constraints with ODE's global dRand, so seed it
+     * per world; a simple space collides in insertion order (a hash space's order
+     * depends on addresses). ~50 geoms: the O(n^2) AABB pass costs a few us. */
+    dRandSetSeed(1);
+    w->space = dSimpleSpaceCreate(0);
     w->contacts = dJointGroupCreate(0);
     dWorldSetGravity(w->world, 0, 0, -9.81);
     dWorldSetQuickStepNumIterations(w->world, p->solver_iterations);
@@ -340,7 +344,7 @@ world_t *world_create(const world_params_t *p)
     dWorldSetContactSurfaceLayer(w->world, 0.0002);
     dWorldSetContactMaxCorrectingVel(w->world, 0.2);
     /* Resting parts go to sleep (platform-notes: RTF 8-13 -> ~17 with auto-disable). */
-    dWorldSetAutoDisableFlag(w->world, 1);
+    dWorldSetAutoDisableFlag(w->world, p->no_auto_disable ? 0 : 1);
     dWorldSetAutoDisableLinearThreshold(w->world, 0.004);
     dWorldSetAutoDisableAngularThreshold(w->world, 0.03);
     dWorldSetAutoDisableSteps(w->world, 30);
@@ -512,7 +516,7 @@ int world_add_object(world_t *w, const world_object_spec_t *sp)
     for (int g = 0; g < o->ngeom; g++)
         dGeomSetData(o->geom[g], &o->info);
     body_set_tf(o->body, tf_mul(world_from_render, tf_inverse(o->body_from_render)));
-    dBodySetAutoDisableFlag(o->body, 1);
+    dBodySetAutoDisableFlag(o->body, w->p.no_auto_disable ? 0 : 1);
     dBodySetLinearDamping(o->body, 0.001);
     dBodySetAngularDamping(o->body, 0.005);
     w->nobj++;

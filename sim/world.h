@@ -63,6 +63,7 @@ typedef struct {
     int    solver_iterations;            /* QuickStep iterations (20) */
     double gripper_stroke;               /* m, finger gap when open (0.085) */
     double gripper_full_speed;           /* m/s of gap change at command speed 1 (0.1) */
+    int    no_auto_disable;              /* 1: resting parts never sleep (tests) */
 } world_params_t;
 
 /* Defaults for the paper's cell (paper.md section 5): right base at x = 0.761 m

@@ -24,10 +24,12 @@ static world_t *make_world(void)
 
 /* Ten parts of every size resting on the table: after settling, none moves more than
  * 1 mm (nor turns more than 1 deg) over 10 s. */
-static void test_rest_drift(void **state)
+static void rest_drift(int auto_disable)
 {
-    (void)state;
-    world_t *w = make_world();
+    world_params_t p;
+    world_params_default(&p);
+    p.no_auto_disable = !auto_disable;
+    world_t *w = world_create(&p);
     int metric[4] = { 6, 8, 10, 12 };
     for (int i = 0; i < 10; i++) {
         world_object_spec_t s = { i % 2 ? WORLD_CLASS_NUT : WORLD_CLASS_BOLT, metric[i % 4], 0,
@@ -53,10 +55,20 @@ static void test_rest_drift(void **state)
         else
             assert_true(b[i].pose.t.z > b[i].diameter / 2 - 1e-3 && b[i].pose.t.z < b[i].across_flats / 2 + 1e-3);
     }
-    fprintf(stderr, "rest drift over 10 s: max %.3g mm, %.3g deg\n", worst * 1e3, worst_ang * 180 / M3D_PI);
+    fprintf(stderr, "rest drift over 10 s (auto-disable %s): max %.3g mm, %.3g deg\n", auto_disable ? "on" : "off",
+            worst * 1e3, worst_ang * 180 / M3D_PI);
     assert_true(worst < 1e-3);
     assert_true(worst_ang < 1.0 * M3D_PI / 180);
     world_destroy(w);
+}
+
+/* As duet-sim runs (resting parts sleep), and with every part awake all the time
+ * (the contact model alone must hold them). */
+static void test_rest_drift(void **state)
+{
+    (void)state;
+    rest_drift(1);
+    rest_drift(0);
 }
 
 /* The measured joints reproduce the simulated links through FK, and the velocity
@@ -114,6 +126,42 @@ static void fw_goto(world_t *w, arm_fw_t *fw, v3_t goal, double seconds)
     }
     arm_fw_stop(fw);
     fw_run(w, fw, 0.3);
+}
+
+/* The onboard IK inside the physics (hinge motors): a held twist is followed within
+ * 5 mm/s (measured ~2) and 1 mm of the straight line, orientation within 0.2 deg,
+ * over 1.5 s. */
+static void test_ik_tracking_ode(void **state)
+{
+    (void)state;
+    world_t *w = make_world();
+    arm_fw_params_t fp;
+    arm_fw_default_params(&fp);
+    arm_fw_t fw;
+    double q[KIN_NJ];
+    world_joint_state(w, 0, q, NULL);
+    arm_fw_init(&fw, &fp, q);
+    fw_goto(w, &fw, v3(0.30, 0.0, 0.20), 4.0);
+    tf_t T0 = fw.tool;
+    v3_t v = v3(0.08, 0.05, -0.04);
+    arm_fw_twist(&fw, v, v3(0, 0, 0));
+    fw_run(w, &fw, 0.4);
+    T0 = fw.tool;
+    double worst_v = 0, worst_line = 0, worst_rot = 0;
+    for (int i = 0; i < 1500; i++) {
+        fw_run(w, &fw, 0.001);
+        worst_v = fmax(worst_v, v3_dist(fw.tool_v, v));
+        v3_t d = v3_sub(fw.tool.t, T0.t);
+        v3_t u = v3_unit_or(v, v3(1, 0, 0));
+        worst_line = fmax(worst_line, v3_norm(v3_sub(d, v3_scale(u, v3_dot(d, u)))));
+        worst_rot = fmax(worst_rot, v3_norm(m3_to_rotvec(m3_mul(fw.tool.R, m3_transpose(T0.R)))));
+    }
+    fprintf(stderr, "ODE joints: twist error %.3g mm/s, off line %.3g mm, rotation %.3g deg\n", worst_v * 1e3,
+            worst_line * 1e3, worst_rot * 180 / M3D_PI);
+    assert_true(worst_v < 5e-3);
+    assert_true(worst_line < 1e-3);
+    assert_true(worst_rot < 0.2 * M3D_PI / 180);
+    world_destroy(w);
 }
 
 static void test_grasp_lift_release(void **state)
@@ -223,6 +271,7 @@ int main(void)
         cmocka_unit_test(test_joints_track),
         cmocka_unit_test(test_rest_drift),
         cmocka_unit_test(test_bins),
+        cmocka_unit_test(test_ik_tracking_ode),
         cmocka_unit_test(test_grasp_lift_release),
         cmocka_unit_test(test_arm_contact),
     };
