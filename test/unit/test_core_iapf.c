@@ -1,0 +1,353 @@
+/* iapf: each force term against its formula (paper Eq. 12-17), charges, the APF
+ * baseline, saturation and rate limit, z constraints, the velocity estimator, defaults
+ * against config/common.conf, and the Lyapunov property of the lock holder's
+ * closed loop (paper.md section 7). */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <string.h>
+
+#include "common/config.h"
+#include "core/iapf.h"
+
+static uint64_t rng = 0x9E3779B97F4A7C15ull;
+static double urand(double lo, double hi)
+{
+    rng ^= rng >> 12;
+    rng ^= rng << 25;
+    rng ^= rng >> 27;
+    return lo + (hi - lo) * ((double)((rng * 0x2545F4914F6CDD1Dull) >> 11) * (1.0 / 9007199254740992.0));
+}
+
+#define EPS 1e-9
+static void near3(v3_t a, v3_t b, double tol)
+{
+    assert_true(fabs(a.x - b.x) <= tol && fabs(a.y - b.y) <= tol && fabs(a.z - b.z) <= tol);
+}
+
+static const iapf_charges_t all_on = { 0.1, 0.01, 0.01, 1.0 };     /* paper: c_goal, c_obs */
+static const iapf_charges_t holder = { 0.1, 0.0, 0.0, 1.0 };
+
+static iapf_input_t input(void)
+{
+    iapf_input_t in;
+    in.r = v3(0.3, 0.0, 0.2);
+    in.goal = v3(0.3, 0.4, 0.2);     /* 0.4 m along +y */
+    in.home = v3(0.0, 0.0, 0.2);     /* 0.3 m along -x */
+    in.v = v3(0.1, 0.0, 0.0);
+    in.d_min = 0.25;
+    in.away = v3(0.0, 0.0, 1.0);
+    return in;
+}
+
+static void test_terms_exact(void **st)
+{
+    (void)st;
+    iapf_params_t p;
+    iapf_defaults(&p);
+    iapf_input_t in = input();
+    iapf_forces_t f;
+    iapf_forces(&p, &all_on, &in, &f);
+    double ka = 5e4 * 0.1, kh = 6e5 * 0.01, kr = 3000 * 0.01;
+    near3(f.f_att, v3(0, ka * (exp(0.4) - 1.0), 0), 1e-9);          /* Eq. 12 */
+    near3(f.f_rep, v3(0, 0, kr / pow(0.25, 2.3)), 1e-9);            /* Eq. 13 */
+    near3(f.f_home, v3(-kh * (exp(0.3) - 1.0), 0, 0), 1e-9);        /* Eq. 14 */
+    near3(f.f_damp, v3(-100.0 * 0.1, 0, 0), 1e-12);                 /* Eq. 15 */
+    v3_t sum = v3_add(v3_add(f.f_att, f.f_rep), v3_add(f.f_home, f.f_damp));
+    near3(f.f_total, sum, 1e-9);                                    /* Eq. 16 */
+    near3(f.v_raw, v3_scale(sum, 1.0 / 4000.0), 1e-12);             /* Eq. 17 */
+    /* The numbers behind the tuning: 0.4 m from the goal the attraction alone asks
+     * for 0.61 m/s (saturated to 0.3), 1 cm from it 1.26 cm/s. */
+    assert_true(fabs(v3_norm(f.f_att) / 4000.0 - 0.6148) < 1e-3);
+}
+
+static void test_charges_and_holder(void **st)
+{
+    (void)st;
+    iapf_params_t p;
+    iapf_defaults(&p);
+    iapf_input_t in = input();
+    iapf_forces_t f;
+    iapf_forces(&p, &holder, &in, &f);
+    near3(f.f_rep, v3(0, 0, 0), 0);
+    near3(f.f_home, v3(0, 0, 0), 0);
+    near3(f.f_total, v3_add(f.f_att, f.f_damp), 1e-12);
+    iapf_charges_t none = { 0, 0, 0, 0 };
+    iapf_forces(&p, &none, &in, &f);
+    near3(f.f_total, v3(0, 0, 0), 0);
+    /* Unknown d_min (< 0): no repulsion even with the charge on. */
+    in.d_min = -1.0;
+    iapf_forces(&p, &all_on, &in, &f);
+    near3(f.f_rep, v3(0, 0, 0), 0);
+    /* Below d_floor repulsion stays at its d_floor value. */
+    in.d_min = 1e-9;
+    iapf_forces(&p, &all_on, &in, &f);
+    assert_true(fabs(f.f_rep.z - 30.0 / pow(p.d_floor, 2.3)) < 1e-6);
+    /* At the goal the attraction is exactly zero (no NaN from u(0)). */
+    in = input();
+    in.goal = in.r;
+    iapf_forces(&p, &all_on, &in, &f);
+    near3(f.f_att, v3(0, 0, 0), 0);
+}
+
+static void test_apf_mode(void **st)
+{
+    (void)st;
+    iapf_params_t p;
+    iapf_defaults(&p);
+    p.mode = IAPF_MODE_APF;
+    iapf_input_t in = input();
+    in.d_min = 0.1;
+    iapf_forces_t f;
+    iapf_forces(&p, &all_on, &in, &f);
+    near3(f.f_att, v3(0, 5000.0 * 0.4, 0), 1e-9);                          /* quadratic well */
+    near3(f.f_rep, v3(0, 0, 30.0 * (1 / 0.1 - 1 / 0.3) / 0.01), 1e-9);    /* FIRAS */
+    near3(f.f_home, v3(0, 0, 0), 0);                                      /* no home term */
+    in.d_min = 0.31;
+    iapf_forces(&p, &all_on, &in, &f);
+    near3(f.f_rep, v3(0, 0, 0), 0);                                       /* beyond rho_0 */
+    iapf_potential_t V = iapf_potential(&p, &all_on, &in);
+    assert_true(fabs(V.att - 0.5 * 5000 * 0.16) < 1e-9);
+    assert_true(V.rep == 0.0 && V.home == 0.0);
+}
+
+static void test_potentials(void **st)
+{
+    (void)st;
+    iapf_params_t p;
+    iapf_defaults(&p);
+    iapf_input_t in = input();
+    iapf_potential_t V = iapf_potential(&p, &all_on, &in);
+    assert_true(fabs(V.att - 5000 * (exp(0.4) - 1)) < 1e-9);
+    assert_true(fabs(V.rep - 30 / pow(0.25, 2.3)) < 1e-9);
+    assert_true(fabs(V.home - 6000 * (exp(0.3) - 1)) < 1e-9);
+    assert_true(fabs(V.total - V.att - V.rep - V.home) < 1e-9);
+    in.r.x = NAN;
+    V = iapf_potential(&p, &all_on, &in);
+    assert_true(V.total == 0.0);
+}
+
+static void test_nonfinite_inputs(void **st)
+{
+    (void)st;
+    iapf_params_t p;
+    iapf_defaults(&p);
+    double bad[] = { NAN, INFINITY, -INFINITY };
+    for (int k = 0; k < 3; k++)
+        for (int field = 0; field < 6; field++) {
+            iapf_input_t in = input();
+            switch (field) {
+            case 0: in.r.y = bad[k]; break;
+            case 1: in.goal.z = bad[k]; break;
+            case 2: in.home.x = bad[k]; break;
+            case 3: in.v.x = bad[k]; break;
+            case 4: in.d_min = bad[k]; break;
+            default: in.away.y = bad[k]; break;
+            }
+            iapf_forces_t f;
+            v3_t v = iapf_command(&p, &all_on, &in, NULL, v3(0, 0, 0), 0.01, &f);
+            assert_true(v3_isfinite(v) && v3_norm(v) == 0.0);
+            assert_true(v3_isfinite(f.f_total));
+        }
+    /* Huge distances: exponentials clamped, still finite and saturated. */
+    iapf_input_t in = input();
+    in.goal = v3(1e6, 0, 0);
+    v3_t v = iapf_command(&p, &all_on, &in, NULL, v3(0, 0, 0), 0.0, NULL);
+    assert_true(v3_isfinite(v) && fabs(v3_norm(v) - 0.3) < 1e-12);
+}
+
+static void test_saturation_rate(void **st)
+{
+    (void)st;
+    iapf_params_t p;
+    iapf_defaults(&p);
+    v3_t v = iapf_saturate(&p, v3(3, 4, 0), v3(0, 0, 0), 0.0);
+    near3(v, v3(0.18, 0.24, 0), 1e-12);                  /* |v| = 0.3, same direction */
+    v = iapf_saturate(&p, v3(0.3, 0, 0), v3(0, 0, 0), 0.01);
+    near3(v, v3(0.004, 0, 0), 1e-12);                    /* 0.4 m/s^2 * 10 ms */
+    v = iapf_saturate(&p, v3(0.1, 0, 0), v3(0.1, 0.001, 0), 0.01);
+    near3(v, v3(0.1, 0, 0), 1e-12);                      /* small change passes */
+    for (int i = 0; i < 1000; i++) {
+        v3_t prev = v3(urand(-0.2, 0.2), urand(-0.2, 0.2), urand(-0.2, 0.2));
+        v3_t want = v3(urand(-2, 2), urand(-2, 2), urand(-2, 2));
+        v3_t out = iapf_saturate(&p, want, prev, 0.01);
+        assert_true(v3_norm(out) <= 0.3 + 1e-12);
+        assert_true(v3_norm(v3_sub(out, v3_clamp_norm(prev, 0.3))) <= 0.004 + 1e-9 ||
+                    v3_norm(prev) > 0.3);
+    }
+}
+
+static void test_zconstraints(void **st)
+{
+    (void)st;
+    iapf_zcon_t z = { IAPF_Z_FLOOR, 0.10, 0.0, 2.0, 0.05 };
+    v3_t v = iapf_zconstrain(&z, 0.12, v3(0.1, 0, -0.2));
+    near3(v, v3(0.1, 0, -0.2), 0);                       /* above the floor: free */
+    v = iapf_zconstrain(&z, 0.09, v3(0.1, 0, -0.2));
+    near3(v, v3(0.1, 0, 0.02), 1e-12);                   /* below: climbs back, 2 /s */
+    z.kind = IAPF_Z_BAND;
+    z.z_lo = 0.01;
+    z.z_hi = 0.02;
+    v = iapf_zconstrain(&z, 0.015, v3(0, 0, -0.1));
+    near3(v, v3(0, 0, -0.1), 0);                         /* inside: free */
+    v = iapf_zconstrain(&z, 0.01, v3(0, 0, -0.1));
+    near3(v, v3(0, 0, 0), 0);                            /* on the edge: held */
+    v = iapf_zconstrain(&z, 0.03, v3(0.05, 0, 0.1));
+    near3(v, v3(0.05, 0, 2.0 * (0.015 - 0.03)), 1e-12);  /* outside: back to the middle */
+    z.kind = IAPF_Z_LIFT;
+    z.z_lo = 0.01;
+    z.z_hi = 0.16;
+    v = iapf_zconstrain(&z, 0.01, v3(0.2, 0.1, 0.0));
+    assert_true(v.x == 0.0 && v.y == 0.0 && v.z >= 0.05);  /* at grasp height: straight up */
+    v = iapf_zconstrain(&z, 0.085, v3(0.2, 0.1, 0.0));
+    near3(v, v3(0.1, 0.05, fmax(0.05, 2.0 * (0.16 - 0.085))), 1e-12);
+    v = iapf_zconstrain(&z, 0.17, v3(0.2, 0.1, -0.01));
+    near3(v, v3(0.2, 0.1, -0.01), 0);                    /* clear: unchanged */
+}
+
+static void test_velocity_estimator(void **st)
+{
+    (void)st;
+    iapf_params_t p;
+    iapf_defaults(&p);
+    iapf_vel_t e;
+    iapf_vel_reset(&e);
+    /* Constant 0.1 m/s along x sampled at 50 Hz: the filter converges to it. */
+    v3_t v = v3(0, 0, 0);
+    for (int k = 0; k < 100; k++)
+        v = iapf_vel_update(&e, &p, v3(0.1 * k * 0.02, 0, 0), (int64_t)k * 20000, NULL);
+    near3(v, v3(0.1, 0, 0), 1e-9);
+    /* First step response: exactly lpf * raw. */
+    iapf_vel_reset(&e);
+    iapf_vel_update(&e, &p, v3(0, 0, 0), 0, NULL);
+    v = iapf_vel_update(&e, &p, v3(0.002, 0, 0), 20000, NULL);
+    near3(v, v3(0.3 * 0.1, 0, 0), 1e-12);
+    /* Same timestamp again: unchanged. Non-finite: unchanged. */
+    v3_t w = iapf_vel_update(&e, &p, v3(1, 1, 1), 20000, NULL);
+    near3(w, v, 0);
+    w = iapf_vel_update(&e, &p, v3(NAN, 0, 0), 40000, NULL);
+    near3(w, v, 0);
+    /* Reported twist wins. */
+    v3_t tw = v3(0.01, -0.02, 0.03);
+    w = iapf_vel_update(&e, &p, v3(5, 5, 5), 60000, &tw);
+    near3(w, tw, 0);
+}
+
+static void test_defaults_match_config(void **st)
+{
+    (void)st;
+    duet_config_t cfg;
+    char err[512];
+    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    iapf_params_t p;
+    iapf_defaults(&p);
+    assert_int_equal(iapf_params_check(&p), 0);
+    assert_true(cfg.control.mode == CONFIG_MODE_IAPF && p.mode == IAPF_MODE_IAPF);
+    assert_true(p.k_att == cfg.control.k_att && p.k_rep == cfg.control.k_rep);
+    assert_true(p.k_home == cfg.control.k_home && p.k_damp == cfg.control.k_damp);
+    assert_true(p.eta == cfg.control.eta && p.s == cfg.control.s);
+    assert_true(p.d_floor == cfg.control.d_floor && p.apf_d0 == cfg.control.apf_d0);
+    assert_true(p.vel_lpf == cfg.control.vel_lpf);
+    assert_true(p.v_max == cfg.limits.linear && p.a_max == cfg.limits.linear_accel);
+    iapf_params_t bad = p;
+    bad.s = 0.0;
+    assert_int_equal(iapf_params_check(&bad), -1);
+    bad = p;
+    bad.apf_d0 = bad.d_floor;
+    assert_int_equal(iapf_params_check(&bad), -1);
+}
+
+/* Lyapunov (paper.md section 7): the lock holder moves under attraction + damping only;
+ * along its closed-loop point-mass trajectory V = V_att must strictly decrease every
+ * tick until the goal is reached, for random starts and goals, from rest, with the
+ * 0.3 m/s saturation and the 0.4 m/s^2 rate limit in the loop, in both modes. */
+static void lyapunov_mode(iapf_mode_t mode)
+{
+    iapf_params_t p;
+    iapf_defaults(&p);
+    p.mode = mode;
+    const double dt = 0.01;
+    for (int trial = 0; trial < 200; trial++) {
+        iapf_input_t in;
+        in.r = v3(urand(-0.4, 0.4), urand(-0.4, 0.4), urand(0.02, 0.5));
+        in.goal = v3(urand(-0.4, 0.4), urand(-0.4, 0.4), urand(0.02, 0.5));
+        in.home = v3(0.165, -0.07, 0.2);
+        in.v = v3(0, 0, 0);
+        in.d_min = urand(0.05, 0.5);   /* present, but the holder's charge ignores it */
+        in.away = v3(1, 0, 0);
+        v3_t vcmd = v3(0, 0, 0);
+        double V = iapf_potential(&p, &holder, &in).total;
+        int reached = 0;
+        for (int k = 0; k < 20000 && !reached; k++) {
+            vcmd = iapf_command(&p, &holder, &in, NULL, vcmd, dt, NULL);
+            in.r = v3_axpy(dt, vcmd, in.r);
+            in.v = vcmd;                       /* an ideal arm tracks the command */
+            double Vn = iapf_potential(&p, &holder, &in).total;
+            if (v3_dist(in.r, in.goal) < 1e-3) {
+                reached = 1;
+                break;
+            }
+            /* Strict decrease, except on the very first tick from rest where the rate
+             * limit may keep the step at zero length. */
+            if (k > 0)
+                assert_true(Vn < V);
+            else
+                assert_true(Vn <= V);
+            V = Vn;
+        }
+        assert_true(reached);
+    }
+}
+
+static void test_lyapunov_iapf(void **st) { (void)st; lyapunov_mode(IAPF_MODE_IAPF); }
+static void test_lyapunov_apf(void **st) { (void)st; lyapunov_mode(IAPF_MODE_APF); }
+
+/* The non-holder's three-way equilibrium: with goal and home on a line and no
+ * repulsion, the arm settles where k_a (e^a - 1) = k_h (e^b - 1), a + b = D. */
+static void test_three_way_equilibrium(void **st)
+{
+    (void)st;
+    iapf_params_t p;
+    iapf_defaults(&p);
+    iapf_charges_t c = { 0.1, 0.0, 0.01, 1.0 };
+    iapf_input_t in;
+    in.r = v3(0.0, 0.0, 0.2);
+    in.home = v3(0.0, 0.0, 0.2);
+    in.goal = v3(0.4, 0.0, 0.2);
+    in.v = v3(0, 0, 0);
+    in.d_min = -1;
+    in.away = v3(0, 0, 0);
+    v3_t vcmd = v3(0, 0, 0);
+    for (int k = 0; k < 3000; k++) {
+        vcmd = iapf_command(&p, &c, &in, NULL, vcmd, 0.01, NULL);
+        in.r = v3_axpy(0.01, vcmd, in.r);
+        in.v = vcmd;
+    }
+    double a = 0.4 - in.r.x, b = in.r.x;
+    assert_true(fabs(5000 * expm1(a) - 6000 * expm1(b) - 100 * v3_norm(in.v)) < 1.0);
+    assert_true(b > 0.17 && b < 0.2);     /* home slightly stronger: nearer home */
+    assert_true(v3_norm(in.v) < 1e-4);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_terms_exact),
+        cmocka_unit_test(test_charges_and_holder),
+        cmocka_unit_test(test_apf_mode),
+        cmocka_unit_test(test_potentials),
+        cmocka_unit_test(test_nonfinite_inputs),
+        cmocka_unit_test(test_saturation_rate),
+        cmocka_unit_test(test_zconstraints),
+        cmocka_unit_test(test_velocity_estimator),
+        cmocka_unit_test(test_defaults_match_config),
+        cmocka_unit_test(test_lyapunov_iapf),
+        cmocka_unit_test(test_lyapunov_apf),
+        cmocka_unit_test(test_three_way_equilibrium),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
