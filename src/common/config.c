@@ -98,6 +98,9 @@ static const cfg_key_t k_schema[] = {
     K_DBL("kortex.feedback_max_age_s", kortex.feedback_max_age, 0.005, 5.0, "s"),
     K_DBL("kortex.reconnect_min_s", kortex.reconnect_min, 0.001, 10.0, "s"),
     K_DBL("kortex.reconnect_max_s", kortex.reconnect_max, 0.001, 60.0, "s"),
+    /* Optional: real-time priority for the driver (bench_kortex: the p99 tail on a
+     * loaded 2-core host is scheduling delay; needs root or RLIMIT_RTPRIO). */
+    O_INT("kortex.rt_priority", kortex.rt_priority, 0, 99, "", 0),
 
     /* limits enforced where commands leave a process (gen3-lite.md) */
     K_DBL("limits.linear_mps", limits.linear, 0.0, 0.5, "m/s"),

@@ -62,6 +62,8 @@ typedef struct {
         double feedback_max_age;   /* s: older feedback is published with fresh = false */
         double reconnect_min;      /* s: first reconnect delay, doubling */
         double reconnect_max;      /* s */
+        int    rt_priority;        /* SCHED_FIFO priority of duet-kortex (1..99), 0 = normal
+                                    * scheduling; optional, default 0 */
     } kortex;
 
     struct {

@@ -16,6 +16,7 @@
 #include <errno.h>
 #include <math.h>
 #include <poll.h>
+#include <sched.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -429,6 +430,15 @@ int main(int argc, char **argv)
     config_load_or_exit(cfg_path ? cfg_path : config_default_path(), &g.cfg);
     log_set_level((log_level_t)g.cfg.log.level);
     proc_install_signals();
+    /* Before bus_open: LCM's receive thread inherits the policy. */
+    if (g.cfg.kortex.rt_priority > 0) {
+        struct sched_param sp;
+        memset(&sp, 0, sizeof sp);
+        sp.sched_priority = g.cfg.kortex.rt_priority;
+        if (sched_setscheduler(0, SCHED_FIFO, &sp) < 0)
+            log_warn("kortex.rt_priority %d: %s; running with normal scheduling",
+                     g.cfg.kortex.rt_priority, strerror(errno));
+    }
 
     kortex_client_params_default(&kp);
     snprintf(kp.name, sizeof kp.name, "%s", bus_arm_name(g.arm));
