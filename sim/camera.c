@@ -2,6 +2,7 @@
 #include "camera.h"
 
 #include <math.h>
+#include <pthread.h>
 #include <setjmp.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -20,9 +21,23 @@ struct sim_camera {
     uint8_t *rgb;
     uint16_t *depth;
     float *zbuf;
+    uint8_t *base_rgb;         /* static layer (table, bins), rendered once */
+    float *base_zbuf;
+    int base_ready;
     render_prim_t prims[RENDER_MAX_PRIMS];
     uint8_t *jpg, *png;
     size_t jpg_cap, png_cap, jpg_len, png_len;
+    /* Worker: a second copy of the images, handed over under the mutex. */
+    int worker;                /* 1 while the thread runs */
+    pthread_t thread;
+    pthread_mutex_t mu;
+    pthread_cond_t cv;
+    int pending, quit;
+    int64_t w_utime, w_seq;
+    uint8_t *w_rgb;
+    uint16_t *w_depth;
+    sim_camera_sink_fn sink;
+    void *sink_user;
 };
 
 sim_camera_t *sim_camera_create(const duet_config_t *cfg, int jpeg_quality)
@@ -38,7 +53,9 @@ sim_camera_t *sim_camera_create(const duet_config_t *cfg, int jpeg_quality)
     c->rgb = malloc((size_t)c->npix * 3);
     c->depth = malloc((size_t)c->npix * sizeof(uint16_t));
     c->zbuf = malloc((size_t)c->npix * sizeof(float));
-    if (!c->rgb || !c->depth || !c->zbuf)
+    c->base_rgb = malloc((size_t)c->npix * 3);
+    c->base_zbuf = malloc((size_t)c->npix * sizeof(float));
+    if (!c->rgb || !c->depth || !c->zbuf || !c->base_rgb || !c->base_zbuf)
         goto fail;
     return c;
 fail:
@@ -50,9 +67,22 @@ void sim_camera_destroy(sim_camera_t *c)
 {
     if (!c)
         return;
+    if (c->worker) {
+        pthread_mutex_lock(&c->mu);
+        c->quit = 1;
+        pthread_cond_broadcast(&c->cv);
+        pthread_mutex_unlock(&c->mu);
+        pthread_join(c->thread, NULL);
+        pthread_mutex_destroy(&c->mu);
+        pthread_cond_destroy(&c->cv);
+    }
+    free(c->w_rgb);
+    free(c->w_depth);
     free(c->rgb);
     free(c->depth);
     free(c->zbuf);
+    free(c->base_rgb);
+    free(c->base_zbuf);
     free(c->jpg);
     free(c->png);
     free(c);
@@ -88,7 +118,8 @@ static void capsule(render_prim_t *p, v3_t a, v3_t b, double r)
     p->dim[1] = len > 1e-4 ? len : 1e-4;
 }
 
-int sim_camera_scene(const world_t *w, render_prim_t *prims, int max)
+/* The table and the bins: what never moves. */
+static int scene_static(const world_t *w, render_prim_t *prims, int max)
 {
     const world_params_t *wp = world_params(w);
     int n = 0;
@@ -129,6 +160,16 @@ int sim_camera_scene(const world_t *w, render_prim_t *prims, int max)
                 set_rgb(p->rgb, 160, 70, 50);
         }
     }
+#undef NEWP
+    return n;
+}
+
+static int scene_dynamic(const world_t *w, render_prim_t *prims, int max)
+{
+    const world_params_t *wp = world_params(w);
+    int n = 0;
+    render_prim_t *p;
+#define NEWP() (n < max ? memset(&prims[n], 0, sizeof prims[0]), &prims[n++] : NULL)
     /* Parts. */
     static const uint8_t steel[3] = { 178, 180, 186 }, dark[3] = { 150, 152, 158 };
     for (int i = 0; i < world_object_count(w); i++) {
@@ -191,17 +232,44 @@ int sim_camera_scene(const world_t *w, render_prim_t *prims, int max)
     return n;
 }
 
+int sim_camera_scene(const world_t *w, render_prim_t *prims, int max)
+{
+    int n = scene_static(w, prims, max);
+    return n + scene_dynamic(w, prims + n, max - n);
+}
+
 int sim_camera_render(sim_camera_t *c, const world_t *w)
 {
-    int n = sim_camera_scene(w, c->prims, RENDER_MAX_PRIMS);
-    return render_frame(&c->cam, &c->light, c->prims, n, c->rgb, c->depth, NULL, c->zbuf) < 0 ? -1 : 0;
+    if (!c->base_ready) {
+        /* The static layer once (render.h: render_frame_over): the textured table is
+         * most of a frame's cost. */
+        int ns = scene_static(w, c->prims, RENDER_MAX_PRIMS);
+        if (render_frame(&c->cam, &c->light, c->prims, ns, c->base_rgb, NULL, NULL, c->base_zbuf) < 0)
+            return -1;
+        c->base_ready = 1;
+    }
+    int n = scene_dynamic(w, c->prims, RENDER_MAX_PRIMS);
+    return render_frame_over(&c->cam, &c->light, c->prims, n, c->base_rgb, c->base_zbuf, NULL, c->rgb, c->depth,
+                             NULL, c->zbuf) < 0 ? -1 : 0;
 }
+
+static int encode_buffers(sim_camera_t *c, const uint8_t *rgb, const uint16_t *depth, int64_t utime, int64_t seq,
+                          duet_image_t *msg);
 
 int sim_camera_encode(sim_camera_t *c, int64_t utime, int64_t seq, duet_image_t *msg)
 {
-    if (sim_jpeg_encode(c->rgb, c->cam.width, c->cam.height, c->quality, &c->jpg, &c->jpg_cap, &c->jpg_len) != 0)
+    if (c->worker)
+        return -1; /* the worker owns the encoder buffers */
+    return encode_buffers(c, c->rgb, c->depth, utime, seq, msg);
+}
+
+/* Encodes w_rgb / w_depth (the worker's copy). */
+static int encode_buffers(sim_camera_t *c, const uint8_t *rgb, const uint16_t *depth, int64_t utime, int64_t seq,
+                          duet_image_t *msg)
+{
+    if (sim_jpeg_encode(rgb, c->cam.width, c->cam.height, c->quality, &c->jpg, &c->jpg_cap, &c->jpg_len) != 0)
         return -1;
-    if (sim_png16_encode(c->depth, c->cam.width, c->cam.height, 1, &c->png, &c->png_cap, &c->png_len) != 0)
+    if (sim_png16_encode(depth, c->cam.width, c->cam.height, 1, &c->png, &c->png_cap, &c->png_len) != 0)
         return -1;
     memset(msg, 0, sizeof *msg);
     msg->utime = utime;
@@ -220,6 +288,76 @@ int sim_camera_encode(sim_camera_t *c, int64_t utime, int64_t seq, duet_image_t 
     msg->depth_size = (int32_t)c->png_len;
     msg->depth = c->png;
     return 0;
+}
+
+static void *worker_main(void *arg)
+{
+    sim_camera_t *c = arg;
+    pthread_mutex_lock(&c->mu);
+    for (;;) {
+        while (!c->pending && !c->quit)
+            pthread_cond_wait(&c->cv, &c->mu);
+        if (!c->pending && c->quit)
+            break;
+        int64_t ut = c->w_utime, sq = c->w_seq;
+        pthread_mutex_unlock(&c->mu);
+        duet_image_t msg;
+        if (encode_buffers(c, c->w_rgb, c->w_depth, ut, sq, &msg) == 0 && c->sink)
+            c->sink(c->sink_user, &msg);
+        pthread_mutex_lock(&c->mu);
+        c->pending = 0;
+        pthread_cond_broadcast(&c->cv);
+    }
+    pthread_mutex_unlock(&c->mu);
+    return NULL;
+}
+
+int sim_camera_start_worker(sim_camera_t *c, sim_camera_sink_fn sink, void *user)
+{
+    if (!c || c->worker)
+        return -1;
+    c->w_rgb = malloc((size_t)c->npix * 3);
+    c->w_depth = malloc((size_t)c->npix * sizeof(uint16_t));
+    if (!c->w_rgb || !c->w_depth)
+        return -1;
+    c->sink = sink;
+    c->sink_user = user;
+    pthread_mutex_init(&c->mu, NULL);
+    pthread_cond_init(&c->cv, NULL);
+    if (pthread_create(&c->thread, NULL, worker_main, c) != 0) {
+        pthread_mutex_destroy(&c->mu);
+        pthread_cond_destroy(&c->cv);
+        return -1;
+    }
+    c->worker = 1;
+    return 0;
+}
+
+int sim_camera_submit(sim_camera_t *c, int64_t utime, int64_t seq)
+{
+    if (!c || !c->worker)
+        return -1;
+    pthread_mutex_lock(&c->mu);
+    while (c->pending)
+        pthread_cond_wait(&c->cv, &c->mu);
+    memcpy(c->w_rgb, c->rgb, (size_t)c->npix * 3);
+    memcpy(c->w_depth, c->depth, (size_t)c->npix * sizeof(uint16_t));
+    c->w_utime = utime;
+    c->w_seq = seq;
+    c->pending = 1;
+    pthread_cond_broadcast(&c->cv);
+    pthread_mutex_unlock(&c->mu);
+    return 0;
+}
+
+void sim_camera_flush(sim_camera_t *c)
+{
+    if (!c || !c->worker)
+        return;
+    pthread_mutex_lock(&c->mu);
+    while (c->pending)
+        pthread_cond_wait(&c->cv, &c->mu);
+    pthread_mutex_unlock(&c->mu);
 }
 
 /* ---- JPEG (libjpeg) ------------------------------------------------------ */

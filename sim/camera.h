@@ -35,6 +35,18 @@ int  sim_camera_render(sim_camera_t *c, const world_t *w);
 /* Encodes the last rendered images into *msg (stamped utime, seq). Returns 0 or -1. */
 int  sim_camera_encode(sim_camera_t *c, int64_t utime, int64_t seq, duet_image_t *msg);
 
+/* Encoding off the simulation thread: start a worker once; then each
+ * sim_camera_submit() copies the last rendered images (waiting while the worker is
+ * still busy with the previous frame, so no frame is dropped), and the worker
+ * encodes them and calls sink(user, msg) on its own thread (msg valid during the
+ * call). sink must be thread-safe with respect to the caller's use (lcm_publish
+ * is). Returns 0, or -1 (thread not started / not running). Destroy joins it. */
+typedef void (*sim_camera_sink_fn)(void *user, const duet_image_t *msg);
+int  sim_camera_start_worker(sim_camera_t *c, sim_camera_sink_fn sink, void *user);
+int  sim_camera_submit(sim_camera_t *c, int64_t utime, int64_t seq);
+/* Waits until the worker has finished the frames submitted so far. */
+void sim_camera_flush(sim_camera_t *c);
+
 const render_camera_t *sim_camera_model(const sim_camera_t *c);
 const uint8_t  *sim_camera_rgb(const sim_camera_t *c);   /* w*h*3, RGB */
 const uint16_t *sim_camera_depth(const sim_camera_t *c); /* w*h, depth_scale units */

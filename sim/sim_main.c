@@ -39,6 +39,23 @@ static void usage(void)
             "                [--credentials FILE] [--export-dataset N DIR]\n");
 }
 
+/* CAMERA sink, on the camera's encoder thread (lcm_publish is thread-safe). */
+typedef struct {
+    lcm_t *lcm;
+    log_limit_t lim;
+    int64_t failed;
+} cam_sink_t;
+
+static void publish_frame(void *user, const duet_image_t *img)
+{
+    cam_sink_t *k = user;
+    if (duet_image_t_publish(k->lcm, BUS_CH_CAMERA, img) != 0) {
+        k->failed++;
+        if (log_every(&k->lim, 5000000))
+            log_warn("CAMERA publish failed (%lld so far)", (long long)k->failed);
+    }
+}
+
 static int parse_double(const char *s, double lo, double hi, double *out)
 {
     char *end = NULL;
@@ -163,6 +180,12 @@ int main(int argc, char **argv)
         simloop_free(&sim);
         return 2;
     }
+    static cam_sink_t sink;
+    sink.lcm = lcm;
+    if (sim.cam && sim_camera_start_worker(sim.cam, publish_frame, &sink) != 0) {
+        log_error("cannot start the camera encoder thread");
+        return 2;
+    }
     bus_heartbeat_t hb;
     bus_heartbeat_init(&hb, lcm, "duet-sim");
     proc_install_signals();
@@ -179,7 +202,6 @@ int main(int argc, char **argv)
     int64_t steps = 0, frames = 0, lag_logged = 0;
     const char *result = "stopped";
     int all_sorted = 0;
-    log_limit_t pub_lim = { 0, 0 };
 
     while (!proc_should_stop()) {
         int64_t now = clock_mono_us();
@@ -204,14 +226,9 @@ int main(int argc, char **argv)
             if (began)
                 log_warn("collision between the arms at t = %.3f s: both arms faulted (%d so far)", t,
                          world_arm_contacts(sim.world));
-            if (simloop_camera_due(&sim)) {
-                duet_image_t img;
-                if (sim_camera_encode(sim.cam, epoch0 + (int64_t)llround(t * 1e6), sim.camera_seq, &img) == 0) {
-                    if (duet_image_t_publish(lcm, BUS_CH_CAMERA, &img) != 0 && log_every(&pub_lim, 5000000))
-                        log_warn("CAMERA publish failed");
-                    frames++;
-                }
-            }
+            if (simloop_camera_due(&sim) &&
+                sim_camera_submit(sim.cam, epoch0 + (int64_t)llround(t * 1e6), sim.camera_seq) == 0)
+                frames++;
             if (t + 1e-9 >= next_truth) {
                 next_truth += truth_period;
                 duet_sim_truth_t tr;
@@ -260,6 +277,7 @@ int main(int argc, char **argv)
         proc_watchdog();
     }
 
+    sim_camera_flush(sim.cam);
     double t = simloop_time(&sim);
     double wall = (double)(clock_mono_us() - wall0) * 1e-6;
     int sorted, remaining;
