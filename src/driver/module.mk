@@ -6,3 +6,7 @@ $(B)/bin/duet-kortex: $(call objs_of,$(wildcard src/driver/*.c)) $(C_LIBS)
 
 # The integration tests spawn the driver.
 $(patsubst test/integration/%.c,$(B)/test/%,$(wildcard test/integration/test_kortex_*.c)): | $(B)/bin/duet-kortex
+
+BENCHES += $(B)/bench/bench_kortex
+$(B)/bench/bench_kortex: $(call objs_of,tools/bench/bench_kortex.c) $(HARNESS_OBJS) $(C_LIBS) | $(B)/bin/duet-kortex
+	$(link)
