@@ -1,0 +1,287 @@
+/* safety: every stop and slow-down condition of the safety layer, with exact numbers. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <string.h>
+
+#include "common/config.h"
+#include "core/kin.h"
+#include "core/safety.h"
+
+static const double q_ok[6] = { 0.0, 0.2347, 2.1408, -1.5708, -1.2355, 0.3 };
+
+static void make_in(safety_arm_in_t *in, const double q[6])
+{
+    memset(in, 0, sizeof *in);
+    in->v = v3(0.1, 0.0, 0.0);
+    in->w = v3(0.0, 0.0, 0.2);
+    in->r = v3(0.2, 0.0, 0.2);
+    in->away = v3(-1.0, 0.0, 0.0);     /* moving along -x separates */
+    memcpy(in->q, q, sizeof in->q);
+    double J[6][KIN_NJ];
+    kin_jacobian(in->q, KIN_TOOL_GRIPPER, J);
+    memcpy(in->J, J, sizeof J);
+    in->R_base_from_world = m3_identity();
+    in->state_age = 0.01;
+    in->det_age = 0.05;
+    in->uses_vision = 1;
+    in->may_retreat = 0;
+    in->arm_ok = 1;
+}
+
+static safety_params_t params(void)
+{
+    safety_params_t p;
+    safety_defaults(&p);
+    p.manip_slow = 1e-12;   /* isolate each condition; tested on its own below */
+    return p;
+}
+
+static void near3(v3_t a, v3_t b, double tol)
+{
+    assert_true(fabs(a.x - b.x) <= tol && fabs(a.y - b.y) <= tol && fabs(a.z - b.z) <= tol);
+}
+
+static void test_protective_separation(void **st)
+{
+    (void)st;
+    safety_params_t p;
+    safety_defaults(&p);
+    /* C + v (T_r + T_s) + S_s + Z = 0.10 + 0.5 * 0.18 + 0.02 + 0.01 */
+    assert_true(fabs(safety_d_stop(&p, 0.5) - 0.22) < 1e-12);
+    assert_true(fabs(safety_d_stop(&p, 0.0) - 0.13) < 1e-12);
+    assert_true(fabs(safety_d_stop(&p, -1.0) - 0.13) < 1e-12);   /* separating: no credit */
+    assert_true(safety_d_stop(&p, NAN) > 0.13);                  /* unknown: assume motion */
+    /* Closing speed: left moving +x toward a right arm at larger x, away = -x. */
+    assert_true(fabs(safety_closing_speed(v3(0.2, 0, 0), v3(-0.1, 0, 0), v3(-1, 0, 0)) - 0.3) < 1e-12);
+    assert_true(safety_closing_speed(v3(-0.2, 0, 0), v3(0, 0, 0), v3(-1, 0, 0)) == 0.0);
+}
+
+static void test_stop_below_dstop(void **st)
+{
+    (void)st;
+    safety_params_t p = params();
+    safety_arm_in_t in;
+    make_in(&in, q_ok);
+    safety_out_t o;
+    /* Lock holder: zero twist. */
+    safety_apply(&p, 0.12, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_true(v3_norm(o.v) == 0.0 && v3_norm(o.w) == 0.0 && o.scale == 0.0);
+    assert_string_equal(o.reason, "separation below d_stop");
+    /* The other arm may only back away, at most retreat_speed, no rotation. */
+    in.may_retreat = 1;
+    in.v = v3(-0.2, 0.1, 0.0);
+    safety_apply(&p, 0.12, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    near3(o.v, v3(-0.05, 0, 0), 1e-12);
+    assert_true(v3_norm(o.w) == 0.0);
+    in.v = v3(0.2, 0.1, 0.0);               /* toward the other arm: nothing allowed */
+    safety_apply(&p, 0.12, 0.13, 0.23, &in, &o);
+    assert_true(v3_norm(o.v) == 0.0);
+    p.retreat_speed = 0.0;                   /* pure stop when retreat is disabled */
+    in.v = v3(-0.2, 0, 0);
+    safety_apply(&p, 0.12, 0.13, 0.23, &in, &o);
+    assert_true(v3_norm(o.v) == 0.0);
+    /* Unknown separation (no state of the other arm): stop. */
+    safety_apply(&p, -1.0, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_true(v3_norm(o.v) == 0.0);
+}
+
+static void test_slow_between(void **st)
+{
+    (void)st;
+    safety_params_t p = params();
+    safety_arm_in_t in;
+    make_in(&in, q_ok);
+    safety_out_t o;
+    safety_apply(&p, 0.155, 0.13, 0.23, &in, &o);      /* a quarter of the way: 0.25 */
+    assert_int_equal(o.level, SAFETY_SLOW);
+    assert_true(fabs(o.scale - 0.25) < 1e-12);
+    near3(o.v, v3(0.025, 0, 0), 1e-12);
+    near3(o.w, v3(0, 0, 0.05), 1e-12);
+    /* Non-holder: its separating part is not slowed, the rest is. */
+    in.may_retreat = 1;
+    in.v = v3(-0.1, 0.2, 0.0);
+    safety_apply(&p, 0.155, 0.13, 0.23, &in, &o);
+    near3(o.v, v3(-0.1, 0.05, 0), 1e-12);
+    /* Beyond d_slow: untouched. */
+    in.may_retreat = 0;
+    in.v = v3(0.1, 0, 0);
+    safety_apply(&p, 0.30, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_OK);
+    near3(o.v, in.v, 0);
+    near3(o.w, in.w, 0);
+    assert_true(o.scale == 1.0);
+}
+
+static void test_stale_and_link(void **st)
+{
+    (void)st;
+    safety_params_t p = params();
+    safety_arm_in_t in;
+    make_in(&in, q_ok);
+    safety_out_t o;
+    in.state_age = 0.11;
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "stale arm state");
+    assert_true(v3_norm(o.v) == 0.0);
+    in.state_age = INFINITY;                  /* never received */
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    in.state_age = 0.01;
+    in.det_age = 1.5;
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "stale detections");
+    in.uses_vision = 0;                       /* carrying or homing: vision not needed */
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_OK);
+    in.arm_ok = 0;
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "arm not ready");
+    assert_true(v3_norm(o.v) == 0.0 && v3_norm(o.w) == 0.0);
+    /* NaN command: zero, never NaN out. */
+    make_in(&in, q_ok);
+    in.v.x = NAN;
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_true(v3_isfinite(o.v) && v3_isfinite(o.w));
+}
+
+static void test_workspace(void **st)
+{
+    (void)st;
+    safety_params_t p = params();
+    safety_arm_in_t in;
+    make_in(&in, q_ok);
+    safety_out_t o;
+    in.w = v3(0, 0, 0);
+    /* 1 cm below the top face moving up at 0.2 m/s: allowed 0.01 / 0.25 s = 0.04 m/s. */
+    in.r = v3(0.2, 0.0, p.ws_max.z - 0.01);
+    in.v = v3(0.05, 0.0, 0.2);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    near3(o.v, v3(0.05, 0.0, 0.04), 1e-12);
+    assert_int_equal(o.level, SAFETY_SLOW);
+    assert_string_equal(o.reason, "workspace boundary");
+    /* Outside below the floor: no further down, moving back in is allowed. */
+    in.r = v3(0.2, 0.0, p.ws_min.z - 0.01);
+    in.v = v3(0.0, 0.0, -0.1);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    near3(o.v, v3(0, 0, 0), 1e-12);
+    in.v = v3(0.0, 0.0, 0.1);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    near3(o.v, v3(0, 0, 0.1), 1e-12);
+}
+
+static void test_joint_limit(void **st)
+{
+    (void)st;
+    safety_params_t p = params();
+    safety_arm_in_t in;
+    double q[6];
+    memcpy(q, q_ok, sizeof q);
+    q[5] = 2.60 - 0.03;                        /* joint 6, 0.03 rad from its limit */
+    make_in(&in, q);
+    safety_out_t o;
+    /* Tool down: +omega_z turns q6 by -omega_z. Turning toward the limit: -z. */
+    in.v = v3(0, 0, 0);
+    in.w = v3(0, 0, -0.5);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_SLOW);
+    assert_string_equal(o.reason, "near joint limit");
+    {
+        double J0[6][KIN_NJ], qd0[6], qd1[6];
+        kin_jacobian(q, KIN_TOOL_GRIPPER, J0);
+        safety_joint_rates(J0, in.v, in.w, qd0);
+        safety_joint_rates(J0, o.v, o.w, qd1);
+        assert_true(qd0[5] > 0.1);                               /* it did push joint 6 up */
+        /* scaled by 0.2 (2 % slack: the damped least squares round trip) */
+        assert_true(qd1[5] <= qd0[5] * 0.03 / 0.15 * 1.02);
+        assert_true(v3_norm(o.w) <= 0.5 + 1e-12);
+    }
+    /* Turning away: untouched. */
+    in.w = v3(0, 0, 0.5);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_OK);
+    near3(o.w, in.w, 1e-12);
+    /* Exactly at the limit, pushing further: that joint does not move. */
+    q[5] = 2.60;
+    make_in(&in, q);
+    in.v = v3(0, 0, 0);
+    in.w = v3(0, 0, -0.5);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    double qd[6];
+    double J[6][KIN_NJ];
+    kin_jacobian(q, KIN_TOOL_GRIPPER, J);
+    safety_joint_rates(J, o.v, o.w, qd);
+    assert_true(qd[5] < 1e-6);
+}
+
+static void test_singularity(void **st)
+{
+    (void)st;
+    safety_params_t p;
+    safety_defaults(&p);
+    safety_arm_in_t in;
+    /* Stretched straight up: q2 = q3 = 0 is a boundary singularity of the Gen3 Lite. */
+    double q[6] = { 0.0, 0.0, 0.0, 0.0, 0.0, 0.0 };
+    make_in(&in, q);
+    safety_out_t o;
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_true(o.manip < p.manip_slow);
+    double s = p.manip_min_scale + (1 - p.manip_min_scale) * o.manip / p.manip_slow;
+    assert_true(fabs(o.scale - s) < 1e-9);
+    assert_true(o.level == SAFETY_SLOW);
+    /* A comfortable pose is not slowed. */
+    make_in(&in, q_ok);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_true(o.manip > p.manip_slow);
+    assert_int_equal(o.level, SAFETY_OK);
+}
+
+static void test_defaults_match_config(void **st)
+{
+    (void)st;
+    duet_config_t cfg;
+    char err[512];
+    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    safety_params_t p;
+    safety_defaults(&p);
+    assert_true(p.link_clearance == cfg.safety.link_clearance);
+    assert_true(p.reaction_time == cfg.safety.reaction_time);
+    assert_true(p.stopping_time == cfg.safety.stopping_time);
+    assert_true(p.stopping_distance == cfg.safety.stopping_distance);
+    assert_true(p.position_uncertainty == cfg.safety.position_uncertainty);
+    assert_true(p.slow_margin == cfg.safety.slow_margin);
+    assert_true(p.retreat_speed == cfg.safety.retreat_speed);
+    assert_true(p.state_max_age == cfg.safety.state_max_age);
+    assert_true(p.det_max_age == cfg.safety.det_max_age);
+    assert_true(p.ws_horizon == cfg.safety.ws_horizon);
+    assert_true(p.joint_margin == cfg.safety.joint_margin);
+    assert_true(p.manip_slow == cfg.safety.manip_slow);
+    assert_true(p.manip_min_scale == cfg.safety.manip_min_scale);
+    assert_true(v3_dist(p.ws_min, cfg.limits.workspace_min) == 0.0);
+    assert_true(v3_dist(p.ws_max, cfg.limits.workspace_max) == 0.0);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_protective_separation),
+        cmocka_unit_test(test_stop_below_dstop),
+        cmocka_unit_test(test_slow_between),
+        cmocka_unit_test(test_stale_and_link),
+        cmocka_unit_test(test_workspace),
+        cmocka_unit_test(test_joint_limit),
+        cmocka_unit_test(test_singularity),
+        cmocka_unit_test(test_defaults_match_config),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
