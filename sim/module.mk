@@ -20,9 +20,9 @@ $(B)/bin/duet-sim: EXTRA_LDLIBS += $(SIM_LDLIBS)
 SIM_UNIT_TESTS := $(patsubst test/unit/%.c,$(B)/test/%,$(wildcard test/unit/test_sim_*.c))
 $(SIM_UNIT_TESTS): $(LIB_SIM) $(SIM_RENDER_LIB)
 $(SIM_UNIT_TESTS): EXTRA_LDLIBS += $(SIM_LDLIBS)
+# Integration tests (real processes) spawn duet-sim and the production duet-kortex.
 SIM_INTEG_TESTS := $(patsubst test/integration/%.c,$(B)/test/%,$(wildcard test/integration/test_sim_*.c))
-$(SIM_INTEG_TESTS): $(LIB_SIM) $(SIM_RENDER_LIB)
-$(SIM_INTEG_TESTS): EXTRA_LDLIBS += $(SIM_LDLIBS)
+$(SIM_INTEG_TESTS): | $(B)/bin/duet-sim $(B)/bin/duet-kortex
 
 BENCHES += $(B)/bench/bench_sim
 $(B)/bench/bench_sim: $(call objs_of,tools/bench/bench_sim.c) $(LIB_SIM) $(SIM_RENDER_LIB) $(C_LIBS)

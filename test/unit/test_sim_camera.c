@@ -183,8 +183,8 @@ static void test_determinism(void **state)
 static void test_scenario_files(void **state)
 {
     (void)state;
-    const char *files[] = { "config/scenarios/mixed6.cfg", "config/scenarios/conflict2.cfg",
-                            "config/scenarios/single_nut.cfg" };
+    const char *files[] = { "config/scenarios/mixed6.conf", "config/scenarios/conflict2.conf",
+                            "config/scenarios/single_nut.conf" };
     for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
         scenario_t s;
         char err[256];
