@@ -417,6 +417,9 @@ int main(int argc, char **argv)
     kortex_client_callbacks_t kcb;
     char err[320];
     int i;
+    duet_twist_cmd_t_subscription_t *sub_twist;
+    duet_gripper_cmd_t_subscription_t *sub_gripper;
+    duet_arm_action_t_subscription_t *sub_action;
 
     for (i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--arm") == 0 && i + 1 < argc) arm_name = argv[++i];
@@ -470,14 +473,11 @@ int main(int argc, char **argv)
         lcm_destroy(g.lcm);
         return 2;
     }
-    {
-        duet_twist_cmd_t_subscription_t *st =
-            duet_twist_cmd_t_subscribe(g.lcm, bus_ch_arm_twist(g.arm), on_twist, NULL);
-        duet_gripper_cmd_t_subscribe(g.lcm, bus_ch_arm_gripper(g.arm), on_gripper, NULL);
-        duet_arm_action_t_subscribe(g.lcm, bus_ch_arm_action(g.arm), on_action, NULL);
-        /* Only the newest twists matter; a short queue bounds the staleness. */
-        duet_twist_cmd_t_subscription_set_queue_capacity(st, 8);
-    }
+    sub_twist = duet_twist_cmd_t_subscribe(g.lcm, bus_ch_arm_twist(g.arm), on_twist, NULL);
+    sub_gripper = duet_gripper_cmd_t_subscribe(g.lcm, bus_ch_arm_gripper(g.arm), on_gripper, NULL);
+    sub_action = duet_arm_action_t_subscribe(g.lcm, bus_ch_arm_action(g.arm), on_action, NULL);
+    /* Only the newest twists matter; a short queue bounds the staleness. */
+    duet_twist_cmd_t_subscription_set_queue_capacity(sub_twist, 8);
     clock_rate_init(&g.rate, g.cfg.kortex.feedback_hz);
     bus_heartbeat_set(&g.hb, DUET_HEARTBEAT_T_STARTING, "connecting to %s:%d", kp.host, kp.port);
     log_info("arm %s at %s:%d; deadman %.0f ms; limits %.2f m/s %.2f rad/s", bus_arm_name(g.arm),
@@ -527,6 +527,9 @@ int main(int argc, char **argv)
     kortex_client_poll(g.kc, 0);
     kortex_client_destroy(g.kc);
     bus_heartbeat_set(&g.hb, DUET_HEARTBEAT_T_STOPPING, "stopping");
+    duet_twist_cmd_t_unsubscribe(g.lcm, sub_twist);
+    duet_gripper_cmd_t_unsubscribe(g.lcm, sub_gripper);
+    duet_arm_action_t_unsubscribe(g.lcm, sub_action);
     lcm_destroy(g.lcm);
     return 0;
 }
