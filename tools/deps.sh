@@ -16,6 +16,7 @@ PKGS=(
   libfcl-dev                        # segment distance benchmark only
   libopencv-dev                     # detector (OpenCV 4.6 DNN)
   zlib1g-dev libpng-dev             # depth frame compression
+  libjpeg-dev                       # CAMERA colour frames as JPEG (duet-sim)
   clang libclang-rt-14-dev          # libFuzzer with ASan/UBSan
   default-jre-headless default-jdk-headless libjchart2d-java  # lcm-spy and its type jar
   xvfb                              # lcm-spy without a display
