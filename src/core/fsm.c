@@ -38,6 +38,7 @@ void fsm_init(fsm_arm_t arms[2])
         a->zcon.kind = IAPF_Z_NONE;
         a->zcon.z_lo = a->zcon.z_hi = a->zcon.k_z = a->zcon.v_lift = 0.0;
         a->gripper_cmd = 0.0;
+        a->grip_prev = 0.0;
         a->waiting = a->uses_vision = 0;
         a->event = FSM_EV_NONE;
     }
@@ -184,6 +185,7 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
             if (dwell(a, v3_dist(in->tool, a->target) < p->grasp_tol, p->dwell_ticks)) {
                 a->phase = FSM_GRIP_CLOSE;
                 a->timer = a->dwell = 0;
+                a->grip_prev = in->gripper;
             } else if (a->pick_ticks > p->pick_timeout_ticks) {
                 /* Could not get down to it: lift away empty. */
                 a->phase = FSM_GRIP_LIFT;
@@ -192,15 +194,20 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
                 a->event = FSM_EV_GRASP_FAILED;
             }
             break;
-        case FSM_GRIP_CLOSE:
+        case FSM_GRIP_CLOSE: {
+            /* Decide once the fingers have stopped (on the part or fully closed), or at
+             * the latest after gripper_max_ticks. */
+            int still = fabs(in->gripper - a->grip_prev) < 0.002;
+            a->grip_prev = in->gripper;
             if (a->timer >= p->gripper_max_ticks ||
-                (a->timer >= p->gripper_settle_ticks)) {
+                (a->timer >= p->gripper_settle_ticks && dwell(a, still, p->dwell_ticks))) {
                 a->grasped = in->gripper < p->gripper_empty;
                 a->event = a->grasped ? FSM_EV_GRASPED : FSM_EV_GRASP_FAILED;
                 a->phase = FSM_GRIP_LIFT;
                 a->timer = a->dwell = 0;
             }
             break;
+        }
         case FSM_GRIP_LIFT:
         default:
             if (in->tool.z >= a->target.z + p->lift_height - p->lift_tol ||

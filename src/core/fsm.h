@@ -83,6 +83,7 @@ typedef struct {
     int    timer;            /* ticks in the current state/phase */
     int    pick_ticks;       /* ticks since PICK_LOCK began */
     int    grasped;          /* 1 when holding an object */
+    double grip_prev;        /* gripper reading of the previous tick (CLOSE) */
     int    object_id;        /* -1 when none */
     v3_t   target;           /* latched grasp point */
     double target_yaw;

@@ -1,0 +1,360 @@
+/* fsm: the upgrade_lock table against an independent oracle, symmetry, the scenarios of
+ * the brief (both arms heading for the shared region, both reaching PLACE together, an
+ * object vanishing mid-pick, gripper sequencing, a failed grasp), the transition point,
+ * and a randomized 10^5-tick run: never two lock holders, never a state with no way
+ * forward, and every arm keeps making progress. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <string.h>
+
+#include "core/fsm.h"
+
+static uint64_t rng = 0xD1B54A32D192ED03ull;
+static double urand(double lo, double hi)
+{
+    rng ^= rng >> 12;
+    rng ^= rng << 25;
+    rng ^= rng >> 27;
+    return lo + (hi - lo) * ((double)((rng * 0x2545F4914F6CDD1Dull) >> 11) * (1.0 / 9007199254740992.0));
+}
+
+/* Oracle written from paper.md section 6, independently of fsm.c. */
+static int oracle(int s0, int s1, double d0, double d1)
+{
+    int crit0 = s0 == 2 || s0 == 3 || s0 == 5 || s0 == 6;
+    int crit1 = s1 == 2 || s1 == 3 || s1 == 5 || s1 == 6;
+    int want0 = s0 == 1 || s0 == 4, want1 = s1 == 1 || s1 == 4;
+    if (crit0 || crit1)
+        return -1;
+    if (want0 && want1)
+        return d1 < d0 ? 1 : 0;
+    return want0 ? 0 : (want1 ? 1 : -1);
+}
+
+static void test_upgrade_table(void **st)
+{
+    (void)st;
+    const double dists[3][2] = { { 0.1, 0.2 }, { 0.2, 0.1 }, { 0.15, 0.15 } };
+    for (int a = 0; a < FSM_NSTATES; a++)
+        for (int b = 0; b < FSM_NSTATES; b++)
+            for (int k = 0; k < 3; k++) {
+                fsm_state_t s[2] = { (fsm_state_t)a, (fsm_state_t)b };
+                int got = fsm_upgrade_lock(s, dists[k]);
+                assert_int_equal(got, oracle(a, b, dists[k][0], dists[k][1]));
+                /* Symmetry: swapping the arms mirrors the answer (except exact ties,
+                 * which go to the left arm either way). */
+                fsm_state_t sw[2] = { (fsm_state_t)b, (fsm_state_t)a };
+                double dw[2] = { dists[k][1], dists[k][0] };
+                int got_sw = fsm_upgrade_lock(sw, dw);
+                if (k < 2)
+                    assert_int_equal(got_sw, got < 0 ? -1 : 1 - got);
+            }
+    /* The published both-in-PLACE asymmetry is gone: PLACE/PLACE picks the nearer. */
+    fsm_state_t pp[2] = { FSM_PLACE, FSM_PLACE };
+    double d_r[2] = { 0.3, 0.1 }, d_l[2] = { 0.1, 0.3 };
+    assert_int_equal(fsm_upgrade_lock(pp, d_r), 1);
+    assert_int_equal(fsm_upgrade_lock(pp, d_l), 0);
+    double dn[2] = { NAN, 0.3 };
+    assert_int_equal(fsm_upgrade_lock(pp, dn), 1);   /* NaN distance loses */
+    assert_true(fsm_is_critical(FSM_GRIP) && !fsm_is_critical(FSM_PLACE));
+    assert_string_equal(fsm_state_name(FSM_PLACE_LOCK), "PLACE_LOCK");
+}
+
+static fsm_params_t P;
+
+static void inputs(fsm_arm_in_t in[2])
+{
+    memset(in, 0, 2 * sizeof in[0]);
+    in[0].home = v3(0.165, -0.07, 0.20);
+    in[0].drop = v3(0.218, -0.15, 0.20);
+    in[0].base = v3(0, 0, 0);
+    in[1].home = v3(0.596, -0.07, 0.20);
+    in[1].drop = v3(0.543, -0.15, 0.20);
+    in[1].base = v3(0.761, 0, 0);
+    for (int i = 0; i < 2; i++) {
+        in[i].tool = in[i].home;
+        in[i].object_id = -1;
+    }
+}
+
+static void setup_params(void)
+{
+    fsm_defaults(&P);
+    P.gripper_settle_ticks = 3;
+    P.gripper_max_ticks = 10;
+    P.dwell_ticks = 2;
+}
+
+/* Both arms get targets near the middle of the table in the same tick. */
+static void test_shared_region(void **st)
+{
+    (void)st;
+    setup_params();
+    fsm_arm_t a[2];
+    fsm_init(a);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    in[0].target_valid = in[1].target_valid = 1;
+    in[0].object_id = 10;
+    in[1].object_id = 11;
+    in[0].target = v3(0.36, 0.00, 0.01);   /* left's tool is nearer its target */
+    in[1].target = v3(0.42, 0.02, 0.01);
+    in[1].tool = v3(0.65, 0.1, 0.2);
+    fsm_step(&P, a, in);                    /* IDLE -> PICK, then the lock */
+    assert_int_equal(a[0].event, FSM_EV_STARTED);
+    assert_int_equal(a[0].state, FSM_PICK_LOCK);
+    assert_int_equal(a[1].state, FSM_PICK);
+    assert_true(a[1].waiting && !a[0].waiting);
+    /* The waiting arm's goal keeps the clearance from the other's goal. */
+    double h = hypot(a[1].goal.x - a[0].task_goal.x, a[1].goal.y - a[0].task_goal.y);
+    assert_true(h >= P.transition_clearance - 1e-9 || v3_dist(a[1].goal, in[1].home) < 1e-12);
+    assert_true(a[0].zcon.kind == IAPF_Z_FLOOR);
+    assert_true(fabs(a[0].goal.z - (0.01 + P.approach_height)) < 1e-12);
+    /* Next tick nothing changes hands. */
+    fsm_step(&P, a, in);
+    assert_int_equal(a[0].state, FSM_PICK_LOCK);
+    assert_int_equal(a[1].state, FSM_PICK);
+}
+
+/* Run arm 0 through a full pick with an ideal tool and gripper; arm 1 waits. */
+static void test_pick_sequence_and_gripper(void **st)
+{
+    (void)st;
+    setup_params();
+    fsm_arm_t a[2];
+    fsm_init(a);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    in[0].target_valid = 1;
+    in[0].object_id = 5;
+    in[0].target = v3(0.30, -0.10, 0.01);
+    in[0].target_yaw = 0.4;
+    in[0].tool_yaw = 0.4;
+    int seen[FSM_NSTATES] = { 0 }, grasped = 0, placed = 0;
+    for (int k = 0; k < 400 && !placed; k++) {
+        fsm_step(&P, a, in);
+        seen[a[0].state] = 1;
+        /* Ideal arm: the tool is where the goal was; the gripper follows in 2 ticks,
+         * and stops at 0.6 on the part. */
+        in[0].tool = a[0].goal;
+        double g = a[0].gripper_cmd;
+        if (a[0].state == FSM_GRIP && a[0].phase == FSM_GRIP_CLOSE && g > 0.6)
+            g = 0.6;
+        in[0].gripper += (g - in[0].gripper) * 0.5;
+        if (a[0].state == FSM_GRIP && a[0].phase == FSM_GRIP_DESCEND)
+            assert_true(a[0].gripper_cmd == 0.0);        /* open while descending */
+        if (a[0].event == FSM_EV_GRASPED)
+            grasped = 1;
+        if (a[0].event == FSM_EV_PLACED)
+            placed = 1;
+        if (a[0].state == FSM_PLACE_LOCK || a[0].state == FSM_PLACE)
+            assert_true(a[0].gripper_cmd == 1.0);        /* holding */
+        assert_false(fsm_is_critical(a[0].state) && fsm_is_critical(a[1].state));
+    }
+    assert_true(grasped && placed);
+    for (int s = FSM_PICK_LOCK; s <= FSM_DONE; s++)
+        if (s != FSM_PLACE)   /* PLACE -> PLACE_LOCK happens inside one tick when free */
+            assert_true(seen[s]);
+}
+
+/* A grasp that closes on nothing: lift, DONE, never PLACE. */
+static void test_failed_grasp(void **st)
+{
+    (void)st;
+    setup_params();
+    fsm_arm_t a[2];
+    fsm_init(a);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    in[0].target_valid = 1;
+    in[0].object_id = 5;
+    in[0].target = v3(0.30, -0.10, 0.01);
+    int failed = 0;
+    for (int k = 0; k < 400; k++) {
+        fsm_step(&P, a, in);
+        in[0].tool = a[0].goal;
+        in[0].gripper += (a[0].gripper_cmd - in[0].gripper) * 0.5;   /* closes fully */
+        assert_true(a[0].state != FSM_PLACE && a[0].state != FSM_PLACE_LOCK);
+        if (a[0].event == FSM_EV_GRASP_FAILED)
+            failed = 1;
+        if (failed && a[0].state == FSM_IDLE) {
+            in[0].target_valid = 0;
+            break;
+        }
+    }
+    assert_true(failed);
+    assert_int_equal(a[0].state, FSM_IDLE);
+}
+
+/* The object vanishes mid-pick: the arm gives up, releases the lock, the other arm
+ * (waiting in PICK) gets it. */
+static void test_vanish_mid_pick(void **st)
+{
+    (void)st;
+    setup_params();
+    fsm_arm_t a[2];
+    fsm_init(a);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    in[0].target_valid = in[1].target_valid = 1;
+    in[0].object_id = 1;
+    in[1].object_id = 2;
+    in[0].target = v3(0.33, 0.0, 0.01);
+    in[1].target = v3(0.43, 0.0, 0.01);
+    in[1].tool = v3(0.7, 0.2, 0.2);
+    fsm_step(&P, a, in);
+    assert_int_equal(a[0].state, FSM_PICK_LOCK);
+    assert_int_equal(a[1].state, FSM_PICK);
+    in[0].target_valid = 0;                       /* gone (alloc released it) */
+    fsm_step(&P, a, in);
+    assert_int_equal(a[0].event, FSM_EV_ABORTED);
+    assert_int_equal(a[0].state, FSM_DONE);
+    assert_int_equal(a[1].state, FSM_PICK_LOCK);  /* the same tick */
+    fsm_step(&P, a, in);
+    assert_int_equal(a[0].state, FSM_IDLE);
+    assert_true(v3_dist(a[0].goal, in[0].home) < 1e-12);
+    /* A target that changes identity under an arm also aborts the pick. */
+    in[0].target_valid = 1;
+    in[0].object_id = 7;
+    fsm_step(&P, a, in);
+    assert_int_equal(a[0].state, FSM_PICK);       /* waits: the right arm holds the lock */
+    in[0].object_id = 8;
+    fsm_step(&P, a, in);
+    assert_int_equal(a[0].event, FSM_EV_ABORTED);
+}
+
+/* Both arms arrive in PLACE in the same tick: exactly one gets PLACE_LOCK, the nearer. */
+static void test_both_place_together(void **st)
+{
+    (void)st;
+    setup_params();
+    fsm_arm_t a[2];
+    fsm_init(a);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    for (int side = 0; side < 2; side++) {
+        fsm_init(a);
+        for (int i = 0; i < 2; i++) {
+            a[i].state = FSM_GRIP;
+            a[i].phase = FSM_GRIP_LIFT;
+            a[i].grasped = 1;
+            a[i].object_id = i;
+            a[i].target = v3(0.35 + 0.05 * i, 0.0, 0.01);
+            in[i].tool = v3(a[i].target.x, 0.0, 0.2);   /* both lifted */
+        }
+        /* Make `side` the nearer to its drop. */
+        in[side].tool = v3(in[side].drop.x, in[side].drop.y + 0.05, 0.2);
+        fsm_step(&P, a, in);
+        assert_true(fsm_is_critical(a[side].state));
+        assert_int_equal(a[side].state, FSM_PLACE_LOCK);
+        assert_int_equal(a[1 - side].state, FSM_PLACE);
+        assert_true(a[1 - side].waiting);
+    }
+}
+
+static void test_transition_point(void **st)
+{
+    (void)st;
+    setup_params();
+    v3_t home = v3(0.165, -0.07, 0.2), base = v3(0, 0, 0);
+    /* Other arm far away: go all the way (within reach). */
+    v3_t q = fsm_transition_point(&P, home, v3(0.25, -0.05, 0.1), base, v3(0.7, 0.3, 0.1), v3(0.7, 0.3, 0.2));
+    assert_true(fabs(q.x - 0.25) < 1e-12 && fabs(q.y + 0.05) < 1e-12 && q.z == 0.2);
+    /* Other arm's goal near ours: stop short by the clearance. */
+    q = fsm_transition_point(&P, home, v3(0.45, 0.0, 0.1), base, v3(0.47, 0.0, 0.1), v3(0.6, 0, 0.2));
+    assert_true(hypot(q.x - 0.47, q.y) >= P.transition_clearance - 1e-12);
+    assert_true(hypot(q.x, q.y) <= P.transition_reach + 1e-12);
+    /* Nothing fits: home. */
+    q = fsm_transition_point(&P, home, v3(0.2, 0.0, 0.1), base, v3(0.17, -0.07, 0.1), v3(0.6, 0, 0.2));
+    assert_true(v3_dist(q, home) == 0.0);
+}
+
+/* Randomized: two arms, random targets appearing and vanishing, tools moving a random
+ * fraction toward their goals, grippers lagging, for 10^5 ticks. */
+static void test_randomized(void **st)
+{
+    (void)st;
+    setup_params();
+    P.pick_timeout_ticks = 400;
+    fsm_arm_t a[2];
+    fsm_init(a);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    int next_id = 100;
+    int since_change[2] = { 0, 0 }, max_still[2] = { 0, 0 };
+    fsm_state_t prev[2] = { FSM_IDLE, FSM_IDLE };
+    long placed = 0, aborted = 0, locks = 0;
+    for (long k = 0; k < 100000; k++) {
+        for (int i = 0; i < 2; i++) {
+            /* New targets for idle arms; occasional vanishing (before GRIP). */
+            if (!in[i].target_valid && urand(0, 1) < 0.05) {
+                in[i].target_valid = 1;
+                in[i].object_id = next_id++;
+                in[i].target = v3(urand(0.2, 0.55), urand(-0.25, 0.25), 0.01);
+                in[i].target_yaw = urand(-3, 3);
+            } else if (in[i].target_valid && urand(0, 1) < 0.002) {
+                in[i].target_valid = 0;
+            }
+            if (in[i].target_valid && urand(0, 1) < 0.3)
+                in[i].target = v3_add(in[i].target, v3(urand(-1e-3, 1e-3), urand(-1e-3, 1e-3), 0));
+        }
+        fsm_step(&P, a, in);
+        /* Invariant 1: at most one lock holder. */
+        assert_false(fsm_is_critical(a[0].state) && fsm_is_critical(a[1].state));
+        /* Invariant 2: no state with no way forward: if nobody holds the lock, nobody
+         * may be left asking for it. */
+        if (!fsm_is_critical(a[0].state) && !fsm_is_critical(a[1].state))
+            assert_false(a[0].state == FSM_PICK || a[0].state == FSM_PLACE ||
+                         a[1].state == FSM_PICK || a[1].state == FSM_PLACE);
+        for (int i = 0; i < 2; i++) {
+            if (a[i].event == FSM_EV_PLACED || a[i].event == FSM_EV_GRASP_FAILED ||
+                a[i].event == FSM_EV_ABORTED) {
+                placed += a[i].event == FSM_EV_PLACED;
+                aborted += a[i].event == FSM_EV_ABORTED;
+                in[i].target_valid = 0;   /* allocation drops the claim */
+            }
+            if (a[i].state == FSM_PICK_LOCK && prev[i] != FSM_PICK_LOCK)
+                locks++;
+            since_change[i] = a[i].state == prev[i] ? since_change[i] + 1 : 0;
+            if (since_change[i] > max_still[i])
+                max_still[i] = since_change[i];
+            prev[i] = a[i].state;
+            /* Move: a random fraction of the way to the goal (never quite arriving
+             * sometimes); the yaw follows; the gripper lags and stops on a part. */
+            double f = urand(0.0, 0.6);
+            in[i].tool = v3_add(in[i].tool, v3_scale(v3_sub(a[i].goal, in[i].tool), f));
+            in[i].tool_yaw = a[i].goal_yaw;
+            double g = a[i].gripper_cmd;
+            if (a[i].state == FSM_GRIP && a[i].phase == FSM_GRIP_CLOSE && urand(0, 1) < 0.9 && g > 0.6)
+                g = 0.6;
+            in[i].gripper += (g - in[i].gripper) * urand(0.1, 0.5);
+        }
+    }
+    /* Progress: many objects placed by both arms together, and no arm stuck in a state
+     * longer than the bounded timeouts allow. */
+    assert_true(placed > 1000);
+    assert_true(locks > 1000);
+    for (int i = 0; i < 2; i++)
+        assert_true(max_still[i] < 2000);
+    (void)aborted;
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_upgrade_table),
+        cmocka_unit_test(test_shared_region),
+        cmocka_unit_test(test_pick_sequence_and_gripper),
+        cmocka_unit_test(test_failed_grasp),
+        cmocka_unit_test(test_vanish_mid_pick),
+        cmocka_unit_test(test_both_place_together),
+        cmocka_unit_test(test_transition_point),
+        cmocka_unit_test(test_randomized),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
