@@ -18,6 +18,7 @@
 #define SCRATCH_CAP  (64 * 1024)  /* one response payload */
 #define MAX_SUBS     4            /* ActionTopic subscriptions per connection */
 #define FRAMES_PER_POLL 256       /* per connection, so one client cannot starve others */
+#define LOGIN_TIMEOUT_US 10000000 /* a connection that never logs in gives its slot back */
 
 typedef struct {
     int              fd;          /* -1: free slot */
@@ -580,8 +581,15 @@ static void check_timers(kortex_server_t *s, int64_t now)
     for (i = 0; i < s->p.max_conn; i++) {
         conn_t *c = &s->c[i];
         int64_t quiet;
-        if (c->fd < 0 || !c->logged_in) continue;
+        if (c->fd < 0) continue;
         quiet = now - c->last_rx_us;
+        if (!c->logged_in) {
+            if (quiet > LOGIN_TIMEOUT_US) {
+                s->st.rejected++;
+                close_conn(s, i);
+            }
+            continue;
+        }
         if (c->session_timeout_ms && quiet > (int64_t)c->session_timeout_ms * 1000) {
             close_session(s, i);
             continue;

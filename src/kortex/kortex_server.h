@@ -23,7 +23,8 @@
  * - connection inactivity: when a session has sent nothing for its
  *   connection_inactivity_timeout, on_inactivity() is called once ("stop what this
  *   session started"); it is also called when a session's connection closes or the
- *   session is closed. session_inactivity_timeout closes the session.
+ *   session is closed. session_inactivity_timeout closes the session. A connection
+ *   that sends nothing for 10 s without a session is closed (its slot is freed).
  *
  * Units on the callbacks are the wire's: m, m/s, deg, deg/s (see kortex_codec.h).
  */
