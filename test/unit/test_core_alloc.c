@@ -1,0 +1,258 @@
+/* alloc: confirmation, claims by class and by nearest free arm (each object to exactly
+ * one arm), tracking by position across frames and flicker, release on vanish and on
+ * failure with bounded retries, held tracks, region filter, capacity. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <string.h>
+
+#include "common/config.h"
+#include "core/alloc.h"
+
+#define BOLT 0
+#define NUT 1
+#define S 1000000LL /* us */
+
+static alloc_det_t det(double x, double y, int cls)
+{
+    alloc_det_t d;
+    d.xyz = v3(x, y, 0.01);
+    d.yaw = 0.3;
+    d.size = 0.02;
+    d.cls = cls;
+    return d;
+}
+
+static alloc_t A;
+
+static void init(alloc_mode_t mode)
+{
+    alloc_params_t p;
+    alloc_defaults(&p);
+    p.mode = mode;
+    alloc_init(&A, &p);
+}
+
+static void frames(const alloc_det_t *d, int n, int64_t t0, int count)
+{
+    for (int k = 0; k < count; k++)
+        alloc_update(&A, d, n, t0 + k * 50000);
+}
+
+static const v3_t tools[2] = { { 0.165, -0.07, 0.2 }, { 0.596, -0.07, 0.2 } };
+static const int both[2] = { 1, 1 };
+
+static void test_confirm_then_class_claims(void **st)
+{
+    (void)st;
+    init(ALLOC_BY_CLASS);
+    alloc_det_t d[2] = { det(0.40, 0.10, BOLT), det(0.35, -0.10, NUT) };
+    int id[2];
+    frames(d, 2, 0, 2);                     /* two sightings: not yet confirmed */
+    alloc_assign(&A, both, tools, 100000, id);
+    assert_int_equal(id[0], -1);
+    assert_int_equal(id[1], -1);
+    frames(d, 2, 100000, 1);                /* third: confirmed */
+    alloc_assign(&A, both, tools, 150000, id);
+    const alloc_track_t *l = alloc_get(&A, id[0]), *r = alloc_get(&A, id[1]);
+    assert_non_null(l);
+    assert_non_null(r);
+    assert_int_equal(l->cls, NUT);          /* nuts left */
+    assert_int_equal(r->cls, BOLT);         /* bolts right */
+    assert_int_equal(l->owner, 0);
+    assert_int_equal(r->owner, 1);
+    /* A second call changes nothing: one claim per arm, one arm per object. */
+    int id2[2];
+    alloc_assign(&A, both, tools, 200000, id2);
+    assert_int_equal(id2[0], -1);
+    assert_int_equal(id2[1], -1);
+    assert_int_equal(alloc_claim_of(&A, 0), id[0]);
+    assert_int_equal(alloc_claim_of(&A, 1), id[1]);
+    assert_int_equal(alloc_known(&A), 2);
+}
+
+static void test_nearest_free_arm(void **st)
+{
+    (void)st;
+    init(ALLOC_NEAREST);
+    /* One object, both arms free: the nearer arm gets it, the other gets nothing. */
+    alloc_det_t d[1] = { det(0.45, -0.05, NUT) };
+    frames(d, 1, 0, 3);
+    int id[2];
+    alloc_assign(&A, both, tools, 200000, id);
+    assert_int_equal(id[0], -1);
+    assert_true(id[1] >= 0);
+    /* Two objects: each arm its nearest; only free arms claim. */
+    init(ALLOC_NEAREST);
+    alloc_det_t e[2] = { det(0.25, -0.05, BOLT), det(0.50, 0.0, BOLT) };
+    frames(e, 2, 0, 3);
+    int only_left[2] = { 1, 0 };
+    alloc_assign(&A, only_left, tools, 200000, id);
+    assert_true(id[0] >= 0 && id[1] == -1);
+    assert_true(fabs(alloc_get(&A, id[0])->xyz.x - 0.25) < 1e-9);
+    alloc_assign(&A, both, tools, 250000, id);
+    assert_true(id[1] >= 0 && fabs(alloc_get(&A, id[1])->xyz.x - 0.50) < 1e-9);
+}
+
+static void test_tracking_and_flicker(void **st)
+{
+    (void)st;
+    init(ALLOC_BY_CLASS);
+    alloc_det_t d[1] = { det(0.30, 0.0, NUT) };
+    frames(d, 1, 0, 3);
+    int id[2];
+    int left_only[2] = { 1, 0 };
+    alloc_assign(&A, left_only, tools, 150000, id);
+    int claim = id[0];
+    assert_true(claim >= 0);
+    /* The object drifts by 5 mm per frame: same track. */
+    for (int k = 0; k < 10; k++) {
+        alloc_det_t m = det(0.30 + 0.005 * k, 0.0, NUT);
+        alloc_update(&A, &m, 1, 200000 + k * 50000);
+    }
+    assert_int_equal(alloc_claim_of(&A, 0), claim);
+    assert_true(alloc_get(&A, claim)->xyz.x > 0.32);
+    /* Flicker: 1.5 s without a sighting (vanish timeout 2 s): claim kept. */
+    int lost[2];
+    alloc_expire(&A, 700000 + 1500000, lost);
+    assert_int_equal(lost[0], 0);
+    assert_int_equal(alloc_claim_of(&A, 0), claim);
+    /* A nut 10 cm away is another object; a bolt on top of the nut is too. */
+    alloc_det_t o[2] = { det(0.45, 0.0, NUT), det(alloc_get(&A, claim)->xyz.x, 0.0, BOLT) };
+    alloc_update(&A, o, 2, 2300000);
+    assert_int_equal(alloc_known(&A), 3);
+    /* Gone for good: released after the vanish timeout, a retry spent. */
+    alloc_expire(&A, 700000 + 2100000, lost);
+    assert_int_equal(lost[0], 1);
+    assert_int_equal(alloc_claim_of(&A, 0), -1);
+    assert_int_equal(alloc_get(&A, claim)->retries, 1);
+    /* Unclaimed and unseen past the forget timeout: dropped. */
+    alloc_expire(&A, 700000 + 5100000, NULL);
+    assert_null(alloc_get(&A, claim));
+}
+
+static void test_retries_bounded(void **st)
+{
+    (void)st;
+    init(ALLOC_BY_CLASS);
+    alloc_det_t d[1] = { det(0.30, 0.0, NUT) };
+    int64_t t = 0;
+    frames(d, 1, t, 3);
+    int left_only[2] = { 1, 0 }, id[2];
+    int first = -1;
+    for (int attempt = 0; attempt < 10; attempt++) {
+        t += 3 * S;   /* past the cooldown */
+        alloc_update(&A, d, 1, t);
+        alloc_assign(&A, left_only, tools, t, id);
+        if (attempt <= 3) {
+            assert_true(id[0] >= 0);
+            if (first < 0)
+                first = id[0];
+            assert_int_equal(id[0], first);          /* the same object, tracked */
+            alloc_fail(&A, id[0], t);
+            /* In cooldown: not claimable at once. */
+            alloc_assign(&A, left_only, tools, t + 1000, id);
+            assert_int_equal(id[0], -1);
+        } else {
+            assert_int_equal(id[0], -1);             /* abandoned after 3 retries */
+        }
+    }
+    assert_true(alloc_get(&A, first)->abandoned);
+    assert_int_equal(alloc_known(&A), 0);
+    /* Its detections do not spawn a fresh track while it is still tracked. */
+    alloc_update(&A, d, 1, t + 50000);
+    assert_int_equal(alloc_known(&A), 0);
+}
+
+static void test_hold_and_done(void **st)
+{
+    (void)st;
+    init(ALLOC_BY_CLASS);
+    alloc_det_t d[1] = { det(0.30, 0.0, NUT) };
+    frames(d, 1, 0, 3);
+    int left_only[2] = { 1, 0 }, id[2];
+    alloc_assign(&A, left_only, tools, 150000, id);
+    alloc_hold(&A, id[0], 1);
+    /* Held: never expires, and detections near it (the part in the fingers) are not
+     * new objects. */
+    int lost[2];
+    alloc_expire(&A, 60 * S, lost);
+    assert_int_equal(lost[0], 0);
+    alloc_update(&A, d, 1, 60 * S);
+    assert_int_equal(alloc_known(&A), 1);
+    alloc_done(&A, id[0]);
+    assert_null(alloc_get(&A, id[0]));
+    assert_int_equal((int)A.sorted, 1);
+    assert_int_equal(alloc_claim_of(&A, 0), -1);
+}
+
+static void test_region_reach_capacity(void **st)
+{
+    (void)st;
+    init(ALLOC_BY_CLASS);
+    alloc_det_t d[4] = { det(0.30, 0.0, 2),            /* reference class: ignored */
+                         det(0.30, 0.60, NUT),         /* off the table */
+                         det(0.30, 0.0, NUT), det(0.30, 0.0, NUT) };
+    d[3].xyz.z = 0.15;                                /* in the air (a held part) */
+    frames(d, 4, 0, 3);
+    assert_int_equal(alloc_known(&A), 1);
+    assert_true(A.ignored == 9);
+    /* Beyond reach of the left arm (0.48 m): never claimed by it. */
+    init(ALLOC_BY_CLASS);
+    alloc_det_t far[1] = { det(0.55, 0.20, NUT) };
+    frames(far, 1, 0, 3);
+    int id[2];
+    alloc_assign(&A, both, tools, 200000, id);
+    assert_int_equal(id[0], -1);
+    /* Capacity: 40 objects 4 cm apart fill the 32 slots, the rest are counted. */
+    init(ALLOC_BY_CLASS);
+    alloc_det_t many[40];
+    for (int k = 0; k < 40; k++)
+        many[k] = det(0.10 + 0.04 * (k % 10), -0.3 + 0.1 * (k / 10), k % 2);
+    alloc_update(&A, many, 40, 0);
+    assert_int_equal(alloc_known(&A), ALLOC_MAX_TRACKS);
+    assert_true(A.overflow == 8);
+    /* NULL or negative counts are harmless. */
+    alloc_update(&A, NULL, 5, 1);
+    alloc_update(&A, many, -3, 2);
+}
+
+static void test_defaults_match_config(void **st)
+{
+    (void)st;
+    duet_config_t cfg;
+    char err[512];
+    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    alloc_params_t p;
+    alloc_defaults(&p);
+    assert_true((int)p.mode == (cfg.control.alloc_mode == CONFIG_ALLOC_NEAREST));
+    assert_int_equal(p.arm_class[0], cfg.control.arm_class[0]);
+    assert_int_equal(p.arm_class[1], cfg.control.arm_class[1]);
+    assert_true(p.assoc_radius == cfg.control.assoc_radius);
+    assert_int_equal(p.confirm_hits, cfg.control.confirm_hits);
+    assert_true(p.vanish_timeout == cfg.control.vanish_timeout);
+    assert_true(p.forget_timeout == cfg.control.forget_timeout);
+    assert_true(p.retry_cooldown == cfg.control.retry_cooldown);
+    assert_int_equal(p.max_retries, cfg.control.max_retries);
+    assert_true(v3_dist(p.region_min, cfg.control.pick_min) == 0.0);
+    assert_true(v3_dist(p.region_max, cfg.control.pick_max) == 0.0);
+    assert_true(p.reach_max == cfg.control.reach_max);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_confirm_then_class_claims),
+        cmocka_unit_test(test_nearest_free_arm),
+        cmocka_unit_test(test_tracking_and_flicker),
+        cmocka_unit_test(test_retries_bounded),
+        cmocka_unit_test(test_hold_and_done),
+        cmocka_unit_test(test_region_reach_capacity),
+        cmocka_unit_test(test_defaults_match_config),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
