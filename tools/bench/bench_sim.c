@@ -10,6 +10,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 
 #include "common/clock.h"
 #include "common/config.h"
@@ -42,8 +43,16 @@ static void drive(simloop_t *s, double t)
     }
 }
 
+static double cpu_s(clockid_t id)
+{
+    struct timespec ts;
+    clock_gettime(id, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 typedef struct {
     double rtf, wall, step_us, render_ms;
+    double main_cpu, other_cpu;  /* s of CPU: simulation thread, encoder thread */
     int collisions;
     int64_t frames;
     double dmin;
@@ -69,6 +78,7 @@ static int run(const duet_config_t *cfg, int camera, double sim_s, result_t *r)
     int64_t render_us = 0, frames = 0;
     double dmin = 1e9;
     int64_t t0 = clock_mono_us();
+    double c0 = cpu_s(CLOCK_THREAD_CPUTIME_ID), p0 = cpu_s(CLOCK_PROCESS_CPUTIME_ID);
     for (int i = 0; i < steps; i++) {
         if (i % 10 == 0)
             drive(&s, simloop_time(&s));
@@ -88,6 +98,8 @@ static int run(const duet_config_t *cfg, int camera, double sim_s, result_t *r)
         }
     }
     sim_camera_flush(s.cam);
+    r->main_cpu = cpu_s(CLOCK_THREAD_CPUTIME_ID) - c0;
+    r->other_cpu = cpu_s(CLOCK_PROCESS_CPUTIME_ID) - p0 - r->main_cpu;
     r->wall = (double)(clock_mono_us() - t0) * 1e-6;
     r->rtf = simloop_time(&s) / r->wall;
     r->step_us = r->wall * 1e6 / steps;
@@ -119,8 +131,16 @@ int main(int argc, char **argv)
            base.step_us, base.collisions, base.dmin);
     printf("with camera 30 Hz:     rtf %.2f (%.1f us per step), %lld frames encoded, render+handoff %.2f ms per frame\n",
            cam.rtf, cam.step_us, (long long)cam.frames, cam.render_ms);
+    /* On a shared machine the wall-clock RTF depends on the load; the CPU time each
+     * thread needed gives the RTF with a core per thread (two threads). */
+    double busiest = cam.main_cpu > cam.other_cpu ? cam.main_cpu : cam.other_cpu;
+    double rtf_cpu = busiest > 0 ? sim_s / busiest : 0;
+    printf("CPU per sim second: simulation thread %.1f ms, encoder thread %.1f ms (physics only: %.1f ms)\n",
+           cam.main_cpu / sim_s * 1e3, cam.other_cpu / sim_s * 1e3, base.main_cpu / sim_s * 1e3);
+    printf("rtf with a free core per thread (sim s / busiest thread's CPU s): %.2f\n", rtf_cpu);
     printf("ratio rtf / baseline: %.2f; goal rtf >= 10\n", cam.rtf / base.rtf);
-    printf("BENCH sim rtf=%.2f rtf_physics_only=%.2f step_us=%.1f render_ms=%.2f frames=%lld collisions=%d\n", cam.rtf,
-           base.rtf, cam.step_us, cam.render_ms, (long long)cam.frames, cam.collisions);
+    printf("BENCH sim rtf=%.2f rtf_cpu=%.2f rtf_physics_only=%.2f step_us=%.1f render_ms=%.2f frames=%lld "
+           "collisions=%d\n",
+           cam.rtf, rtf_cpu, base.rtf, cam.step_us, cam.render_ms, (long long)cam.frames, cam.collisions);
     return 0;
 }
