@@ -1,0 +1,254 @@
+/* duet-control as a process over LCM (inside test/netns): scripted arm states and
+ * detections in, commands and PLANNER_STATUS checked: stop without arm states, a pick
+ * started for each arm with its twist in its own base (the right arm's rotated,
+ * Eq. 21), malformed input rejected and counted, stale feedback stopping both arms, a
+ * clean exit on SIGTERM. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "common/bus.h"
+#include "common/clock.h"
+#include "duet_arm_state_t.h"
+#include "duet_detection_list_t.h"
+#include "duet_gripper_cmd_t.h"
+#include "duet_heartbeat_t.h"
+#include "duet_planner_status_t.h"
+#include "duet_twist_cmd_t.h"
+#include "harness/harness.h"
+
+/* A tool-down pose 1 mm from the left home (0.165, -0.07, 0.20), own base. */
+static const double q_home[6] = { -0.0181, 0.2347, 2.1408, -1.5708, -1.2355, 1.5522 };
+
+typedef struct {
+    duet_twist_cmd_t twist[2];
+    int n_twist[2];
+    double grip[2];
+    int n_grip[2];
+    duet_planner_status_t status;
+    int n_status;
+    int64_t hb_rejected, hb_messages;
+    int8_t hb_state;
+    int n_hb;
+} rx_t;
+
+static rx_t RX;
+
+static void on_twist(const lcm_recv_buf_t *rb, const char *ch, const duet_twist_cmd_t *m, void *u)
+{
+    (void)rb;
+    (void)u;
+    int a = strcmp(ch, "ARM_TWIST_RIGHT") == 0;
+    RX.twist[a] = *m;
+    RX.n_twist[a]++;
+}
+
+static void on_grip(const lcm_recv_buf_t *rb, const char *ch, const duet_gripper_cmd_t *m, void *u)
+{
+    (void)rb;
+    (void)u;
+    int a = strcmp(ch, "ARM_GRIPPER_RIGHT") == 0;
+    RX.grip[a] = m->position;
+    RX.n_grip[a]++;
+}
+
+static void on_status(const lcm_recv_buf_t *rb, const char *ch, const duet_planner_status_t *m, void *u)
+{
+    (void)rb;
+    (void)ch;
+    (void)u;
+    duet_planner_status_t_decode_cleanup(&RX.status);
+    duet_planner_status_t *c = duet_planner_status_t_copy(m);
+    RX.status = *c;
+    free(c);   /* the struct only; its strings now belong to RX.status */
+    RX.n_status++;
+}
+
+static void on_hb(const lcm_recv_buf_t *rb, const char *ch, const duet_heartbeat_t *m, void *u)
+{
+    (void)rb;
+    (void)ch;
+    (void)u;
+    if (strcmp(m->process, "duet-control") != 0)
+        return;
+    RX.hb_rejected = m->rx_rejected;
+    RX.hb_messages = m->rx_messages;
+    RX.hb_state = m->state;
+    RX.n_hb++;
+}
+
+static lcm_t *L;
+static int64_t g_seq[2];
+static int g_feed_states = 1;
+
+static void publish_state(int arm, int8_t arm_field, double q0)
+{
+    duet_arm_state_t s;
+    memset(&s, 0, sizeof s);
+    s.utime = s.feedback_utime = clock_wall_us();
+    s.seq = g_seq[arm]++;
+    s.arm = arm_field;
+    s.link = DUET_ARM_STATE_T_LINK_CONNECTED;
+    s.fresh = 1;
+    memcpy(s.q, q_home, sizeof s.q);
+    s.q[0] = q0;
+    s.fault_text = (char *)"";
+    duet_arm_state_t_publish(L, bus_ch_arm_state(arm), &s);
+}
+
+static void publish_dets(const duet_detection_t *d, int n)
+{
+    duet_detection_list_t dl;
+    memset(&dl, 0, sizeof dl);
+    dl.utime = dl.frame_utime = clock_wall_us();
+    dl.num = n;
+    dl.detections = (duet_detection_t *)d;
+    duet_detection_list_t_publish(L, BUS_CH_DETECTIONS, &dl);
+}
+
+static duet_detection_t det(double x, double y, int cls)
+{
+    duet_detection_t d;
+    memset(&d, 0, sizeof d);
+    d.cls = (int8_t)cls;
+    d.score = 0.9f;
+    d.xyz_base_left[0] = x;
+    d.xyz_base_left[1] = y;
+    d.xyz_base_left[2] = 0.01;
+    d.yaw = 0.2;
+    d.size = 0.02;
+    return d;
+}
+
+/* Feeds both arms at 50 Hz and the detections at 20 Hz for `ms`, pumping replies. */
+static void feed_for(int ms, const duet_detection_t *d, int n)
+{
+    for (int t = 0; t < ms; t += 10) {
+        if (g_feed_states && t % 20 == 0) {
+            publish_state(0, 0, q_home[0]);
+            publish_state(1, 1, q_home[0]);
+        }
+        if (d && t % 50 == 0)
+            publish_dets(d, n);
+        harness_pump(L, NULL, NULL, 10000);
+    }
+}
+
+static harness_proc_t *start(void)
+{
+    const char *argv[] = { harness_bin("duet-control"), "--config", "config/sim.conf", NULL };
+    harness_proc_t *p = harness_spawn(argv, "ready duet-control", 10000000);
+    assert_non_null(p);
+    return p;
+}
+
+static void test_process(void **st)
+{
+    (void)st;
+    L = lcm_create(NULL);
+    assert_non_null(L);
+    duet_twist_cmd_t_subscribe(L, "ARM_TWIST_.*", on_twist, NULL);
+    duet_gripper_cmd_t_subscribe(L, "ARM_GRIPPER_.*", on_grip, NULL);
+    duet_planner_status_t_subscribe(L, BUS_CH_PLANNER_STATUS, on_status, NULL);
+    duet_heartbeat_t_subscribe(L, BUS_CH_HEARTBEAT, on_hb, NULL);
+    harness_proc_t *p = start();
+
+    /* 1. No arm state yet: zero twists, both arms stopped. */
+    harness_pump(L, NULL, NULL, 300000);
+    assert_true(RX.n_twist[0] > 10 && RX.n_twist[1] > 10);
+    assert_true(RX.n_status > 5);
+    for (int a = 0; a < 2; a++) {
+        for (int k = 0; k < 3; k++)
+            assert_true(RX.twist[a].linear[k] == 0.0 && RX.twist[a].angular[k] == 0.0);
+        assert_int_equal(RX.status.arms[a].safety, DUET_ARM_PLAN_T_SAFETY_STOP);
+    }
+    assert_true(RX.status.d_min < 0.0);   /* unknown without both arms */
+
+    /* 2. Both arms at home, one bolt on the right arm's side of the table: the right
+     * arm takes it (bolts right), the left stays idle. */
+    duet_detection_t bolt = det(0.45, 0.10, 0);
+    feed_for(1500, &bolt, 1);
+    assert_int_equal(RX.status.arms[0].state, DUET_ARM_PLAN_T_STATE_IDLE);
+    assert_int_equal(RX.status.arms[1].state, DUET_ARM_PLAN_T_STATE_PICK_LOCK);
+    assert_true(RX.status.arms[1].lock && !RX.status.arms[0].lock);
+    assert_true(RX.status.arms[1].object_id >= 0);
+    assert_true(RX.status.d_min > 0.2 && RX.status.d_min < 1.0);
+    assert_true(RX.status.d_stop > 0.1 && RX.status.d_slow > RX.status.d_stop);
+    assert_int_equal(RX.status.objects_known, 1);
+    assert_true(RX.status.tick_us > 0.0f && RX.status.tick_us < 5000.0f);
+    /* The goal is the approach point above the bolt; in the world (left base) frame the
+     * right arm moves toward -x, in its own base toward +x (Eq. 21). */
+    const duet_arm_plan_t *R = &RX.status.arms[1];
+    assert_true(fabs(R->goal_xyz[0] - 0.45) < 0.01 && fabs(R->goal_xyz[2] - 0.105) < 0.01);
+    assert_true(R->v_cmd[0] < -0.01);
+    assert_true(RX.twist[1].linear[0] > 0.01);
+    assert_true(fabs(RX.twist[1].linear[0] + R->v_cmd[0]) < 0.02);   /* same tick or next */
+    assert_true(fabs(R->f_att[0]) > 0.0 && R->f_rep[0] == 0.0);      /* lock holder */
+    assert_true(RX.n_grip[1] > 0 && RX.grip[1] == 0.0);              /* open to pick */
+    /* Left at home, idle: (almost) still; its repulsion is on. */
+    double vl = sqrt(RX.status.arms[0].v_cmd[0] * RX.status.arms[0].v_cmd[0] +
+                     RX.status.arms[0].v_cmd[1] * RX.status.arms[0].v_cmd[1]);
+    assert_true(vl < 0.1);
+    assert_true(RX.status.arms[0].f_rep[0] != 0.0 || RX.status.arms[0].f_rep[1] != 0.0 ||
+                RX.status.arms[0].f_rep[2] != 0.0);
+
+    /* 3. Malformed input is rejected and counted (heartbeat rx_rejected). */
+    int64_t rej0 = RX.hb_rejected;
+    publish_state(0, 1, q_home[0]);          /* wrong arm id on ARM_STATE_LEFT */
+    publish_state(1, 1, NAN);                /* NaN joint */
+    publish_state(1, 1, 50.0);               /* absurd joint */
+    duet_detection_t badd = det(NAN, 0.0, 1);
+    publish_dets(&badd, 1);                  /* accepted list, bad item skipped */
+    int64_t t_end = clock_mono_us() + 2500000;
+    while (clock_mono_us() < t_end && RX.hb_rejected < rej0 + 3)
+        feed_for(100, &bolt, 1);
+    assert_true(RX.hb_rejected >= rej0 + 3);
+    assert_int_equal(RX.status.arms[1].state, DUET_ARM_PLAN_T_STATE_PICK_LOCK);
+
+    /* 4. Arm states stop: within the 0.1 s age limit both arms get zero twists. */
+    g_feed_states = 0;
+    feed_for(400, &bolt, 1);
+    for (int a = 0; a < 2; a++) {
+        assert_int_equal(RX.status.arms[a].safety, DUET_ARM_PLAN_T_SAFETY_STOP);
+        for (int k = 0; k < 3; k++)
+            assert_true(RX.twist[a].linear[k] == 0.0 && RX.twist[a].angular[k] == 0.0);
+    }
+    assert_string_equal(RX.status.arms[1].safety_reason, "stale arm state");
+    assert_true(RX.n_hb > 0 && RX.hb_state == DUET_HEARTBEAT_T_DEGRADED);
+
+    /* 5. SIGTERM: a clean exit. */
+    harness_signal(p, SIGTERM);
+    assert_int_equal(harness_wait_exit(p, 3000000), 0);
+    duet_planner_status_t_decode_cleanup(&RX.status);
+    lcm_destroy(L);
+}
+
+/* A bad config path exits with status 2 and says why. */
+static void test_bad_config(void **st)
+{
+    (void)st;
+    const char *argv[] = { harness_bin("duet-control"), "--config", "/nonexistent.conf", NULL };
+    harness_proc_t *p = harness_spawn(argv, NULL, 0);
+    assert_non_null(p);
+    assert_int_equal(harness_wait_exit(p, 3000000), 2);
+}
+
+int main(void)
+{
+    memset(&RX, 0, sizeof RX);
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_process),
+        cmocka_unit_test(test_bad_config),
+    };
+    int rc = cmocka_run_group_tests(tests, NULL, NULL);
+    harness_kill_all();
+    return rc;
+}
