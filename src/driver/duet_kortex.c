@@ -68,6 +68,7 @@ typedef struct {
 
     /* Home action */
     int              homing;
+    int64_t          homing_since;     /* mono us; a Home with no END/ABORT is forgotten */
     uint32_t         topic_handle;
     uint16_t         topic_session;
 } drv_t;
@@ -231,6 +232,16 @@ static void on_gripper(const lcm_recv_buf_t *rb, const char *ch, const duet_grip
         call(KORTEX_UID_SEND_GRIPPER_COMMAND, buf, (size_t)n, NULL);
 }
 
+static void on_execute(void *user, uint32_t uid, int status, const kortex_frame_t *resp,
+                       const kortex_error_t *err)
+{
+    if (status != 0) {
+        g.homing = 0; /* refused (fault, e-stop) or lost: a later HOME may try again */
+        log_warn("home: not started");
+    }
+    on_call_done(user, uid, status, resp, err);
+}
+
 static void on_actions(void *user, uint32_t uid, int status, const kortex_frame_t *resp,
                        const kortex_error_t *err)
 {
@@ -251,7 +262,7 @@ static void on_actions(void *user, uint32_t uid, int status, const kortex_frame_
     for (i = 0; i < list.n; i++) {
         if (strcmp(list.action[i].name, "Home") == 0) {
             n = kortex_enc_action_handle(&list.action[i].handle, buf, sizeof buf);
-            if (n >= 0 && call(KORTEX_UID_EXECUTE_ACTION_FROM_REFERENCE, buf, (size_t)n, NULL) >= 0) {
+            if (n >= 0 && call(KORTEX_UID_EXECUTE_ACTION_FROM_REFERENCE, buf, (size_t)n, on_execute) >= 0) {
                 log_info("home: executing action %u", (unsigned)list.action[i].handle.identifier);
                 return;
             }
@@ -279,6 +290,10 @@ static void start_home(void)
 {
     uint8_t buf[32];
     int n;
+    if (g.homing && clock_mono_us() - g.homing_since > 60000000) {
+        log_warn("home: no ACTION_END/ACTION_ABORT for 60 s; allowing a new Home");
+        g.homing = 0;
+    }
     if (kortex_client_link(g.kc) != KORTEX_LINK_CONNECTED || g.homing) return;
     g.twist_active = 0; /* a twist would override the action */
     g.have_queued = 0;
@@ -287,7 +302,10 @@ static void start_home(void)
         call(KORTEX_UID_ACTION_TOPIC, NULL, 0, on_topic);
     }
     n = kortex_enc_u32_msg(KORTEX_MSG_REQUESTED_ACTION_TYPE, KORTEX_ACTION_REACH_JOINT_ANGLES, buf, sizeof buf);
-    if (n >= 0 && call(KORTEX_UID_READ_ALL_ACTIONS, buf, (size_t)n, on_actions) >= 0) g.homing = 1;
+    if (n >= 0 && call(KORTEX_UID_READ_ALL_ACTIONS, buf, (size_t)n, on_actions) >= 0) {
+        g.homing = 1;
+        g.homing_since = clock_mono_us();
+    }
 }
 
 static void on_notification(void *user, const kortex_frame_t *f)

@@ -82,7 +82,12 @@ static void wait_twist(void)
     assert_true(serve(300, twist_arrived));
 }
 
-static int left_faulted(void) { return g_st[0].n > 0 && g_st[0].last.faulted; }
+/* Faulted, and the arm's error frame named in fault_text (feedback alone can
+ * report the fault bits before the error frame's answer arrives). */
+static int left_faulted(void)
+{
+    return g_st[0].n > 0 && g_st[0].last.faulted && strstr(g_st[0].fault_text, "ROBOT_IN_FAULT");
+}
 static int left_not_faulted(void) { return g_st[0].n > 0 && !g_st[0].last.faulted; }
 
 static void publish_twist(double vx, double vy, double vz, double wx, double wy, double wz)
@@ -255,6 +260,14 @@ static void test_driver(void **state)
         assert_true(serve(1000, left_faulted));
         assert_non_null(strstr(g_st[0].last.fault_text, "ROBOT_IN_FAULT"));
         assert_int_equal(harness_wait_line(drv, "ROBOT_IN_FAULT", 1000000), 0);
+        /* Home while faulted is refused by the arm, and does not wedge later Homes. */
+        memset(&act, 0, sizeof act);
+        act.utime = clock_wall_us();
+        act.arm = 0;
+        act.action = DUET_ARM_ACTION_T_HOME;
+        duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &act);
+        serve(300, NULL);
+        assert_int_equal(harness_wait_line(drv, "home: not started", 1000000), 0);
         memset(&act, 0, sizeof act);
         act.utime = clock_wall_us();
         act.arm = 0;
@@ -262,6 +275,12 @@ static void test_driver(void **state)
         duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &act);
         assert_true(serve(1000, left_not_faulted));
         assert_int_equal(g_arm.fault, 0);
+        act.utime = clock_wall_us();
+        act.action = DUET_ARM_ACTION_T_HOME;
+        duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &act);
+        serve(300, NULL);
+        assert_int_equal(g_arm.n_home, 2);
+        assert_int_equal(harness_wait_line(drv, "home: done", 1000000), 0);
         serve(200, NULL); /* let the deadman settle the short twist */
     }
 
