@@ -24,6 +24,7 @@
 #include "duet_planner_status_t.h"
 #include "duet_twist_cmd_t.h"
 #include "harness/harness.h"
+#include <lcm/eventlog.h>
 
 /* A tool-down pose 1 mm from the left home (0.165, -0.07, 0.20), own base. */
 static const double q_home[6] = { -0.0181, 0.2347, 2.1408, -1.5708, -1.2355, 1.5522 };
@@ -241,12 +242,79 @@ static void test_bad_config(void **st)
     assert_int_equal(harness_wait_exit(p, 3000000), 2);
 }
 
+/* --replay: an event log of arm states and detections gives the same commands (the
+ * same hash line) every time. */
+static void write_event(lcm_eventlog_t *log, int64_t ts, const char *ch, const void *buf, int len)
+{
+    lcm_eventlog_event_t ev;
+    memset(&ev, 0, sizeof ev);
+    ev.timestamp = ts;
+    ev.channellen = (int32_t)strlen(ch);
+    ev.datalen = len;
+    ev.channel = (char *)ch;
+    ev.data = (void *)buf;
+    assert_int_equal(lcm_eventlog_write_event(log, &ev), 0);
+}
+
+static void test_replay_deterministic(void **st)
+{
+    (void)st;
+    char path[512];
+    snprintf(path, sizeof path, "%s/control.lcmlog", harness_tmpdir());
+    lcm_eventlog_t *log = lcm_eventlog_create(path, "w");
+    assert_non_null(log);
+    static uint8_t buf[4096];
+    duet_detection_t d[2] = { det(0.30, -0.10, 1), det(0.45, 0.10, 0) };
+    for (int k = 0; k < 300; k++) {          /* 6 s at 50 Hz */
+        int64_t ts = 1000000 + (int64_t)k * 20000;
+        for (int a = 0; a < 2; a++) {
+            duet_arm_state_t s;
+            memset(&s, 0, sizeof s);
+            s.utime = s.feedback_utime = ts;
+            s.seq = k;
+            s.arm = (int8_t)a;
+            s.link = DUET_ARM_STATE_T_LINK_CONNECTED;
+            s.fresh = 1;
+            memcpy(s.q, q_home, sizeof s.q);
+            s.q[0] += 0.001 * k;
+            s.fault_text = (char *)"";
+            int n = duet_arm_state_t_encode(buf, 0, sizeof buf, &s);
+            write_event(log, ts, bus_ch_arm_state(a), buf, n);
+        }
+        if (k % 2 == 0) {
+            duet_detection_list_t dl;
+            memset(&dl, 0, sizeof dl);
+            dl.utime = ts;
+            dl.num = 2;
+            dl.detections = d;
+            int n = duet_detection_list_t_encode(buf, 0, sizeof buf, &dl);
+            write_event(log, ts + 5000, BUS_CH_DETECTIONS, buf, n);
+        }
+    }
+    lcm_eventlog_destroy(log);
+    char lines[2][256];
+    for (int r = 0; r < 2; r++) {
+        char cmd[1200];
+        snprintf(cmd, sizeof cmd, "%s --config config/sim.conf --replay %s 2>/dev/null",
+                 harness_bin("duet-control"), path);
+        FILE *f = popen(cmd, "r");
+        assert_non_null(f);
+        lines[r][0] = '\0';
+        assert_non_null(fgets(lines[r], sizeof lines[r], f));
+        assert_int_equal(pclose(f), 0);
+        fprintf(stderr, "replay %d: %s", r, lines[r]);
+    }
+    assert_true(strncmp(lines[0], "replay ticks=599 ", 17) == 0);
+    assert_string_equal(lines[0], lines[1]);
+}
+
 int main(void)
 {
     memset(&RX, 0, sizeof RX);
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_process),
         cmocka_unit_test(test_bad_config),
+        cmocka_unit_test(test_replay_deterministic),
     };
     int rc = cmocka_run_group_tests(tests, NULL, NULL);
     harness_kill_all();
