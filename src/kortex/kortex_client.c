@@ -380,6 +380,14 @@ static void timers(kortex_client_t *c, int64_t now)
         go_down(c, "connect timed out");
         return;
     }
+    /* A healthy arm answers something at least every keepalive period (KeepAlive
+     * when idle); silence for two RPC timeouts with calls in flight means the arm
+     * or the link hung: start over rather than keep trusting the socket. */
+    if (c->st == ST_UP && kortex_client_pending(c) > 0 &&
+        now - c->last_rx_us > 2 * s_to_us(c->p.rpc_timeout_s) + s_to_us(c->p.keepalive_s)) {
+        go_down(c, "arm silent");
+        return;
+    }
     for (i = 0; i < KORTEX_CLIENT_MAX_PENDING && c->st != ST_DOWN; i++) {
         if (c->pend[i].used && now > c->pend[i].deadline_us) {
             pending_t pd = c->pend[i];

@@ -5,6 +5,9 @@
  * nothing for keepalive_s, matches responses to requests by message id, times out
  * RPCs, delivers notifications, and reconnects with exponential backoff
  * (reconnect_min_s doubling to reconnect_max_s, reset once a session is up).
+ * The link is declared down when the socket closes, a KeepAlive goes unanswered
+ * for rpc_timeout_s, or nothing arrives for 2 rpc_timeout_s + keepalive_s while
+ * calls are in flight (a hung arm).
  * It logs one line per link state change (never the password).
  *
  * Nothing blocks: all I/O is non-blocking and driven by kortex_client_poll(), so a

@@ -305,6 +305,25 @@ static void test_driver(void **state)
         serve(300, NULL);
     }
 
+    /* The arm hangs (its server is not polled): the bus side is not stalled.
+     * ARM_STATE keeps its rate, goes stale within feedback_max_age, and the link is
+     * declared down after the client's silence limit; then it recovers. */
+    {
+        int64_t t0 = clock_mono_us(), t_stale = 0, t_down = 0;
+        int n0 = g_st[0].n;
+        while (clock_mono_us() - t0 < 1600000) {
+            lcm_handle_timeout(g_lcm, 5);
+            if (!t_stale && !g_st[0].last.fresh) t_stale = clock_mono_us();
+            if (!t_down && g_st[0].last.link != DUET_ARM_STATE_T_LINK_CONNECTED) t_down = clock_mono_us();
+        }
+        printf("hung arm: ARM_STATE %d msgs in 1.6 s, stale after %.0f ms, link down after %.0f ms\n",
+               g_st[0].n - n0, (double)(t_stale - t0) / 1e3, (double)(t_down - t0) / 1e3);
+        assert_true(g_st[0].n - n0 >= 64); /* >= 40 Hz */
+        assert_true(t_stale > 0 && t_stale - t0 <= 150000);
+        assert_true(t_down > 0 && t_down - t0 <= 1500000);
+        assert_true(serve(3000, left_connected_fresh));
+    }
+
     harness_signal(drv, 15);
     assert_int_equal(harness_wait_exit(drv, 3000000), 0);
     karm_stop_server(&g_arm);

@@ -293,6 +293,35 @@ static void test_server_restart_reconnects(void **state)
     karm_stop_server(&a);
 }
 
+/* The arm hangs (accepts bytes, answers nothing): the client gives up on the link
+ * after 2 rpc_timeout + keepalive of silence instead of trusting it forever. */
+static void test_hung_arm(void **state)
+{
+    karm_t a;
+    rec_t r;
+    kortex_client_t *c;
+    int port;
+    int64_t t0, end;
+    (void)state;
+    karm_init(&a);
+    memset(&r, 0, sizeof r);
+    port = karm_start(&a, 0, "admin", "admin");
+    c = make_client(port, "admin", &r, 0.5);
+    wait_link(&a, c, KORTEX_LINK_CONNECTED, 1000);
+    assert_int_equal(kortex_client_link(c), KORTEX_LINK_CONNECTED);
+    t0 = karm_now_us();
+    end = t0 + 3000000;
+    while (kortex_client_link(c) == KORTEX_LINK_CONNECTED && karm_now_us() < end) {
+        kortex_client_call(c, KORTEX_UID_REFRESH_FEEDBACK, NULL, 0, 0, NULL, NULL);
+        kortex_client_poll(c, 20); /* the server is not polled: it hangs */
+    }
+    assert_int_not_equal(kortex_client_link(c), KORTEX_LINK_CONNECTED);
+    /* 2 x 0.5 s + 0.15 s of silence, within a poll period. */
+    assert_true(karm_now_us() - t0 >= 1100000 && karm_now_us() - t0 < 1400000);
+    kortex_client_destroy(c);
+    karm_stop_server(&a);
+}
+
 /* A raw TCP peer for hostile input. */
 static int raw_connect(int port)
 {
@@ -456,6 +485,7 @@ int main(void)
         cmocka_unit_test(test_twist_gripper_feedback_fault),
         cmocka_unit_test(test_keepalive_and_inactivity),
         cmocka_unit_test(test_server_restart_reconnects),
+        cmocka_unit_test(test_hung_arm),
         cmocka_unit_test(test_hostile_input),
         cmocka_unit_test(test_credentials_file),
     };
