@@ -479,7 +479,12 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
         v3_t v = iapf_command(&c->ip, &ch, &ii, &a->zcon, c->v_plan[i], dt, &F);
         c->v_plan[i] = v;
 
-        double goal_yaw = c->hold_yaw[i];
+        /* Tilt first: while the tool is more than 0.3 rad off vertical, hold the
+         * current yaw and only straighten it. A yaw turn about the world z axis with a
+         * tilted tool is not a joint-6 turn, and the arm's IK answers it by swinging
+         * joints 1-5 (seen with the simulator's firmware model). */
+        double tilt = acos(fmax(-1.0, fmin(1.0, -tool[i].R.m[2][2])));
+        double goal_yaw = tilt > 0.3 ? fin[i].tool_yaw : c->hold_yaw[i];
         v3_t yaw_err_v;
         v3_t w = pd_omega(&c->pp, &c->pd[i], pd_tool_down(goal_yaw), tool[i].R, dt, &yaw_err_v);
         v3_t dw = v3_clamp_norm(v3_sub(w, c->w_plan[i]), cfg->limits.angular_accel * dt);

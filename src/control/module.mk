@@ -11,3 +11,6 @@ $(B)/test/test_control_cycle: $(CONTROL_OBJS)
 BENCHES += $(B)/bench/bench_control
 $(B)/bench/bench_control: $(call objs_of,tools/bench/bench_control.c) $(CONTROL_OBJS) $(C_LIBS)
 	$(link)
+# The same closed loop against the simulator's firmware arm model (pure C, in LIB_SIM).
+$(B)/test/test_control_fw: $(CONTROL_OBJS) $(LIB_SIM)
+$(B)/test/test_control_fw: EXTRA_LDLIBS += $(SIM_LDLIBS)

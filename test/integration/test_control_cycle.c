@@ -22,6 +22,9 @@
 #include "core/armdist.h"
 #include "core/kin.h"
 #include "core/safety.h"
+#ifdef CYCLE_USE_FW
+#include "arm_fw.h"
+#endif
 
 static uint64_t rng = 0x1234567887654321ull;
 static double urand(double lo, double hi)
@@ -54,6 +57,9 @@ typedef struct {
     int ticks_below_dstop;
     int sorted_by_wrong_arm;
     int placed[2];
+#ifdef CYCLE_USE_FW
+    arm_fw_t fw[2];
+#endif
 } cell_t;
 
 static void cell_init(cell_t *c, int mode_apf, int alloc_nearest)
@@ -69,6 +75,12 @@ static void cell_init(cell_t *c, int mode_apf, int alloc_nearest)
     const double q0[6] = { 0.0, 0.35, 2.1, -1.57, -0.8, 1.57 };
     for (int a = 0; a < 2; a++)
         memcpy(c->q[a], q0, sizeof q0);
+#ifdef CYCLE_USE_FW
+    arm_fw_params_t fp;
+    arm_fw_default_params(&fp);
+    for (int a = 0; a < 2; a++)
+        arm_fw_init(&c->fw[a], &fp, q0);
+#endif
     c->t = 1000000;
     c->d_min_seen = 1e9;
 }
@@ -129,6 +141,19 @@ static void physics(cell_t *c, const control_out_t *o, double dt)
         /* Cartesian limits of the simulated arm: 0.3 m/s, 0.85 rad/s. */
         assert_true(v3_norm(v) <= 0.3 + 1e-9);
         assert_true(v3_norm(w) <= 0.85 + 1e-9);
+#ifdef CYCLE_USE_FW
+        /* The simulator's firmware model: twist in, joint speeds out at 1 kHz. */
+        (void)J;
+        (void)qd;
+        arm_fw_twist(&c->fw[a], v, w);
+        int sub = (int)(dt / 0.001 + 0.5);
+        for (int k = 0; k < sub; k++) {
+            double out[KIN_NJ];
+            arm_fw_tick(&c->fw[a], c->q[a], c->fw[a].out_qd, 0.001, out);
+            for (int j = 0; j < 6; j++)
+                c->q[a][j] += out[j] * 0.001;
+        }
+#else
         safety_joint_rates(J, v, w, qd);
         for (int j = 0; j < 6; j++) {
             double lim = 1.6;
@@ -136,6 +161,7 @@ static void physics(cell_t *c, const control_out_t *o, double dt)
             c->q[a][j] += qd[j] * dt;
         }
         kin_clamp_to_limits(c->q[a]);
+#endif
         c->grip_cmd[a] = o->gripper[a].position;
         /* Gripper: 1 full stroke per second; stops at 0.6 on a part. */
         tf_t tw = tool_world(c, a);
