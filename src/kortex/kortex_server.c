@@ -517,25 +517,38 @@ static void dispatch(kortex_server_t *s, int i, const kortex_frame_t *f, int64_t
     }
 }
 
+static int adopt(kortex_server_t *s, int fd, int64_t now)
+{
+    int i, one = 1;
+    for (i = 0; i < s->p.max_conn && s->c[i].fd >= 0; i++) {}
+    if (i == s->p.max_conn || set_nonblock(fd) < 0) {
+        close(fd); /* full: refuse rather than queue */
+        s->st.rejected++;
+        return -1;
+    }
+    setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one); /* fails harmlessly on non-TCP */
+    s->c[i].fd = fd;
+    s->c[i].tx_len = 0;
+    s->c[i].logged_in = 0;
+    s->c[i].last_rx_us = now;
+    kortex_stream_reset(s->c[i].rx);
+    s->st.accepted++;
+    return i;
+}
+
+int kortex_server_adopt(kortex_server_t *s, int fd)
+{
+    if (s == NULL || fd < 0) return -1;
+    return adopt(s, fd, mono_us());
+}
+
 static void accept_all(kortex_server_t *s, int64_t now)
 {
     int k;
     for (k = 0; k < 16; k++) {
-        int fd = accept(s->lfd, NULL, NULL), i, one = 1;
+        int fd = accept(s->lfd, NULL, NULL);
         if (fd < 0) return;
-        for (i = 0; i < s->p.max_conn && s->c[i].fd >= 0; i++) {}
-        if (i == s->p.max_conn || set_nonblock(fd) < 0) {
-            close(fd); /* full: refuse rather than queue */
-            s->st.rejected++;
-            continue;
-        }
-        setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-        s->c[i].fd = fd;
-        s->c[i].tx_len = 0;
-        s->c[i].logged_in = 0;
-        s->c[i].last_rx_us = now;
-        kortex_stream_reset(s->c[i].rx);
-        s->st.accepted++;
+        adopt(s, fd, now);
     }
 }
 

@@ -163,6 +163,11 @@ int kortex_server_poll(kortex_server_t *s, int timeout_ms);
 int kortex_server_notify_action(kortex_server_t *s, uint32_t action_event,
                                 const kortex_action_handle_t *handle);
 
+/* Serves an already connected stream socket (socket activation, socketpair tests,
+ * fuzzing) as a new connection; the server owns fd from then on (closes it).
+ * Returns the connection slot, or -1 (no free slot: fd is closed). */
+int kortex_server_adopt(kortex_server_t *s, int fd);
+
 /* Closes one connection (as if the peer had gone): tests, fault injection. */
 void kortex_server_drop(kortex_server_t *s, int conn);
 

@@ -25,36 +25,47 @@ $(KORTEX_PB_O): $(KORTEX_PB_C) $(KORTEX_STAMP)
 $(LIB_KORTEX): $(KORTEX_PB_O)
 
 # ---------------------------------------------------------------------------
-# libFuzzer target: frame parser, stream reassembly and every payload decoder,
-# built with clang, ASan and UBSan from the same sources (own objects).
-FUZZ_CC       ?= clang
-FUZZ_FLAGS    := -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
-FUZZ_BIN      := $(B)/fuzz/fuzz_kortex
-FUZZ_CORPUS   := $(B)/fuzz/corpus_kortex
-FUZZ_SRCS     := test/fuzz/fuzz_kortex.c src/kortex/kortex_codec.c
-$(FUZZ_BIN): $(FUZZ_SRCS) $(KORTEX_PB_C) $(KORTEX_STAMP) src/kortex/kortex_codec.h
+# libFuzzer targets, built with clang, ASan and UBSan from the same sources:
+#   fuzz_kortex         stream reassembly, frame parser, every payload decoder
+#   fuzz_kortex_server  the server core fed a client byte stream (logged in or not)
+FUZZ_CC      ?= clang
+FUZZ_FLAGS   := -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
+                -std=c99 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -Wall -Wextra -Isrc -Itest -I$(B)/gen
+FUZZ_TARGETS := fuzz_kortex fuzz_kortex_server
+FUZZ_BINS    := $(patsubst %,$(B)/fuzz/%,$(FUZZ_TARGETS))
+FUZZ_DEPS    := $(KORTEX_PB_C) $(KORTEX_STAMP) $(wildcard src/kortex/*.h) test/unit/test_kortex_arm.h
+$(B)/fuzz/fuzz_kortex: test/fuzz/fuzz_kortex.c src/kortex/kortex_codec.c $(FUZZ_DEPS)
 	@mkdir -p $(@D)
-	$(FUZZ_CC) $(FUZZ_FLAGS) -std=c99 -D_POSIX_C_SOURCE=200809L -Wall -Wextra -Isrc -I$(B)/gen \
-	  $(PKG_C) $(FUZZ_SRCS) $(KORTEX_PB_C) -o $@ $(shell pkg-config --libs libprotobuf-c)
+	$(FUZZ_CC) $(FUZZ_FLAGS) $(PKG_C) $(filter %.c,$^) -o $@ $(shell pkg-config --libs libprotobuf-c)
+$(B)/fuzz/fuzz_kortex_server: test/fuzz/fuzz_kortex_server.c src/kortex/kortex_codec.c \
+                              src/kortex/kortex_server.c $(FUZZ_DEPS)
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(FUZZ_FLAGS) $(PKG_C) $(filter %.c,$^) -o $@ $(shell pkg-config --libs libprotobuf-c)
 
-# Seeds are generated (valid frames of every message) by the target itself.
-FUZZ_SEED_CMD = mkdir -p $(FUZZ_CORPUS) && \
-	FUZZ_KORTEX_WRITE_SEEDS=$(FUZZ_CORPUS) $(FUZZ_BIN) -runs=0 >/dev/null 2>&1 || true
-# Crash reproducers go to build/fuzz/, never into the source tree.
-FUZZ_RUN_FLAGS := -max_len=4096 -rss_limit_mb=1024 -artifact_prefix=$(B)/fuzz/
+# Seeds (valid frames of every message) are written by each target itself; crash
+# reproducers go to build/fuzz/, never into the source tree.
+FUZZ_RUN_FLAGS := -max_len=4096 -rss_limit_mb=2048 -artifact_prefix=$(B)/fuzz/
+fuzz_seed = mkdir -p $(B)/fuzz/corpus_$(1) && \
+	FUZZ_KORTEX_WRITE_SEEDS=$(B)/fuzz/corpus_$(1) $(B)/fuzz/$(1) -runs=0 >/dev/null 2>&1 || true
 
 .PHONY: fuzz fuzz-check
-# Long run: FUZZ_TIME seconds (default 1 h).
-FUZZ_TIME ?= 3600
-fuzz: $(FUZZ_BIN)
-	@$(FUZZ_SEED_CMD)
-	$(FUZZ_BIN) -max_total_time=$(FUZZ_TIME) $(FUZZ_RUN_FLAGS) $(FUZZ_CORPUS)
+# Long run: FUZZ_TIME seconds per target (default 30 min each).
+FUZZ_TIME ?= 1800
+fuzz: $(FUZZ_BINS)
+	@set -e; for t in $(FUZZ_TARGETS); do \
+	  $(call fuzz_seed,$$t); \
+	  echo "=== $$t ($(FUZZ_TIME) s)"; \
+	  $(B)/fuzz/$$t -max_total_time=$(FUZZ_TIME) $(FUZZ_RUN_FLAGS) -print_final_stats=1 $(B)/fuzz/corpus_$$t; \
+	done
 
-# Bounded run for `make check` (about 60 s).
-FUZZ_CHECK_TIME ?= 60
-fuzz-check: $(FUZZ_BIN)
-	@$(FUZZ_SEED_CMD)
-	@echo "=== fuzz_kortex ($(FUZZ_CHECK_TIME) s)"
-	@$(FUZZ_BIN) -max_total_time=$(FUZZ_CHECK_TIME) $(FUZZ_RUN_FLAGS) -print_final_stats=1 $(FUZZ_CORPUS) 2>&1 | grep -E 'Done|stat::number_of_executed_units|ERROR|SUMMARY|crash' ; \
-	  test $${PIPESTATUS[0]} -eq 0
+# Bounded run for `make check`: about 60 s in all.
+FUZZ_CHECK_TIME ?= 30
+fuzz-check: $(FUZZ_BINS)
+	@set -e; for t in $(FUZZ_TARGETS); do \
+	  $(call fuzz_seed,$$t); \
+	  echo "=== $$t ($(FUZZ_CHECK_TIME) s)"; \
+	  $(B)/fuzz/$$t -max_total_time=$(FUZZ_CHECK_TIME) $(FUZZ_RUN_FLAGS) -print_final_stats=1 \
+	    $(B)/fuzz/corpus_$$t > $(B)/fuzz/$$t.log 2>&1 || { tail -40 $(B)/fuzz/$$t.log; exit 1; }; \
+	  grep -E '^Done|stat::number_of_executed_units' $(B)/fuzz/$$t.log; \
+	done
 TEST_EXTRA += fuzz-check

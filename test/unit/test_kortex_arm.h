@@ -230,14 +230,16 @@ static void karm_request(void *u, const kortex_server_req_t *r, const uint8_t *p
     a->last_request_us = r->rx_mono_us;
 }
 
-/* Starts the arm's server on 127.0.0.1:port (0: any) accepting user:password. */
-static int karm_start(karm_t *a, int port, const char *user, const char *password)
+/* Starts the arm's server on 127.0.0.1:port (0: any) accepting user:password,
+ * with up to max_conn connections. */
+static int karm_start_n(karm_t *a, int port, const char *user, const char *password, int max_conn)
 {
     kortex_server_params_t p;
     kortex_server_callbacks_t cb;
     char err[160];
     kortex_server_params_default(&p);
     p.port = port;
+    p.max_conn = max_conn;
     strcpy(p.username, user);
     strcpy(p.password, password);
     memset(&cb, 0, sizeof cb);
@@ -258,6 +260,11 @@ static int karm_start(karm_t *a, int port, const char *user, const char *passwor
     a->srv = kortex_server_create(&p, &cb, err, sizeof err);
     a->last_step_us = karm_now_us();
     return a->srv ? kortex_server_port(a->srv) : -1;
+}
+
+static int karm_start(karm_t *a, int port, const char *user, const char *password)
+{
+    return karm_start_n(a, port, user, password, 4);
 }
 
 static void karm_init(karm_t *a)
