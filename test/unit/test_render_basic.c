@@ -1,0 +1,285 @@
+/* render and dataset: projection and depth of known points, occlusion, clipping, bad
+ * input, nut/bolt helpers, labels of a rendered scene, determinism, frame time. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "common/config.h"
+#include "dataset.h"
+#include "render.h"
+
+#define W 640
+#define H 480
+
+typedef struct {
+    uint8_t rgb[W * H * 3];
+    uint16_t depth[W * H], id[W * H], id2[W * H];
+    float zbuf[W * H];
+} bufs_t;
+
+static bufs_t *B;
+
+/* A camera 0.75 m above the world origin looking straight down, D415 intrinsics. */
+static render_camera_t down_camera(void)
+{
+    render_camera_t c;
+    memset(&c, 0, sizeof c);
+    c.width = W;
+    c.height = H;
+    c.fx = c.fy = 602.063;
+    c.cx = 317.316;
+    c.cy = 243.314;
+    c.depth_scale = 0.001;
+    c.z_near = 0.05;
+    c.z_far = 5.0;
+    c.world_from_camera = tf_make(m3_rotx(M3D_PI), v3(0, 0, 0.75));
+    return c;
+}
+
+static render_prim_t box_at(v3_t c, double sx, double sy, double sz, int id)
+{
+    render_prim_t p;
+    memset(&p, 0, sizeof p);
+    p.kind = RENDER_BOX;
+    p.world_from_obj = tf_make(m3_identity(), c);
+    p.dim[0] = sx; p.dim[1] = sy; p.dim[2] = sz;
+    p.rgb[0] = 200; p.rgb[1] = 150; p.rgb[2] = 100;
+    p.id = id;
+    return p;
+}
+
+static void test_projection_and_depth(void **state)
+{
+    (void)state;
+    render_camera_t cam = down_camera();
+    render_light_t L = render_light_default();
+    /* Table top at z = 0 (box centred at -0.02, 0.04 thick). */
+    render_prim_t p[2];
+    p[0] = box_at(v3(0, 0, -0.02), 2, 2, 0.04, 1);
+    /* A 2 cm cube whose top is at z = 0.03. */
+    p[1] = box_at(v3(0.1, -0.05, 0.02), 0.02, 0.02, 0.02, 2);
+    assert_int_equal(render_frame(&cam, &L, p, 2, B->rgb, B->depth, B->id, B->zbuf), 2);
+    /* The principal point looks at the table: depth 750 mm. */
+    int u0 = (int)cam.cx, v0 = (int)cam.cy;
+    assert_int_equal(B->depth[v0 * W + u0], 750);
+    assert_int_equal(B->id[v0 * W + u0], 1);
+    /* The cube's top centre lands where render_project says, 720 mm deep. */
+    double u, v, z;
+    assert_true(render_project(&cam, v3(0.1, -0.05, 0.03), &u, &v, &z));
+    assert_true(fabs(z - 0.72) < 1e-12);
+    /* Camera x = world x, camera y = -world y (rotated 180 deg about x). */
+    assert_true(fabs(u - (cam.cx + cam.fx * 0.1 / 0.72)) < 1e-9);
+    assert_true(fabs(v - (cam.cy + cam.fy * 0.05 / 0.72)) < 1e-9);
+    int iu = (int)floor(u), iv = (int)floor(v);
+    assert_int_equal(B->depth[iv * W + iu], 720);
+    assert_int_equal(B->id[iv * W + iu], 2);
+    /* Its projected width: 0.02 m at 0.72 m = 16.7 px; count id pixels on the row. */
+    int cnt = 0;
+    for (int i = 0; i < W; i++)
+        cnt += B->id[iv * W + i] == 2;
+    assert_true(abs(cnt - (int)lround(0.02 * cam.fx / 0.72)) <= 1);
+}
+
+static void test_occlusion_and_background(void **state)
+{
+    (void)state;
+    render_camera_t cam = down_camera();
+    render_light_t L = render_light_default();
+    render_prim_t p[2];
+    p[0] = box_at(v3(0, 0, 0.0), 0.05, 0.05, 0.02, 1);     /* lower */
+    p[1] = box_at(v3(0, 0, 0.2), 0.03, 0.03, 0.02, 2);     /* higher, in front */
+    /* Drawn in both orders, the nearer box wins at the centre. */
+    for (int order = 0; order < 2; order++) {
+        render_prim_t q[2] = {p[order], p[1 - order]};
+        assert_int_equal(render_frame(&cam, &L, q, 2, B->rgb, B->depth, B->id, B->zbuf), 2);
+        int k = (int)cam.cy * W + (int)cam.cx;
+        assert_int_equal(B->id[k], 2);
+        assert_int_equal(B->depth[k], 540);
+        /* Far from both: background, no depth, id 0, background colour. */
+        assert_int_equal(B->id[5 * W + 5], 0);
+        assert_int_equal(B->depth[5 * W + 5], 0);
+        assert_int_equal(B->rgb[(5 * W + 5) * 3], L.background_rgb[0]);
+    }
+}
+
+static void test_near_clipping_and_behind(void **state)
+{
+    (void)state;
+    render_camera_t cam = down_camera();
+    render_light_t L = render_light_default();
+    /* A long capsule from below the camera through its centre of projection and
+     * behind it: drawn without crash, depth never below z_near. */
+    render_prim_t p;
+    memset(&p, 0, sizeof p);
+    p.kind = RENDER_CAPSULE;
+    p.world_from_obj = tf_make(m3_roty(0.3), v3(0, 0, 0.7));
+    p.dim[0] = 0.03;
+    p.dim[1] = 0.5;
+    p.id = 3;
+    assert_true(render_frame(&cam, &L, &p, 1, B->rgb, B->depth, B->id, B->zbuf) >= 0);
+    for (int k = 0; k < W * H; k++)
+        assert_true(B->depth[k] == 0 || B->depth[k] >= 50);
+    /* Entirely behind the camera: nothing drawn. */
+    p.world_from_obj = tf_make(m3_identity(), v3(0, 0, 2.0));
+    assert_int_equal(render_frame(&cam, &L, &p, 1, B->rgb, B->depth, B->id, B->zbuf), 0);
+}
+
+static void test_bad_input(void **state)
+{
+    (void)state;
+    render_camera_t cam = down_camera();
+    render_light_t L = render_light_default();
+    render_prim_t p = box_at(v3(0, 0, 0), 0.1, 0.1, 0.1, 1);
+    assert_int_equal(render_frame(NULL, &L, &p, 1, B->rgb, B->depth, B->id, B->zbuf), -1);
+    assert_int_equal(render_frame(&cam, &L, &p, 1, NULL, B->depth, B->id, B->zbuf), -1);
+    assert_int_equal(render_frame(&cam, &L, &p, 1, B->rgb, B->depth, B->id, NULL), -1);
+    assert_int_equal(render_frame(&cam, &L, &p, -1, B->rgb, B->depth, B->id, B->zbuf), -1);
+    assert_int_equal(render_frame(&cam, &L, &p, RENDER_MAX_PRIMS + 1, B->rgb, B->depth, B->id, B->zbuf), -1);
+    render_camera_t bad = cam;
+    bad.fx = 0;
+    assert_int_equal(render_frame(&bad, &L, &p, 1, B->rgb, B->depth, B->id, B->zbuf), -1);
+    /* Non-finite pose, negative size, unknown kind, hole wider than the hexagon:
+     * skipped, not drawn. */
+    render_prim_t q[4] = {p, p, p, p};
+    q[0].world_from_obj.t.x = NAN;
+    q[1].dim[0] = -1;
+    q[2].kind = 99;
+    q[3].kind = RENDER_HEX;
+    q[3].dim[0] = 0.01; q[3].dim[1] = 0.005; q[3].dim[2] = 0.02;
+    assert_int_equal(render_frame(&cam, &L, q, 4, B->rgb, B->depth, B->id, B->zbuf), 0);
+    /* render_frame_over needs its base layer. */
+    assert_int_equal(render_frame_over(&cam, &L, &p, 1, NULL, B->zbuf, NULL, B->rgb, B->depth, B->id, B->zbuf), -1);
+}
+
+static void test_nut_hole_and_bolt(void **state)
+{
+    (void)state;
+    render_camera_t cam = down_camera();
+    render_light_t L = render_light_default();
+    render_prim_t p[4];
+    int n = 0;
+    p[n++] = box_at(v3(0, 0, -0.02), 2, 2, 0.04, 1);
+    render_fastener_t f;
+    assert_int_equal(render_fastener_iso(12, &f), 0);
+    assert_int_equal(render_fastener_iso(7, &f), -1);
+    render_fastener_iso(12, &f);
+    uint8_t steel[3] = {180, 180, 185};
+    assert_int_equal(render_add_nut(p, &n, 4, tf_make(m3_identity(), v3(0, 0, f.height / 2)), &f, steel, 5), 0);
+    assert_int_equal(render_add_bolt(p, &n, 4, tf_make(m3_identity(), v3(0.1, 0.1, f.across_flats / 2)), &f, steel, 6), 0);
+    assert_int_equal(render_add_nut(p, &n, 4, tf_identity(), &f, steel, 7), -1);  /* full */
+    assert_int_equal(n, 4);
+    assert_int_equal(render_frame(&cam, &L, p, n, B->rgb, B->depth, B->id, B->zbuf), 4);
+    /* Through the hole at the centre the table is seen; on the face, the nut top. */
+    int kc = (int)cam.cy * W + (int)cam.cx;
+    assert_int_equal(B->id[kc], 1);
+    assert_int_equal(B->depth[kc], 750);
+    double u, v;
+    render_project(&cam, v3(0.0075, 0, f.height), &u, &v, NULL);
+    int kf = (int)v * W + (int)u;
+    assert_int_equal(B->id[kf], 5);
+    assert_int_equal(B->depth[kf], (int)lround((0.75 - f.height) * 1000));
+    /* The bolt's top is its head corner / shank: nearer than the table. */
+    render_project(&cam, v3(0.1, 0.1, f.across_flats), &u, &v, NULL);
+    assert_int_equal(B->id[(int)v * W + (int)u], 6);
+}
+
+static void test_frame_over_matches_full(void **state)
+{
+    (void)state;
+    render_camera_t cam = down_camera();
+    render_light_t L = render_light_default();
+    render_prim_t table = box_at(v3(0, 0, -0.02), 2, 2, 0.04, 1);
+    table.texture = RENDER_TEX_WOOD;
+    table.rgb2[0] = 120; table.rgb2[1] = 80; table.rgb2[2] = 40;
+    render_prim_t part = box_at(v3(0.05, 0.05, 0.01), 0.02, 0.03, 0.02, 2);
+    render_prim_t all[2] = {table, part};
+    static uint8_t rgb_full[W * H * 3], base_rgb[W * H * 3];
+    static uint16_t depth_full[W * H];
+    static float base_z[W * H];
+    render_frame(&cam, &L, all, 2, rgb_full, depth_full, NULL, B->zbuf);
+    render_frame(&cam, &L, &table, 1, base_rgb, NULL, NULL, base_z);
+    assert_int_equal(render_frame_over(&cam, &L, &part, 1, base_rgb, base_z, NULL, B->rgb, B->depth, NULL, B->zbuf), 1);
+    assert_memory_equal(rgb_full, B->rgb, sizeof rgb_full);
+    assert_memory_equal(depth_full, B->depth, sizeof depth_full);
+}
+
+static double now_s(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return t.tv_sec + t.tv_nsec * 1e-9;
+}
+
+static void test_dataset_scene_labels(void **state)
+{
+    (void)state;
+    duet_config_t cfg;
+    char err[256];
+    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    static dataset_scene_t s, s2;
+    assert_int_equal(dataset_scene_random(&cfg, 42, &s), 0);
+    assert_int_equal(dataset_scene_random(&cfg, 42, &s2), 0);
+    assert_memory_equal(&s, &s2, sizeof s);  /* deterministic */
+    assert_true(s.nobj >= 3);
+    double t0 = now_s();
+    assert_int_equal(dataset_render(&s, B->rgb, B->depth, B->id, B->id2, B->zbuf), 0);
+    double dt = now_s() - t0;
+    dataset_label_t lab[DATASET_MAX_OBJECTS];
+    int nl = dataset_labels(&s, B->id, B->id2, lab, DATASET_MAX_OBJECTS);
+    assert_true(nl >= 1);
+    for (int k = 0; k < nl; k++) {
+        const dataset_object_t *o = &s.obj[lab[k].obj];
+        /* The label's centre is the projected 3-D centre, inside the image, and the
+         * quadrilateral's centroid coincides with it. */
+        double u, v;
+        assert_true(render_project(&s.cam, o->center, &u, &v, NULL));
+        assert_true(fabs(u - lab[k].u) < 1e-9 && fabs(v - lab[k].v) < 1e-9);
+        double mu = 0, mv = 0;
+        for (int c = 0; c < 4; c++) {
+            mu += lab[k].corners[c][0] / 4;
+            mv += lab[k].corners[c][1] / 4;
+        }
+        assert_true(fabs(mu - u) < 1e-6 && fabs(mv - v) < 1e-6);
+        assert_true(lab[k].visible >= 0.45);
+        /* The object's own pixels are around the centre. */
+        int iu = (int)u, iv = (int)v, seen = 0;
+        for (int dj = -8; dj <= 8; dj++)
+            for (int di = -8; di <= 8; di++) {
+                int x = iu + di, y = iv + dj;
+                if (x >= 0 && y >= 0 && x < W && y < H && B->id[y * W + x] == o->id)
+                    seen++;
+            }
+        assert_true(seen > 0);
+        if (o->cls == DATASET_NUT)
+            assert_true(o->yaw > -M3D_PI / 6 - 1e-12 && o->yaw <= M3D_PI / 6 + 1e-12);
+    }
+    /* A full scene with two renders (with and without occluders) in well under a
+     * frame period of a 10x real-time sim on this machine; the bound is loose. */
+    print_message("dataset scene: %d objects, %d labels, render %.1f ms\n", s.nobj, nl, dt * 1e3);
+    assert_true(dt < 0.5);
+}
+
+int main(void)
+{
+    B = malloc(sizeof *B);
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_projection_and_depth),
+        cmocka_unit_test(test_occlusion_and_background),
+        cmocka_unit_test(test_near_clipping_and_behind),
+        cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_nut_hole_and_bolt),
+        cmocka_unit_test(test_frame_over_matches_full),
+        cmocka_unit_test(test_dataset_scene_labels),
+    };
+    int r = cmocka_run_group_tests(tests, NULL, NULL);
+    free(B);
+    return r;
+}

@@ -1,0 +1,296 @@
+/* vision geometry (vgeom.h, detector_box_to_3d): deprojection Eq. 8 against the
+ * renderer's projection, size Eq. 9, yaw Eq. 10 + 19 with the symmetry convention,
+ * robust depth (zeros and the table rejected), the image measurements of a nut's
+ * hexagon and a bolt's axis on rendered parts, and the full 3-D step on a rendered
+ * scene against ground truth. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "common/config.h"
+#include "detector.h"
+#include "render.h"
+#include "vgeom.h"
+
+#define W 640
+#define H 480
+#define DEG (M3D_PI / 180.0)
+
+static duet_config_t cfg;
+static uint8_t rgb[W * H * 3], gray[W * H];
+static uint16_t depth[W * H], ids[W * H];
+static float zbuf[W * H];
+
+static void test_wrap_and_symmetry(void **state)
+{
+    (void)state;
+    assert_true(fabs(vgeom_symmetry(VGEOM_BOLT) - M3D_PI) < 1e-15);
+    assert_true(fabs(vgeom_symmetry(VGEOM_NUT) - M3D_PI / 3) < 1e-15);
+    const double p = M3D_PI / 3;
+    for (double a = -20; a < 20; a += 0.0137) {
+        double r = vgeom_wrap_period(a, p);
+        assert_true(r > -p / 2 - 1e-12 && r <= p / 2 + 1e-12);
+        double k = (a - r) / p;
+        assert_true(fabs(k - round(k)) < 1e-9);
+    }
+    assert_true(vgeom_wrap_period(NAN, p) == 0.0);
+    assert_true(vgeom_wrap_period(1.0, 0.0) == 0.0);
+}
+
+static void test_deproject_roundtrip(void **state)
+{
+    (void)state;
+    render_camera_t cam;
+    render_camera_from_config(&cfg, &cam);
+    tf_t cam_from_world = tf_inverse(cam.world_from_camera);
+    for (int k = 0; k < 200; k++) {
+        v3_t pw = v3(0.15 + 0.6 * (k % 17) / 17.0, -0.05 + 0.5 * (k % 13) / 13.0, 0.03 * (k % 5) / 5.0);
+        double u, v, z;
+        assert_true(render_project(&cam, pw, &u, &v, &z));
+        double xyz[3];
+        vgeom_deproject(u, v, z, cam.fx, cam.fy, cam.cx, cam.cy, xyz);
+        v3_t pc = tf_apply(cam_from_world, pw);
+        assert_true(fabs(xyz[0] - pc.x) < 1e-9 && fabs(xyz[1] - pc.y) < 1e-9 && fabs(xyz[2] - pc.z) < 1e-12);
+    }
+    /* Eq. 8 at the principal point, and Eq. 9: 60.2063 px at 1 m is 0.1 m. */
+    double xyz[3];
+    vgeom_deproject(317.316, 243.314, 0.75, 602.063, 602.063, 317.316, 243.314, xyz);
+    assert_true(fabs(xyz[0]) < 1e-12 && fabs(xyz[1]) < 1e-12 && xyz[2] == 0.75);
+    assert_true(fabs(vgeom_size(60.2063, 602.063, 1.0) - 0.1) < 1e-12);
+    assert_true(vgeom_size(10, 0, 1) == 0.0);
+}
+
+static void test_yaw_base_frame(void **state)
+{
+    (void)state;
+    detector_params_t p;
+    detector_params_from_config(&cfg, &p);
+    /* The camera's axes in the left base (paper section 5): x_cam = -x_left,
+     * y_cam = +y_left, so an image direction at angle a has yaw pi - a. */
+    for (double a = -M3D_PI / 4; a < 3 * M3D_PI / 4; a += 0.01) {
+        double yb = vgeom_yaw_base(a, &p.base_left_from_cam, M3D_PI);
+        double expect = vgeom_wrap_period(M3D_PI - a, M3D_PI);
+        assert_true(fabs(vgeom_wrap_period(yb - expect, M3D_PI)) < 1e-9);
+        assert_true(yb > -M3D_PI / 2 - 1e-12 && yb <= M3D_PI / 2 + 1e-12);
+        double yn = vgeom_yaw_base(a, &p.base_left_from_cam, M3D_PI / 3);
+        assert_true(fabs(vgeom_wrap_period(yn - expect, M3D_PI / 3)) < 1e-9);
+    }
+    /* A direction that is world x in the image (u decreasing) is yaw 0. */
+    assert_true(fabs(vgeom_yaw_base(M3D_PI, &p.base_left_from_cam, M3D_PI)) < 1e-9);
+}
+
+static void test_depth_robust(void **state)
+{
+    (void)state;
+    /* Table at 750, a bolt-like strip at 740, a nut ring at 742 with the table seen
+     * through the hole, and invalid zeros sprinkled everywhere. */
+    for (int j = 0; j < H; j++)
+        for (int i = 0; i < W; i++)
+            depth[j * W + i] = ((i * 7 + j * 3) % 5 == 0) ? 0 : 750;
+    vgeom_obb_t bolt = {100.5, 100.5, 40, 12, 0.0};
+    for (int j = 97; j < 104; j++)
+        for (int i = 80; i < 121; i++)
+            if (depth[j * W + i])
+                depth[j * W + i] = 740;
+    double z;
+    assert_int_equal(vgeom_depth_robust(depth, W, H, W, &bolt, VGEOM_BOLT, 0.001, &z), 0);
+    assert_true(fabs(z - 0.740) < 1e-9);
+    vgeom_obb_t nut = {300.5, 200.5, 20, 20, 0.3};
+    for (int j = 185; j < 216; j++)
+        for (int i = 285; i < 316; i++) {
+            double r = hypot(i + 0.5 - 300.5, j + 0.5 - 200.5);
+            if (r >= 4.5 && r <= 8.8 && depth[j * W + i])
+                depth[j * W + i] = 742;
+        }
+    assert_int_equal(vgeom_depth_robust(depth, W, H, W, &nut, VGEOM_NUT, 0.001, &z), 0);
+    assert_true(fabs(z - 0.742) < 1e-9);
+    /* All zeros: rejected. Off the image: rejected. Bad box: rejected. */
+    static uint16_t zero[W * H];
+    assert_int_equal(vgeom_depth_robust(zero, W, H, W, &nut, VGEOM_NUT, 0.001, &z), -1);
+    vgeom_obb_t off = {-100, -100, 10, 10, 0};
+    assert_int_equal(vgeom_depth_robust(depth, W, H, W, &off, VGEOM_NUT, 0.001, &z), -1);
+    vgeom_obb_t nanb = {NAN, 10, 10, 10, 0};
+    assert_int_equal(vgeom_depth_robust(depth, W, H, W, &nanb, VGEOM_NUT, 0.001, &z), -1);
+    /* A huge box is subsampled, still the median. */
+    vgeom_obb_t big = {320, 240, 600, 400, 0.2};
+    assert_int_equal(vgeom_depth_robust(depth, W, H, W, &big, VGEOM_BOLT, 0.001, &z), 0);
+    assert_true(fabs(z - 0.750) < 1e-9);
+}
+
+/* Renders one part on a wood table at a yaw and returns it in gray/depth. */
+static void render_part(int cls, int metric, double yaw, v3_t at, render_camera_t *cam_out, tf_t *pose)
+{
+    render_camera_t cam;
+    render_camera_from_config(&cfg, &cam);
+    render_light_t L = render_light_default();
+    render_prim_t p[4];
+    memset(p, 0, sizeof p);
+    int n = 1;
+    p[0].kind = RENDER_BOX;
+    p[0].world_from_obj = tf_make(m3_identity(), v3(0.4, 0.2, -0.02));
+    p[0].dim[0] = 2; p[0].dim[1] = 2; p[0].dim[2] = 0.04;
+    p[0].rgb[0] = 180; p[0].rgb[1] = 130; p[0].rgb[2] = 85;
+    p[0].rgb2[0] = 130; p[0].rgb2[1] = 90; p[0].rgb2[2] = 55;
+    p[0].texture = RENDER_TEX_WOOD;
+    render_fastener_t f;
+    render_fastener_iso(metric, &f);
+    uint8_t steel[3] = {185, 187, 192};
+    if (cls == VGEOM_NUT) {
+        *pose = tf_make(m3_rotz(yaw), v3(at.x, at.y, f.height / 2));
+        render_add_nut(p, &n, 4, *pose, &f, steel, 2);
+    } else {
+        *pose = tf_make(m3_rotz(yaw), v3(at.x, at.y, f.across_flats / 2));
+        render_add_bolt(p, &n, 4, *pose, &f, steel, 2);
+    }
+    render_frame(&cam, &L, p, n, rgb, depth, ids, zbuf);
+    for (int k = 0; k < W * H; k++)
+        gray[k] = (uint8_t)((rgb[3 * k] * 77 + rgb[3 * k + 1] * 150 + rgb[3 * k + 2] * 29) >> 8);
+    *cam_out = cam;
+}
+
+static void test_nut_angle_rendered(void **state)
+{
+    (void)state;
+    detector_params_t dp;
+    detector_params_from_config(&cfg, &dp);
+    /* Measured: M8..M12 within ~8 deg, often ~1-3 deg; an M6 nut (8 px across) is too
+     * small for it (errors up to ~30 deg), so it is left out here. */
+    double worst = 0, sum = 0;
+    int cnt = 0;
+    for (int m = 8; m <= 12; m += 2) {
+        for (double yaw = -29 * DEG; yaw < 30 * DEG; yaw += 7.3 * DEG) {
+            render_camera_t cam;
+            tf_t pose;
+            v3_t at = v3(0.25 + 0.02 * m, 0.1 + 0.01 * m, 0);
+            render_part(VGEOM_NUT, m, yaw, at, &cam, &pose);
+            double u, v;
+            render_project(&cam, pose.t, &u, &v, NULL);
+            render_fastener_t f;
+            render_fastener_iso(m, &f);
+            double side = 2 * f.across_flats / sqrt(3.0) * cam.fx / 0.75;
+            double a;
+            assert_int_equal(vgeom_nut_angle(gray, W, H, W, u, v, side, &a), 0);
+            /* Image angle -> left base yaw, against the true yaw modulo 60 deg. */
+            double yb = vgeom_yaw_base(a, &dp.base_left_from_cam, M3D_PI / 3);
+            double e = fabs(vgeom_wrap_period(yb - yaw, M3D_PI / 3));
+            if (e > worst)
+                worst = e;
+            sum += e;
+            cnt++;
+        }
+    }
+    print_message("nut yaw from the hexagon (M8..M12): mean %.2f deg, worst %.2f deg\n", sum / cnt / DEG, worst / DEG);
+    assert_true(worst < 9.0 * DEG);
+    assert_true(sum / cnt < 4.0 * DEG);
+}
+
+static void test_bolt_axis_rendered(void **state)
+{
+    (void)state;
+    detector_params_t dp;
+    detector_params_from_config(&cfg, &dp);
+    double worst = 0;
+    for (int m = 6; m <= 12; m += 2) {
+        for (double yaw = -M3D_PI; yaw < M3D_PI; yaw += 23.7 * DEG) {
+            render_camera_t cam;
+            tf_t pose;
+            render_part(VGEOM_BOLT, m, yaw, v3(0.45, 0.2, 0), &cam, &pose);
+            double u, v, ue, ve;
+            render_project(&cam, pose.t, &u, &v, NULL);
+            render_project(&cam, tf_apply(pose, v3(0.01, 0, 0)), &ue, &ve, NULL);
+            double ang = atan2(ve - v, ue - u);
+            render_fastener_t f;
+            render_fastener_iso(m, &f);
+            double L = (f.height * 0.72 + f.shank_length) * cam.fx / 0.74;
+            vgeom_obb_t box = {u, v, L, 2 * f.across_flats / sqrt(3.0) * cam.fx / 0.74, ang};
+            double a, coh;
+            assert_int_equal(vgeom_axis_angle(gray, W, H, W, &box, &a, &coh), 0);
+            double yb = vgeom_yaw_base(a, &dp.base_left_from_cam, M3D_PI);
+            double e = fabs(vgeom_wrap_period(yb - yaw, M3D_PI));
+            if (e > worst)
+                worst = e;
+        }
+    }
+    print_message("bolt axis from the structure tensor: worst %.2f deg\n", worst / DEG);
+    assert_true(worst < 4.0 * DEG);
+}
+
+static void test_box_to_3d_rendered(void **state)
+{
+    (void)state;
+    detector_params_t dp;
+    detector_params_from_config(&cfg, &dp);
+    /* A nut and a bolt with their ideal boxes (what the labels say): the 3-D step
+     * recovers centre, size and yaw. */
+    for (int cls = 0; cls <= 1; cls++) {
+        render_camera_t cam;
+        tf_t pose;
+        int m = 10;
+        double yaw = 0.4;
+        render_part(cls, m, yaw, v3(0.4, 0.25, 0), &cam, &pose);
+        render_fastener_t f;
+        render_fastener_iso(m, &f);
+        double u, v, z;
+        render_project(&cam, pose.t, &u, &v, &z);
+        detector_box_t b;
+        memset(&b, 0, sizeof b);
+        b.cls = cls;
+        b.score = 0.9f;
+        b.cx = u;
+        b.cy = v;
+        double rc = f.across_flats / sqrt(3.0);
+        if (cls == VGEOM_NUT) {
+            b.w = b.h = 2 * rc * cam.fx / z;
+            b.angle = 0.0;
+        } else {
+            double ue, ve;
+            render_project(&cam, tf_apply(pose, v3(0.01, 0, 0)), &ue, &ve, NULL);
+            b.angle = atan2(ve - v, ue - u) + 0.05;  /* the network is a bit off */
+            b.w = (f.height * 0.72 + f.shank_length) * cam.fx / z;
+            b.h = 2 * rc * cam.fx / z;
+        }
+        detector_det_t d;
+        detector_box_to_3d(&dp, &b, gray, W, depth, W, W, H, &d);
+        assert_int_equal(d.has_3d, 1);
+        v3_t pc = pose.t;
+        double e = hypot(hypot(d.xyz_base_left[0] - pc.x, d.xyz_base_left[1] - pc.y), d.xyz_base_left[2] - pc.z);
+        double truth_size = cls == VGEOM_NUT ? f.across_flats : f.hole_or_shank;
+        double ey = fabs(vgeom_wrap_period(d.yaw - yaw, vgeom_symmetry(cls)));
+        print_message("%s: centre error %.2f mm, size %.2f mm (truth %.1f), yaw error %.2f deg\n",
+                      cls ? "nut" : "bolt", e * 1e3, d.size * 1e3, truth_size * 1e3, ey / DEG);
+        assert_true(e < 0.003);
+        assert_true(fabs(d.size - truth_size) < 0.002);
+        assert_true(ey < 3 * DEG);
+    }
+    /* Without depth: no 3-D, yaw still set. */
+    detector_box_t b = {1, 0.9f, 300, 200, 20, 20, 0};
+    detector_det_t d;
+    detector_box_to_3d(&dp, &b, NULL, 0, NULL, 0, W, H, &d);
+    assert_int_equal(d.has_3d, 0);
+}
+
+int main(void)
+{
+    char err[256];
+    if (config_load("config/sim.conf", &cfg, err, sizeof err) != 0) {
+        fprintf(stderr, "%s\n", err);
+        return 1;
+    }
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_wrap_and_symmetry),
+        cmocka_unit_test(test_deproject_roundtrip),
+        cmocka_unit_test(test_yaw_base_frame),
+        cmocka_unit_test(test_depth_robust),
+        cmocka_unit_test(test_nut_angle_rendered),
+        cmocka_unit_test(test_bolt_axis_rendered),
+        cmocka_unit_test(test_box_to_3d_rendered),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -1,0 +1,378 @@
+// detector: see detector.h. C++17 over OpenCV 4.6 DNN; the maths is in vgeom.c.
+#include "detector.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/core/utils/logger.hpp>
+#include <opencv2/dnn.hpp>
+#include <opencv2/imgproc.hpp>
+
+extern "C" {
+#include "vgeom.h"
+}
+
+namespace {
+
+double ms_since(std::chrono::steady_clock::time_point t0)
+{
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void put_err(char *err, int len, const std::string &msg)
+{
+    if (err && len > 0)
+        std::snprintf(err, (size_t)len, "%s", msg.c_str());
+}
+
+std::string first_line(const std::string &s)
+{
+    std::string t = s;
+    size_t p = t.find('\n');
+    if (p != std::string::npos)
+        t = t.substr(0, p);
+    return t;
+}
+
+} // namespace
+
+struct detector {
+    detector_params_t p;
+    cv::dnn::Net net;
+    int nc = 0;
+    int rows = 0, n = 0;
+    cv::Mat canvas;     // letterboxed input (only when the crop is scaled or padded)
+    cv::Mat blob;
+    cv::Mat gray;
+    std::vector<detector_box_t> boxes;
+};
+
+extern "C" void detector_params_from_config(const duet_config_t *cfg, detector_params_t *p)
+{
+    std::memset(p, 0, sizeof *p);
+    std::snprintf(p->model, sizeof p->model, "%s", cfg->detector.model);
+    p->input_w = cfg->detector.input_width;
+    p->input_h = cfg->detector.input_height;
+    p->roi_x = cfg->detector.roi_x;
+    p->roi_y = cfg->detector.roi_y;
+    p->roi_w = cfg->detector.roi_w;
+    p->roi_h = cfg->detector.roi_h;
+    for (int k = 0; k < DETECTOR_MAX_CLASSES; k++)
+        p->score[k] = k < 3 ? (float)cfg->detector.score[k] : 0.5f;
+    p->nms_iou = (float)cfg->detector.nms_iou;
+    p->max_det = cfg->detector.max_detections;
+    p->threads = cfg->detector.threads;
+    p->refine = cfg->detector.refine;
+    p->fx = cfg->camera.fx;
+    p->fy = cfg->camera.fy;
+    p->cx = cfg->camera.cx;
+    p->cy = cfg->camera.cy;
+    p->depth_scale = cfg->camera.depth_scale;
+    // Eq. 19: camera -> right base -> left base.
+    p->base_left_from_cam = tf_mul(cfg->cell.left_from_right, cfg->cell.right_from_camera);
+}
+
+extern "C" detector_t *detector_create(const detector_params_t *p, char *err, int err_len)
+{
+    if (!p) {
+        put_err(err, err_len, "detector: no parameters");
+        return nullptr;
+    }
+    if (p->input_w < 32 || p->input_h < 32 || p->input_w % 32 || p->input_h % 32) {
+        put_err(err, err_len, "detector: input size " + std::to_string(p->input_w) + "x" +
+                                  std::to_string(p->input_h) + " is not a multiple of 32");
+        return nullptr;
+    }
+    FILE *f = std::fopen(p->model, "rb");
+    if (!f) {
+        put_err(err, err_len, std::string("model ") + p->model + ": cannot read the file (see models/README.md)");
+        return nullptr;
+    }
+    std::fclose(f);
+    detector *d = new detector();
+    d->p = *p;
+    if (d->p.max_det <= 0 || d->p.max_det > DETECTOR_MAX_DET)
+        d->p.max_det = DETECTOR_MAX_DET;
+    cv::setNumThreads(p->threads > 0 ? p->threads : 1);
+    // Errors are reported as one line by the caller, not as OpenCV's log dump.
+    cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
+    try {
+        d->net = cv::dnn::readNetFromONNX(p->model);
+        d->net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+        d->net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+    } catch (const cv::Exception &e) {
+        put_err(err, err_len, std::string("model ") + p->model + ": OpenCV cannot load it: " + first_line(e.what()));
+        delete d;
+        return nullptr;
+    }
+    // A dry run: finds the output layout and fails here, not on the first frame, on
+    // a graph OpenCV 4.6 cannot run (an export without the stride fix).
+    try {
+        cv::Mat zero = cv::Mat::zeros(p->input_h, p->input_w, CV_8UC3);
+        cv::Mat blob = cv::dnn::blobFromImage(zero, 1.0 / 255.0, cv::Size(p->input_w, p->input_h), cv::Scalar(), true, false);
+        d->net.setInput(blob);
+        cv::Mat out = d->net.forward();
+        if (out.dims != 3 || out.size[0] != 1 || out.size[1] < 6) {
+            put_err(err, err_len, std::string("model ") + p->model + ": output is not [1, 4 + nc + 1, N] (not a YOLOv8-OBB export)");
+            delete d;
+            return nullptr;
+        }
+        d->rows = out.size[1];
+        d->n = out.size[2];
+        d->nc = d->rows - 5;
+        if (d->nc > DETECTOR_MAX_CLASSES) {
+            put_err(err, err_len, std::string("model ") + p->model + ": too many classes");
+            delete d;
+            return nullptr;
+        }
+    } catch (const cv::Exception &e) {
+        put_err(err, err_len, std::string("model ") + p->model +
+                                  ": OpenCV cannot run it at " + std::to_string(p->input_w) + "x" + std::to_string(p->input_h) +
+                                  " (input size not the model's static one, or an export without the graph fix of"
+                                  " tools/train_detector.py): " +
+                                  first_line(e.what()));
+        delete d;
+        return nullptr;
+    }
+    d->boxes.reserve(4096);
+    return d;
+}
+
+extern "C" void detector_destroy(detector_t *d)
+{
+    delete d;
+}
+
+extern "C" int detector_num_classes(const detector_t *d)
+{
+    return d ? d->nc : 0;
+}
+
+extern "C" void detector_set_intrinsics(detector_t *d, double fx, double fy, double cx, double cy,
+                                        double depth_scale)
+{
+    if (!d || !(fx > 0.0) || !(fy > 0.0) || !std::isfinite(cx) || !std::isfinite(cy))
+        return;
+    d->p.fx = fx;
+    d->p.fy = fy;
+    d->p.cx = cx;
+    d->p.cy = cy;
+    if (depth_scale > 0.0)
+        d->p.depth_scale = depth_scale;
+}
+
+extern "C" const detector_params_t *detector_params(const detector_t *d)
+{
+    return d ? &d->p : nullptr;
+}
+
+extern "C" void detector_letterbox(int roi_x, int roi_y, int roi_w, int roi_h, int in_w, int in_h,
+                                   detector_letterbox_t *lb)
+{
+    double s = std::min((double)in_w / roi_w, (double)in_h / roi_h);
+    lb->scale = s;
+    lb->new_w = (int)std::lround(roi_w * s);
+    lb->new_h = (int)std::lround(roi_h * s);
+    // ultralytics LetterBox(center=True): half the padding on each side.
+    lb->pad_x = std::lround((in_w - lb->new_w) / 2.0 - 0.1);
+    lb->pad_y = std::lround((in_h - lb->new_h) / 2.0 - 0.1);
+    lb->roi_x = roi_x;
+    lb->roi_y = roi_y;
+}
+
+extern "C" int detector_decode(const float *out, int rows, int n, const float *score,
+                               const detector_letterbox_t *lb, detector_box_t *boxes, int max)
+{
+    if (!out || !score || !lb || !boxes || rows < 6 || n <= 0 || max <= 0 || !(lb->scale > 0.0))
+        return 0;
+    int nc = rows - 5;
+    const float *rcx = out, *rcy = out + n, *rw = out + 2 * n, *rh = out + 3 * n;
+    const float *rang = out + (size_t)(4 + nc) * n;
+    // The smallest threshold: a cheap first test per anchor.
+    float tmin = 1.0f;
+    for (int c = 0; c < nc; c++)
+        tmin = std::min(tmin, score[c]);
+    int cnt = 0;
+    double inv = 1.0 / lb->scale;
+    for (int i = 0; i < n && cnt < max; i++) {
+        int best = 0;
+        float bs = out[(size_t)4 * n + i];
+        for (int c = 1; c < nc; c++) {
+            float v = out[(size_t)(4 + c) * n + i];
+            if (v > bs) {
+                bs = v;
+                best = c;
+            }
+        }
+        if (!(bs >= tmin) || bs < score[best])
+            continue;
+        float w = rw[i], h = rh[i];
+        if (!(w > 0.0f) || !(h > 0.0f) || !std::isfinite(rcx[i]) || !std::isfinite(rcy[i]) || !std::isfinite(rang[i]))
+            continue;
+        detector_box_t &b = boxes[cnt++];
+        b.cls = best;
+        b.score = bs;
+        b.cx = (rcx[i] - lb->pad_x) * inv + lb->roi_x;
+        b.cy = (rcy[i] - lb->pad_y) * inv + lb->roi_y;
+        b.w = w * inv;
+        b.h = h * inv;
+        b.angle = rang[i];
+    }
+    return cnt;
+}
+
+extern "C" int detector_nms(detector_box_t *boxes, int n, float iou, int max_keep)
+{
+    if (!boxes || n <= 0 || max_keep <= 0)
+        return 0;
+    std::vector<detector_box_t> kept;
+    int maxc = 0;
+    for (int i = 0; i < n; i++)
+        maxc = std::max(maxc, boxes[i].cls);
+    std::vector<cv::RotatedRect> rects;
+    std::vector<float> scores;
+    std::vector<int> idx, map;
+    for (int c = 0; c <= maxc; c++) {
+        rects.clear();
+        scores.clear();
+        map.clear();
+        for (int i = 0; i < n; i++) {
+            if (boxes[i].cls != c)
+                continue;
+            rects.emplace_back(cv::Point2f((float)boxes[i].cx, (float)boxes[i].cy),
+                               cv::Size2f((float)boxes[i].w, (float)boxes[i].h),
+                               (float)(boxes[i].angle * 180.0 / M_PI));
+            scores.push_back(boxes[i].score);
+            map.push_back(i);
+        }
+        if (rects.empty())
+            continue;
+        idx.clear();
+        cv::dnn::NMSBoxes(rects, scores, 0.0f, iou, idx);
+        for (int k : idx)
+            kept.push_back(boxes[map[k]]);
+    }
+    std::stable_sort(kept.begin(), kept.end(),
+                     [](const detector_box_t &a, const detector_box_t &b) { return a.score > b.score; });
+    int m = std::min((int)kept.size(), max_keep);
+    for (int i = 0; i < m; i++)
+        boxes[i] = kept[i];
+    return m;
+}
+
+extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_box_t *box,
+                                   const uint8_t *gray, int gray_stride, const uint16_t *depth,
+                                   int depth_stride, int w, int h, detector_det_t *out)
+{
+    std::memset(out, 0, sizeof *out);
+    out->box = *box;
+    int cls = box->cls;
+    double period = vgeom_symmetry(cls);
+    // The image direction of the object's axis (bolt: long side; nut: the network's
+    // angle is not meaningful for a square label, the hexagon is measured instead).
+    double axis = box->w >= box->h ? box->angle : box->angle + M_PI / 2;
+    if (cls == VGEOM_NUT)
+        axis = box->angle;
+    if (p->refine && gray) {
+        if (cls == VGEOM_NUT) {
+            double a;
+            if (vgeom_nut_angle(gray, w, h, gray_stride, box->cx, box->cy, 0.5 * (box->w + box->h), &a) == 0)
+                axis = a;
+        } else if (cls == VGEOM_BOLT) {
+            vgeom_obb_t ob = {box->cx, box->cy, box->w, box->h, box->angle};
+            double a, coh;
+            if (vgeom_axis_angle(gray, w, h, gray_stride, &ob, &a, &coh) == 0 && coh > 0.3 &&
+                std::fabs(vgeom_wrap_period(a - axis, M_PI)) < 12.0 * M_PI / 180.0)
+                axis = a;
+        }
+    }
+    out->angle_img = vgeom_wrap_period(axis, period);
+    out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, period);
+    if (!depth)
+        return;
+    vgeom_obb_t ob = {box->cx, box->cy, box->w, box->h, box->angle};
+    double zs;
+    if (vgeom_depth_robust(depth, w, h, depth_stride, &ob, cls, p->depth_scale, &zs) != 0)
+        return;
+    out->has_3d = 1;
+    out->depth_m = (float)zs;
+    out->size = vgeom_size(vgeom_size_px(cls, box->w, box->h), p->fx, zs);
+    double zc = zs + vgeom_center_offset(cls, out->size);
+    vgeom_deproject(box->cx, box->cy, zc, p->fx, p->fy, p->cx, p->cy, out->xyz_cam);
+    v3_t pb = tf_apply(p->base_left_from_cam, v3(out->xyz_cam[0], out->xyz_cam[1], out->xyz_cam[2]));
+    out->xyz_base_left[0] = pb.x;
+    out->xyz_base_left[1] = pb.y;
+    out->xyz_base_left[2] = pb.z;
+}
+
+extern "C" int detector_run(detector_t *d, const uint8_t *bgr, int w, int h, int stride,
+                            const uint16_t *depth, int depth_stride, detector_det_t *out, int max,
+                            detector_timing_t *timing)
+{
+    if (!d || !bgr || !out || w <= 0 || h <= 0 || stride < 3 * w || max < 0)
+        return -1;
+    if (depth && depth_stride < w)
+        return -1;
+    auto t0 = std::chrono::steady_clock::now();
+    const detector_params_t &p = d->p;
+    int rx = p.roi_x, ry = p.roi_y, rw = p.roi_w, rh = p.roi_h;
+    if (rw <= 0 || rh <= 0) {
+        rx = 0;
+        ry = 0;
+        rw = w;
+        rh = h;
+    }
+    rx = std::max(0, std::min(rx, w - 1));
+    ry = std::max(0, std::min(ry, h - 1));
+    rw = std::min(rw, w - rx);
+    rh = std::min(rh, h - ry);
+    detector_letterbox_t lb;
+    detector_letterbox(rx, ry, rw, rh, p.input_w, p.input_h, &lb);
+
+    cv::Mat frame(h, w, CV_8UC3, const_cast<uint8_t *>(bgr), (size_t)stride);
+    cv::Mat crop = frame(cv::Rect(rx, ry, rw, rh));
+    try {
+        if (lb.new_w == p.input_w && lb.new_h == p.input_h && lb.scale == 1.0) {
+            cv::dnn::blobFromImage(crop, d->blob, 1.0 / 255.0, cv::Size(p.input_w, p.input_h), cv::Scalar(), true, false);
+        } else {
+            d->canvas.create(p.input_h, p.input_w, CV_8UC3);
+            d->canvas.setTo(cv::Scalar(114, 114, 114));
+            cv::Mat dst = d->canvas(cv::Rect((int)lb.pad_x, (int)lb.pad_y, lb.new_w, lb.new_h));
+            cv::resize(crop, dst, dst.size(), 0, 0, cv::INTER_LINEAR);
+            cv::dnn::blobFromImage(d->canvas, d->blob, 1.0 / 255.0, cv::Size(p.input_w, p.input_h), cv::Scalar(), true, false);
+        }
+        auto t1 = std::chrono::steady_clock::now();
+        if (timing)
+            timing->pre_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+        d->net.setInput(d->blob);
+        cv::Mat o = d->net.forward();
+        auto t2 = std::chrono::steady_clock::now();
+        if (timing)
+            timing->infer_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
+        if (o.dims != 3 || o.size[1] != d->rows || !o.isContinuous())
+            return -1;
+        d->boxes.resize((size_t)o.size[2]);
+        int nb = detector_decode(o.ptr<float>(), d->rows, o.size[2], p.score, &lb, d->boxes.data(), (int)d->boxes.size());
+        nb = detector_nms(d->boxes.data(), nb, p.nms_iou, std::min(max, p.max_det));
+        const uint8_t *gptr = nullptr;
+        int gstride = 0;
+        if (p.refine && nb > 0) {
+            cv::cvtColor(frame, d->gray, cv::COLOR_BGR2GRAY);
+            gptr = d->gray.ptr<uint8_t>();
+            gstride = (int)d->gray.step[0];
+        }
+        for (int i = 0; i < nb; i++)
+            detector_box_to_3d(&p, &d->boxes[(size_t)i], gptr, gstride, depth, depth_stride, w, h, &out[i]);
+        if (timing)
+            timing->post_ms = ms_since(t2);
+        return nb;
+    } catch (const cv::Exception &) {
+        return -1;
+    }
+}

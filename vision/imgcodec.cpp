@@ -1,0 +1,160 @@
+// imgcodec: see imgcodec.h.
+#include "imgcodec.h"
+
+#include <cstdlib>
+#include <cstring>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+int imgcodec_decode_frame(const duet_image_t *m, cv::Mat &bgr, cv::Mat &depth, std::string &why)
+{
+    if (!m || m->width <= 0 || m->height <= 0 || m->width > 8192 || m->height > 8192) {
+        why = "bad size";
+        return -1;
+    }
+    const int w = m->width, h = m->height;
+    try {
+        switch (m->color_encoding) {
+        case DUET_IMAGE_T_COLOR_JPEG: {
+            if (m->color_size <= 0 || !m->color) {
+                why = "empty JPEG";
+                return -1;
+            }
+            cv::Mat buf(1, m->color_size, CV_8U, m->color);
+            bgr = cv::imdecode(buf, cv::IMREAD_COLOR);
+            if (bgr.empty()) {
+                why = "corrupt JPEG";
+                return -1;
+            }
+            break;
+        }
+        case DUET_IMAGE_T_COLOR_RGB8:
+        case DUET_IMAGE_T_COLOR_BGR8: {
+            if ((int64_t)m->color_size != (int64_t)w * h * 3) {
+                why = "raw colour size mismatch";
+                return -1;
+            }
+            cv::Mat raw(h, w, CV_8UC3, m->color);
+            if (m->color_encoding == DUET_IMAGE_T_COLOR_RGB8)
+                cv::cvtColor(raw, bgr, cv::COLOR_RGB2BGR);
+            else
+                bgr = raw.clone();
+            break;
+        }
+        default:
+            why = "unknown colour encoding " + std::to_string((int)m->color_encoding);
+            return -1;
+        }
+        if (bgr.cols != w || bgr.rows != h) {
+            why = "colour is " + std::to_string(bgr.cols) + "x" + std::to_string(bgr.rows) + ", message says " +
+                  std::to_string(w) + "x" + std::to_string(h);
+            return -1;
+        }
+        depth.release();
+        switch (m->depth_encoding) {
+        case DUET_IMAGE_T_DEPTH_NONE:
+            break;
+        case DUET_IMAGE_T_DEPTH_Z16_PNG: {
+            if (m->depth_size <= 0 || !m->depth) {
+                why = "empty depth PNG";
+                return -1;
+            }
+            cv::Mat buf(1, m->depth_size, CV_8U, m->depth);
+            depth = cv::imdecode(buf, cv::IMREAD_UNCHANGED);
+            if (depth.empty() || depth.type() != CV_16UC1 || depth.cols != w || depth.rows != h) {
+                why = "depth PNG is not 16-bit grey of the colour's size";
+                depth.release();
+                return -1;
+            }
+            break;
+        }
+        case DUET_IMAGE_T_DEPTH_Z16: {
+            if ((int64_t)m->depth_size != (int64_t)w * h * 2) {
+                why = "raw depth size mismatch";
+                return -1;
+            }
+            depth.create(h, w, CV_16UC1);
+            const uint8_t *s = m->depth;
+            uint16_t *d = depth.ptr<uint16_t>();
+            for (int64_t k = 0; k < (int64_t)w * h; k++)
+                d[k] = (uint16_t)(s[2 * k] | (s[2 * k + 1] << 8));
+            break;
+        }
+        default:
+            why = "unknown depth encoding " + std::to_string((int)m->depth_encoding);
+            return -1;
+        }
+    } catch (const cv::Exception &e) {
+        why = "decoder error";
+        return -1;
+    }
+    return 0;
+}
+
+extern "C" int imgcodec_decode(const duet_image_t *msg, uint8_t *bgr, uint16_t *depth, char *why, int why_len)
+{
+    cv::Mat c, d;
+    std::string w;
+    if (!bgr || imgcodec_decode_frame(msg, c, d, w) != 0) {
+        if (why && why_len > 0)
+            std::snprintf(why, (size_t)why_len, "%s", bgr ? w.c_str() : "no output buffer");
+        return -1;
+    }
+    std::memcpy(bgr, c.ptr<uint8_t>(), (size_t)msg->width * msg->height * 3);
+    if (depth) {
+        if (d.empty())
+            std::memset(depth, 0, (size_t)msg->width * msg->height * 2);
+        else
+            std::memcpy(depth, d.ptr<uint16_t>(), (size_t)msg->width * msg->height * 2);
+    }
+    return 0;
+}
+
+extern "C" int imgcodec_encode(const uint8_t *rgb, const uint16_t *depth, int w, int h, int q, duet_image_t *msg)
+{
+    if (!rgb || !msg || w <= 0 || h <= 0)
+        return -1;
+    try {
+        cv::Mat in(h, w, CV_8UC3, const_cast<uint8_t *>(rgb)), bgr;
+        cv::cvtColor(in, bgr, cv::COLOR_RGB2BGR);
+        std::vector<uint8_t> jpg, png;
+        if (!cv::imencode(".jpg", bgr, jpg, {cv::IMWRITE_JPEG_QUALITY, q < 1 ? 1 : q > 100 ? 100 : q}))
+            return -1;
+        if (depth) {
+            cv::Mat dm(h, w, CV_16UC1, const_cast<uint16_t *>(depth));
+            if (!cv::imencode(".png", dm, png, {cv::IMWRITE_PNG_COMPRESSION, 1}))
+                return -1;
+        }
+        msg->width = w;
+        msg->height = h;
+        msg->color_encoding = DUET_IMAGE_T_COLOR_JPEG;
+        msg->color_size = (int32_t)jpg.size();
+        msg->color = (uint8_t *)std::malloc(jpg.size());
+        msg->depth_encoding = depth ? DUET_IMAGE_T_DEPTH_Z16_PNG : DUET_IMAGE_T_DEPTH_NONE;
+        msg->depth_size = (int32_t)png.size();
+        msg->depth = png.empty() ? nullptr : (uint8_t *)std::malloc(png.size());
+        if (!msg->color || (!png.empty() && !msg->depth)) {
+            imgcodec_free_payload(msg);
+            return -1;
+        }
+        std::memcpy(msg->color, jpg.data(), jpg.size());
+        if (!png.empty())
+            std::memcpy(msg->depth, png.data(), png.size());
+    } catch (const cv::Exception &) {
+        return -1;
+    }
+    return 0;
+}
+
+extern "C" void imgcodec_free_payload(duet_image_t *msg)
+{
+    if (!msg)
+        return;
+    std::free(msg->color);
+    std::free(msg->depth);
+    msg->color = nullptr;
+    msg->depth = nullptr;
+    msg->color_size = msg->depth_size = 0;
+}
