@@ -9,11 +9,16 @@
 #include "core/kin.h"
 #include "core/segdist.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 typedef struct {
     double dist[KIN_NSEG][KIN_NSEG]; /* m, [left segment][right segment] */
     double d_min;                    /* m, minimum over the pairs considered */
     int    seg_left, seg_right;      /* the closest pair */
-    v3_t   cp_left, cp_right;        /* its closest points, common frame */
+    v3_t   cp_left, cp_right;        /* its closest points, common frame; |cp_left -
+                                      * cp_right| = d_min to rounding (1e-15 m) */
     /* Unit vector from cp_right to cp_left: repulsion pushes the left arm along
      * +away_from_right and the right arm along -away_from_right. When the arms
      * touch (d_min <= 1e-12 m) it falls back to the direction between the two tool
@@ -27,5 +32,9 @@ typedef struct {
  * the first pair in row-major order. Finite input gives finite output. */
 void armdist_compute(const v3_t left[KIN_NPTS], const v3_t right[KIN_NPTS], int first_seg,
                      armdist_t *out);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

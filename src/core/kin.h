@@ -9,6 +9,10 @@
 
 #include "core/math3d.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define KIN_NJ   6  /* joints */
 #define KIN_NPTS 8  /* link chain points: p0 (base), p1..p6, tool */
 #define KIN_NSEG 7  /* link segments: p_i -> p_{i+1} */
@@ -57,5 +61,9 @@ tf_t   kin_dh(double theta, double d, double a, double alpha);
 int    kin_within_limits(const double q[KIN_NJ]);
 /* Clamps q in place into the joint limits; a NaN entry becomes 0 (inside every range). */
 void   kin_clamp_to_limits(double q[KIN_NJ]);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

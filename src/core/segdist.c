@@ -5,32 +5,38 @@
  * F(s, t) = |r + s d1 - t d2|^2 is a convex quadratic on the box [0,1]^2.
  *
  * Cases
- * - Skew (n != 0): the centre lines' closest points are
- *       s* = (d2 x r).n / nn,   t* = (d1 x r).n / nn.
- *   These are the textbook (b f - c e)/(a e - b^2) and (a f - b c)/(a e - b^2) rewritten
- *   with Lagrange's identity. The Gram form cancels catastrophically near parallel (its
- *   numerator error is ~eps |d1||d2|^2|r|, relative error ~eps/sin^2(angle)); the cross
- *   form is evaluated from the points and its error is ~eps/sin(angle). Moreover, where s*
- *   is inaccurate the valley of F is flat: F(s, t_opt(s)) = F* + (nn/e)(s - s*)^2, so a
- *   parameter error ds costs at most nn/e ds^2 in F, which stays at rounding level for
- *   every angle (nn/e ~ a sin^2, ds ~ eps/sin). Hence no parallel threshold is needed to
- *   keep the answer accurate; the threshold below only labels the pair.
- *   The box is handled by clamping (Ericson, Real-Time Collision Detection 5.1.9):
- *   s = clamp(s*), t = clamp(t_opt(s)), and if t was clamped s = clamp(s_opt(t)), where
- *   t_opt(s) = (b s + f)/e and s_opt(t) = (b t - c)/a are exact 1-D projections. If
- *   (s*, t*) is in the box this returns it; otherwise the result satisfies the KKT
+ * - Skew, well conditioned (a e - b^2 > a e / 16, the angle above 14.5 deg; the common
+ *   case): the centre lines' closest point s* = (b f - c e) / (a e - b^2). The Gram
+ *   form's rounding error is ~eps |d1||d2|^2 |r| against a denominator >= a e / 16, i.e.
+ *   ~16 eps relative: accurate, and the cheapest.
+ * - Near parallel (below 14.5 deg), parallel and degenerate: the Gram form cancels
+ *   catastrophically (relative error ~eps / sin^2(angle), which is how Gram-form codes end
+ *   up 1e-8 m off at 1e-8 rad), so s* is taken in the equivalent cross-product form
+ *       s* = (d2 x r).n / nn     (Lagrange's identity),
+ *   evaluated from the points, whose error is ~eps / sin(angle). Where s* is still
+ *   inaccurate, the valley of F is flat: F(s, t_opt(s)) = F* + (nn/e)(s - s*)^2, so a
+ *   parameter error ds costs at most (nn/e) ds^2 in F, which stays at rounding level
+ *   for every angle (nn/e ~ a sin^2, ds ~ eps/sin). So no parallel threshold is needed
+ *   for accuracy; SEGDIST_PARALLEL_SIN2 only labels the pair. Exactly parallel or
+ *   degenerate (nn == 0, hence sn == 0): s starts at 0, and the clamping below is then
+ *   the exact 1-D interval distance (project p0 onto Q, project that point back onto P).
+ * - In both cases the box is handled by clamping (Ericson, Real-Time Collision Detection
+ *   5.1.9): s = clamp(s*), t = clamp(t_opt(s)), and if t was clamped s = clamp(s_opt(t)),
+ *   where t_opt(s) = (b s + f)/e and s_opt(t) = (b t - c)/a are exact 1-D projections.
+ *   If (s*, t*) is in the box this returns it; otherwise the result satisfies the KKT
  *   conditions of the convex problem, hence is the minimum. t is always t_opt(s) (never
  *   t* computed on its own), which keeps (s, t) in the valley where s* is inaccurate.
- * - Parallel or degenerate (n == 0: parallel, or a zero-length segment): the same
- *   clamping from s = 0 is exact (1-D interval distance: project p0 onto Q, project that
- *   point back onto P).
- * - Intersecting: the pair touches; found by either path with distance 0 (to rounding).
- *
+ * - Intersecting: the pair touches; found by either path with distance 0 (to rounding),
+ *   and labelled when dist^2 <= 2^-96 (a + e).
  * Division: every quotient is num/den evaluated only once 0 < num < den and den > 0 are
  * established by comparison, so the quotient is in (0, 1); nothing is ever divided by a
  * quantity that is not known to exceed the numerator. Comparisons are written so that a
- * NaN (only possible after overflow, coordinates beyond ~1e150 m) falls to a clamp value;
- * such inputs are then recomputed after an exact power-of-two rescaling.
+ * NaN (only possible after overflow, coordinates beyond ~1e75 m) falls to a clamp value;
+ * such inputs, and configurations below ~1e-120 m, are recomputed after an exact
+ * power-of-two rescaling (the range check at the end of segdist_core()).
+ *
+ * Speed: the fast path is branch-light (one predictable conditioning test, the clamps),
+ * writes its result in place, and keeps the rare rescaling out of line (cold).
  */
 #include "core/segdist.h"
 
@@ -40,8 +46,10 @@
 /* sin^2 of the angle below which a pair is labelled parallel: 2^-66, sin <= 1.16e-10
  * (a power of two so that the fixed-point variant applies exactly the same test). */
 #define SEGDIST_PARALLEL_SIN2 (1.0 / 73786976294838206464.0) /* 2^-66 */
-/* Touch tolerance for the label: dist^2 <= 2^-96 (a + e + |r|^2), i.e. dist below about
- * 3.6e-15 times the size of the configuration (rounding level). */
+/* Touch tolerance for the label: dist^2 <= 2^-96 (a + e), i.e. dist below about 3.6e-15
+ * times the segments' length (rounding level). */
+/* sin^2 of the angle above which the Gram form is used: 1/16 (14.5 deg). */
+#define SEGDIST_GRAM_MIN_SIN2 0.0625
 #define SEGDIST_TOUCH_REL2 (1.0 / 79228162514264337593543950336.0) /* 2^-96 */
 
 static inline double dot3(double ax, double ay, double az, double bx, double by, double bz)
@@ -59,67 +67,79 @@ static inline double clamp_ratio(double num, double den)
     return num / den;
 }
 
-static segdist_t segdist_core(v3_t p0, v3_t p1, v3_t q0, v3_t q1, int *overflow)
+#if defined(__GNUC__)
+#define SEGDIST_ALWAYS_INLINE static inline __attribute__((always_inline))
+#else
+#define SEGDIST_ALWAYS_INLINE static inline
+#endif
+
+/* The result, or dist = -1 when the input needs the rescaled slow path. */
+SEGDIST_ALWAYS_INLINE segdist_t segdist_core(v3_t p0, v3_t p1, v3_t q0, v3_t q1)
 {
+    segdist_t out;
     const double d1x = p1.x - p0.x, d1y = p1.y - p0.y, d1z = p1.z - p0.z;
     const double d2x = q1.x - q0.x, d2y = q1.y - q0.y, d2z = q1.z - q0.z;
     const double rx = p0.x - q0.x, ry = p0.y - q0.y, rz = p0.z - q0.z;
-    const double nx = d1y * d2z - d1z * d2y;
-    const double ny = d1z * d2x - d1x * d2z;
-    const double nz = d1x * d2y - d1y * d2x;
-    const double nn = dot3(nx, ny, nz, nx, ny, nz);
     const double a = dot3(d1x, d1y, d1z, d1x, d1y, d1z);
     const double e = dot3(d2x, d2y, d2z, d2x, d2y, d2z);
-    double s, t;
-
-    /* s* = (d2 x r).n / nn, clamped; the lines' t* is not needed: t is always taken as
-     * the optimum for the chosen s, which keeps (s, t) in the valley of F even where s*
-     * is inaccurate (computing s* and t* independently does not). */
-    const double sn = dot3(d2y * rz - d2z * ry, d2z * rx - d2x * rz, d2x * ry - d2y * rx, nx, ny, nz);
     const double b = dot3(d1x, d1y, d1z, d2x, d2y, d2z);
+    const double c = dot3(d1x, d1y, d1z, rx, ry, rz);
     const double f = dot3(d2x, d2y, d2z, rx, ry, rz);
-    /* nn == 0 (parallel or degenerate): sn == 0 too, and s = 0 starts the 1-D case. */
-    s = clamp_ratio(sn, nn);
+    const double ae = a * e;
+    double den = ae - b * b, sn;
+    int parallel = 0;
+    if (den > SEGDIST_GRAM_MIN_SIN2 * ae) {
+        /* Well conditioned (angle above 14.5 deg): the Gram form is accurate to ~16 eps. */
+        sn = b * f - c * e;
+    } else {
+        /* Near parallel or degenerate: the cross-product form, from the points. */
+        const double nx = d1y * d2z - d1z * d2y;
+        const double ny = d1z * d2x - d1x * d2z;
+        const double nz = d1x * d2y - d1y * d2x;
+        den = dot3(nx, ny, nz, nx, ny, nz);
+        sn = dot3(d2y * rz - d2z * ry, d2z * rx - d2x * rz, d2x * ry - d2y * rx, nx, ny, nz);
+        parallel = den <= SEGDIST_PARALLEL_SIN2 * ae;
+    }
+    /* den == 0 (parallel or degenerate): sn == 0 too, and s = 0 starts the 1-D case. */
+    double s = clamp_ratio(sn, den), t;
     /* t_opt(s) = (b s + f) / e */
     const double tnum = b * s + f;
     if (tnum > 0.0 && tnum < e) {
         t = tnum / e;
+    } else if (!(tnum > 0.0)) {
+        t = 0.0;
+        s = clamp_ratio(-c, a);                 /* s_opt(0) = -c / a */
     } else {
-        const double c = dot3(d1x, d1y, d1z, rx, ry, rz);
-        if (!(tnum > 0.0)) {
-            t = 0.0;
-            s = clamp_ratio(-c, a);             /* s_opt(0) = -c / a */
-        } else {
-            t = 1.0;
-            s = clamp_ratio(b - c, a);          /* s_opt(1) = (b - c) / a */
-        }
+        t = 1.0;
+        s = clamp_ratio(b - c, a);              /* s_opt(1) = (b - c) / a */
     }
 
-    segdist_t out;
     out.s = s;
     out.t = t;
-    out.cp = v3(p0.x + s * d1x, p0.y + s * d1y, p0.z + s * d1z);
-    out.cq = v3(q0.x + t * d2x, q0.y + t * d2y, q0.z + t * d2z);
+    out.cp.x = p0.x + s * d1x;
+    out.cp.y = p0.y + s * d1y;
+    out.cp.z = p0.z + s * d1z;
+    out.cq.x = q0.x + t * d2x;
+    out.cq.y = q0.y + t * d2y;
+    out.cq.z = q0.z + t * d2z;
     const double wx = out.cp.x - out.cq.x, wy = out.cp.y - out.cq.y, wz = out.cp.z - out.cq.z;
     const double d2sq = dot3(wx, wy, wz, wx, wy, wz);
-    const double size2 = a + e + dot3(rx, ry, rz, rx, ry, rz);
+    const double len2 = a + e;
     out.dist = sqrt(d2sq);
-    /* Every product above is bounded by these; a sum that overflows flags the input. A
-     * whole configuration below ~1e-120 m (squares underflowing) is flagged as well. */
-    *overflow = !(size2 + nn + fabs(sn) + d2sq <= DBL_MAX) || size2 < 0x1p-800;
-    if (nn <= SEGDIST_PARALLEL_SIN2 * (a * e))
-        out.kind = SEGDIST_PARALLEL;
-    else if (d2sq <= SEGDIST_TOUCH_REL2 * size2)
-        out.kind = SEGDIST_INTERSECTING;
-    else
-        out.kind = SEGDIST_SKEW;
+    out.kind = parallel ? SEGDIST_PARALLEL : d2sq <= SEGDIST_TOUCH_REL2 * len2 ? SEGDIST_INTERSECTING : SEGDIST_SKEW;
+    /* Range: |r| <= |w| + |d1| + |d2|, so with hi <= 2^500 every coordinate difference
+     * is below 2^251 and every product above (degree 4 at most) below 2^1005: nothing
+     * overflowed. Below 2^-800 the configuration is so small that squares underflow.
+     * Outside (or NaN, after an overflow): the rescaled slow path. */
+    const double hi = len2 + d2sq;
+    if (!(hi <= 0x1p500 && hi >= 0x1p-800))
+        out.dist = -1.0;
     return out;
 }
 
-/* Slow path for coordinates so large that products overflow (|x| beyond ~1e75 m), or a
- * configuration so small that they underflow: the
- * problem is solved on inputs scaled by an exact power of two that brings the largest
- * coordinate to [0.5, 1), and the result mapped back; a distance beyond DBL_MAX saturates. */
+#if defined(__GNUC__)
+__attribute__((noinline, cold))
+#endif
 static segdist_t segdist_rescaled(v3_t p0, v3_t p1, v3_t q0, v3_t q1)
 {
     const v3_t v[4] = { p0, p1, q0, q1 };
@@ -129,8 +149,9 @@ static segdist_t segdist_rescaled(v3_t p0, v3_t p1, v3_t q0, v3_t q1)
     int ex = 0;
     (void)frexp(m, &ex);
     const double k = ldexp(1.0, -ex);
-    int overflow = 0;
-    segdist_t r = segdist_core(v3_scale(p0, k), v3_scale(p1, k), v3_scale(q0, k), v3_scale(q1, k), &overflow);
+    segdist_t r = segdist_core(v3_scale(p0, k), v3_scale(p1, k), v3_scale(q0, k), v3_scale(q1, k));
+    if (r.dist < 0.0) /* all four points coincide at 0 */
+        r.dist = 0.0;
     /* Closest points from the original coordinates: (1 - s) p0 + s p1 cannot overflow. */
     r.cp = v3((1 - r.s) * p0.x + r.s * p1.x, (1 - r.s) * p0.y + r.s * p1.y, (1 - r.s) * p0.z + r.s * p1.z);
     r.cq = v3((1 - r.t) * q0.x + r.t * q1.x, (1 - r.t) * q0.y + r.t * q1.y, (1 - r.t) * q0.z + r.t * q1.z);
@@ -140,17 +161,105 @@ static segdist_t segdist_rescaled(v3_t p0, v3_t p1, v3_t q0, v3_t q1)
 
 segdist_t segdist(v3_t p0, v3_t p1, v3_t q0, v3_t q1)
 {
-    int overflow;
-    segdist_t r = segdist_core(p0, p1, q0, q1, &overflow);
-    if (overflow) /* only for coordinates beyond ~1e75 m or configurations below 1e-120 m */
+    segdist_t r = segdist_core(p0, p1, q0, q1);
+    if (r.dist < 0.0) /* only for coordinates beyond ~1e75 m or configurations below 1e-120 m */
         r = segdist_rescaled(p0, p1, q0, q1);
     return r;
 }
 
+/* Polylines: a branch-free form of the same method, over SEGDIST_LANES segments of B at a
+ * time, written so that the compiler vectorises it (2 or 4 pairs per instruction):
+ * - s* always in the cross-product form (no conditioning branch);
+ * - the clamping without branches: s = clamp(s*), t = clamp(t_opt(s)), s = clamp(s_opt(t)).
+ *   The last step is Ericson's "recompute s if t was clamped" done unconditionally: when t
+ *   was not clamped it returns s again (s_opt(t_opt(s)) = s at the constrained optimum,
+ *   by the KKT conditions), and in general it can only lower F, so the result is the same
+ *   minimum as segdist_core();
+ * - quotients as products with reciprocals of max(x, DBL_MIN): the divisors never go below
+ *   DBL_MIN, and in the checked range (hi, as in segdist_core()) every numerator times its
+ *   reciprocal is finite before it is clamped to [0, 1]. Where x < DBL_MIN the segment is a
+ *   point (or the pair parallel to 1e-154) and any parameter in [0, 1] is exact to 1e-154 m.
+ * Pairs outside the range check are recomputed with segdist(). */
+#define SEGDIST_LANES 8
+
+static inline double clamp01(double x)
+{
+    x = x > 0.0 ? x : 0.0;
+    return x < 1.0 ? x : 1.0;
+}
+
+static inline double recip_floor(double x) { return 1.0 / (x > DBL_MIN ? x : DBL_MIN); }
+
+double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first, double *dist, int ld,
+                         int *best_i, int *best_j)
+{
+    double best = -1.0;
+    int bi = -1, bj = -1;
+    if (first < 0)
+        first = 0;
+    for (int j0 = first; j0 < nb; j0 += SEGDIST_LANES) {
+        /* B's segments j0 .. j0 + 7 as structure of arrays, padded with the last one. */
+        double qx[SEGDIST_LANES], qy[SEGDIST_LANES], qz[SEGDIST_LANES];
+        double ux[SEGDIST_LANES], uy[SEGDIST_LANES], uz[SEGDIST_LANES], ie[SEGDIST_LANES], ee[SEGDIST_LANES];
+        const int nl = nb - j0 < SEGDIST_LANES ? nb - j0 : SEGDIST_LANES;
+        for (int l = 0; l < SEGDIST_LANES; l++) {
+            const int j = j0 + (l < nl ? l : nl - 1);
+            qx[l] = b[j].x; qy[l] = b[j].y; qz[l] = b[j].z;
+            ux[l] = b[j + 1].x - b[j].x; uy[l] = b[j + 1].y - b[j].y; uz[l] = b[j + 1].z - b[j].z;
+            ee[l] = dot3(ux[l], uy[l], uz[l], ux[l], uy[l], uz[l]);
+            ie[l] = recip_floor(ee[l]);
+        }
+        for (int i = first; i < na; i++) {
+            const double px = a[i].x, py = a[i].y, pz = a[i].z;
+            const double vx = a[i + 1].x - px, vy = a[i + 1].y - py, vz = a[i + 1].z - pz;
+            const double aa = dot3(vx, vy, vz, vx, vy, vz), ia = recip_floor(aa);
+            double d2[SEGDIST_LANES], hi[SEGDIST_LANES];
+            for (int l = 0; l < SEGDIST_LANES; l++) {
+                const double rx = px - qx[l], ry = py - qy[l], rz = pz - qz[l];
+                const double bb = vx * ux[l] + vy * uy[l] + vz * uz[l];
+                const double c = vx * rx + vy * ry + vz * rz;
+                const double f = ux[l] * rx + uy[l] * ry + uz[l] * rz;
+                const double nx = vy * uz[l] - vz * uy[l], ny = vz * ux[l] - vx * uz[l], nz = vx * uy[l] - vy * ux[l];
+                const double nn = nx * nx + ny * ny + nz * nz;
+                const double sn = (uy[l] * rz - uz[l] * ry) * nx + (uz[l] * rx - ux[l] * rz) * ny +
+                                  (ux[l] * ry - uy[l] * rx) * nz;
+                double s = clamp01(sn * recip_floor(nn));
+                const double t = clamp01((bb * s + f) * ie[l]);
+                s = clamp01((bb * t - c) * ia);
+                const double wx = rx + s * vx - t * ux[l], wy = ry + s * vy - t * uy[l], wz = rz + s * vz - t * uz[l];
+                d2[l] = wx * wx + wy * wy + wz * wz;
+                hi[l] = aa + ee[l] + d2[l];
+            }
+            for (int l = 0; l < nl; l++) {
+                const int j = j0 + l;
+                double d;
+                if (hi[l] <= 0x1p500 && hi[l] >= 0x1p-800)
+                    d = sqrt(d2[l]);
+                else
+                    d = segdist(a[i], a[i + 1], b[j], b[j + 1]).dist; /* out-of-range input */
+                if (dist)
+                    dist[i * ld + j] = d;
+                if (best < 0.0 || d < best) {
+                    best = d;
+                    bi = i;
+                    bj = j;
+                }
+            }
+        }
+    }
+    if (best_i)
+        *best_i = bi;
+    if (best_j)
+        *best_j = bj;
+    return best;
+}
+
 /* ---------------------------------------------------------------------------------
  * Fixed point. Coordinates are int32 in U = 2^-20 m; all arithmetic is int64, the same
- * case logic as segdist_core(): s* from the cross-product form, t = t_opt(s), and
- * s = s_opt(t) when t is clamped.
+ * case logic as segdist_core(): s* clamped, t = t_opt(s), and s = s_opt(t) when t is
+ * clamped; the same parallel label. s* is always taken in the cross-product form (the
+ * double version's Gram shortcut for well-conditioned pairs would need products of four
+ * coordinates, beyond int64 without normalisation, and buys nothing here).
  *
  * Overflow bounds. With |coordinates| < 2^24 U (16 m), every component of
  * D1 = p1 - p0, D2 = q1 - q0, R = p0 - q0 is below B = 2^25 (inputs further out are first
@@ -236,13 +345,11 @@ static uint64_t isqrt_round(uint64_t x)
         return 0;
     uint64_t r = 0, bit = UINT64_C(1) << ((bitlen64(x) - 1) & ~1);
     uint64_t v = x;
-    while (bit) {
-        if (v >= r + bit) {
-            v -= r + bit;
-            r = (r >> 1) + bit;
-        } else {
-            r >>= 1;
-        }
+    while (bit) { /* branch-free step: the comparison is unpredictable */
+        const uint64_t trial = r + bit;
+        const uint64_t take = (uint64_t)0 - (uint64_t)(v >= trial);
+        v -= trial & take;
+        r = (r >> 1) + (bit & take);
         bit >>= 2;
     }
     /* v = x - r^2; round up when x >= r^2 + r + 1, i.e. x > (r + 1/2)^2 */

@@ -11,6 +11,10 @@
 #include <stdint.h>
 #include "core/math3d.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 typedef enum {
     SEGDIST_SKEW = 0,          /* non-parallel, non-intersecting centre lines */
     SEGDIST_PARALLEL = 1,      /* parallel (or a degenerate, zero-length segment) */
@@ -27,6 +31,15 @@ typedef struct {
 
 /* Closest points of segments P = [p0, p1] and Q = [q0, q1]. */
 segdist_t segdist(v3_t p0, v3_t p1, v3_t q0, v3_t q1);
+
+/* All segment pairs of two polylines: segment i of A runs from a[i] to a[i + 1]
+ * (0 <= i < na, so a holds na + 1 points), likewise B. For i >= first and j >= first,
+ * writes dist[i * ld + j] = segdist(...).dist (m; dist may be NULL) and returns the
+ * minimum, its pair in *best_i, *best_j (may be NULL; the first in row-major order on
+ * ties). Returns -1 with *best_i = *best_j = -1 when no pair is considered. Faster than
+ * na * nb calls of segdist() (one inlined kernel, per-segment values hoisted). */
+double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first, double *dist, int ld,
+                         int *best_i, int *best_j);
 
 /* Fixed-point variant: coordinates in Q-format, int32 units of 2^-SEGDIST_FX_SHIFT m
  * (about 0.95 um), int64 intermediates. Same case logic as segdist(). */
@@ -47,5 +60,9 @@ typedef struct {
 segdist_fx_t segdist_fx(v3fx_t p0, v3fx_t p1, v3fx_t q0, v3fx_t q1);
 v3fx_t       v3fx_from_m(v3_t p);   /* rounds; saturates outside +-2048 m */
 v3_t         v3fx_to_m(v3fx_t p);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

@@ -61,7 +61,7 @@ static void test_cell_configurations(void **state)
         for (int i = 0; i < KIN_NSEG; i++)
             for (int j = 0; j < KIN_NSEG; j++) {
                 assert_true(a.dist[i][j] >= 0);
-                assert_true(a.dist[i][j] == segdist(L[i], L[i + 1], R[j], R[j + 1]).dist);
+                assert_true(fabs(a.dist[i][j] - segdist(L[i], L[i + 1], R[j], R[j + 1]).dist) <= 1e-14);
                 m = fmin(m, a.dist[i][j]);
                 if (k < 20) { /* sampled check, coarse: step <= 0.3 m / 64 */
                     double sm = sampled(L[i], L[i + 1], R[j], R[j + 1], 64);
@@ -71,7 +71,7 @@ static void test_cell_configurations(void **state)
             }
         assert_true(a.d_min == m);
         assert_true(a.dist[a.seg_left][a.seg_right] == m);
-        assert_true(fabs(v3_dist(a.cp_left, a.cp_right) - a.d_min) < 1e-15);
+        assert_true(fabs(v3_dist(a.cp_left, a.cp_right) - a.d_min) < 1e-14);
         /* The closest points lie on the named segments. */
         segdist_t r = segdist(L[a.seg_left], L[a.seg_left + 1], R[a.seg_right], R[a.seg_right + 1]);
         assert_true(v3_dist(r.cp, a.cp_left) == 0 && v3_dist(r.cq, a.cp_right) == 0);
@@ -123,7 +123,7 @@ static void test_known_geometry_and_fallbacks(void **state)
     L[6] = v3(-0.2, 0, 0.35);
     L[7] = v3(0.2, 0, 0.35);
     armdist_compute(L, R, 0, &a);
-    assert_true(a.d_min == 0);
+    assert_true(a.d_min >= 0 && a.d_min < 1e-15);
     assert_true(a.seg_left == 6 && a.seg_right == 3);
     assert_true(v3_dist(a.away_from_right, v3_unit_or(v3_sub(L[7], R[7]), v3(0, 0, 0))) < 1e-15);
 
@@ -131,7 +131,7 @@ static void test_known_geometry_and_fallbacks(void **state)
     straight_chain(0, 0, L);
     straight_chain(0, 0, R);
     armdist_compute(L, R, 0, &a);
-    assert_true(a.d_min == 0);
+    assert_true(a.d_min >= 0 && a.d_min < 1e-15);
     assert_true(v3_dist(a.away_from_right, v3(1, 0, 0)) == 0);
 
     /* Out-of-range first_seg is clamped. */

@@ -381,6 +381,63 @@ static void test_huge_and_extreme_inputs(void **state)
 }
 
 
+/* segdist_polylines (the vectorised branch-free kernel) against segdist() and the oracle. */
+static void test_polylines(void **state)
+{
+    (void)state;
+    double max_vs_segdist = 0, max_vs_oracle = 0;
+    for (int k = 0; k < 20000; k++) {
+        enum { NA = 7, NB = 11 };
+        v3_t A[NA + 1], B[NB + 1];
+        int mode = k % 5;
+        double sc = k % 7 == 0 ? 1e200 : k % 11 == 0 ? 1e-200 : 1.0;
+        for (int i = 0; i <= NA; i++) A[i] = v3_scale(rand_box(1), sc);
+        for (int i = 0; i <= NB; i++) B[i] = v3_scale(rand_box(1), sc);
+        if (mode == 1) /* parallel chains: B = A shifted */
+            for (int i = 0; i <= NA; i++) B[i] = v3_add(A[i], v3_scale(v3(0.1, 0, 0), sc));
+        if (mode == 2) /* repeated points: zero-length segments */
+            for (int i = 0; i < NA; i += 2) A[i + 1] = A[i];
+        if (mode == 3) /* shared points: V and T junctions, crossing */
+            for (int i = 0; i <= NA; i++) B[i] = (i & 1) ? A[i] : lerp(A[i], A[(i + 1) % (NA + 1)], 0.5);
+        if (mode == 4) { /* pairs from the hard categories */
+            for (int i = 0; i < NA; i += 2) {
+                v3_t p0, p1, q0, q1;
+                rand_pair((int)(rnext() % NCAT), &p0, &p1, &q0, &q1);
+                A[i] = v3_scale(p0, sc); A[i + 1] = v3_scale(p1, sc); B[i] = v3_scale(q0, sc); B[i + 1] = v3_scale(q1, sc);
+            }
+        }
+        int first = k % 3 == 0 ? 3 : 0;
+        double dm[NA * NB];
+        for (int i = 0; i < NA * NB; i++) dm[i] = -7;
+        int bi, bj;
+        double best = segdist_polylines(A, NA, B, NB, first, dm, NB, &bi, &bj);
+        double m = INFINITY;
+        int mi = -1, mj = -1;
+        for (int i = 0; i < NA; i++)
+            for (int j = 0; j < NB; j++) {
+                if (i < first || j < first) {
+                    assert_true(dm[i * NB + j] == -7); /* untouched */
+                    continue;
+                }
+                double d = dm[i * NB + j];
+                assert_true(isfinite(d) && d >= 0);
+                double ref = segdist(A[i], A[i + 1], B[j], B[j + 1]).dist;
+                double o = (double)oracle(A[i], A[i + 1], B[j], B[j + 1]);
+                max_vs_segdist = fmax(max_vs_segdist, fabs(d - ref) / sc);
+                max_vs_oracle = fmax(max_vs_oracle, fabs(d - o) / sc);
+                if (d < m) { m = d; mi = i; mj = j; }
+            }
+        assert_true(best == m && bi == mi && bj == mj);
+    }
+    print_message("segdist_polylines over 20000 polyline pairs (7 x 11, hard cases, 1e-200..1e200 m): "
+                  "vs segdist %.3g, vs oracle %.3g (relative to scale)\n", max_vs_segdist, max_vs_oracle);
+    assert_true(max_vs_segdist <= 1e-13);
+    assert_true(max_vs_oracle <= 1e-12);
+    int bi = 5, bj = 5;
+    v3_t P[2] = { v3(0, 0, 0), v3(1, 0, 0) };
+    assert_true(segdist_polylines(P, 1, P, 1, 1, NULL, 1, &bi, &bj) == -1.0 && bi == -1 && bj == -1);
+}
+
 /* ---- fixed point */
 static v3fx_t fx_of(v3_t p) { return v3fx_from_m(p); }
 
@@ -481,6 +538,7 @@ int main(void)
         cmocka_unit_test(test_oracle_vs_brute_force),
         cmocka_unit_test(test_properties),
         cmocka_unit_test(test_huge_and_extreme_inputs),
+        cmocka_unit_test(test_polylines),
         cmocka_unit_test(test_fx_vs_double),
         cmocka_unit_test(test_fx_edges_and_extremes),
     };

@@ -1,0 +1,16 @@
+# Core geometry (src/core/*.c goes into $(LIB_CORE) automatically): the segment-distance
+# benchmark against FCL and libccd (`make bench`; never part of `make check`).
+# FCL 0.7 (libfcl-dev) pulls in Eigen (header-only, included as a system header so that
+# our -Werror flags do not apply to it), octomap and libccd (pkg-config fcl).
+BENCHES += $(B)/bench/bench_segdist
+$(B)/obj/tools/bench/bench_segdist.o: EXTRA_CXXFLAGS += -isystem /usr/include/eigen3
+$(B)/bench/bench_segdist: LINKER = $(CXX)
+$(B)/bench/bench_segdist: EXTRA_LDLIBS += $(shell pkg-config --libs fcl ccd 2>/dev/null || echo -lfcl -lccd)
+$(B)/bench/bench_segdist: $(call objs_of,tools/bench/bench_segdist.cpp) $(C_LIBS)
+	$(link)
+
+# segdist/armdist never read errno or FP exception flags: sqrt() compiles to the bare
+# instruction, and segdist_polylines()'s branch-free lane loop is vectorised (SSE2 on
+# baseline x86-64; the flags change no result: no reassociation, no contraction).
+$(B)/obj/src/core/segdist.o $(B)/obj/src/core/armdist.o: EXTRA_CFLAGS += -fno-math-errno -fno-trapping-math
+$(B)/obj/src/core/segdist.o: EXTRA_CFLAGS += -ftree-loop-vectorize -fvect-cost-model=dynamic
