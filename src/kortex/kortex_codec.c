@@ -304,7 +304,11 @@ int kortex_frame_decode(const uint8_t *data, size_t len, kortex_frame_t *out)
     }
     kortex_header_unpack(w, &out->h);
     if (out->h.version != 1) return KORTEX_E_VERSION;
-    if (out->h.payload_len != pl_len) return KORTEX_E_MALFORMED;
+    /* payload_info duplicates the payload's own length. A sender that leaves it 0 is
+     * tolerated (the doc does not promise every response fills it); a nonzero value
+     * that disagrees means the frame is corrupt. */
+    if (out->h.payload_len != pl_len && out->h.payload_len != 0) return KORTEX_E_MALFORMED;
+    out->h.payload_len = (uint32_t)pl_len;
     out->payload = pl ? pl : (const uint8_t *)"";
     out->payload_len = pl_len;
     return 0;

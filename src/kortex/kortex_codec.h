@@ -163,8 +163,9 @@ int kortex_frame_encode(const kortex_header_t *h, const uint8_t *payload, size_t
 
 /* Parses a serialized Frame (the bytes after the 12-byte prefix). The payload
  * pointer points into `data` (zero copy), valid while data is. Rejects: malformed
- * protobuf, a missing header, a version other than 1, and a payload_info length that
- * disagrees with the payload. Returns 0 or a negative KORTEX_E_*. */
+ * protobuf, a missing header, a version other than 1, and a nonzero payload_info
+ * length that disagrees with the payload (0 is tolerated; out->h.payload_len is then
+ * the real length). Returns 0 or a negative KORTEX_E_*. */
 int kortex_frame_decode(const uint8_t *data, size_t len, kortex_frame_t *out);
 
 /* Parses the 12-byte prefix: 0 and *frame_len, KORTEX_E_MAGIC or KORTEX_E_TOOLONG. */

@@ -280,6 +280,9 @@ static void test_malformed_payloads(void **state)
         assert_int_equal(fr[12 + 2 + 15], 0x25);
         fr[12 + 2 + 16] = 3;
         assert_int_equal(kortex_frame_decode(fr + 12, (size_t)n - 12, &f), KORTEX_E_MALFORMED);
+        fr[12 + 2 + 16] = 0; /* unset: tolerated, the real length is reported */
+        assert_int_equal(kortex_frame_decode(fr + 12, (size_t)n - 12, &f), 0);
+        assert_int_equal(f.h.payload_len, 2);
         fr[12 + 2 + 16] = 2;
         assert_int_equal(kortex_frame_decode(fr + 12, (size_t)n - 12, &f), 0);
         /* Version 2 is refused. */
