@@ -212,9 +212,43 @@ static void test_sim_with_driver(void **state)
     lcm_destroy(g_lcm);
 }
 
+/* The command line's contract: exit 0 with result=all_sorted when every part is in
+ * its bin, 1 with result=time_limit otherwise, a one-line summary either way. */
+static void test_exit_status(void **state)
+{
+    (void)state;
+    char conf[512], cred[512];
+    const char *dir = harness_tmpdir();
+    snprintf(cred, sizeof cred, "%s/cred2", dir);
+    write_text(cred, "admin:sim-password\n", 0600);
+    snprintf(conf, sizeof conf, "%s/sim2.conf", dir);
+    write_config(conf, cred);
+    const char *a1[] = { harness_bin("duet-sim"), "--config", conf, "--scenario", "config/scenarios/presorted.conf",
+                         "--speed", "max", "--time-limit", "5", NULL };
+    harness_proc_t *p = harness_spawn(a1, "ready duet-sim", 10000000);
+    assert_non_null(p);
+    assert_int_equal(harness_wait_exit(p, 10000000), 0);
+    assert_true(harness_saw_line(p, "duet-sim: result=all_sorted sorted=2 remaining=0 contacts=0"));
+    const char *a2[] = { harness_bin("duet-sim"), "--config", conf, "--random", "9", "--objects", "4", "--speed", "max",
+                         "--time-limit", "1", "--no-camera", NULL };
+    p = harness_spawn(a2, "ready duet-sim", 10000000);
+    assert_non_null(p);
+    assert_int_equal(harness_wait_exit(p, 20000000), 1);
+    assert_true(harness_saw_line(p, "duet-sim: result=time_limit sorted=0 remaining=4 contacts=0"));
+    /* Bad arguments and a bad scenario: status 2. */
+    const char *a3[] = { harness_bin("duet-sim"), "--config", conf, "--speed", "fast", NULL };
+    p = harness_spawn(a3, NULL, 0);
+    assert_int_equal(harness_wait_exit(p, 5000000), 2);
+    const char *a4[] = { harness_bin("duet-sim"), "--config", conf, "--scenario", "/nonexistent.conf", NULL };
+    p = harness_spawn(a4, NULL, 0);
+    assert_int_equal(harness_wait_exit(p, 5000000), 2);
+    harness_kill_all();
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_exit_status),
         cmocka_unit_test(test_sim_with_driver),
     };
     return cmocka_run_group_tests_name("sim_kortex_integration", tests, NULL, NULL);
