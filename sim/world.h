@@ -11,7 +11,11 @@
  *   firmware's gravity compensation is not what is being simulated). Collision shapes
  *   are capsules on the kin_chain_points segments, radii from the real arm's outer
  *   dimensions. Measured joint angle = the angle at creation + the hinge angle.
- * - Gripper: two finger boxes on the last link, moved kinematically toward the
+ * - Gripper: the fingers close along the Kortex tool frame's y axis (frame 6's x; the
+ *   tool frame is frame 6 then Rz(+90 deg)), their tips at the tool point, so with the
+ *   tool pointing down (Euler (0, 180 deg, yaw)) they close along base direction
+ *   yaw + 90 deg; a bolt with its axis at angle a is grasped across with yaw = a
+ *   (mod 180 deg). Two finger boxes on the last link, moved kinematically toward the
  *   commanded gap at the commanded speed; closing stops when both fingers touch the
  *   same part, and then a fixed joint welds the part to the last link (the grasp that
  *   works in platform-notes.md); finger-part contacts are skipped while welded; opening
