@@ -308,6 +308,71 @@ static void test_replay_deterministic(void **st)
     assert_string_equal(lines[0], lines[1]);
 }
 
+/* Copies config/<name> into dir, replacing `from` by `to` (once, if given). */
+static void copy_conf(const char *name, const char *dir, const char *from, const char *to)
+{
+    char src[256], dst[512];
+    snprintf(src, sizeof src, "config/%s", name);
+    snprintf(dst, sizeof dst, "%s/%s", dir, name);
+    FILE *in = fopen(src, "r");
+    assert_non_null(in);
+    static char text[65536];
+    size_t n = fread(text, 1, sizeof text - 1, in);
+    fclose(in);
+    text[n] = '\0';
+    FILE *out = fopen(dst, "w");
+    assert_non_null(out);
+    char *hit = from ? strstr(text, from) : NULL;
+    if (from)
+        assert_non_null(hit);
+    if (hit) {
+        fwrite(text, 1, (size_t)(hit - text), out);
+        fputs(to, out);
+        fputs(hit + strlen(from), out);
+    } else {
+        fputs(text, out);
+    }
+    fclose(out);
+}
+
+/* 1 kHz: the loop keeps the rate with both arms fed (tick counter vs wall time). */
+static void test_rate_1khz(void **st)
+{
+    (void)st;
+    char dir[512], conf[600];
+    snprintf(dir, sizeof dir, "%s", harness_tmpdir());
+    copy_conf("common.conf", dir, "rate_hz = 100.0;", "rate_hz = 1000.0;");
+    copy_conf("sim.conf", dir, NULL, NULL);
+    snprintf(conf, sizeof conf, "%s/sim.conf", dir);
+    L = lcm_create(NULL);
+    assert_non_null(L);
+    memset(&RX, 0, sizeof RX);
+    duet_planner_status_t_subscribe(L, BUS_CH_PLANNER_STATUS, on_status, NULL);
+    duet_twist_cmd_t_subscribe(L, "ARM_TWIST_.*", on_twist, NULL);
+    const char *argv[] = { harness_bin("duet-control"), "--config", conf, NULL };
+    harness_proc_t *p = harness_spawn(argv, "ready duet-control", 10000000);
+    assert_non_null(p);
+    assert_true(harness_saw_line(p, "1000 Hz"));
+    g_feed_states = 1;
+    feed_for(300, NULL, 0);
+    int64_t tick0 = RX.status.tick, t0 = clock_mono_us();
+    int tw0 = RX.n_twist[0];
+    feed_for(2000, NULL, 0);
+    int64_t tick1 = RX.status.tick, t1 = clock_mono_us();
+    double rate = (double)(tick1 - tick0) / ((double)(t1 - t0) * 1e-6);
+    fprintf(stderr, "1 kHz run: %.0f ticks/s, %d twists received, last tick %.1f us\n", rate,
+            RX.n_twist[0] - tw0, (double)RX.status.tick_us);
+    /* ~990/s measured on this 2-core machine shared with other builds; the margin is
+     * for load spikes (the loop skips ahead rather than bursting, clock.h). */
+    assert_true(rate > 850.0 && rate < 1100.0);
+    assert_true(RX.n_twist[0] - tw0 > 1500);
+    assert_true(RX.status.tick_us < 500.0f);
+    harness_signal(p, SIGTERM);
+    assert_int_equal(harness_wait_exit(p, 3000000), 0);
+    duet_planner_status_t_decode_cleanup(&RX.status);
+    lcm_destroy(L);
+}
+
 int main(void)
 {
     memset(&RX, 0, sizeof RX);
@@ -315,6 +380,7 @@ int main(void)
         cmocka_unit_test(test_process),
         cmocka_unit_test(test_bad_config),
         cmocka_unit_test(test_replay_deterministic),
+        cmocka_unit_test(test_rate_1khz),
     };
     int rc = cmocka_run_group_tests(tests, NULL, NULL);
     harness_kill_all();
