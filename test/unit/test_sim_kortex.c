@@ -295,6 +295,51 @@ static void test_inactivity_stop(void **state)
     assert_true(waited > 0.25 && waited < 1.0);
 }
 
+/* Driving the left tool into the right arm: one collision, both arms faulted (the
+ * right one never moved on its own), the Kortex side reports IN_FAULT, and
+ * ClearFaults recovers. */
+static void test_collision_faults(void **state)
+{
+    (void)state;
+    reply_t r;
+    int64_t t0 = clock_mono_us();
+    int n = 0;
+    while (sim.collisions == 0 && n < 6000) {
+        if (n % 20 == 0) {
+            v3_t e = v3_sub(tf_apply(tf_inverse(sim.cell.world.world_from_base[0]),
+                                     tf_apply(sim.cell.world.world_from_base[1], sim.fw[1].tool.t)),
+                            sim.fw[0].tool.t);
+            twist(0.25 * e.x / v3_norm(e), 0.25 * e.y / v3_norm(e), 0.25 * e.z / v3_norm(e), &r);
+            if (r.status != 0)
+                break;
+        }
+        pump(1, 1);
+        n++;
+    }
+    fprintf(stderr, "collision after %.2f s of sim (%.2f s wall)\n", n * 1e-3, (double)(clock_mono_us() - t0) * 1e-6);
+    assert_int_equal(sim.collisions, 1);
+    assert_int_equal(sim.fw[0].mode, ARM_FW_FAULT);
+    assert_int_equal(sim.fw[1].mode, ARM_FW_FAULT);
+    assert_true(sim.fw[1].fault_bank_a & ARM_FW_FAULT_COLLISION);
+    uint32_t st = 0;
+    call(KORTEX_UID_GET_ARM_STATE, NULL, 0, &r);
+    assert_int_equal(kortex_dec_u32_msg(KORTEX_MSG_ARM_STATE, r.payload, r.len, &st), 0);
+    assert_int_equal(st, KORTEX_ARMSTATE_IN_FAULT);
+    twist(-0.05, 0, 0, &r);
+    assert_int_equal(r.err.sub_code, KORTEX_SUB_ROBOT_IN_FAULT);
+    call(KORTEX_UID_CLEAR_FAULTS, NULL, 0, &r);
+    twist(-0.05, 0, 0, &r);
+    assert_int_equal(r.status, 0);
+    pump(1500, 1);
+    assert_int_equal(sim.collisions, 1); /* backed away: no second touch */
+    duet_sim_truth_t tr;
+    simloop_truth(&sim, 0, NULL, &tr);
+    assert_int_equal(tr.contacts, 1);
+    assert_true(tr.d_min > 0);
+    assert_true(tr.arm_faulted[1]);
+    assert_false(tr.arm_faulted[0]);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -304,6 +349,7 @@ int main(void)
         cmocka_unit_test(test_fault_refuses),
         cmocka_unit_test(test_home),
         cmocka_unit_test(test_inactivity_stop),
+        cmocka_unit_test(test_collision_faults),
     };
     return cmocka_run_group_tests_name("sim_kortex", tests, setup, teardown);
 }
