@@ -7,6 +7,8 @@
  *   lcm: publish -> this process's own subscriber (the bus hop only)
  * Each sample is tagged by its linear_z (k * 1e-4 m/s, under the 0.3 m/s limit).
  * Runs itself inside test/netns (private namespace, LCM on lo) unless already there.
+ * This process and the driver run SCHED_FIFO 20 when permitted (config
+ * kortex.rt_priority); BENCH_KORTEX_NO_RT=1 measures with normal scheduling.
  * Last line: BENCH kortex p50_us=... p99_us=... (goal p99 <= 1000 us).
  */
 #define _DEFAULT_SOURCE
@@ -196,8 +198,9 @@ int main(int argc, char **argv)
         struct sched_param sp;
         memset(&sp, 0, sizeof sp);
         sp.sched_priority = 20;
-        g_fifo = sched_setscheduler(0, SCHED_FIFO, &sp) == 0;
-        if (!g_fifo) fprintf(stderr, "bench_kortex: SCHED_FIFO: %s (normal scheduling)\n", strerror(errno));
+        const char *no_rt = getenv("BENCH_KORTEX_NO_RT");
+        g_fifo = !(no_rt && *no_rt == '1') && sched_setscheduler(0, SCHED_FIFO, &sp) == 0;
+        if (!g_fifo && !(no_rt && *no_rt == '1')) fprintf(stderr, "bench_kortex: SCHED_FIFO: %s (normal scheduling)\n", strerror(errno));
     }
     start_arm();
     port = kortex_server_port(g_arm.srv);
@@ -208,7 +211,12 @@ int main(int argc, char **argv)
     in = fopen("config/common.conf", "r");
     out = fopen(copy, "w");
     if (!in || !out) { fprintf(stderr, "config/common.conf: cannot copy\n"); return 1; }
-    while (fgets(line, sizeof line, in)) fputs(line, out);
+    while (fgets(line, sizeof line, in)) {
+        /* BENCH_KORTEX_NO_RT=1: measure with normal scheduling everywhere. */
+        if (!g_fifo && strstr(line, "rt_priority") && strchr(line, '=') && line[strspn(line, " ")] != '#')
+            snprintf(line, sizeof line, "  rt_priority = 0;\n");
+        fputs(line, out);
+    }
     fclose(in);
     fclose(out);
     snprintf(conf, sizeof conf, "%s/bench.conf", dir);
