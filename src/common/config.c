@@ -173,6 +173,7 @@ static const cfg_key_t k_schema[] = {
     K_VEC3("control.pick_min", control.pick_min, -2.0, 2.0, "m"),
     K_VEC3("control.pick_max", control.pick_max, -2.0, 2.0, "m"),
     K_DBL("control.reach_max_m", control.reach_max, 0.05, 1.5, "m"),
+    K_DBL("control.bin_exclusion_m", control.bin_exclusion, 0.0, 0.5, "m"),
 
     /* duet-control safety layer (ISO/TS 15066-style protective separation) */
     K_DBL("safety.link_clearance_m", safety.link_clearance, 0.0, 1.0, "m"),

@@ -131,6 +131,7 @@ typedef struct {
         int    max_retries;
         v3_t   pick_min, pick_max; /* m, world box where objects are picked */
         double reach_max;          /* m, horizontal reach from a base */
+        double bin_exclusion;      /* m, detections this near (xy) a drop pose are ignored */
     } control;
 
     /* Safety layer of duet-control (src/core/safety.h). */

@@ -167,8 +167,11 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
     ap.region_min = cfg->control.pick_min;
     ap.region_max = cfg->control.pick_max;
     ap.reach_max = cfg->control.reach_max;
-    for (int i = 0; i < 2; i++)
+    for (int i = 0; i < 2; i++) {
         ap.arm_base[i] = c->world_from_base[i].t;
+        ap.exclude_xy[i] = tf_apply(c->world_from_base[i], cfg->arm[i].drop);
+    }
+    ap.exclude_radius = cfg->control.bin_exclusion;
     alloc_init(&c->alloc, &ap);
 
     fsm_init(c->fsm);

@@ -18,6 +18,10 @@ void alloc_defaults(alloc_params_t *p)
     p->max_retries = 3;
     p->region_min = v3(0.05, -0.40, -0.05);
     p->region_max = v3(0.71, 0.40, 0.08);
+    /* Bins (0.14 m square, sim/world.h) under the drop poses (config poses.*.drop). */
+    p->exclude_xy[0] = v3(0.218, -0.15, 0.0);
+    p->exclude_xy[1] = v3(0.761 - 0.218, -0.15, 0.0);
+    p->exclude_radius = 0.12;   /* the bin's half diagonal (0.10) plus 2 cm */
     p->arm_base[0] = v3(0.0, 0.0, 0.0);
     p->arm_base[1] = v3(0.761, 0.0, 0.0);
     p->reach_max = 0.48;
@@ -37,6 +41,10 @@ void alloc_init(alloc_t *a, const alloc_params_t *p)
 
 static int in_region(const alloc_params_t *p, v3_t x)
 {
+    for (int k = 0; k < 2; k++)
+        if (p->exclude_radius > 0.0 &&
+            hypot(x.x - p->exclude_xy[k].x, x.y - p->exclude_xy[k].y) < p->exclude_radius)
+            return 0;
     return x.x >= p->region_min.x && x.x <= p->region_max.x && x.y >= p->region_min.y &&
            x.y <= p->region_max.y && x.z >= p->region_min.z && x.z <= p->region_max.z;
 }

@@ -61,6 +61,9 @@ typedef struct {
     double retry_cooldown;   /* s */
     int    max_retries;      /* >= 0 */
     v3_t   region_min, region_max; /* m, world: detections outside are ignored */
+    v3_t   exclude_xy[2];    /* m, world: bin centres (the drop poses); z ignored */
+    double exclude_radius;   /* m: detections this near a bin centre (xy) are parts
+                                already sorted, never picked (0: none) */
     v3_t   arm_base[2];      /* m, world: base origins, for reach */
     double reach_max;        /* m, horizontal reach from a base */
 } alloc_params_t;

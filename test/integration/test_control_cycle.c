@@ -267,14 +267,15 @@ static void report(const char *name, cell_t *c, int64_t ticks)
             (long long)s->safety_stops[1], (long long)s->grasp_failures, (long long)s->aborts);
 }
 
-/* Four parts spread over the table, two of each class, some on the "wrong" side. */
+/* Four parts spread over the table (clear of the bins under the drop poses, at
+ * y = -0.15), two of each class, some on the "wrong" side. */
 static void test_cycle_iapf_class(void **state)
 {
     (void)state;
     static cell_t c;
     cell_init(&c, 0, 0);
-    add_part(&c, 0.30, -0.15, 1, 0.3);   /* nut, left side */
-    add_part(&c, 0.45, -0.10, 0, 1.0);   /* bolt, right side */
+    add_part(&c, 0.30, 0.05, 1, 0.3);    /* nut, left side */
+    add_part(&c, 0.45, 0.00, 0, 1.0);    /* bolt, right side */
     add_part(&c, 0.38, 0.12, 1, -0.5);   /* nut, middle */
     add_part(&c, 0.50, 0.15, 0, 2.0);    /* bolt */
     double dstop0;
@@ -308,8 +309,8 @@ static void test_cycle_apf_nearest(void **state)
     (void)state;
     static cell_t c;
     cell_init(&c, 1, 1);
-    add_part(&c, 0.30, -0.15, 1, 0.3);
-    add_part(&c, 0.45, -0.10, 0, 1.0);
+    add_part(&c, 0.30, 0.05, 1, 0.3);
+    add_part(&c, 0.45, 0.00, 0, 1.0);
     add_part(&c, 0.38, 0.12, 1, -0.5);
     double dstop0;
     int64_t ticks = run(&c, 60000, &dstop0);
@@ -339,6 +340,9 @@ static void test_cycle_random_six(void **state)
                 y = urand(-0.20, 0.20);
                 /* Within tool-down reach (control.reach_max_m) of its class's arm. */
                 ok = (k % 2 == 1) ? hypot(x, y) < 0.46 : hypot(0.761 - x, y) < 0.46;
+                /* Clear of the bins (control.bin_exclusion_m around the drops). */
+                if (hypot(x - 0.218, y + 0.15) < 0.14 || hypot(x - 0.543, y + 0.15) < 0.14)
+                    ok = 0;
                 for (int j = 0; j < c.nparts; j++)
                     if (hypot(c.parts[j].xyz.x - x, c.parts[j].xyz.y - y) < 0.05)
                         ok = 0;

@@ -88,7 +88,7 @@ static void test_nearest_free_arm(void **st)
     assert_true(id[1] >= 0);
     /* Two objects: each arm its nearest; only free arms claim. */
     init(ALLOC_NEAREST);
-    alloc_det_t e[2] = { det(0.25, -0.05, BOLT), det(0.50, 0.0, BOLT) };
+    alloc_det_t e[2] = { det(0.25, 0.05, BOLT), det(0.50, 0.0, BOLT) };
     frames(e, 2, 0, 3);
     int only_left[2] = { 1, 0 };
     alloc_assign(&A, only_left, tools, 200000, id);
@@ -208,8 +208,16 @@ static void test_region_reach_capacity(void **st)
     int id[2];
     alloc_assign(&A, both, tools, 200000, id);
     assert_int_equal(id[0], -1);
-    /* Capacity: 40 objects 4 cm apart fill the 32 slots, the rest are counted. */
+    /* Parts in a bin (near a drop pose) are sorted already: ignored. */
     init(ALLOC_BY_CLASS);
+    alloc_det_t inbin[1] = { det(0.218 + 0.05, -0.15, NUT) };
+    frames(inbin, 1, 0, 3);
+    assert_int_equal(alloc_known(&A), 0);
+    /* Capacity: 40 objects 4 cm apart fill the 32 slots, the rest are counted. */
+    alloc_params_t cp;
+    alloc_defaults(&cp);
+    cp.exclude_radius = 0.0;
+    alloc_init(&A, &cp);
     alloc_det_t many[40];
     for (int k = 0; k < 40; k++)
         many[k] = det(0.10 + 0.04 * (k % 10), -0.3 + 0.1 * (k / 10), k % 2);
@@ -240,6 +248,7 @@ static void test_defaults_match_config(void **st)
     assert_int_equal(p.max_retries, cfg.control.max_retries);
     assert_true(v3_dist(p.region_min, cfg.control.pick_min) == 0.0);
     assert_true(v3_dist(p.region_max, cfg.control.pick_max) == 0.0);
+    assert_true(p.exclude_radius == cfg.control.bin_exclusion);
     assert_true(p.reach_max == cfg.control.reach_max);
 }
 
