@@ -17,6 +17,18 @@ void scenario_region_default(scenario_region_t *r)
     r->mid_xmin = 0.33;
     r->mid_xmax = 0.43;
     r->conflict_share = 0.4;
+    r->nut_base_x = 0.0;
+    r->nut_base_y = 0.0;
+    r->bolt_base_x = 0.761;
+    r->bolt_base_y = 0.0;
+    r->reach = 0.50;
+}
+
+static int reachable(const scenario_region_t *r, const world_object_spec_t *o)
+{
+    double bx = o->cls == WORLD_CLASS_NUT ? r->nut_base_x : r->bolt_base_x;
+    double by = o->cls == WORLD_CLASS_NUT ? r->nut_base_y : r->bolt_base_y;
+    return hypot(o->x - bx, o->y - by) <= r->reach;
 }
 
 double scenario_footprint(const world_object_spec_t *o)
@@ -89,6 +101,8 @@ int scenario_random(uint64_t seed, int n, const scenario_region_t *r, scenario_t
             b.y = a.y + dist * sin(dir);
             if (b.x < r->xmin || b.x > r->xmax || b.y < r->ymin || b.y > r->ymax)
                 continue;
+            if (!reachable(r, &a) || !reachable(r, &b))
+                continue;
             if (!fits(out, &a, 0.01) || !fits(out, &b, 0.01))
                 continue;
             out->obj[out->n++] = a;
@@ -109,7 +123,7 @@ int scenario_random(uint64_t seed, int n, const scenario_region_t *r, scenario_t
             random_part(&s, (next_u64(&s) & 1) ? WORLD_CLASS_NUT : WORLD_CLASS_BOLT, &a);
             a.x = uniform(&s, r->xmin, r->xmax);
             a.y = uniform(&s, r->ymin, r->ymax);
-            if (fits(out, &a, 0.015)) {
+            if (reachable(r, &a) && fits(out, &a, 0.015)) {
                 out->obj[out->n++] = a;
                 placed = 1;
             }

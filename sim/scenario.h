@@ -32,10 +32,16 @@ typedef struct {
     double xmin, xmax, ymin, ymax;   /* m, world: where parts may be placed */
     double mid_xmin, mid_xmax;       /* m, world: the shared middle (conflicts) */
     double conflict_share;           /* 0..1: fraction of parts placed in conflict pairs */
+    /* Reach: a part must lie within reach of the arm its class goes to (nuts: left,
+     * bolts: right; paper.md section 5) to be sortable at all. */
+    double nut_base_x, nut_base_y;   /* m, world: the left base */
+    double bolt_base_x, bolt_base_y; /* m, world: the right base */
+    double reach;                    /* m, horizontal radius from that base */
 } scenario_region_t;
 
-/* The default region for the paper's cell: reachable by both arms, in the camera's
- * view, clear of the bins. */
+/* The default region for the paper's cell: in the camera's view, clear of the bins,
+ * each part within reach of its arm (tool down at table height: about 0.52 m from
+ * the base, by IK of the Gen3 Lite; 0.50 kept). */
 void scenario_region_default(scenario_region_t *r);
 
 /* Loads a scenario file. Returns 0, or -1 with "file:line: problem" in err. */

@@ -173,6 +173,11 @@ static void test_determinism(void **state)
                 close_pairs++;
             assert_true(d > 0); /* never overlapping */
         }
+    /* Every part within reach of the arm its class goes to. */
+    for (int i = 0; i < a.n; i++) {
+        double bx = a.obj[i].cls == WORLD_CLASS_NUT ? r.nut_base_x : r.bolt_base_x;
+        assert_true(hypot(a.obj[i].x - bx, a.obj[i].y) <= r.reach);
+    }
     assert_true(close_pairs >= 1);
     static double d1[WORLD_MAX_OBJECTS * 3 + 12], d2[WORLD_MAX_OBJECTS * 3 + 12];
     run_seeded(5, d1);
