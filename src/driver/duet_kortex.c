@@ -98,7 +98,13 @@ static void on_call_done(void *user, uint32_t uid, int status, const kortex_fram
     if (status == KORTEX_E_REMOTE) note_error("arm", uid, err);
     else if (status == KORTEX_E_TIMEOUT && log_every(&g.err_log, 5000000))
         log_warn("arm: %s timed out", kortex_uid_name(uid) ? kortex_uid_name(uid) : "call");
-    else if (status == 0 && uid == KORTEX_UID_CLEAR_FAULTS) {
+    else if (status == 0 && g.err_faulted &&
+             (uid == KORTEX_UID_SEND_TWIST_COMMAND || uid == KORTEX_UID_SEND_GRIPPER_COMMAND)) {
+        /* The arm accepts motion again (faults cleared elsewhere): no longer faulted.
+         * The error text stays as the last error until ClearFaults. */
+        g.err_faulted = 0;
+        log_info("arm: accepting commands again");
+    } else if (status == 0 && uid == KORTEX_UID_CLEAR_FAULTS) {
         g.err_faulted = 0;
         memset(&g.last_err, 0, sizeof g.last_err);
         log_info("arm: faults cleared");
