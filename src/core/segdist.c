@@ -190,6 +190,54 @@ static inline double clamp01(double x)
 
 static inline double recip_floor(double x) { return 1.0 / (x > DBL_MIN ? x : DBL_MIN); }
 
+/* One segment of a lane group, structure of arrays: start point, direction, squared
+ * length and its floored reciprocal. */
+typedef struct {
+    double x[SEGDIST_LANES], y[SEGDIST_LANES], z[SEGDIST_LANES];
+    double ux[SEGDIST_LANES], uy[SEGDIST_LANES], uz[SEGDIST_LANES];
+    double len2[SEGDIST_LANES], ilen2[SEGDIST_LANES];
+} seg_lanes_t;
+
+static inline void lanes_set(seg_lanes_t *L, int l, v3_t p0, v3_t p1)
+{
+    L->x[l] = p0.x; L->y[l] = p0.y; L->z[l] = p0.z;
+    L->ux[l] = p1.x - p0.x; L->uy[l] = p1.y - p0.y; L->uz[l] = p1.z - p0.z;
+    L->len2[l] = dot3(L->ux[l], L->uy[l], L->uz[l], L->ux[l], L->uy[l], L->uz[l]);
+    L->ilen2[l] = recip_floor(L->len2[l]);
+}
+
+/* Squared distances of the lane pairs (P[l], Q[l]) and their range values hi[l]
+ * (accept the lane when 2^-800 <= hi <= 2^500, as segdist_core()). Branch-free, so the
+ * compiler vectorises the loop. */
+#if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__) && !defined(SEGDIST_NO_CLONES)
+/* Also an AVX2 build of the kernel (4 lanes per instruction), chosen at load time on CPUs
+ * that have it; no FMA contraction in ISO C mode, so both give the same bits. */
+__attribute__((target_clones("avx2", "default")))
+#endif
+static void lanes_dist2(const seg_lanes_t *P, const seg_lanes_t *Q, double d2[SEGDIST_LANES],
+                        double hi[SEGDIST_LANES])
+{
+    for (int l = 0; l < SEGDIST_LANES; l++) {
+        const double vx = P->ux[l], vy = P->uy[l], vz = P->uz[l];
+        const double ux = Q->ux[l], uy = Q->uy[l], uz = Q->uz[l];
+        const double rx = P->x[l] - Q->x[l], ry = P->y[l] - Q->y[l], rz = P->z[l] - Q->z[l];
+        const double bb = vx * ux + vy * uy + vz * uz;
+        const double c = vx * rx + vy * ry + vz * rz;
+        const double f = ux * rx + uy * ry + uz * rz;
+        const double nx = vy * uz - vz * uy, ny = vz * ux - vx * uz, nz = vx * uy - vy * ux;
+        const double nn = nx * nx + ny * ny + nz * nz;
+        const double sn = (uy * rz - uz * ry) * nx + (uz * rx - ux * rz) * ny + (ux * ry - uy * rx) * nz;
+        double s = clamp01(sn * recip_floor(nn));
+        const double t = clamp01((bb * s + f) * Q->ilen2[l]);
+        s = clamp01((bb * t - c) * P->ilen2[l]);
+        const double wx = rx + s * vx - t * ux, wy = ry + s * vy - t * uy, wz = rz + s * vz - t * uz;
+        d2[l] = wx * wx + wy * wy + wz * wz;
+        hi[l] = P->len2[l] + Q->len2[l] + d2[l];
+    }
+}
+
+static inline int lane_ok(double hi) { return hi <= 0x1p500 && hi >= 0x1p-800; }
+
 double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first, double *dist, int ld,
                          int *best_i, int *best_j)
 {
@@ -198,45 +246,25 @@ double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first
     if (first < 0)
         first = 0;
     for (int j0 = first; j0 < nb; j0 += SEGDIST_LANES) {
-        /* B's segments j0 .. j0 + 7 as structure of arrays, padded with the last one. */
-        double qx[SEGDIST_LANES], qy[SEGDIST_LANES], qz[SEGDIST_LANES];
-        double ux[SEGDIST_LANES], uy[SEGDIST_LANES], uz[SEGDIST_LANES], ie[SEGDIST_LANES], ee[SEGDIST_LANES];
+        /* B's segments j0 .. j0 + 7 in lanes, padded with the last one. */
+        seg_lanes_t Q, P;
         const int nl = nb - j0 < SEGDIST_LANES ? nb - j0 : SEGDIST_LANES;
         for (int l = 0; l < SEGDIST_LANES; l++) {
             const int j = j0 + (l < nl ? l : nl - 1);
-            qx[l] = b[j].x; qy[l] = b[j].y; qz[l] = b[j].z;
-            ux[l] = b[j + 1].x - b[j].x; uy[l] = b[j + 1].y - b[j].y; uz[l] = b[j + 1].z - b[j].z;
-            ee[l] = dot3(ux[l], uy[l], uz[l], ux[l], uy[l], uz[l]);
-            ie[l] = recip_floor(ee[l]);
+            lanes_set(&Q, l, b[j], b[j + 1]);
         }
         for (int i = first; i < na; i++) {
-            const double px = a[i].x, py = a[i].y, pz = a[i].z;
-            const double vx = a[i + 1].x - px, vy = a[i + 1].y - py, vz = a[i + 1].z - pz;
-            const double aa = dot3(vx, vy, vz, vx, vy, vz), ia = recip_floor(aa);
-            double d2[SEGDIST_LANES], hi[SEGDIST_LANES];
-            for (int l = 0; l < SEGDIST_LANES; l++) {
-                const double rx = px - qx[l], ry = py - qy[l], rz = pz - qz[l];
-                const double bb = vx * ux[l] + vy * uy[l] + vz * uz[l];
-                const double c = vx * rx + vy * ry + vz * rz;
-                const double f = ux[l] * rx + uy[l] * ry + uz[l] * rz;
-                const double nx = vy * uz[l] - vz * uy[l], ny = vz * ux[l] - vx * uz[l], nz = vx * uy[l] - vy * ux[l];
-                const double nn = nx * nx + ny * ny + nz * nz;
-                const double sn = (uy[l] * rz - uz[l] * ry) * nx + (uz[l] * rx - ux[l] * rz) * ny +
-                                  (ux[l] * ry - uy[l] * rx) * nz;
-                double s = clamp01(sn * recip_floor(nn));
-                const double t = clamp01((bb * s + f) * ie[l]);
-                s = clamp01((bb * t - c) * ia);
-                const double wx = rx + s * vx - t * ux[l], wy = ry + s * vy - t * uy[l], wz = rz + s * vz - t * uz[l];
-                d2[l] = wx * wx + wy * wy + wz * wz;
-                hi[l] = aa + ee[l] + d2[l];
+            lanes_set(&P, 0, a[i], a[i + 1]);
+            for (int l = 1; l < SEGDIST_LANES; l++) { /* broadcast A's segment i */
+                P.x[l] = P.x[0]; P.y[l] = P.y[0]; P.z[l] = P.z[0];
+                P.ux[l] = P.ux[0]; P.uy[l] = P.uy[0]; P.uz[l] = P.uz[0];
+                P.len2[l] = P.len2[0]; P.ilen2[l] = P.ilen2[0];
             }
+            double d2[SEGDIST_LANES], hi[SEGDIST_LANES];
+            lanes_dist2(&P, &Q, d2, hi);
             for (int l = 0; l < nl; l++) {
                 const int j = j0 + l;
-                double d;
-                if (hi[l] <= 0x1p500 && hi[l] >= 0x1p-800)
-                    d = sqrt(d2[l]);
-                else
-                    d = segdist(a[i], a[i + 1], b[j], b[j + 1]).dist; /* out-of-range input */
+                const double d = lane_ok(hi[l]) ? sqrt(d2[l]) : segdist(a[i], a[i + 1], b[j], b[j + 1]).dist;
                 if (dist)
                     dist[i * ld + j] = d;
                 if (best < 0.0 || d < best) {
@@ -252,6 +280,25 @@ double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first
     if (best_j)
         *best_j = bj;
     return best;
+}
+
+void segdist_batch(const v3_t *pts, int n, double *dist)
+{
+    for (int k0 = 0; k0 < n; k0 += SEGDIST_LANES) {
+        seg_lanes_t P, Q;
+        const int nl = n - k0 < SEGDIST_LANES ? n - k0 : SEGDIST_LANES;
+        for (int l = 0; l < SEGDIST_LANES; l++) {
+            const v3_t *q = &pts[4 * (k0 + (l < nl ? l : nl - 1))];
+            lanes_set(&P, l, q[0], q[1]);
+            lanes_set(&Q, l, q[2], q[3]);
+        }
+        double d2[SEGDIST_LANES], hi[SEGDIST_LANES];
+        lanes_dist2(&P, &Q, d2, hi);
+        for (int l = 0; l < nl; l++) {
+            const v3_t *q = &pts[4 * (k0 + l)];
+            dist[k0 + l] = lane_ok(hi[l]) ? sqrt(d2[l]) : segdist(q[0], q[1], q[2], q[3]).dist;
+        }
+    }
 }
 
 /* ---------------------------------------------------------------------------------

@@ -41,6 +41,11 @@ segdist_t segdist(v3_t p0, v3_t p1, v3_t q0, v3_t q1);
 double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first, double *dist, int ld,
                          int *best_i, int *best_j);
 
+/* Distances only, for n independent pairs: pts holds 4 n points, pair k being
+ * P = [pts[4k], pts[4k+1]], Q = [pts[4k+2], pts[4k+3]]; dist[k] = segdist(...).dist to
+ * rounding (m). The vectorised kernel of segdist_polylines(), 8 pairs at a time. */
+void segdist_batch(const v3_t *pts, int n, double *dist);
+
 /* Fixed-point variant: coordinates in Q-format, int32 units of 2^-SEGDIST_FX_SHIFT m
  * (about 0.95 um), int64 intermediates. Same case logic as segdist(). */
 #define SEGDIST_FX_SHIFT 20

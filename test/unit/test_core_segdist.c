@@ -433,6 +433,30 @@ static void test_polylines(void **state)
                   "vs segdist %.3g, vs oracle %.3g (relative to scale)\n", max_vs_segdist, max_vs_oracle);
     assert_true(max_vs_segdist <= 1e-13);
     assert_true(max_vs_oracle <= 1e-12);
+    /* segdist_batch: the same kernel over independent pairs (n not a multiple of 8). */
+    enum { NBATCH = 1003 };
+    static v3_t pts[4 * NBATCH];
+    static double bd[NBATCH];
+    double max_batch = 0;
+    for (int rep = 0; rep < 100; rep++) {
+        for (int k = 0; k < NBATCH; k++) {
+            double sc = k % 13 == 0 ? 1e300 : k % 17 == 0 ? 1e-300 : 1.0;
+            rand_pair((int)(rnext() % NCAT), &pts[4 * k], &pts[4 * k + 1], &pts[4 * k + 2], &pts[4 * k + 3]);
+            for (int q = 0; q < 4; q++) pts[4 * k + q] = v3_scale(pts[4 * k + q], sc);
+        }
+        segdist_batch(pts, NBATCH, bd);
+        for (int k = 0; k < NBATCH; k++) {
+            double sc = k % 13 == 0 ? 1e300 : k % 17 == 0 ? 1e-300 : 1.0;
+            assert_true(isfinite(bd[k]) && bd[k] >= 0);
+            double o = (double)oracle(pts[4 * k], pts[4 * k + 1], pts[4 * k + 2], pts[4 * k + 3]);
+            max_batch = fmax(max_batch, fabs(bd[k] - o) / sc);
+        }
+    }
+    print_message("segdist_batch over 10^5 pairs (hard cases, 1e-300..1e300 m): vs oracle %.3g (relative to scale)\n",
+                  max_batch);
+    assert_true(max_batch <= 1e-12);
+    segdist_batch(pts, 0, bd); /* n = 0: nothing */
+
     int bi = 5, bj = 5;
     v3_t P[2] = { v3(0, 0, 0), v3(1, 0, 0) };
     assert_true(segdist_polylines(P, 1, P, 1, 1, NULL, 1, &bi, &bj) == -1.0 && bi == -1 && bj == -1);
