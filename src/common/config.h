@@ -104,7 +104,7 @@ typedef struct {
         double apf_d0;             /* m, Khatib influence distance (mode apf) */
         double vel_lpf;            /* 0..1, FK-difference velocity filter (0.3) */
         double kp_rot, kd_rot;     /* 1/s, s: orientation PD (Eq. 18) */
-        double grasp_yaw_offset;   /* rad, tool yaw - object yaw for a grasp (Eq. 20) */
+        double grasp_yaw_offset[2];/* rad, tool yaw - object yaw for a grasp, [bolt, nut] */
         double yaw_margin;         /* rad, joint-6 margin when choosing the grasp yaw */
         double grasp_z_offset;     /* m, grasp point above the detected centroid */
         double grasp_z_min;        /* m, grasp point at least this above the table */

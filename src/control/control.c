@@ -395,7 +395,8 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
                 double lo[KIN_NJ], hi[KIN_NJ];
                 kin_joint_limits(lo, hi);
                 double q6_at = c->in[i].q[5] - q6_per_yaw * azimuth_change(c, i, f->target, tool[i].t);
-                c->grasp_yaw[i] = pd_grasp_yaw(t->yaw, period, cfg->control.grasp_yaw_offset,
+                double off = cfg->control.grasp_yaw_offset[t->cls == DUET_DETECTION_T_CLASS_NUT ? 1 : 0];
+                c->grasp_yaw[i] = pd_grasp_yaw(t->yaw, period, off,
                                                yaw_cur, q6_at, lo[5], hi[5],
                                                cfg->control.yaw_margin, q6_per_yaw);
                 c->grasp_obj_id[i] = t->id;

@@ -66,9 +66,11 @@ double pd_tool_yaw(m3_t R)
 }
 
 /* In the published set-up the camera frame is the right base with y flipped
- * (T_rc = Rx(180)), so an image angle theta (clockwise in the image) is the object
- * axis yaw phi = -theta in that base, and 270 - theta = phi + 270 = phi - 90 deg, which
- * modulo a bolt's 180 deg is phi + 90: the fingers close across the bolt axis. */
+ * (T_rc = Rx(180)), so an image angle theta (clockwise in the image) is the direction
+ * phi = -theta in that base, and 270 - theta = phi - 90 deg (mod 180 for a bolt): an
+ * offset of 90 deg between the box angle and the tool yaw. Which box side theta refers
+ * to and which tool axis the fingers close along decide the sign of the whole rule, so
+ * duet takes the offset from config instead. */
 double pd_eq20_yaw_deg(double theta_deg) { return 270.0 - theta_deg; }
 
 double pd_grasp_yaw(double obj_yaw, double period, double offset, double yaw_cur,

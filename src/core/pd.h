@@ -49,12 +49,14 @@ double pd_tool_yaw(m3_t R);
 
 /* Paper Eq. 20, degrees in and out: yaw_gripper = 270 - theta_deg, theta being the
  * OBB angle in the image of the published set-up. Kept for reference and tests; duet
- * works in the left base frame, where it becomes yaw_tool = yaw_object + 90 deg (see
- * pd.c). */
+ * works in the left base frame with yaw_tool = yaw_object + offset, the offset per class
+ * from config (control.grasp_yaw_offset_*: it depends on the axis the fingers close
+ * along; see pd.c and config/common.conf). */
 double pd_eq20_yaw_deg(double theta_deg);
 
 /* Wrist-reachable grasp yaw. obj_yaw (rad) is the object's yaw modulo `period` (rad,
- * > 0); offset (rad) maps it to a tool yaw (pi/2: fingers across the bolt axis).
+ * > 0); offset (rad) maps it to a tool yaw (0 for a bolt
+ * when the fingers close along tool y, as in duet-sim).
  * Among the equivalent yaws obj_yaw + offset + k period, returns the one nearest
  * yaw_cur whose joint-6 angle stays inside [q6_lo + margin, q6_hi - margin], given
  * that a tool-yaw change dy moves joint 6 by q6_per_yaw * dy (-1 with the tool down).
