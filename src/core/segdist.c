@@ -206,7 +206,7 @@ static inline void lanes_set(seg_lanes_t *L, int l, v3_t p0, v3_t p1)
     L->ilen2[l] = recip_floor(L->len2[l]);
 }
 
-/* Squared distances of the lane pairs (P[l], Q[l]) and their range values hi[l]
+/* Distances of the lane pairs (P[l], Q[l]), in d2[], and their range values hi[l]
  * (accept the lane when 2^-800 <= hi <= 2^500, as segdist_core()). Branch-free, so the
  * compiler vectorises the loop. */
 #if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__) && !defined(SEGDIST_NO_CLONES)
@@ -231,8 +231,9 @@ static void lanes_dist2(const seg_lanes_t *P, const seg_lanes_t *Q, double d2[SE
         const double t = clamp01((bb * s + f) * Q->ilen2[l]);
         s = clamp01((bb * t - c) * P->ilen2[l]);
         const double wx = rx + s * vx - t * ux, wy = ry + s * vy - t * uy, wz = rz + s * vz - t * uz;
-        d2[l] = wx * wx + wy * wy + wz * wz;
-        hi[l] = P->len2[l] + Q->len2[l] + d2[l];
+        const double w2 = wx * wx + wy * wy + wz * wz;
+        d2[l] = sqrt(w2); /* vectorised too (no errno): the distance */
+        hi[l] = P->len2[l] + Q->len2[l] + w2;
     }
 }
 
@@ -264,7 +265,7 @@ double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first
             lanes_dist2(&P, &Q, d2, hi);
             for (int l = 0; l < nl; l++) {
                 const int j = j0 + l;
-                const double d = lane_ok(hi[l]) ? sqrt(d2[l]) : segdist(a[i], a[i + 1], b[j], b[j + 1]).dist;
+                const double d = lane_ok(hi[l]) ? d2[l] : segdist(a[i], a[i + 1], b[j], b[j + 1]).dist;
                 if (dist)
                     dist[i * ld + j] = d;
                 if (best < 0.0 || d < best) {
@@ -296,7 +297,7 @@ void segdist_batch(const v3_t *pts, int n, double *dist)
         lanes_dist2(&P, &Q, d2, hi);
         for (int l = 0; l < nl; l++) {
             const v3_t *q = &pts[4 * (k0 + l)];
-            dist[k0 + l] = lane_ok(hi[l]) ? sqrt(d2[l]) : segdist(q[0], q[1], q[2], q[3]).dist;
+            dist[k0 + l] = lane_ok(hi[l]) ? d2[l] : segdist(q[0], q[1], q[2], q[3]).dist;
         }
     }
 }
@@ -372,7 +373,7 @@ static inline int64_t div_q30(int64_t num, int64_t den)
         num >>= sh; /* both positive */
         den >>= sh;
     }
-    return (num << 30) / den;
+    return (int64_t)(((uint64_t)num << 30) / (uint64_t)den); /* unsigned: cheaper, same value */
 }
 
 /* Clamped Q30 ratio, as clamp_ratio(). */
