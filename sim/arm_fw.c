@@ -314,9 +314,15 @@ static void solve_twist(arm_fw_t *fw, v3_t v, v3_t w, double qd_out[KIN_NJ])
     for (int i = 0; i < KIN_NJ; i++)
         mask[i] = 1;
     /* A joint at its limit whose solution pushes it outward leaves the solve; the
-     * others take over what they can (at most KIN_NJ passes). */
+     * others take over what they can (at most KIN_NJ passes). With fewer than six
+     * joints the full twist is out of reach: the rotation rows are then weighted
+     * down (x 0.05) so that the tool keeps its commanded path and gives up the
+     * rotation, instead of a least-squares compromise that moves it sideways. */
+    double Jw[6][KIN_NJ], tww[6];
+    memcpy(Jw, J, sizeof Jw);
+    memcpy(tww, tw, sizeof tww);
     for (int pass = 0; pass < KIN_NJ; pass++) {
-        arm_fw_dls(J, tw, fw->p.dls_lambda, mask, qd_out);
+        arm_fw_dls(Jw, tww, fw->p.dls_lambda, mask, qd_out);
         int changed = 0;
         for (int i = 0; i < KIN_NJ; i++) {
             if (!mask[i])
@@ -330,6 +336,11 @@ static void solve_twist(arm_fw_t *fw, v3_t v, v3_t w, double qd_out[KIN_NJ])
         if (!changed)
             break;
         fw->limit_stops++;
+        for (int r = 3; r < 6; r++) {
+            tww[r] = 0.05 * tw[r];
+            for (int c = 0; c < KIN_NJ; c++)
+                Jw[r][c] = 0.05 * J[r][c];
+        }
     }
     for (int i = 0; i < KIN_NJ; i++)
         if (!mask[i])
