@@ -12,6 +12,7 @@
 #include <cmocka.h>
 
 #include <limits.h>
+#include <signal.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -302,6 +303,30 @@ static void test_driver(void **state)
         publish_twist(0.03, 0.0, 0.0, 0.0, 0.0, 0.0);
         wait_twist();
         assert_true(fabs(g_arm.last_twist.linear[0] - 0.03) < 1e-6);
+        serve(300, NULL);
+    }
+
+    /* The driver freezes (SIGSTOP) with a twist executing: the arm stops itself
+     * after connection_inactivity_timeout (0.5 s in common.conf), then the driver
+     * resumes on the same session. */
+    {
+        int n_inact0 = g_arm.n_inactivity, k;
+        int64_t t_stop;
+        for (k = 0; k < 10; k++) {
+            publish_twist(0.02, 0.0, 0.0, 0.0, 0.0, 0.0);
+            serve(10, NULL);
+        }
+        assert_true(g_arm.twist[0] > 0.0);
+        harness_signal(drv, SIGSTOP);
+        t_stop = clock_mono_us();
+        while (g_arm.n_inactivity == n_inact0 && clock_mono_us() - t_stop < 2000000) karm_step(&g_arm, 5);
+        assert_int_equal(g_arm.n_inactivity, n_inact0 + 1);
+        printf("frozen driver: the arm stopped itself %.0f ms after the freeze\n",
+               (double)(g_arm.inactivity_us - t_stop) / 1e3);
+        assert_true(g_arm.inactivity_us - t_stop <= 700000);
+        assert_true(g_arm.twist[0] == 0.0);
+        harness_signal(drv, SIGCONT);
+        assert_true(serve(3000, left_connected_fresh));
         serve(300, NULL);
     }
 
