@@ -198,10 +198,12 @@ int main(int argc, char **argv)
     const double hz = cfg.sim.physics_hz;
     const double truth_period = 1.0 / cfg.sim.truth_hz;
     double next_truth = 0;
-    const int64_t wall0 = clock_mono_us(), epoch0 = clock_wall_us();
+    const int64_t start_us = clock_mono_us(), epoch0 = clock_wall_us();
+    int64_t wall0 = start_us; /* pacing origin: moves forward when the sim falls behind */
     int64_t steps = 0, frames = 0, lag_logged = 0;
     const char *result = "stopped";
     int all_sorted = 0;
+    log_limit_t srv_lim = { 0, 0 };
 
     while (!proc_should_stop()) {
         int64_t now = clock_mono_us();
@@ -209,11 +211,14 @@ int main(int argc, char **argv)
         if (speed > 0) {
             due = (int64_t)((double)(now - wall0) * 1e-6 * speed * hz) - steps;
             if (due > 200) {
-                /* Cannot keep up: run what we can and report it once. */
+                /* Cannot keep up (or the process was stalled): drop the backlog rather
+                 * than burst through it, and report it once. Sim time then runs
+                 * slower than speed x wall time; the summary's rtf shows by how much. */
                 if (!lag_logged) {
                     log_warn("cannot keep up with speed x%g (sim time falls behind)", speed);
                     lag_logged = 1;
                 }
+                wall0 += (int64_t)((double)(due - 200) / (speed * hz) * 1e6);
                 due = 200;
             }
         } else {
@@ -266,7 +271,7 @@ int main(int argc, char **argv)
         if (wait_ms > 0)
             poll(fds, (nfds_t)nf, wait_ms);
         for (int a = 0; a < WORLD_NARMS; a++)
-            if (sim_kortex_poll(&kx[a], 0, t) < 0)
+            if (sim_kortex_poll(&kx[a], 0, t) < 0 && log_every(&srv_lim, 5000000))
                 log_error("%s arm: kortex listening socket failed", bus_arm_name(a));
         if (speed > 0 && wait_ms == 0) {
             int64_t next_us = wall0 + (int64_t)((double)(steps + 1) / (speed * hz) * 1e6);
@@ -279,7 +284,7 @@ int main(int argc, char **argv)
 
     sim_camera_flush(sim.cam);
     double t = simloop_time(&sim);
-    double wall = (double)(clock_mono_us() - wall0) * 1e-6;
+    double wall = (double)(clock_mono_us() - start_us) * 1e-6;
     int sorted, remaining;
     world_sort_counts(sim.world, &sorted, &remaining);
     bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_STOPPING, "%s", result);
