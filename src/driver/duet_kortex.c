@@ -9,6 +9,7 @@
  * RefreshFeedback at kortex.feedback_hz -> ARM_STATE_<ARM> (joints (-pi, pi], link
  *                      state and faults in every message; fresh only when young).
  * Deadman: no fresh twist for kortex.deadman_s -> zero twist, then Stop.
+ * Each new session starts with SetServoingMode(SINGLE_LEVEL_SERVOING).
  *
  * One thread, one poll() over the LCM socket and the Kortex socket: a slow arm
  * never blocks the bus side, and nothing is allocated after start-up.
@@ -410,6 +411,12 @@ static void on_link(void *user, int link, const char *reason)
     if (link != KORTEX_LINK_CONNECTED) {
         g.homing = 0;
         g.topic_handle = 0;
+    } else {
+        /* Twist commands need single-level servoing (Kinova's twist examples set it
+         * first); a new session may find the arm in another mode. */
+        uint8_t buf[16];
+        int n = kortex_enc_u32_msg(KORTEX_MSG_SERVOING_MODE, KORTEX_SERVOING_SINGLE_LEVEL, buf, sizeof buf);
+        if (n >= 0) call(KORTEX_UID_SET_SERVOING_MODE, buf, (size_t)n, NULL);
     }
     publish_state(); /* the change goes out at once */
 }

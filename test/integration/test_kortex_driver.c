@@ -147,6 +147,7 @@ static void test_driver(void **state)
     (void)state;
 
     karm_init(&g_arm);
+    g_arm.servoing_mode = KORTEX_SERVOING_LOW_LEVEL; /* the driver must switch it */
     port = karm_start(&g_arm, 0, "admin", "test-password");
     assert_true(port > 0);
     snprintf(cred, sizeof cred, "%s/cred", dir);
@@ -177,6 +178,7 @@ static void test_driver(void **state)
     assert_true(fabs(g_st[0].last.tool_euler[0] - M_PI) < 1e-4);   /* 180 deg */
     assert_false(g_st[0].last.faulted);
     assert_string_equal(g_st[0].last.fault_text, "");
+    assert_int_equal(g_arm.servoing_mode, KORTEX_SERVOING_SINGLE_LEVEL);
     assert_false(harness_saw_line(drv, "test-password"));
 
     /* Twist: m/s stays, rad/s becomes deg/s, BASE frame. */

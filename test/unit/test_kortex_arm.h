@@ -28,6 +28,7 @@ typedef struct {
     int64_t last_step_us;
     /* what arrived */
     int     n_twist, n_stop, n_gripper, n_inactivity, n_home, n_sessions, n_requests;
+    uint32_t servoing_mode;   /* starts SINGLE_LEVEL; twists need it */
     kortex_twist_command_t   last_twist;
     kortex_gripper_command_t last_gripper;
     int64_t last_twist_us, last_stop_us, last_request_us, inactivity_us;
@@ -62,6 +63,12 @@ static int karm_twist(void *u, const kortex_server_req_t *r, const kortex_twist_
     a->last_twist = *in;
     a->last_twist_us = r->rx_mono_us;
     if (karm_fault_error(a, err)) return -1;
+    if (a->servoing_mode != KORTEX_SERVOING_SINGLE_LEVEL) {
+        err->code = KORTEX_ERR_DEVICE;
+        err->sub_code = KORTEX_SUB_WRONG_SERVOING_MODE;
+        strcpy(err->text, "twist needs single-level servoing");
+        return -1;
+    }
     for (i = 0; i < 3; i++) {
         a->twist[i] = in->linear[i];
         a->twist[3 + i] = in->angular[i];
@@ -111,6 +118,28 @@ static int karm_gripper(void *u, const kortex_server_req_t *r, const kortex_grip
         double v = in->gripper.finger[0].value;
         a->gripper = v < 0 ? 0 : v > 1 ? 1 : v;
     }
+    return 0;
+}
+
+static int karm_set_servo(void *u, const kortex_server_req_t *r, uint32_t mode, kortex_error_t *err)
+{
+    karm_t *a = u;
+    (void)r;
+    if (mode != KORTEX_SERVOING_SINGLE_LEVEL && mode != KORTEX_SERVOING_LOW_LEVEL) {
+        err->code = KORTEX_ERR_DEVICE;
+        err->sub_code = KORTEX_SUB_INVALID_PARAM;
+        strcpy(err->text, "unsupported servoing mode");
+        return -1;
+    }
+    a->servoing_mode = mode;
+    return 0;
+}
+
+static int karm_get_servo(void *u, const kortex_server_req_t *r, uint32_t *mode, kortex_error_t *err)
+{
+    (void)r;
+    (void)err;
+    *mode = ((karm_t *)u)->servoing_mode;
     return 0;
 }
 
@@ -257,6 +286,8 @@ static int karm_start_n(karm_t *a, int port, const char *user, const char *passw
     cb.refresh_feedback = karm_feedback;
     cb.read_all_actions = karm_actions;
     cb.execute_action = karm_execute;
+    cb.set_servoing_mode = karm_set_servo;
+    cb.get_servoing_mode = karm_get_servo;
     a->srv = kortex_server_create(&p, &cb, err, sizeof err);
     a->last_step_us = karm_now_us();
     return a->srv ? kortex_server_port(a->srv) : -1;
@@ -275,6 +306,7 @@ static void karm_init(karm_t *a)
     a->q_deg[3] = 0.0;   a->q_deg[4] = 300.0; a->q_deg[5] = 10.0;
     a->pose[0] = 0.30; a->pose[1] = 0.0; a->pose[2] = 0.30;
     a->pose[3] = 180.0; a->pose[4] = 0.0; a->pose[5] = 90.0;
+    a->servoing_mode = KORTEX_SERVOING_SINGLE_LEVEL;
 }
 
 /* Serves for up to timeout_ms and advances the model. */

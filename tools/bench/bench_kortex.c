@@ -94,6 +94,7 @@ static void start_arm(void)
     cb.stop = karm_stop;
     cb.send_gripper = karm_gripper;
     cb.refresh_feedback = karm_feedback;
+    cb.set_servoing_mode = karm_set_servo;
     g_arm.srv = kortex_server_create(&p, &cb, err, sizeof err);
     if (!g_arm.srv) { fprintf(stderr, "%s\n", err); exit(1); }
 }
