@@ -2,11 +2,14 @@
 #include "world.h"
 
 #include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include <ode/ode.h>
 
+#include "common/log.h"
 #include "core/armdist.h"
 
 #define STEEL_DENSITY 7850.0 /* kg/m^3, carbon steel */
@@ -85,6 +88,20 @@ struct world {
 };
 
 static int ode_inited;
+
+/* ODE's warnings (e.g. "LCP internal error") go to our log, rate-limited, instead of
+ * raw lines on stderr. Errors and debug checks keep ODE's handlers (they abort: a
+ * programming error). Process-wide, set once. */
+static void ode_message(int num, const char *fmt, va_list ap)
+{
+    static log_limit_t lim;
+    if (!log_every(&lim, 10000000))
+        return;
+    char buf[256];
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    log_warn("ode: %s (%d; %lld suppressed before)", buf, num, (long long)lim.suppressed);
+    lim.suppressed = 0;
+}
 
 void world_params_default(world_params_t *p)
 {
@@ -322,6 +339,7 @@ world_t *world_create(const world_params_t *p)
         return NULL;
     if (!ode_inited) {
         dInitODE2(0);
+        dSetMessageHandler(ode_message);
         ode_inited = 1;
     }
     world_t *w = calloc(1, sizeof *w);
