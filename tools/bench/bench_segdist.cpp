@@ -162,10 +162,16 @@ void ccd_center(const void *obj, ccd_vec3_t *out)
     out->v[1] = 0.5 * (c->a.y + c->b.y);
     out->v[2] = 0.5 * (c->a.z + c->b.z);
 }
-// Inflation radius per pair: dist <= |p0 - q0|, so with R = |p0 - q0| / 2 + 1 cm the
-// inflated capsules always overlap (by at least 2 cm) and dist = 2 R - depth. Keeping R
-// small keeps the penetration shallow, where MPR is at its most accurate.
-double ccd_radius(const Pair &p) { return 0.5 * v3_dist(p.p0, p.q0) + 0.01; }
+// Inflation radius per pair: dist <= the smallest endpoint-to-endpoint distance m, so with
+// R = m / 2 + 1 cm the inflated capsules always overlap (by at least 2 cm) and
+// dist = 2 R - depth. Keeping R small keeps the penetration shallow, where MPR is at its
+// most accurate (this upper bound is computed inside the timed call).
+double ccd_radius(const Pair &p)
+{
+    double m = std::min(std::min(v3_dist(p.p0, p.q0), v3_dist(p.p0, p.q1)),
+                        std::min(v3_dist(p.p1, p.q0), v3_dist(p.p1, p.q1)));
+    return 0.5 * m + 0.01;
+}
 
 // ---- FCL capsule pose: centre at the midpoint, local z along the segment.
 fcl::Transform3d capsule_pose(v3_t a, v3_t b, double *len)
@@ -253,8 +259,12 @@ Result run(const char *name, const std::vector<Pair> &uni, const std::vector<Pai
         }
         (set ? r.max_err_hard : r.max_err_uniform) = m;
     }
-    std::printf("%-38s %8.1f ns/pair (streamed %6.1f)  max err uniform %.3g m, hard %.3g m, non-finite %ld, negative %ld\n",
-                name, r.ns_per_pair, r.ns_stream, r.max_err_uniform, r.max_err_hard, r.nonfinite, r.negative);
+    if (stream)
+        std::printf("%-38s %8.1f ns/pair (streamed %6.1f)  ", name, r.ns_per_pair, r.ns_stream);
+    else
+        std::printf("%-38s %8.1f ns/pair                   ", name, r.ns_per_pair);
+    std::printf("max err uniform %.3g m, hard %.3g m, non-finite %ld, negative %ld\n", r.max_err_uniform, r.max_err_hard,
+                r.nonfinite, r.negative);
     std::fflush(stdout);
     return r;
 }
@@ -287,55 +297,100 @@ int main()
         fx[4 * i + 3] = v3fx_from_m(p.q1);
     }
 
-    Result duet = run("duet segdist (double)", uni, hard, ou, oh,
-                      [](size_t, const Pair &p) { return segdist(p.p0, p.p1, p.q0, p.q1).dist; }, 3);
-    // segdist_batch: distances only, 8 pairs per kernel call (vectorised, branch-free).
-    Result dbatch;
-    {
-        std::vector<double> out(N + NH);
-        double best = 1e300, w = 0;
-        for (int k = 0; k < 3; k++) {
-            double total = 0;
-            for (size_t from = 0; from < N; from += kBlock) {
-                size_t n = std::min(kBlock, N - from);
+    // The four fast methods, timed interleaved block by block (the machine is shared: load
+    // changes hit all of them alike), each pair once per sweep, best of 3 sweeps.
+    const double U = 1.0 / (1 << SEGDIST_FX_SHIFT);
+    std::vector<double> bout(N + NH);
+    auto f_duet = [](const Pair &p) { return segdist(p.p0, p.p1, p.q0, p.q1).dist; };
+    auto f_fx = [&](size_t i) {
+        const v3fx_t *f = &fx[4 * i];
+        return (double)segdist_fx(f[0], f[1], f[2], f[3]).dist * U;
+    };
+    auto f_fcl = [](const Pair &p) {
+        Eigen::Vector3d a(p.p0.x, p.p0.y, p.p0.z), b(p.p1.x, p.p1.y, p.p1.z);
+        Eigen::Vector3d c(p.q0.x, p.q0.y, p.q0.z), d(p.q1.x, p.q1.y, p.q1.z), c1, c2;
+        double s, t;
+        return std::sqrt(fcl::detail::closestPtSegmentSegment(a, b, c, d, &s, &t, &c1, &c2));
+    };
+    enum { M_DUET, M_BATCH, M_FX, M_FCL, M_N };
+    const char *mname[M_N] = { "duet segdist (double)", "duet segdist_batch (8-lane kernel)", "duet segdist_fx (Q20 int64)",
+                               "fcl::detail::closestPtSegmentSegment" };
+    double mbest_t[M_N];
+    for (int m = 0; m < M_N; m++)
+        mbest_t[m] = 1e300;
+    for (int rep = 0; rep < 3; rep++) {
+        double tot[M_N] = { 0 }, sum = 0, w = 0;
+        for (size_t from = 0, blk = 0; from < N; from += kBlock, blk++) {
+            const size_t n = std::min(kBlock, N - from);
+            for (int k = 0; k < M_N; k++) {
+                const int m = (int)((k + blk) % M_N); // rotate the order
                 w += touch(uni, from, n);
                 double t0 = now_s();
-                segdist_batch(&uni[from].p0, (int)n, &out[from]);
-                total += now_s() - t0;
+                switch (m) {
+                case M_DUET:
+                    for (size_t i = from; i < from + n; i++)
+                        sum += f_duet(uni[i]);
+                    break;
+                case M_BATCH:
+                    segdist_batch(&uni[from].p0, (int)n, &bout[from]);
+                    sum += bout[from];
+                    break;
+                case M_FX:
+                    for (size_t i = from; i < from + n; i++)
+                        sum += f_fx(i);
+                    break;
+                default:
+                    for (size_t i = from; i < from + n; i++)
+                        sum += f_fcl(uni[i]);
+                    break;
+                }
+                tot[m] += now_s() - t0;
             }
-            best = std::min(best, total);
         }
-        g_sink = w + out[N / 2];
-        dbatch.ns_per_pair = best / (double)N * 1e9;
-        segdist_batch(&hard[0].p0, (int)NH, &out[N]);
+        g_sink = sum + w;
+        for (int m = 0; m < M_N; m++)
+            mbest_t[m] = std::min(mbest_t[m], tot[m]);
+    }
+    // Errors against the oracle, both sets.
+    segdist_batch(&uni[0].p0, (int)N, &bout[0]);
+    segdist_batch(&hard[0].p0, (int)NH, &bout[N]);
+    Result res[M_N];
+    for (int m = 0; m < M_N; m++) {
+        Result &r = res[m];
+        r.ns_per_pair = mbest_t[m] / (double)N * 1e9;
         for (size_t i = 0; i < N + NH; i++) {
-            double d = out[i], o = i < N ? ou[i] : oh[i - N];
+            const Pair &p = i < N ? uni[i] : hard[i - N];
+            double d = m == M_DUET ? f_duet(p) : m == M_BATCH ? bout[i] : m == M_FX ? f_fx(i) : f_fcl(p);
+            double o = i < N ? ou[i] : oh[i - N];
             if (!std::isfinite(d)) {
-                dbatch.nonfinite++;
+                r.nonfinite++;
                 continue;
             }
-            double &m = i < N ? dbatch.max_err_uniform : dbatch.max_err_hard;
-            m = std::max(m, std::fabs(d - o));
+            if (d < 0)
+                r.negative++;
+            double &e = i < N ? r.max_err_uniform : r.max_err_hard;
+            e = std::max(e, std::fabs(d - o));
         }
-        std::printf("%-38s %8.1f ns/pair (distances only)   max err uniform %.3g m, hard %.3g m, non-finite %ld\n",
-                    "duet segdist_batch (8-lane kernel)", dbatch.ns_per_pair, dbatch.max_err_uniform, dbatch.max_err_hard,
-                    dbatch.nonfinite);
+        std::printf("%-38s %8.1f ns/pair%s  max err uniform %.3g m, hard %.3g m, non-finite %ld, negative %ld\n",
+                    mname[m], r.ns_per_pair, m == M_BATCH ? " (distances only)" : "                 ", r.max_err_uniform,
+                    r.max_err_hard, r.nonfinite, r.negative);
     }
-    const double U = 1.0 / (1 << SEGDIST_FX_SHIFT);
-    Result dfx = run("duet segdist_fx (Q20 int64)", uni, hard, ou, oh,
-                     [&](size_t i, const Pair &) {
-                         const v3fx_t *f = &fx[4 * i];
-                         return (double)segdist_fx(f[0], f[1], f[2], f[3]).dist * U;
-                     },
-                     3);
-    Result fclc = run("fcl::detail::closestPtSegmentSegment", uni, hard, ou, oh,
-                      [](size_t, const Pair &p) {
-                          Eigen::Vector3d a(p.p0.x, p.p0.y, p.p0.z), b(p.p1.x, p.p1.y, p.p1.z);
-                          Eigen::Vector3d c(p.q0.x, p.q0.y, p.q0.z), d(p.q1.x, p.q1.y, p.q1.z), c1, c2;
-                          double s, t;
-                          return std::sqrt(fcl::detail::closestPtSegmentSegment(a, b, c, d, &s, &t, &c1, &c2));
-                      },
-                      3);
+    // One streamed pass (DRAM-bound on the build VM) for the two single-call methods.
+    {
+        double sum = touch(hard, 0, hard.size()), t0 = now_s();
+        for (size_t i = 0; i < N; i++)
+            sum += f_duet(uni[i]);
+        double t1 = now_s();
+        sum += touch(hard, 0, hard.size());
+        double t2 = now_s();
+        for (size_t i = 0; i < N; i++)
+            sum += f_fcl(uni[i]);
+        double t3 = now_s();
+        g_sink = sum;
+        std::printf("streamed from DRAM, one pass: duet segdist %.1f ns/pair, closestPtSegmentSegment %.1f ns/pair\n",
+                    (t1 - t0) / (double)N * 1e9, (t3 - t2) / (double)N * 1e9);
+    }
+    const Result &duet = res[M_DUET], &dbatch = res[M_BATCH], &dfx = res[M_FX], &fclc = res[M_FCL];
 
     // fcl::distance on zero-radius capsules, poses and shapes prepared outside the timing.
     Result fcld;
@@ -407,17 +462,28 @@ int main()
     ccd.center1 = ccd_center;
     ccd.center2 = ccd_center;
     ccd.max_iterations = 1000;
-    Result rccd = run("libccd ccdMPRPenetration (inflated)", uni, hard, ou, oh,
-                      [&](size_t, const Pair &p) {
-                          const double R = ccd_radius(p);
-                          CcdCapsule a = { p.p0, p.p1, R }, b = { p.q0, p.q1, R };
-                          ccd_real_t depth = 0;
-                          ccd_vec3_t dir, pos;
-                          if (ccdMPRPenetration(&a, &b, &ccd, &depth, &dir, &pos) != 0)
-                              return std::nan(""); // no overlap reported: no distance
-                          return 2 * R - depth;
-                      },
-                      1, false);
+    auto f_ccd = [&](size_t, const Pair &p) {
+        const double R = ccd_radius(p);
+        CcdCapsule a = { p.p0, p.p1, R }, b = { p.q0, p.q1, R };
+        ccd_real_t depth = 0;
+        ccd_vec3_t dir, pos;
+        if (ccdMPRPenetration(&a, &b, &ccd, &depth, &dir, &pos) != 0)
+            return std::nan(""); // no overlap reported: no distance
+        return 2 * R - depth;
+    };
+    Result rccd = run("libccd ccdMPRPenetration (inflated)", uni, hard, ou, oh, f_ccd, 1, false);
+    {
+        // MPR is not a distance method: its error distribution, uniform set.
+        std::vector<double> e;
+        e.reserve(N);
+        for (size_t i = 0; i < N; i++) {
+            double d = f_ccd(i, uni[i]);
+            e.push_back(std::isfinite(d) ? std::fabs(d - ou[i]) : 1e300);
+        }
+        std::sort(e.begin(), e.end());
+        std::printf("%-38s error median %.3g m, p90 %.3g m, p99 %.3g m, max %.3g m\n", "  libccd MPR error distribution",
+                    e[N / 2], e[N * 9 / 10], e[N * 99 / 100], e[N - 1]);
+    }
 
     // ---- the 7x7 inter-arm matrix on the paper's cell (right base at x = 0.761 m, rz 180)
     const size_t NC = 2000, MREP = 50;
