@@ -6,12 +6,12 @@
 void fsm_defaults(fsm_params_t *p)
 {
     p->reach_tol = 0.015;       /* the published code used 0.125 m with a fine approach below */
-    p->grasp_tol = 0.008;
+    p->grasp_tol = 0.003;
     p->drop_tol = 0.03;         /* a bin forgives more than a grasp */
     p->yaw_tol = 0.10;          /* rad, ~6 deg: a 20 mm bolt still fits the fingers */
     p->dwell_ticks = 5;
     p->approach_height = 0.095; /* paper.md section 3: 0.09-0.10 m above the pick */
-    p->grasp_band = 0.005;
+    p->grasp_band = 0.002;
     p->lift_height = 0.15;      /* paper.md section 3: lift until clear, about 0.15 m */
     p->lift_tol = 0.01;
     p->gripper_open_tol = 0.1;
