@@ -76,6 +76,48 @@ def list_images(folder):
     return sorted(out)
 
 
+def make_tiles(src_dirs, dst, tile, seed):
+    """Cuts every frame into tile x tile crops at scale 1 (4 per 640x480 frame: the
+    corners, overlapping), keeping the labels of the objects wholly inside a crop.
+    Objects cut by a crop's border stay unlabelled there (every object is whole in at
+    least one crop of a 640x480 frame unless it is bigger than the overlap).
+    Training on crops costs a quarter of full frames per step at the same pixel scale."""
+    import numpy as np
+    from PIL import Image
+    os.makedirs(os.path.join(dst, "images"), exist_ok=True)
+    os.makedirs(os.path.join(dst, "labels"), exist_ok=True)
+    n = 0
+    for d in src_dirs:
+        tag = os.path.basename(os.path.normpath(d))
+        for p in list_images(d):
+            b = os.path.splitext(os.path.basename(p))[0]
+            lab = os.path.join(d, "labels", b + ".txt")
+            im = Image.open(p).convert("RGB")
+            W, H = im.size
+            rows = []
+            if os.path.exists(lab):
+                for line in open(lab):
+                    v = line.split()
+                    if len(v) == 9:
+                        rows.append((int(v[0]), np.array([float(x) for x in v[1:]]).reshape(4, 2) * (W, H)))
+            xs = sorted({0, max(0, W - tile)})
+            ys = sorted({0, max(0, H - tile)})
+            for x0 in xs:
+                for y0 in ys:
+                    name = "%s_%s_%d_%d" % (tag, b, x0, y0)
+                    crop = im.crop((x0, y0, x0 + tile, y0 + tile))
+                    out = []
+                    for c, pts in rows:
+                        q = pts - (x0, y0)
+                        if (q >= 0).all() and (q <= tile).all():
+                            out.append("%d " % c + " ".join("%.6f" % (v / tile) for v in q.reshape(-1)))
+                    crop.save(os.path.join(dst, "images", name + ".png"), compress_level=1)
+                    with open(os.path.join(dst, "labels", name + ".txt"), "w") as f:
+                        f.write("\n".join(out) + ("\n" if out else ""))
+                    n += 1
+    return n
+
+
 def write_data_yaml(workdir, data_dirs, val_frac, seed):
     imgs = []
     for d in data_dirs:
@@ -179,7 +221,8 @@ def main():
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--time-limit-min", type=float, default=0.0,
                     help="train for this many minutes (ultralytics fits the epochs to it); 0: --epochs")
-    ap.add_argument("--imgsz", type=int, default=640)
+    ap.add_argument("--imgsz", type=int, default=320)
+    ap.add_argument("--tile", type=int, default=320, help="train on crops of this size at scale 1 (0: full frames)")
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--width", type=float, default=0.0625)
     ap.add_argument("--reg-max", type=int, default=4)
@@ -189,6 +232,8 @@ def main():
     ap.add_argument("--export-sizes", default="480x640,384x512", help="HxW list")
     ap.add_argument("--export-only", default="", help="skip training: export these weights")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--reuse-tiles", action="store_true", help="keep the crops of an earlier run")
+    ap.add_argument("--init", default="", help="start from these weights (.pt) instead of the yaml")
     args = ap.parse_args()
     args.workdir = os.path.abspath(args.workdir)
     args.out = os.path.abspath(args.out)
@@ -223,17 +268,30 @@ def main():
             lab = os.path.join(d, "labels", os.path.splitext(b)[0] + ".txt")
             os.symlink(os.path.abspath(lab), os.path.join(sub, "labels", tag + os.path.splitext(b)[0] + ".txt"))
         data_dirs = [sub]
+    if args.tile:
+        tiles = os.path.join(args.workdir, "tiles")
+        if args.reuse_tiles and os.path.isdir(os.path.join(tiles, "images")):
+            print("tiles: reusing %s" % tiles)
+        else:
+            shutil.rmtree(tiles, ignore_errors=True)
+            t0 = time.time()
+            nt = make_tiles(data_dirs, tiles, args.tile, args.seed)
+            print("tiles: %d crops of %dx%d in %.0f s" % (nt, args.tile, args.tile, time.time() - t0))
+        data_dirs = [tiles]
     data_yaml, ntrain, nval = write_data_yaml(args.workdir, data_dirs, args.val_frac, args.seed)
     sample = list_images(data_dirs[0])
 
     card = {"ultralytics": ultralytics.__version__, "torch": torch.__version__,
             "train_images": ntrain, "val_images": nval, "data": args.data, "photos": args.photos,
-            "width": args.width, "reg_max": args.reg_max, "imgsz": args.imgsz}
+            "width": args.width, "reg_max": args.reg_max, "imgsz": args.imgsz, "tile": args.tile}
     if args.export_only:
         weights = args.export_only
     else:
-        yml = model_yaml(os.path.join(args.workdir, "duet-obb-n.yaml"), args.width, reg_max=args.reg_max)
-        model = YOLO(yml, task="obb")
+        if args.init:
+            model = YOLO(args.init, task="obb")
+        else:
+            yml = model_yaml(os.path.join(args.workdir, "duet-obb-n.yaml"), args.width, reg_max=args.reg_max)
+            model = YOLO(yml, task="obb")
         t0 = time.time()
         model.train(data=data_yaml, epochs=args.epochs, imgsz=args.imgsz, batch=args.batch,
                     device="cpu", workers=0, pretrained=False, amp=False, plots=False,
@@ -245,7 +303,12 @@ def main():
                     # Geometry: the camera is fixed and parts lie flat, so no perspective or
                     # shear; small scale jitter (sizes in pixels carry the part size).
                     degrees=0.0, scale=0.1, translate=0.1, shear=0.0, perspective=0.0,
-                    flipud=0.5, fliplr=0.5, mosaic=1.0, close_mosaic=3, mixup=0.0,
+                    flipud=0.5, fliplr=0.5, mosaic=1.0, close_mosaic=1, mixup=0.0,
+                    # Short CPU runs: warm up over ~100 steps, not 3 epochs.
+                    warmup_epochs=0.3,
+                    # nbs = batch: one optimizer step per batch (ultralytics' default
+                    # nbs=64 accumulates 4 batches of 16: 4x fewer steps per CPU minute).
+                    nbs=args.batch,
                     hsv_h=0.02, hsv_s=0.5, hsv_v=0.4, verbose=True, val=True)
         card["train_seconds"] = round(time.time() - t0, 1)
         weights = os.path.join(args.workdir, "run", "weights", "best.pt")

@@ -37,3 +37,52 @@ VISION_TESTS := $(patsubst test/unit/%.c,$(B)/test/%,$(wildcard test/unit/test_v
 $(VISION_TESTS): $(LIB_VISION) $(LIB_RENDER)
 $(VISION_TESTS): LINKER = $(CXX)
 $(VISION_TESTS): EXTRA_LDLIBS += $(VISION_LDLIBS) $(RENDER_LDLIBS)
+
+# ---------------------------------------------------------------------------
+# Accuracy on a held-out rendered set (seed 900000: training uses seeds from 1).
+BINS += $(B)/bin/duet-eval-vision
+$(B)/bin/duet-eval-vision: $(call objs_of,vision/tools/eval_vision.cpp) $(LIB_VISION) $(C_LIBS)
+	$(link)
+$(B)/bin/duet-eval-vision: LINKER = $(CXX)
+$(B)/bin/duet-eval-vision: EXTRA_LDLIBS += $(VISION_LDLIBS)
+$(call objs_of,vision/tools/eval_vision.cpp): EXTRA_CXXFLAGS += $(OPENCV_CFLAGS)
+
+VISION_EVAL_DIR  ?= $(B)/vision/ds_eval
+VISION_EVAL_N    ?= 200
+VISION_EVAL_SEED ?= 900000
+$(VISION_EVAL_DIR)/.stamp: $(B)/bin/duet-export-dataset
+	$(B)/bin/duet-export-dataset --seed $(VISION_EVAL_SEED) $(VISION_EVAL_N) $(VISION_EVAL_DIR)
+	@touch $@
+.PHONY: eval-vision
+eval-vision: $(B)/bin/duet-eval-vision $(VISION_EVAL_DIR)/.stamp
+	$(B)/bin/duet-eval-vision $(VISION_EVAL_DIR)
+
+# ---------------------------------------------------------------------------
+# Benchmark: end-to-end FPS, ultralytics and onnxruntime baselines in the same run.
+BENCHES += $(B)/bench/bench_vision
+$(B)/bench/bench_vision: $(call objs_of,tools/bench/bench_vision.cpp) $(LIB_VISION) $(C_LIBS)
+	$(link)
+$(B)/bench/bench_vision: LINKER = $(CXX)
+$(B)/bench/bench_vision: EXTRA_LDLIBS += $(VISION_LDLIBS)
+$(call objs_of,tools/bench/bench_vision.cpp): EXTRA_CXXFLAGS += $(OPENCV_CFLAGS)
+
+# ---------------------------------------------------------------------------
+# Training (never part of CI): its own venv with ultralytics from PyPI (~6 GB).
+VENV_TRAIN := $(B)/venv-train
+.PHONY: train-venv train
+train-venv: $(VENV_TRAIN)/.stamp
+$(VENV_TRAIN)/.stamp: vision/requirements-train.txt
+	python3 -m venv $(VENV_TRAIN)
+	$(VENV_TRAIN)/bin/pip install -q --disable-pip-version-check -r vision/requirements-train.txt
+	@touch $@
+TRAIN_N        ?= 1500
+TRAIN_MINUTES  ?= 40
+TRAIN_DIR      ?= $(B)/vision/ds_train
+TRAIN_ARGS     ?=
+$(TRAIN_DIR)/.stamp: $(B)/bin/duet-export-dataset
+	$(B)/bin/duet-export-dataset --seed 1 $(TRAIN_N) $(TRAIN_DIR)
+	@touch $@
+# Writes models/duet-obb.pt, models/duet-obb-640x480.onnx, -512x384.onnx, .json.
+train: train-venv $(TRAIN_DIR)/.stamp
+	$(VENV_TRAIN)/bin/python tools/train_detector.py --data $(TRAIN_DIR) --time-limit-min $(TRAIN_MINUTES) \
+	  --out models/duet-obb --export-sizes 480x640,384x512 $(TRAIN_ARGS)

@@ -154,49 +154,116 @@ static void scharr(const uint8_t *g, int stride, int i, int j, double *gx, doubl
     *gy = 3.0 * (r2[i - 1] - r0[i - 1]) + 10.0 * (r2[i] - r0[i]) + 3.0 * (r2[i + 1] - r0[i + 1]);
 }
 
+/* Bilinear sample of a float patch (pw x ph) at (x, y) in patch pixel-centre
+ * coordinates; 0 outside. */
+static double bilin(const float *g, int pw, int ph, double x, double y)
+{
+    int i = (int)floor(x), j = (int)floor(y);
+    if (i < 0 || j < 0 || i + 1 >= pw || j + 1 >= ph)
+        return 0.0;
+    double fx = x - i, fy = y - j;
+    const float *r0 = g + (size_t)j * (size_t)pw + i, *r1 = r0 + pw;
+    return (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]);
+}
+
+#define NUT_PATCH 72
+
+/* Edge strength of a hexagon with flat normals at th + 60 k deg, centre (cx, cy) and
+ * centre-to-flat distance rf (patch coordinates): the gradient component along each
+ * flat's normal, summed over points spread along the six edges. */
+static double hex_score(const float *gx, const float *gy, int pw, int ph, double cx, double cy, double rf, double th)
+{
+    double half = rf / sqrt(3.0);   /* half an edge */
+    double sum = 0.0;
+    for (int k = 0; k < 6; k++) {
+        double a = th + k * VG_PI / 3.0;
+        double nx = cos(a), ny = sin(a);
+        for (int t = -3; t <= 3; t++) {
+            double s = 0.8 * half * t / 3.0;
+            double x = cx + rf * nx - s * ny, y = cy + rf * ny + s * nx;
+            double g = bilin(gx, pw, ph, x, y) * nx + bilin(gy, pw, ph, x, y) * ny;
+            sum += fabs(g);
+        }
+    }
+    return sum;
+}
+
 int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, double cx, double cy,
                     double side, double *angle)
 {
-    if (!gray || !angle || width < 3 || height < 3 || stride < width || !(side > 2.0) || side > 2000.0 ||
+    if (!gray || !angle || width < 3 || height < 3 || stride < width || !(side > 2.0) || side > 60.0 ||
         !isfinite(cx) || !isfinite(cy))
         return -1;
-    double r_in = 0.3 * side, r_out = 0.56 * side + 1.0;
-    int i0 = (int)floor(cx - r_out), i1 = (int)ceil(cx + r_out);
-    int j0 = (int)floor(cy - r_out), j1 = (int)ceil(cy + r_out);
-    if (i0 < 1) i0 = 1;
-    if (j0 < 1) j0 = 1;
-    if (i1 > width - 2) i1 = width - 2;
-    if (j1 > height - 2) j1 = height - 2;
-    if (i0 > i1 || j0 > j1)
+    /* A patch around the nut with its Scharr gradients. */
+    int half = (int)ceil(0.75 * side) + 2;
+    int pw = 2 * half + 1;
+    if (pw > NUT_PATCH)
         return -1;
-    double C = 0.0, S = 0.0, M = 0.0;
-    for (int j = j0; j <= j1; j++) {
-        for (int i = i0; i <= i1; i++) {
-            double du = (i + 0.5) - cx, dv = (j + 0.5) - cy;
-            double r2 = du * du + dv * dv;
-            if (r2 < r_in * r_in || r2 > r_out * r_out)
-                continue;
-            double gx, gy;
-            scharr(gray, stride, i, j, &gx, &gy);
-            double m2 = gx * gx + gy * gy;
-            if (m2 <= 0.0)
-                continue;
-            /* cos(6 phi), sin(6 phi) from the unit gradient without atan2:
-             * with c = cos phi, s = sin phi: cos 2 = c^2 - s^2, sin 2 = 2cs, then 3x. */
-            double inv = 1.0 / sqrt(m2);
-            double c = gx * inv, s = gy * inv;
-            double c2 = c * c - s * s, s2 = 2.0 * c * s;
-            double c6 = c2 * (c2 * c2 - 3.0 * s2 * s2), s6 = s2 * (3.0 * c2 * c2 - s2 * s2);
-            /* Weight: gradient magnitude (strong outline edges dominate wood grain). */
-            double wgt = sqrt(m2);
-            C += wgt * c6;
-            S += wgt * s6;
-            M += wgt;
+    int i0 = (int)floor(cx) - half, j0 = (int)floor(cy) - half;
+    if (i0 < 3 || j0 < 3 || i0 + pw >= width - 3 || j0 + pw >= height - 3)
+        return -1;
+    /* A binomial blur first (the patch plus a 2-pixel border): the renderer's and a
+     * camera's aliased edges give less orientation bias after it. */
+    float sm[(NUT_PATCH + 4) * (NUT_PATCH + 4)];
+    int sw = pw + 4;
+    for (int j = 0; j < sw; j++)
+        for (int i = 0; i < sw; i++) {
+            int x = i0 - 2 + i, y = j0 - 2 + j;
+            double acc = 0.0;
+            for (int dj = -1; dj <= 1; dj++)
+                for (int di = -1; di <= 1; di++) {
+                    int xx = x + di, yy = y + dj;
+                    xx = xx < 0 ? 0 : xx >= width ? width - 1 : xx;
+                    yy = yy < 0 ? 0 : yy >= height ? height - 1 : yy;
+                    acc += (double)((di ? 1 : 2) * (dj ? 1 : 2)) * gray[(size_t)yy * (size_t)stride + (size_t)xx];
+                }
+            sm[j * sw + i] = (float)(acc / 16.0);
+        }
+    float gx[NUT_PATCH * NUT_PATCH], gy[NUT_PATCH * NUT_PATCH];
+    double total = 0.0;
+    for (int j = 0; j < pw; j++)
+        for (int i = 0; i < pw; i++) {
+            const float *r0 = sm + (size_t)(j + 1) * sw + (i + 2), *r1 = r0 + sw, *r2 = r1 + sw;
+            double a = 3.0 * (r0[1] - r0[-1]) + 10.0 * (r1[1] - r1[-1]) + 3.0 * (r2[1] - r2[-1]);
+            double b = 3.0 * (r2[-1] - r0[-1]) + 10.0 * (r2[0] - r0[0]) + 3.0 * (r2[1] - r0[1]);
+            gx[j * pw + i] = (float)a;
+            gy[j * pw + i] = (float)b;
+            total += fabs(a) + fabs(b);
+        }
+    if (!(total > 0.0))
+        return -1;
+    /* The patch pixel (i, j) has its centre at image (i0 + i + 0.5, j0 + j + 0.5). */
+    double pcx = cx - i0 - 0.5, pcy = cy - j0 - 0.5;
+    double rf0 = 0.5 * side * cos(VG_PI / 6.0);
+    /* Coarse search over the angle (1 deg), the flat distance (+-12 %) and the centre
+     * (+-1 px), then refine the angle to 0.1 deg around the best. */
+    double best = -1.0, bth = 0.0, brf = rf0, bx = pcx, by = pcy;
+    for (int ri = -2; ri <= 2; ri++) {
+        double rf = rf0 * (1.0 + 0.06 * ri);
+        for (int dj = -2; dj <= 2; dj++)
+            for (int di = -2; di <= 2; di++) {
+                double x = pcx + 0.5 * di, y = pcy + 0.5 * dj;
+                for (int t = 0; t < 60; t += 2) {
+                    double th = t * VG_PI / 180.0;
+                    double sc = hex_score(gx, gy, pw, pw, x, y, rf, th);
+                    if (sc > best) {
+                        best = sc; bth = th; brf = rf; bx = x; by = y;
+                    }
+                }
+            }
+    }
+    double th0 = bth;
+    for (int t = -25; t <= 25; t++) {
+        double th = th0 + t * 0.1 * VG_PI / 180.0;
+        double sc = hex_score(gx, gy, pw, pw, bx, by, brf, th);
+        if (sc > best) {
+            best = sc;
+            bth = th;
         }
     }
-    if (!(M > 0.0) || hypot(C, S) < 0.05 * M)
+    if (!(best > 0.0))
         return -1;
-    *angle = vgeom_wrap_period(atan2(S, C) / 6.0, VG_PI / 3.0);
+    *angle = vgeom_wrap_period(bth, VG_PI / 3.0);
     return 0;
 }
 

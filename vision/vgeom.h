@@ -68,11 +68,14 @@ double vgeom_center_offset(int cls, double size_m);
  * head's width across corners, mean of M6..M12, max error 0.7 mm); reference: 0. */
 double vgeom_size_px(int cls, double w_px, double h_px);
 
-/* Direction (rad) in the image of a nut's flat normal, modulo pi/3, measured from
- * the 6-fold symmetry of the intensity gradients (Scharr) in the ring between 0.3 and
- * 0.56 x side around (cx, cy): the gradient of a hexagon's outline is normal to its
- * flats. gray: 8-bit, stride in bytes. Returns 0 and *angle in (-pi/6, pi/6], or -1
- * (no usable gradient, box off the image). */
+/* Direction (rad) in the image of a nut's flat normal, modulo pi/3: a hexagon of the
+ * nut's size (side = the box side, its across-corners width) is fitted to the image's
+ * edges: for candidate angles (2 deg, then 0.1 deg), flat distances (+-12 %) and centre
+ * offsets (+-1 px), the Scharr gradient (after a 3x3 binomial blur) along each flat's
+ * normal is summed at points along the six edges; the best wins. Measured on rendered
+ * nuts (test_vision_geom): M8..M12 mean ~1.6 deg, worst ~5 deg; an M6 nut (8 px
+ * across) up to ~14 deg. gray: 8-bit, stride in bytes; side <= 60 px. Returns 0 and
+ * *angle in (-pi/6, pi/6], or -1 (box too close to the border, flat image). */
 int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, double cx, double cy,
                     double side, double *angle);
 

@@ -160,8 +160,8 @@ static void test_nut_angle_rendered(void **state)
     (void)state;
     detector_params_t dp;
     detector_params_from_config(&cfg, &dp);
-    /* Measured: M8..M12 within ~8 deg, often ~1-3 deg; an M6 nut (8 px across) is too
-     * small for it (errors up to ~30 deg), so it is left out here. */
+    /* Measured: M8..M12 mean ~1.6 deg, worst ~5 deg; an M6 nut (8 px across) is too
+     * small for it (errors up to ~14 deg), so it is left out here. */
     double worst = 0, sum = 0;
     int cnt = 0;
     for (int m = 8; m <= 12; m += 2) {
@@ -187,8 +187,8 @@ static void test_nut_angle_rendered(void **state)
         }
     }
     print_message("nut yaw from the hexagon (M8..M12): mean %.2f deg, worst %.2f deg\n", sum / cnt / DEG, worst / DEG);
-    assert_true(worst < 9.0 * DEG);
-    assert_true(sum / cnt < 4.0 * DEG);
+    assert_true(worst < 6.0 * DEG);
+    assert_true(sum / cnt < 2.5 * DEG);
 }
 
 static void test_bolt_axis_rendered(void **state)

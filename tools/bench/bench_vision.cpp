@@ -1,0 +1,260 @@
+// bench_vision: end-to-end detector throughput on this machine, against ultralytics'
+// own predict on the same model and onnxruntime on the same ONNX file, in one run.
+//
+//   bench_vision [--config PATH] [--model ONNX] [--pt PT] [--frames N] [--data DIR]
+//
+// Frames: rendered scenes (duet-export-dataset output, DIR default build/vision/ds_eval,
+// else test/data/vision), each encoded once as duet-sim sends it on CAMERA (JPEG
+// colour + 16-bit PNG depth in an image_t). Per frame, timed: LCM decode of the
+// image_t, JPEG + PNG decode, preprocessing, inference, decoding, NMS, 3-D, building
+// and publishing detection_list_t (on a memq:// LCM, so the publish costs its
+// encode but no network). The baselines run in tools/bench/bench_vision.py inside
+// build/venv-train (skipped, with a note, when that venv is absent): ultralytics
+// predict on the .pt with the JPEG decode in its loop too, and onnxruntime.
+// Last line: BENCH vision fps=... ultralytics_fps=... ratio=... ort_fps=...
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <sys/stat.h>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "detector.h"
+#include "imgcodec.h"
+
+extern "C" {
+#include "common/config.h"
+#include "common/log.h"
+#include "duet_detection_list_t.h"
+#include "duet_image_t.h"
+#include <lcm/lcm.h>
+}
+
+namespace {
+
+double now_ms()
+{
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+bool exists(const std::string &p)
+{
+    struct stat st;
+    return stat(p.c_str(), &st) == 0;
+}
+
+struct Ctx {
+    detector_t *det;
+    lcm_t *lcm;
+    std::vector<detector_det_t> dets;
+    std::vector<duet_detection_t> out;
+    int64_t ndet = 0;
+};
+
+// The same per-frame work as duet-detector's loop.
+void process(Ctx &c, const uint8_t *wire, int wire_len)
+{
+    duet_image_t msg;
+    if (duet_image_t_decode(wire, 0, wire_len, &msg) < 0)
+        return;
+    cv::Mat bgr, depth;
+    std::string why;
+    if (imgcodec_decode_frame(&msg, bgr, depth, why) == 0) {
+        int n = detector_run(c.det, bgr.ptr<uint8_t>(), bgr.cols, bgr.rows, (int)bgr.step[0],
+                             depth.empty() ? nullptr : depth.ptr<uint16_t>(), depth.empty() ? 0 : (int)(depth.step[0] / 2),
+                             c.dets.data(), (int)c.dets.size(), nullptr);
+        if (n > 0) {
+            duet_detection_list_t dl;
+            std::memset(&dl, 0, sizeof dl);
+            for (int i = 0; i < n; i++) {
+                std::memset(&c.out[(size_t)i], 0, sizeof c.out[0]);
+                c.out[(size_t)i].cls = (int8_t)c.dets[(size_t)i].box.cls;
+                c.out[(size_t)i].score = c.dets[(size_t)i].box.score;
+                c.out[(size_t)i].px_cx = c.dets[(size_t)i].box.cx;
+                c.out[(size_t)i].px_cy = c.dets[(size_t)i].box.cy;
+                for (int k = 0; k < 3; k++)
+                    c.out[(size_t)i].xyz_base_left[k] = c.dets[(size_t)i].xyz_base_left[k];
+                c.out[(size_t)i].yaw = c.dets[(size_t)i].yaw;
+                c.out[(size_t)i].size = c.dets[(size_t)i].size;
+            }
+            dl.frame_utime = msg.utime;
+            dl.frame_seq = msg.seq;
+            dl.num = n;
+            dl.detections = c.out.data();
+            duet_detection_list_t_publish(c.lcm, "DETECTIONS", &dl);
+            c.ndet += n;
+        }
+    }
+    duet_image_t_decode_cleanup(&msg);
+}
+
+} // namespace
+
+int main(int argc, char **argv)
+{
+    const char *cfg_path = nullptr, *model = nullptr, *pt = nullptr, *data = nullptr;
+    int frames = 200;
+    for (int i = 1; i < argc; i++) {
+        std::string a = argv[i];
+        if (a == "--config" && i + 1 < argc) cfg_path = argv[++i];
+        else if (a == "--model" && i + 1 < argc) model = argv[++i];
+        else if (a == "--pt" && i + 1 < argc) pt = argv[++i];
+        else if (a == "--frames" && i + 1 < argc) frames = std::atoi(argv[++i]);
+        else if (a == "--data" && i + 1 < argc) data = argv[++i];
+        else {
+            std::fprintf(stderr, "usage: bench_vision [--config PATH] [--model ONNX] [--pt PT] [--frames N] [--data DIR]\n");
+            return 2;
+        }
+    }
+    log_init("bench_vision", LOG_INFO);
+    static duet_config_t cfg;
+    config_load_or_exit(cfg_path ? cfg_path : config_default_path(), &cfg);
+    detector_params_t dp;
+    detector_params_from_config(&cfg, &dp);
+    if (model)
+        std::snprintf(dp.model, sizeof dp.model, "%s", model);
+    std::string ptp = pt ? pt : std::string(dp.model).substr(0, std::string(dp.model).rfind('-')) + ".pt";
+    std::string dir = data ? data : (exists("build/vision/ds_eval/images") ? "build/vision/ds_eval" : "test/data/vision");
+
+    // Frames, encoded once as CAMERA messages.
+    std::vector<std::string> paths;
+    std::vector<std::vector<uint8_t>> wire;
+    for (int i = 0; i < 64; i++) {
+        char name[32];
+        std::snprintf(name, sizeof name, "%06d", i);
+        std::string p = dir + "/images/" + name + ".png";
+        if (!exists(p))
+            p = dir + "/images/" + name + ".jpg";
+        cv::Mat bgr = cv::imread(p, cv::IMREAD_COLOR);
+        if (bgr.empty())
+            break;
+        cv::Mat depth = cv::imread(dir + "/depth/" + name + ".png", cv::IMREAD_UNCHANGED);
+        cv::Mat rgb;
+        cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+        duet_image_t m;
+        std::memset(&m, 0, sizeof m);
+        if (imgcodec_encode(rgb.ptr<uint8_t>(), depth.empty() ? nullptr : depth.ptr<uint16_t>(), rgb.cols, rgb.rows,
+                            cfg.sim.jpeg_quality, &m) != 0)
+            break;
+        m.utime = i;
+        m.seq = i;
+        m.fx = dp.fx; m.fy = dp.fy; m.cx = dp.cx; m.cy = dp.cy;
+        m.depth_scale = dp.depth_scale;
+        int len = duet_image_t_encoded_size(&m);
+        std::vector<uint8_t> buf((size_t)len);
+        duet_image_t_encode(buf.data(), 0, len, &m);
+        imgcodec_free_payload(&m);
+        wire.push_back(std::move(buf));
+        paths.push_back(p);
+    }
+    if (wire.empty()) {
+        log_error("no frames under %s/images (run make eval-vision or duet-export-dataset first)", dir.c_str());
+        return 2;
+    }
+    // The JPEGs the baselines decode: the same bytes as on the wire.
+    std::string tmp = "build/vision/bench";
+    std::string cmd = "mkdir -p " + tmp + "/jpg";
+    if (std::system(cmd.c_str()) != 0)
+        return 1;
+    for (size_t i = 0; i < wire.size(); i++) {
+        duet_image_t m;
+        duet_image_t_decode(wire[i].data(), 0, (int)wire[i].size(), &m);
+        char name[64];
+        std::snprintf(name, sizeof name, "%s/jpg/%06zu.jpg", tmp.c_str(), i);
+        FILE *f = std::fopen(name, "wb");
+        if (f) {
+            std::fwrite(m.color, 1, (size_t)m.color_size, f);
+            std::fclose(f);
+        }
+        duet_image_t_decode_cleanup(&m);
+    }
+
+    char err[512];
+    detector_t *det = detector_create(&dp, err, sizeof err);
+    if (!det) {
+        log_error("%s", err);
+        return 2;
+    }
+    Ctx c;
+    c.det = det;
+    c.lcm = lcm_create("memq://");
+    c.dets.resize(DETECTOR_MAX_DET);
+    c.out.resize(DETECTOR_MAX_DET);
+    // Warm-up, then the timed run; per-frame latencies too.
+    for (int i = 0; i < 5; i++)
+        process(c, wire[(size_t)i % wire.size()].data(), (int)wire[(size_t)i % wire.size()].size());
+    std::vector<double> lat;
+    double t0 = now_ms();
+    for (int i = 0; i < frames; i++) {
+        double a = now_ms();
+        const auto &w = wire[(size_t)i % wire.size()];
+        process(c, w.data(), (int)w.size());
+        // memq keeps what is published until handled: drain it.
+        while (lcm_handle_timeout(c.lcm, 0) > 0) {}
+        lat.push_back(now_ms() - a);
+    }
+    double wall = now_ms() - t0;
+    double fps = frames / (wall / 1000.0);
+    std::sort(lat.begin(), lat.end());
+    // Stage breakdown on one frame set.
+    detector_timing_t tm_sum = {0, 0, 0};
+    {
+        cv::Mat bgr = cv::imread(paths[0], cv::IMREAD_COLOR);
+        cv::Mat depth = cv::imread(dir + "/depth/000000.png", cv::IMREAD_UNCHANGED);
+        for (int i = 0; i < 20; i++) {
+            detector_timing_t tm;
+            detector_run(det, bgr.ptr<uint8_t>(), bgr.cols, bgr.rows, (int)bgr.step[0],
+                         depth.empty() ? nullptr : depth.ptr<uint16_t>(), depth.empty() ? 0 : (int)(depth.step[0] / 2),
+                         c.dets.data(), (int)c.dets.size(), &tm);
+            tm_sum.pre_ms += tm.pre_ms / 20;
+            tm_sum.infer_ms += tm.infer_ms / 20;
+            tm_sum.post_ms += tm.post_ms / 20;
+        }
+    }
+    std::printf("model %s, input %dx%d, %d threads; %zu distinct frames from %s\n", dp.model, dp.input_w, dp.input_h,
+                dp.threads, wire.size(), dir.c_str());
+    std::printf("duet-detector path (image_t decode + JPEG/PNG decode + pre + infer + post + publish): "
+                "%.1f FPS over %d frames; latency median %.1f ms p95 %.1f ms; stages pre %.2f infer %.2f post %.2f ms; "
+                "%.1f detections/frame\n",
+                fps, frames, lat[lat.size() / 2], lat[(size_t)(0.95 * (lat.size() - 1))], tm_sum.pre_ms, tm_sum.infer_ms,
+                tm_sum.post_ms, (double)c.ndet / (frames + 5));
+    detector_destroy(det);
+    lcm_destroy(c.lcm);
+
+    // Baselines in the training venv.
+    double ufps = NAN, ofps = NAN;
+    std::string py = "build/venv-train/bin/python";
+    if (!exists(py)) {
+        std::printf("note: %s absent (make train-venv): ultralytics and onnxruntime baselines skipped\n", py.c_str());
+    } else if (!exists(ptp)) {
+        std::printf("note: %s absent: ultralytics baseline skipped\n", ptp.c_str());
+    } else {
+        std::string out = tmp + "/baselines.txt";
+        std::string c2 = py + " tools/bench/bench_vision.py --pt " + ptp + " --onnx " + dp.model + " --jpg " + tmp +
+                         "/jpg --frames " + std::to_string(frames) + " --imgsz " + std::to_string(dp.input_h) + "," +
+                         std::to_string(dp.input_w) + " --threads " + std::to_string(dp.threads) + " > " + out;
+        if (std::system(c2.c_str()) == 0) {
+            FILE *f = std::fopen(out.c_str(), "r");
+            char line[512];
+            while (f && std::fgets(line, sizeof line, f)) {
+                std::fputs(line, stdout);
+                std::sscanf(line, "ultralytics_fps=%lf", &ufps);
+                std::sscanf(line, "ort_fps=%lf", &ofps);
+            }
+            if (f)
+                std::fclose(f);
+        } else {
+            std::printf("note: the baseline script failed; see %s\n", out.c_str());
+        }
+    }
+    std::printf("BENCH vision fps=%.1f ultralytics_fps=%.1f ratio=%.2f ort_fps=%.1f latency_p50_ms=%.1f latency_p95_ms=%.1f\n",
+                fps, ufps, std::isnan(ufps) ? NAN : fps / ufps, ofps, lat[lat.size() / 2], lat[(size_t)(0.95 * (lat.size() - 1))]);
+    return 0;
+}

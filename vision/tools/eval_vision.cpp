@@ -1,0 +1,262 @@
+// duet-eval-vision: accuracy of the detector on a rendered held-out set
+// (duet-export-dataset output: images/, depth/, labels/, truth/).
+//
+//   duet-eval-vision [--config PATH] [--model PATH] [--limit N] DIR
+//
+// mAP50 per class: rotated-box IoU >= 0.5 against the labels (cv::rotatedRectangle-
+// Intersection), detections ranked by score over the whole set, AP as the area under
+// the all-point interpolated precision-recall curve (VOC 2010+ / COCO style).
+// 3-D errors over the true positives of bolts and nuts: centroid (3-D distance in the
+// left base frame to the object's true centre), yaw (modulo the class symmetry),
+// size (nut across flats, bolt shank diameter).
+// Last line: EVAL vision map50_bolt=... map50_nut=... centroid_mm=... yaw_deg=... size_mm=...
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "detector.h"
+
+extern "C" {
+#include "common/config.h"
+#include "common/log.h"
+#include "vgeom.h"
+}
+
+namespace {
+
+struct Truth {
+    int cls = 0, metric = 0;
+    double u = 0, v = 0, x = 0, y = 0, z = 0, yaw = 0, size = 0, vis = 0;
+    cv::RotatedRect rect;
+    bool used = false;
+};
+
+struct Scored {
+    float score;
+    bool tp;
+};
+
+double iou(const cv::RotatedRect &a, const cv::RotatedRect &b)
+{
+    std::vector<cv::Point2f> pts;
+    int r = cv::rotatedRectangleIntersection(a, b, pts);
+    if (r == cv::INTERSECT_NONE || pts.size() < 3)
+        return 0.0;
+    std::vector<cv::Point2f> hull;
+    cv::convexHull(pts, hull);
+    double inter = cv::contourArea(hull);
+    double uni = (double)a.size.area() + (double)b.size.area() - inter;
+    return uni > 0 ? inter / uni : 0.0;
+}
+
+double average_precision(std::vector<Scored> &d, int npos)
+{
+    if (npos == 0)
+        return std::nan("");
+    std::sort(d.begin(), d.end(), [](const Scored &a, const Scored &b) { return a.score > b.score; });
+    std::vector<double> prec, rec;
+    int tp = 0, fp = 0;
+    for (const Scored &s : d) {
+        (s.tp ? tp : fp)++;
+        prec.push_back((double)tp / (tp + fp));
+        rec.push_back((double)tp / npos);
+    }
+    // All-point interpolation: precision envelope, area under it.
+    double ap = 0, prev_r = 0;
+    for (size_t i = 0; i < prec.size(); i++) {
+        double pmax = 0;
+        for (size_t j = i; j < prec.size(); j++)
+            pmax = std::max(pmax, prec[j]);
+        ap += (rec[i] - prev_r) * pmax;
+        prev_r = rec[i];
+    }
+    return ap;
+}
+
+struct Stat {
+    std::vector<double> v;
+    double mean() const
+    {
+        double s = 0;
+        for (double x : v)
+            s += x;
+        return v.empty() ? std::nan("") : s / v.size();
+    }
+    double pct(double p) const
+    {
+        if (v.empty())
+            return std::nan("");
+        std::vector<double> t = v;
+        std::sort(t.begin(), t.end());
+        return t[std::min(t.size() - 1, (size_t)(p * (t.size() - 1) + 0.5))];
+    }
+    double max() const { return v.empty() ? std::nan("") : *std::max_element(v.begin(), v.end()); }
+};
+
+} // namespace
+
+int main(int argc, char **argv)
+{
+    const char *cfg_path = nullptr, *model = nullptr, *dir = nullptr;
+    int limit = 0;
+    for (int i = 1; i < argc; i++) {
+        std::string a = argv[i];
+        if (a == "--config" && i + 1 < argc) cfg_path = argv[++i];
+        else if (a == "--model" && i + 1 < argc) model = argv[++i];
+        else if (a == "--limit" && i + 1 < argc) limit = std::atoi(argv[++i]);
+        else if (a[0] != '-' && !dir) dir = argv[i];
+        else {
+            std::fprintf(stderr, "usage: duet-eval-vision [--config PATH] [--model PATH] [--limit N] DIR\n");
+            return 2;
+        }
+    }
+    if (!dir) {
+        std::fprintf(stderr, "usage: duet-eval-vision [--config PATH] [--model PATH] [--limit N] DIR\n");
+        return 2;
+    }
+    log_init("duet-eval-vision", LOG_INFO);
+    static duet_config_t cfg;
+    config_load_or_exit(cfg_path ? cfg_path : config_default_path(), &cfg);
+    detector_params_t dp;
+    detector_params_from_config(&cfg, &dp);
+    if (model)
+        std::snprintf(dp.model, sizeof dp.model, "%s", model);
+    char err[512];
+    detector_t *det = detector_create(&dp, err, sizeof err);
+    if (!det) {
+        log_error("%s", err);
+        return 2;
+    }
+    std::vector<Scored> scored[3];
+    int npos[3] = {0, 0, 0};
+    Stat centroid, yaw_bolt, yaw_nut, size_bolt, size_nut, size_all, infer;
+    int images = 0;
+    std::vector<detector_det_t> dets(DETECTOR_MAX_DET);
+    for (int idx = 0;; idx++) {
+        if (limit && idx >= limit)
+            break;
+        char name[32];
+        std::snprintf(name, sizeof name, "%06d", idx);
+        std::string base = std::string(dir) + "/";
+        cv::Mat bgr = cv::imread(base + "images/" + name + ".png", cv::IMREAD_COLOR);
+        if (bgr.empty())
+            bgr = cv::imread(base + "images/" + name + ".jpg", cv::IMREAD_COLOR);
+        if (bgr.empty())
+            break;
+        cv::Mat depth = cv::imread(base + "depth/" + name + ".png", cv::IMREAD_UNCHANGED);
+        std::vector<Truth> truth;
+        std::ifstream lf(base + "labels/" + name + ".txt"), tf(base + "truth/" + name + ".txt");
+        std::string line;
+        std::vector<cv::RotatedRect> rects;
+        std::vector<int> lcls;
+        while (std::getline(lf, line)) {
+            std::istringstream ss(line);
+            int c;
+            std::vector<cv::Point2f> p(4);
+            if (!(ss >> c))
+                continue;
+            for (int k = 0; k < 4; k++) {
+                ss >> p[k].x >> p[k].y;
+                p[k].x *= bgr.cols;
+                p[k].y *= bgr.rows;
+            }
+            rects.push_back(cv::minAreaRect(p));
+            lcls.push_back(c);
+        }
+        while (std::getline(tf, line)) {
+            if (line.empty() || line[0] == '#')
+                continue;
+            Truth t;
+            std::istringstream ss(line);
+            ss >> t.cls >> t.metric >> t.u >> t.v >> t.x >> t.y >> t.z >> t.yaw >> t.size >> t.vis;
+            truth.push_back(t);
+        }
+        if (truth.size() != rects.size()) {
+            log_error("%s: labels and truth disagree (%zu vs %zu lines)", name, rects.size(), truth.size());
+            return 1;
+        }
+        for (size_t k = 0; k < truth.size(); k++) {
+            truth[k].rect = rects[k];
+            if (truth[k].cls >= 0 && truth[k].cls < 3)
+                npos[truth[k].cls]++;
+        }
+        detector_timing_t tm;
+        int n = detector_run(det, bgr.ptr<uint8_t>(), bgr.cols, bgr.rows, (int)bgr.step[0],
+                             depth.empty() ? nullptr : depth.ptr<uint16_t>(), depth.empty() ? 0 : (int)(depth.step[0] / 2),
+                             dets.data(), (int)dets.size(), &tm);
+        if (n < 0) {
+            log_error("%s: detector failed", name);
+            return 1;
+        }
+        infer.v.push_back(tm.pre_ms + tm.infer_ms + tm.post_ms);
+        images++;
+        // Greedy matching by score (detections come sorted).
+        for (int i = 0; i < n; i++) {
+            const detector_det_t &d = dets[(size_t)i];
+            cv::RotatedRect r(cv::Point2f((float)d.box.cx, (float)d.box.cy), cv::Size2f((float)d.box.w, (float)d.box.h),
+                              (float)(d.box.angle * 180.0 / M_PI));
+            int best = -1;
+            double bi = 0.5;
+            for (size_t k = 0; k < truth.size(); k++) {
+                if (truth[k].used || truth[k].cls != d.box.cls)
+                    continue;
+                double o = iou(r, truth[k].rect);
+                if (o >= bi) {
+                    bi = o;
+                    best = (int)k;
+                }
+            }
+            int c = d.box.cls;
+            if (c < 0 || c > 2)
+                continue;
+            scored[c].push_back({d.box.score, best >= 0});
+            if (best < 0)
+                continue;
+            Truth &t = truth[(size_t)best];
+            t.used = true;
+            if (c == VGEOM_REFERENCE || !d.has_3d)
+                continue;
+            double e = std::sqrt((d.xyz_base_left[0] - t.x) * (d.xyz_base_left[0] - t.x) +
+                                 (d.xyz_base_left[1] - t.y) * (d.xyz_base_left[1] - t.y) +
+                                 (d.xyz_base_left[2] - t.z) * (d.xyz_base_left[2] - t.z));
+            centroid.v.push_back(e * 1e3);
+            double ey = std::fabs(vgeom_wrap_period(d.yaw - t.yaw, vgeom_symmetry(c))) * 180.0 / M_PI;
+            double es = std::fabs(d.size - t.size) * 1e3;
+            (c == VGEOM_BOLT ? yaw_bolt : yaw_nut).v.push_back(ey);
+            (c == VGEOM_BOLT ? size_bolt : size_nut).v.push_back(es);
+            size_all.v.push_back(es);
+        }
+    }
+    if (images == 0) {
+        log_error("%s: no images (expected images/000000.png ...)", dir);
+        return 2;
+    }
+    double ap[3];
+    for (int c = 0; c < 3; c++)
+        ap[c] = average_precision(scored[c], npos[c]);
+    std::printf("images %d, objects bolt %d nut %d reference %d; per image %.1f ms median (pre+infer+post)\n", images,
+                npos[0], npos[1], npos[2], infer.pct(0.5));
+    std::printf("AP50: bolt %.4f  nut %.4f  reference %.4f\n", ap[0], ap[1], ap[2]);
+    std::printf("centroid mm: mean %.2f p95 %.2f max %.2f (n=%zu)\n", centroid.mean(), centroid.pct(0.95), centroid.max(),
+                centroid.v.size());
+    std::printf("yaw deg: bolt mean %.2f p95 %.2f max %.2f | nut mean %.2f p95 %.2f max %.2f\n", yaw_bolt.mean(),
+                yaw_bolt.pct(0.95), yaw_bolt.max(), yaw_nut.mean(), yaw_nut.pct(0.95), yaw_nut.max());
+    std::printf("size mm: bolt mean %.2f p95 %.2f | nut mean %.2f p95 %.2f\n", size_bolt.mean(), size_bolt.pct(0.95),
+                size_nut.mean(), size_nut.pct(0.95));
+    std::printf("EVAL vision map50_bolt=%.4f map50_nut=%.4f centroid_mm=%.2f yaw_deg=%.2f size_mm=%.2f "
+                "map50_reference=%.4f centroid_p95_mm=%.2f yaw_bolt_p95_deg=%.2f yaw_nut_deg=%.2f size_p95_mm=%.2f images=%d\n",
+                ap[0], ap[1], centroid.mean(), yaw_bolt.mean(), size_all.mean(), ap[2], centroid.pct(0.95),
+                yaw_bolt.pct(0.95), yaw_nut.mean(), size_all.pct(0.95), images);
+    detector_destroy(det);
+    return 0;
+}
