@@ -85,6 +85,7 @@ struct world {
     int64_t steps;
     int arm_contacts;
     int touching, touching_now;
+    unsigned long rand_seed;   /* this world's state of ODE's global dRand */
 };
 
 static int ode_inited;
@@ -349,10 +350,11 @@ world_t *world_create(const world_params_t *p)
     if (!(w->p.gripper_full_speed > 0))
         w->p.gripper_full_speed = 0.1;
     w->world = dWorldCreate();
-    /* Determinism: QuickStep reorders constraints with ODE's global dRand, so seed it
-     * per world; a simple space collides in insertion order (a hash space's order
+    /* Determinism: QuickStep reorders constraints with ODE's global dRand, so each
+     * world keeps its own seed and restores it around its step (several worlds
+     * stepping in turn stay independent); a simple space collides in insertion order (a hash space's order
      * depends on addresses). ~50 geoms: the O(n^2) AABB pass costs a few us. */
-    dRandSetSeed(1);
+    w->rand_seed = 1;
     w->space = dSimpleSpaceCreate(0);
     w->contacts = dJointGroupCreate(0);
     dWorldSetGravity(w->world, 0, 0, -9.81);
@@ -711,7 +713,9 @@ int world_step(world_t *w)
     w->touching = w->touching_now;
     for (int a = 0; a < WORLD_NARMS; a++)
         update_gripper(w, a);
+    dRandSetSeed(w->rand_seed);
     dWorldQuickStep(w->world, 1.0 / w->p.physics_hz);
+    w->rand_seed = dRandGetSeed();
     dJointGroupEmpty(w->contacts);
     update_joint_angles(w);
     w->t += 1.0 / w->p.physics_hz;

@@ -124,7 +124,16 @@ static void test_encodings(void **state)
 
 /* Runs a seeded scenario with both arms moving for 3 s; returns a digest of the
  * final state (object poses and joints). */
+static void run_seeded_with(uint64_t seed, double out[WORLD_MAX_OBJECTS * 3 + 12], int interleave);
+
 static void run_seeded(uint64_t seed, double out[WORLD_MAX_OBJECTS * 3 + 12])
+{
+    run_seeded_with(seed, out, 0);
+}
+
+/* interleave: a second, different world steps between this world's steps (as when
+ * a benchmark runs two planners in lockstep). */
+static void run_seeded_with(uint64_t seed, double out[WORLD_MAX_OBJECTS * 3 + 12], int interleave)
 {
     scenario_t sc;
     scenario_region_t r;
@@ -136,8 +145,20 @@ static void run_seeded(uint64_t seed, double out[WORLD_MAX_OBJECTS * 3 + 12])
     arm_fw_twist(&s.fw[0], v3(0.06, 0.08, -0.05), v3(0, 0, 0.2));
     arm_fw_twist(&s.fw[1], v3(0.05, -0.06, -0.06), v3(0, 0, -0.2));
     arm_fw_gripper(&s.fw[1], 1.0, 1.0);
-    for (int i = 0; i < 3000; i++)
+    simloop_t other;
+    scenario_t sc2;
+    if (interleave) {
+        assert_int_equal(scenario_random(seed + 1, 8, &r, &sc2), 0);
+        assert_int_equal(simloop_init(&other, &cfg, &sc2, 0, err, sizeof err), 0);
+        arm_fw_twist(&other.fw[0], v3(0.05, 0.05, -0.05), v3(0, 0, 0));
+    }
+    for (int i = 0; i < 3000; i++) {
         simloop_step(&s);
+        if (interleave)
+            simloop_step(&other);
+    }
+    if (interleave)
+        simloop_free(&other);
     memset(out, 0, sizeof(double) * (WORLD_MAX_OBJECTS * 3 + 12));
     for (int i = 0; i < world_object_count(s.world); i++) {
         world_object_t o;
@@ -182,6 +203,8 @@ static void test_determinism(void **state)
     static double d1[WORLD_MAX_OBJECTS * 3 + 12], d2[WORLD_MAX_OBJECTS * 3 + 12];
     run_seeded(5, d1);
     run_seeded(5, d2);
+    assert_memory_equal(d1, d2, sizeof d1);
+    run_seeded_with(5, d2, 1);
     assert_memory_equal(d1, d2, sizeof d1);
 }
 
