@@ -3,7 +3,10 @@
  *
  * Segment P runs from p0 (s = 0) to p1 (s = 1), Q from q0 (t = 0) to q1 (t = 1).
  * Fixed-point safe: no NaN or inf for any finite input; no division by a quantity
- * that can approach zero; intermediates bounded for coordinates within +-8 m.
+ * that can approach zero (segdist() and segdist_fx() divide only once 0 < num < den is
+ * established; the vectorised kernel multiplies by reciprocals of max(x, DBL_MIN) and
+ * clamps); intermediates bounded for coordinates within +-8 m. Accuracy (tests, 10^6
+ * random and hard pairs against a long-double oracle): <= 4e-15 m within +-8 m.
  */
 #ifndef DUET_SEGDIST_H
 #define DUET_SEGDIST_H
@@ -16,9 +19,11 @@ extern "C" {
 #endif
 
 typedef enum {
-    SEGDIST_SKEW = 0,          /* non-parallel, non-intersecting centre lines */
-    SEGDIST_PARALLEL = 1,      /* parallel (or a degenerate, zero-length segment) */
-    SEGDIST_INTERSECTING = 2   /* the segments touch (distance 0) */
+    SEGDIST_SKEW = 0,          /* not parallel, and the segments do not touch */
+    SEGDIST_PARALLEL = 1,      /* parallel: sin(angle) <= 2^-33 (1.2e-10), or a
+                                * zero-length segment; takes precedence */
+    SEGDIST_INTERSECTING = 2   /* not parallel, and the segments touch: distance 0, to
+                                * rounding (dist^2 <= 2^-96 (|P|^2 + |Q|^2)) */
 } segdist_case_t;
 
 typedef struct {
@@ -36,8 +41,9 @@ segdist_t segdist(v3_t p0, v3_t p1, v3_t q0, v3_t q1);
  * (0 <= i < na, so a holds na + 1 points), likewise B. For i >= first and j >= first,
  * writes dist[i * ld + j] = segdist(...).dist (m; dist may be NULL) and returns the
  * minimum, its pair in *best_i, *best_j (may be NULL; the first in row-major order on
- * ties). Returns -1 with *best_i = *best_j = -1 when no pair is considered. Faster than
- * na * nb calls of segdist() (one inlined kernel, per-segment values hoisted). */
+ * ties). Returns -1 with *best_i = *best_j = -1 when no pair is considered. The
+ * distances agree with segdist() to rounding (1e-14 relative); a branch-free kernel over
+ * 8 segments of B at a time, vectorised (SSE2, AVX2 where the CPU has it). */
 double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first, double *dist, int ld,
                          int *best_i, int *best_j);
 
