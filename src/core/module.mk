@@ -14,3 +14,17 @@ $(B)/bench/bench_segdist: $(call objs_of,tools/bench/bench_segdist.cpp) $(C_LIBS
 # baseline x86-64; the flags change no result: no reassociation, no contraction).
 $(B)/obj/src/core/segdist.o $(B)/obj/src/core/armdist.o: EXTRA_CFLAGS += -fno-math-errno -fno-trapping-math
 $(B)/obj/src/core/segdist.o: EXTRA_CFLAGS += -ftree-loop-vectorize -fvect-cost-model=dynamic
+
+# `make check` also runs the segment-distance tests under UBSan (signed overflow, shifts,
+# conversions are fatal): the fixed-point no-overflow claim and the extreme-input paths
+# are checked on every run, not only argued. About 5 s.
+TEST_EXTRA += core-ubsan
+.PHONY: core-ubsan
+CORE_UBSAN_SRCS := src/core/segdist.c src/core/math3d.c test/unit/test_core_segdist.c
+$(B)/test-ubsan/test_core_segdist: $(CORE_UBSAN_SRCS) src/core/segdist.h src/core/math3d.h
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -D_POSIX_C_SOURCE=200809L $(WARN) -O1 -g -fsanitize=undefined -fno-sanitize-recover=all \
+		-fno-math-errno -fno-trapping-math -Isrc $(CORE_UBSAN_SRCS) -lcmocka -lm -o $@
+core-ubsan: $(B)/test-ubsan/test_core_segdist
+	@$< >$(B)/test-ubsan/test_core_segdist.log 2>&1 || { cat $(B)/test-ubsan/test_core_segdist.log; exit 1; }
+	@echo "core-ubsan: test_core_segdist passed under -fsanitize=undefined"
