@@ -174,7 +174,11 @@ def supervise(args, procs, run_dir):
     for p in procs:
         p.start()
         if not p.wait_ready(args.ready_timeout):
-            log("%s did not become ready within %.0f s; see %s" % (p.name, args.ready_timeout, p.log_path))
+            code = p.popen.poll()
+            why = ("exited with status %d" % code) if code is not None else \
+                  ("did not become ready within %.0f s" % args.ready_timeout)
+            tail = open(p.log_path, errors="replace").read().strip().splitlines()[-1:] or [""]
+            log("%s %s: %s (full output: %s)" % (p.name, why, tail[0], p.log_path))
             return shutdown(procs, 1)
         log("%s ready (pid %d)" % (p.name, p.popen.pid))
         if stopping["flag"]:

@@ -141,6 +141,64 @@ void bus_heartbeat_poll(bus_heartbeat_t *hb)
         heartbeat_publish(hb);
 }
 
+struct bus_sub {
+    lcm_subscription_t    *lsub;
+    const lcm_type_info_t *ti;
+    bus_typed_fn           fn;
+    void                  *user;
+    bus_heartbeat_t       *hb;
+    log_limit_t            lim;
+    void                  *msg;   /* decode target, struct_size() bytes */
+};
+
+static void on_typed(const lcm_recv_buf_t *rb, const char *channel, void *user)
+{
+    bus_sub_t *s = user;
+    memset(s->msg, 0, (size_t)s->ti->struct_size());
+    if (s->ti->decode(rb->data, 0, (int)rb->data_size, s->msg) < 0) {
+        if (s->hb)
+            s->hb->rx_rejected++;
+        if (log_every(&s->lim, 5000000))
+            log_warn("rejected an undecodable message on %s (%u bytes; %lld more since the last line)",
+                     channel, rb->data_size, (long long)s->lim.suppressed);
+        s->lim.suppressed = 0;
+        return;
+    }
+    s->fn(channel, s->msg, s->user);
+    s->ti->decode_cleanup(s->msg);
+}
+
+bus_sub_t *bus_subscribe_typed(lcm_t *lcm, const char *channel, const lcm_type_info_t *ti, bus_typed_fn fn,
+                               void *user, bus_heartbeat_t *hb, int queue_capacity)
+{
+    bus_sub_t *s = calloc(1, sizeof *s);
+    if (!s)
+        return NULL;
+    s->msg = calloc(1, (size_t)ti->struct_size());
+    s->ti = ti;
+    s->fn = fn;
+    s->user = user;
+    s->hb = hb;
+    s->lsub = s->msg ? lcm_subscribe(lcm, channel, on_typed, s) : NULL;
+    if (!s->lsub) {
+        free(s->msg);
+        free(s);
+        return NULL;
+    }
+    if (queue_capacity > 0)
+        lcm_subscription_set_queue_capacity(s->lsub, queue_capacity);
+    return s;
+}
+
+void bus_unsubscribe(lcm_t *lcm, bus_sub_t *s)
+{
+    if (!s)
+        return;
+    lcm_unsubscribe(lcm, s->lsub);
+    free(s->msg);
+    free(s);
+}
+
 static const char *const k_arm_names[2] = {"left", "right"};
 
 #define BUS_ARM_CHANNEL(fn, prefix)                                   \

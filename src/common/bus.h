@@ -44,6 +44,19 @@ void bus_heartbeat_set(bus_heartbeat_t *hb, int8_t state, const char *fmt, ...)
 /* Publishes if a period has passed. Call from the main loop. */
 void bus_heartbeat_poll(bus_heartbeat_t *hb);
 
+/* Typed subscription that counts what does not decode (LCM's generated subscribe
+ * drops malformed bytes with a line on stderr and nothing counted). ti is the type's
+ * duet_<T>_get_type_info(); fn gets the decoded message (valid during the call only).
+ * Undecodable messages increment hb->rx_rejected (hb may be NULL) and are logged at
+ * most every 5 s; decoded ones increment nothing (the handler judges them).
+ * queue_capacity > 0 bounds LCM's queue for this channel (newest kept).
+ * Returns NULL on failure. Free with bus_unsubscribe(). */
+typedef void (*bus_typed_fn)(const char *channel, const void *msg, void *user);
+typedef struct bus_sub bus_sub_t;
+bus_sub_t *bus_subscribe_typed(lcm_t *lcm, const char *channel, const lcm_type_info_t *ti, bus_typed_fn fn,
+                               void *user, bus_heartbeat_t *hb, int queue_capacity);
+void       bus_unsubscribe(lcm_t *lcm, bus_sub_t *sub);  /* NULL is fine */
+
 /* Channel names, one place. arm: 0 left, 1 right. */
 #define BUS_CH_CAMERA         "CAMERA"
 #define BUS_CH_DETECTIONS     "DETECTIONS"

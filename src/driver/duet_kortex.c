@@ -179,12 +179,12 @@ static void stop_arm(const char *why)
     log_info("%s: stop sent", why);
 }
 
-static void on_twist(const lcm_recv_buf_t *rb, const char *ch, const duet_twist_cmd_t *m, void *u)
+static void on_twist(const char *ch, const void *msg, void *u)
 {
+    const duet_twist_cmd_t *m = msg;
     kortex_twist_command_t tw;
     int rc;
     int64_t age_us = clock_wall_us() - m->utime;
-    (void)rb;
     (void)ch;
     (void)u;
     /* A command from another arm's channel, or one older than the deadman, is not fresh. */
@@ -221,12 +221,12 @@ static void check_deadman(int64_t now)
 }
 
 /* ---- Gripper and actions -------------------------------------------------------- */
-static void on_gripper(const lcm_recv_buf_t *rb, const char *ch, const duet_gripper_cmd_t *m, void *u)
+static void on_gripper(const char *ch, const void *msg, void *u)
 {
+    const duet_gripper_cmd_t *m = msg;
     kortex_gripper_command_t gc;
     uint8_t buf[KORTEX_MSG_MAX];
     int n;
-    (void)rb;
     (void)ch;
     (void)u;
     if (m->arm != g.arm || kortex_gripper_from_si(m->position, &gc) == KORTEX_CONV_REJECTED) {
@@ -328,9 +328,9 @@ static void on_notification(void *user, const kortex_frame_t *f)
     }
 }
 
-static void on_action(const lcm_recv_buf_t *rb, const char *ch, const duet_arm_action_t *m, void *u)
+static void on_action(const char *ch, const void *msg, void *u)
 {
-    (void)rb;
+    const duet_arm_action_t *m = msg;
     (void)ch;
     (void)u;
     if (m->arm != g.arm) {
@@ -448,9 +448,7 @@ int main(int argc, char **argv)
     kortex_client_callbacks_t kcb;
     char err[320];
     int i;
-    duet_twist_cmd_t_subscription_t *sub_twist;
-    duet_gripper_cmd_t_subscription_t *sub_gripper;
-    duet_arm_action_t_subscription_t *sub_action;
+    bus_sub_t *sub_twist, *sub_gripper, *sub_action;
 
     for (i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--arm") == 0 && i + 1 < argc) arm_name = argv[++i];
@@ -504,11 +502,14 @@ int main(int argc, char **argv)
         lcm_destroy(g.lcm);
         return 2;
     }
-    sub_twist = duet_twist_cmd_t_subscribe(g.lcm, bus_ch_arm_twist(g.arm), on_twist, NULL);
-    sub_gripper = duet_gripper_cmd_t_subscribe(g.lcm, bus_ch_arm_gripper(g.arm), on_gripper, NULL);
-    sub_action = duet_arm_action_t_subscribe(g.lcm, bus_ch_arm_action(g.arm), on_action, NULL);
-    /* Only the newest twists matter; a short queue bounds the staleness. */
-    duet_twist_cmd_t_subscription_set_queue_capacity(sub_twist, 8);
+    /* Bus input is untrusted: undecodable messages are counted (bus_subscribe_typed).
+     * Only the newest twists matter; a short queue bounds the staleness. */
+    sub_twist = bus_subscribe_typed(g.lcm, bus_ch_arm_twist(g.arm), duet_twist_cmd_t_get_type_info(), on_twist,
+                                    NULL, &g.hb, 8);
+    sub_gripper = bus_subscribe_typed(g.lcm, bus_ch_arm_gripper(g.arm), duet_gripper_cmd_t_get_type_info(),
+                                      on_gripper, NULL, &g.hb, 0);
+    sub_action = bus_subscribe_typed(g.lcm, bus_ch_arm_action(g.arm), duet_arm_action_t_get_type_info(),
+                                     on_action, NULL, &g.hb, 0);
     clock_rate_init(&g.rate, g.cfg.kortex.feedback_hz);
     bus_heartbeat_set(&g.hb, DUET_HEARTBEAT_T_STARTING, "connecting to %s:%d", kp.host, kp.port);
     log_info("arm %s at %s:%d; deadman %.0f ms; limits %.2f m/s %.2f rad/s", bus_arm_name(g.arm),
@@ -558,9 +559,9 @@ int main(int argc, char **argv)
     kortex_client_poll(g.kc, 0);
     kortex_client_destroy(g.kc);
     bus_heartbeat_set(&g.hb, DUET_HEARTBEAT_T_STOPPING, "stopping");
-    duet_twist_cmd_t_unsubscribe(g.lcm, sub_twist);
-    duet_gripper_cmd_t_unsubscribe(g.lcm, sub_gripper);
-    duet_arm_action_t_unsubscribe(g.lcm, sub_action);
+    bus_unsubscribe(g.lcm, sub_twist);
+    bus_unsubscribe(g.lcm, sub_gripper);
+    bus_unsubscribe(g.lcm, sub_action);
     lcm_destroy(g.lcm);
     return 0;
 }

@@ -14,6 +14,7 @@
 #include "common/bus.h"
 #include "common/clock.h"
 #include "common/log.h"
+#include "duet_gripper_cmd_t.h"
 
 /* Captures what the code under test writes to stderr. */
 static char g_cap[8192];
@@ -144,6 +145,45 @@ static void test_heartbeat_memq(void **state)
     lcm_destroy(l);
 }
 
+static int g_typed_seen;
+static double g_typed_pos;
+static void on_typed_gripper(const char *ch, const void *msg, void *u)
+{
+    (void)ch; (void)u;
+    g_typed_seen++;
+    g_typed_pos = ((const duet_gripper_cmd_t *)msg)->position;
+}
+
+static void test_typed_subscribe_counts_malformed(void **state)
+{
+    (void)state;
+    unsetenv("LCM_DEFAULT_URL");
+    lcm_t *l = bus_open("memq://");
+    assert_non_null(l);
+    bus_heartbeat_t hb;
+    bus_heartbeat_init(&hb, NULL, "duet-test");
+    log_init("duet-test", LOG_INFO);
+    bus_sub_t *sub = bus_subscribe_typed(l, "G", duet_gripper_cmd_t_get_type_info(), on_typed_gripper, NULL, &hb, 4);
+    assert_non_null(sub);
+    duet_gripper_cmd_t m = {1, 2, 0, 0.75};
+    duet_gripper_cmd_t_publish(l, "G", &m);
+    lcm_publish(l, "G", "garbage", 7);           /* wrong fingerprint */
+    uint8_t buf[64];
+    int n = duet_gripper_cmd_t_encode(buf, 0, sizeof buf, &m);
+    lcm_publish(l, "G", buf, (unsigned)(n - 3)); /* truncated */
+    cap_begin();
+    while (bus_handle_for(l, 1000) > 0) {
+    }
+    const char *out = cap_end();
+    assert_int_equal(g_typed_seen, 1);
+    assert_true(g_typed_pos == 0.75);
+    assert_int_equal(hb.rx_rejected, 2);
+    assert_non_null(strstr(out, "rejected an undecodable message on G"));
+    bus_unsubscribe(l, sub);
+    bus_unsubscribe(l, NULL);
+    lcm_destroy(l);
+}
+
 static void test_channels(void **state)
 {
     (void)state;
@@ -163,6 +203,7 @@ int main(void)
         cmocka_unit_test(test_clock),        cmocka_unit_test(test_urls),
         cmocka_unit_test(test_open_failure_names_fix),
         cmocka_unit_test(test_heartbeat_memq), cmocka_unit_test(test_channels),
+        cmocka_unit_test(test_typed_subscribe_counts_malformed),
     };
     return cmocka_run_group_tests_name("bus_log", tests, NULL, NULL);
 }
