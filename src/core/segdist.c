@@ -190,20 +190,16 @@ static inline double clamp01(double x)
 
 static inline double recip_floor(double x) { return 1.0 / (x > DBL_MIN ? x : DBL_MIN); }
 
-/* One segment of a lane group, structure of arrays: start point, direction, squared
- * length and its floored reciprocal. */
+/* One segment of a lane group, structure of arrays: start point and direction. */
 typedef struct {
     double x[SEGDIST_LANES], y[SEGDIST_LANES], z[SEGDIST_LANES];
     double ux[SEGDIST_LANES], uy[SEGDIST_LANES], uz[SEGDIST_LANES];
-    double len2[SEGDIST_LANES], ilen2[SEGDIST_LANES];
 } seg_lanes_t;
 
 static inline void lanes_set(seg_lanes_t *L, int l, v3_t p0, v3_t p1)
 {
     L->x[l] = p0.x; L->y[l] = p0.y; L->z[l] = p0.z;
     L->ux[l] = p1.x - p0.x; L->uy[l] = p1.y - p0.y; L->uz[l] = p1.z - p0.z;
-    L->len2[l] = dot3(L->ux[l], L->uy[l], L->uz[l], L->ux[l], L->uy[l], L->uz[l]);
-    L->ilen2[l] = recip_floor(L->len2[l]);
 }
 
 /* Distances of the lane pairs (P[l], Q[l]), in d2[], and their range values hi[l]
@@ -221,6 +217,7 @@ static void lanes_dist2(const seg_lanes_t *P, const seg_lanes_t *Q, double d2[SE
         const double vx = P->ux[l], vy = P->uy[l], vz = P->uz[l];
         const double ux = Q->ux[l], uy = Q->uy[l], uz = Q->uz[l];
         const double rx = P->x[l] - Q->x[l], ry = P->y[l] - Q->y[l], rz = P->z[l] - Q->z[l];
+        const double aa = vx * vx + vy * vy + vz * vz, ee = ux * ux + uy * uy + uz * uz;
         const double bb = vx * ux + vy * uy + vz * uz;
         const double c = vx * rx + vy * ry + vz * rz;
         const double f = ux * rx + uy * ry + uz * rz;
@@ -228,12 +225,12 @@ static void lanes_dist2(const seg_lanes_t *P, const seg_lanes_t *Q, double d2[SE
         const double nn = nx * nx + ny * ny + nz * nz;
         const double sn = (uy * rz - uz * ry) * nx + (uz * rx - ux * rz) * ny + (ux * ry - uy * rx) * nz;
         double s = clamp01(sn * recip_floor(nn));
-        const double t = clamp01((bb * s + f) * Q->ilen2[l]);
-        s = clamp01((bb * t - c) * P->ilen2[l]);
+        const double t = clamp01((bb * s + f) * recip_floor(ee));
+        s = clamp01((bb * t - c) * recip_floor(aa));
         const double wx = rx + s * vx - t * ux, wy = ry + s * vy - t * uy, wz = rz + s * vz - t * uz;
         const double w2 = wx * wx + wy * wy + wz * wz;
         d2[l] = sqrt(w2); /* vectorised too (no errno): the distance */
-        hi[l] = P->len2[l] + Q->len2[l] + w2;
+        hi[l] = aa + ee + w2;
     }
 }
 
@@ -259,7 +256,6 @@ double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first
             for (int l = 1; l < SEGDIST_LANES; l++) { /* broadcast A's segment i */
                 P.x[l] = P.x[0]; P.y[l] = P.y[0]; P.z[l] = P.z[0];
                 P.ux[l] = P.ux[0]; P.uy[l] = P.uy[0]; P.uz[l] = P.uz[0];
-                P.len2[l] = P.len2[0]; P.ilen2[l] = P.ilen2[0];
             }
             double d2[SEGDIST_LANES], hi[SEGDIST_LANES];
             lanes_dist2(&P, &Q, d2, hi);
