@@ -21,7 +21,7 @@ void scenario_region_default(scenario_region_t *r)
     r->nut_base_y = 0.0;
     r->bolt_base_x = 0.761;
     r->bolt_base_y = 0.0;
-    r->reach = 0.50;
+    r->reach = 0.47; /* the planner's control.reach_max_m is 0.48 m; IK reaches ~0.52 */
 }
 
 static int reachable(const scenario_region_t *r, const world_object_spec_t *o)

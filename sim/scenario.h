@@ -41,7 +41,7 @@ typedef struct {
 
 /* The default region for the paper's cell: in the camera's view, clear of the bins,
  * each part within reach of its arm (tool down at table height: about 0.52 m from
- * the base, by IK of the Gen3 Lite; 0.50 kept). */
+ * the base, by IK of the Gen3 Lite; 0.47 kept, inside the planner's 0.48). */
 void scenario_region_default(scenario_region_t *r);
 
 /* Loads a scenario file. Returns 0, or -1 with "file:line: problem" in err. */

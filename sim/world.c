@@ -66,7 +66,7 @@ typedef struct {
     double   gap;                /* m, finger gap now */
     double   gap_target;         /* m */
     double   gap_speed;          /* m/s */
-    int      touch[2];           /* object touched by each finger this step, -1 */
+    uint64_t touch[2];           /* objects touched by each finger this step (bit i) */
     int      grasped;            /* object index, -1 */
 } arm_t;
 
@@ -308,7 +308,7 @@ static void build_arm(world_t *w, int a)
         A->finger_info[f].index = f;
         dGeomSetData(g, &A->finger_info[f]);
         A->finger[f] = g;
-        A->touch[f] = -1;
+        A->touch[f] = 0;
     }
     place_fingers(w, a);
     A->grasped = -1;
@@ -626,9 +626,9 @@ static void near_cb(void *data, dGeomID g1, dGeomID g2)
         w->touching_now = 1;
     }
     if (a->kind == G_FINGER && b->kind == G_OBJECT)
-        w->arm[a->arm].touch[a->index] = b->index;
+        w->arm[a->arm].touch[a->index] |= 1ull << b->index;
     if (b->kind == G_FINGER && a->kind == G_OBJECT)
-        w->arm[b->arm].touch[b->index] = a->index;
+        w->arm[b->arm].touch[b->index] |= 1ull << a->index;
     for (int i = 0; i < n; i++) {
         dContact c;
         memset(&c, 0, sizeof c);
@@ -660,16 +660,31 @@ static void update_gripper(world_t *w, int a)
         }
     }
     int closing = A->gap_target < A->gap - 1e-6;
-    if (closing && A->touch[0] >= 0 && A->touch[0] == A->touch[1]) {
-        object_t *o = &w->obj[A->touch[0]];
-        if (!o->weld) {
+    uint64_t both = A->touch[0] & A->touch[1];
+    if (closing && both) {
+        /* The part both fingers touch; of several, the one nearest the tool point
+         * (the middle between the fingertips). */
+        tf_t wf6 = body_tf(A->body[KIN_NJ - 1]);
+        int pick = -1;
+        double best = 1e9;
+        for (int i = 0; i < w->nobj; i++) {
+            if (!(both & (1ull << i)) || w->obj[i].weld)
+                continue;
+            double d = v3_dist(body_tf(w->obj[i].body).t, wf6.t);
+            if (d < best) {
+                best = d;
+                pick = i;
+            }
+        }
+        object_t *o = pick >= 0 ? &w->obj[pick] : NULL;
+        if (o) {
             dBodyEnable(o->body);
             o->weld = dJointCreateFixed(w->world, 0);
             dJointAttach(o->weld, o->body, A->body[KIN_NJ - 1]);
             dJointSetFixed(o->weld);
             o->pub.grasped_by = a;
             o->pub.times_grasped++;
-            A->grasped = A->touch[0];
+            A->grasped = pick;
             return;
         }
     }
@@ -702,7 +717,7 @@ int world_step(world_t *w)
     if (!w)
         return 0;
     for (int a = 0; a < WORLD_NARMS; a++)
-        w->arm[a].touch[0] = w->arm[a].touch[1] = -1;
+        w->arm[a].touch[0] = w->arm[a].touch[1] = 0;
     w->touching_now = 0;
     dSpaceCollide(w->space, w, near_cb);
     int began = 0;
