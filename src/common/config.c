@@ -175,6 +175,10 @@ static const cfg_key_t k_schema[] = {
     K_VEC3("control.pick_max", control.pick_max, -2.0, 2.0, "m"),
     K_DBL("control.reach_max_m", control.reach_max, 0.05, 1.5, "m"),
     K_DBL("control.bin_exclusion_m", control.bin_exclusion, 0.0, 0.5, "m"),
+    K_DBL("control.gripper_stroke_m", control.gripper_stroke, 0.01, 0.3, "m"),
+    K_DBL("control.pregrasp_margin_m", control.pregrasp_margin, 0.0, 0.2, "m"),
+    K_DBL("control.finger_close_offset_rad", control.finger_close_offset, -7.0, 7.0, "rad"),
+    K_DBL("control.finger_clearance_m", control.finger_clearance, 0.0, 0.2, "m"),
 
     /* duet-control safety layer (ISO/TS 15066-style protective separation) */
     K_DBL("safety.link_clearance_m", safety.link_clearance, 0.0, 1.0, "m"),

@@ -132,6 +132,10 @@ typedef struct {
         v3_t   pick_min, pick_max; /* m, world box where objects are picked */
         double reach_max;          /* m, horizontal reach from a base */
         double bin_exclusion;      /* m, detections this near (xy) a drop pose are ignored */
+        double gripper_stroke;     /* m, finger gap at gripper position 0 (fully open) */
+        double pregrasp_margin;    /* m, pre-grasp gap = part size + this */
+        double finger_close_offset;/* rad, closing direction - tool yaw (tool y: pi/2) */
+        double finger_clearance;   /* m, finger-neighbour distance that counts as clear */
     } control;
 
     /* Safety layer of duet-control (src/core/safety.h). */

@@ -373,6 +373,7 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
         f->object_id = -1;
         f->target = f->home;
         f->target_yaw = c->hold_yaw[i];
+        f->pregrasp = 0.0;
         int id = alloc_claim_of(&c->alloc, i);
         const alloc_track_t *t = alloc_get(&c->alloc, id);
         if (t && c->in[i].have) {
@@ -396,13 +397,33 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
                 kin_joint_limits(lo, hi);
                 double q6_at = c->in[i].q[5] - q6_per_yaw * azimuth_change(c, i, f->target, tool[i].t);
                 double off = cfg->control.grasp_yaw_offset[t->cls == DUET_DETECTION_T_CLASS_NUT ? 1 : 0];
-                c->grasp_yaw[i] = pd_grasp_yaw(t->yaw, period, off,
-                                               yaw_cur, q6_at, lo[5], hi[5],
-                                               cfg->control.yaw_margin, q6_per_yaw);
+                /* Neighbours within 0.1 m: the fingers should close clear of them. */
+                double nb[ALLOC_MAX_TRACKS][2];
+                int n_nb = 0;
+                for (int k = 0; k < ALLOC_MAX_TRACKS; k++) {
+                    const alloc_track_t *o = &c->alloc.tracks[k];
+                    if (!o->used || o->id == t->id || o->held)
+                        continue;
+                    double dx = o->xyz.x - t->xyz.x, dy = o->xyz.y - t->xyz.y;
+                    if (dx * dx + dy * dy < 0.01) {
+                        nb[n_nb][0] = dx;
+                        nb[n_nb][1] = dy;
+                        n_nb++;
+                    }
+                }
+                double half_gap = 0.5 * (t->size + cfg->control.pregrasp_margin);
+                c->grasp_yaw[i] = pd_grasp_yaw_clear(
+                    t->yaw, period, off, yaw_cur, q6_at, lo[5], hi[5], cfg->control.yaw_margin,
+                    q6_per_yaw, (const double(*)[2])nb, n_nb, half_gap,
+                    cfg->control.finger_close_offset, cfg->control.finger_clearance);
                 c->grasp_obj_id[i] = t->id;
                 c->grasp_obj_yaw[i] = t->yaw;
             }
             f->target_yaw = c->grasp_yaw[i];
+            /* Open the fingers just wider than the part (stroke: gap at position 0). */
+            double gap = t->size + cfg->control.pregrasp_margin;
+            double pos = 1.0 - gap / cfg->control.gripper_stroke;
+            f->pregrasp = pos < 0.0 ? 0.0 : (pos > 0.8 ? 0.8 : pos);
         }
     }
     fsm_step(&c->fp, c->fsm, fin);

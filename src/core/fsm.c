@@ -39,6 +39,7 @@ void fsm_init(fsm_arm_t arms[2])
         a->zcon.z_lo = a->zcon.z_hi = a->zcon.k_z = a->zcon.v_lift = 0.0;
         a->gripper_cmd = 0.0;
         a->grip_prev = 0.0;
+        a->pregrasp = 0.0;
         a->waiting = a->uses_vision = 0;
         a->event = FSM_EV_NONE;
     }
@@ -158,6 +159,8 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
         }
         a->target = in->target;   /* follow the tracked object until GRIP */
         a->target_yaw = in->target_yaw;
+        a->pregrasp = isfinite(in->pregrasp) && in->pregrasp > 0.0 && in->pregrasp < 1.0
+                          ? in->pregrasp : 0.0;
         if (a->state == FSM_PICK_LOCK) {
             a->pick_ticks++;
             double e = v3_dist(in->tool, approach_point(p, a->target));
@@ -174,7 +177,9 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
     case FSM_GRIP:
         switch (a->phase) {
         case FSM_GRIP_OPEN:
-            if ((a->timer >= p->gripper_settle_ticks && in->gripper <= p->gripper_open_tol) ||
+            /* Open to the pre-grasp width (not wider: neighbours), then descend. */
+            if ((a->timer >= p->gripper_settle_ticks &&
+                 fabs(in->gripper - a->pregrasp) <= p->gripper_open_tol) ||
                 a->timer >= p->gripper_max_ticks) {
                 a->phase = FSM_GRIP_DESCEND;
                 a->timer = a->dwell = 0;
@@ -269,18 +274,18 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
         break;
     case FSM_PICK_LOCK:
         a->uses_vision = 1;
-        a->gripper_cmd = 0.0;
+        a->gripper_cmd = a->pregrasp;
         a->zcon.kind = IAPF_Z_FLOOR; /* travel at approach height, never below it */
         a->zcon.z_lo = a->goal.z - 0.01;
         break;
     case FSM_GRIP:
         switch (a->phase) {
         case FSM_GRIP_OPEN:
-            a->gripper_cmd = 0.0;
+            a->gripper_cmd = a->pregrasp;
             a->goal = approach_point(p, a->target);
             break;
         case FSM_GRIP_DESCEND:
-            a->gripper_cmd = 0.0;
+            a->gripper_cmd = a->pregrasp;
             a->zcon.kind = IAPF_Z_FLOOR;
             a->zcon.z_lo = a->target.z - p->grasp_band;
             break;

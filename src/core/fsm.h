@@ -73,6 +73,8 @@ typedef struct {
     int    object_id;
     v3_t   target;           /* m, grasp point of the claimed object */
     double target_yaw;       /* rad, the tool yaw for the grasp (pd_grasp_yaw) */
+    double pregrasp;         /* gripper position to open to before a grasp (0 = fully
+                                open): just wider than the part, to miss its neighbours */
 } fsm_arm_in_t;
 
 /* Per-arm state and outputs. */
@@ -84,6 +86,7 @@ typedef struct {
     int    pick_ticks;       /* ticks since PICK_LOCK began */
     int    grasped;          /* 1 when holding an object */
     double grip_prev;        /* gripper reading of the previous tick (CLOSE) */
+    double pregrasp;         /* latched pre-grasp opening (fsm_arm_in_t) */
     int    object_id;        /* -1 when none */
     v3_t   target;           /* latched grasp point */
     double target_yaw;

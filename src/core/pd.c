@@ -73,6 +73,43 @@ double pd_tool_yaw(m3_t R)
  * duet takes the offset from config instead. */
 double pd_eq20_yaw_deg(double theta_deg) { return 270.0 - theta_deg; }
 
+double pd_grasp_yaw_clear(double obj_yaw, double period, double offset, double yaw_cur,
+                          double q6_cur, double q6_lo, double q6_hi, double margin,
+                          double q6_per_yaw, const double nb[][2], int n_nb,
+                          double half_gap, double close_offset, double clear_enough)
+{
+    double nearest = pd_grasp_yaw(obj_yaw, period, offset, yaw_cur, q6_cur, q6_lo, q6_hi,
+                                  margin, q6_per_yaw);
+    if (!nb || n_nb <= 0 || !isfinite(nearest) || !isfinite(half_gap))
+        return nearest;
+    if (!(period > 0.0) || !isfinite(period))
+        period = PD_PERIOD_NONE;
+    double lo = q6_lo + margin, hi = q6_hi - margin;
+    double best = nearest, best_clear = -1.0, best_dist = INFINITY;
+    int n = (int)ceil(2.0 * M3D_PI / period) + 1;
+    for (int k = -n; k <= n; k++) {
+        double y = nearest + k * period;
+        double q6 = isfinite(q6_cur) ? q6_cur + q6_per_yaw * (y - yaw_cur) : 0.0;
+        if (q6 < lo || q6 > hi)
+            continue;
+        double c = cos(y + close_offset) * half_gap, s = sin(y + close_offset) * half_gap;
+        double clear = clear_enough;
+        for (int j = 0; j < n_nb; j++)
+            for (int f = -1; f <= 1; f += 2) {
+                double d = hypot(nb[j][0] - f * c, nb[j][1] - f * s);
+                if (isfinite(d) && d < clear)
+                    clear = d;
+            }
+        double dist = fabs(y - yaw_cur);
+        if (clear > best_clear + 1e-9 || (fabs(clear - best_clear) <= 1e-9 && dist < best_dist)) {
+            best = y;
+            best_clear = clear;
+            best_dist = dist;
+        }
+    }
+    return best;
+}
+
 double pd_grasp_yaw(double obj_yaw, double period, double offset, double yaw_cur,
                     double q6_cur, double q6_lo, double q6_hi, double margin,
                     double q6_per_yaw)

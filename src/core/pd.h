@@ -65,4 +65,15 @@ double pd_grasp_yaw(double obj_yaw, double period, double offset, double yaw_cur
                     double q6_cur, double q6_lo, double q6_hi, double margin,
                     double q6_per_yaw);
 
+/* As pd_grasp_yaw, but among the wrist-feasible equivalents prefers one whose fingers
+ * stay clear of neighbouring parts: the fingers are at +-half_gap (m) from the part
+ * along the closing direction (tool yaw + close_offset, rad); nb[k] are the neighbours'
+ * positions relative to the part (m, xy, n_nb >= 0). Clearance (the smallest finger-
+ * neighbour distance) is capped at clear_enough (m); the best capped clearance wins,
+ * then the nearest yaw. Without neighbours it is pd_grasp_yaw. */
+double pd_grasp_yaw_clear(double obj_yaw, double period, double offset, double yaw_cur,
+                          double q6_cur, double q6_lo, double q6_hi, double margin,
+                          double q6_per_yaw, const double nb[][2], int n_nb,
+                          double half_gap, double close_offset, double clear_enough);
+
 #endif

@@ -154,6 +154,40 @@ static void test_grasp_yaw_joint_limits(void **st)
     assert_true(pd_grasp_yaw(NAN, PD_PERIOD_BOLT, 0.0, 0.7, 0.0, -2.6, 2.6, 0.2, -1.0) == 0.7);
 }
 
+/* Neighbour-aware choice: a nut with a bolt 3 cm away at 31 deg (conflict2 scenario).
+ * Closing along yaw + 90 deg, fingers 15 mm out: yaw 0 puts a finger 1.8 cm from the
+ * bolt; the equivalent 30 deg (closing at 120 deg) keeps both 3 cm+ away. */
+static void test_grasp_yaw_clear(void **st)
+{
+    (void)st;
+    const double nb[1][2] = { { 0.025, 0.015 } };
+    double y0 = pd_grasp_yaw(0.0, PD_PERIOD_NUT, M3D_PI / 6, 0.0, 0.0, -2.6, 2.6, 0.2, -1.0);
+    double y = pd_grasp_yaw_clear(0.0, PD_PERIOD_NUT, M3D_PI / 6, 0.0, 0.0, -2.6, 2.6, 0.2, -1.0,
+                                  nb, 1, 0.015, M3D_PI / 2, 0.03);
+    /* Clearance of the chosen yaw must be the best of the three closing directions. */
+    double best = 0.0, got = 0.0;
+    for (int k = 0; k < 3; k++) {
+        double yy = y0 + k * PD_PERIOD_NUT, c = cos(yy + M3D_PI / 2) * 0.015, s = sin(yy + M3D_PI / 2) * 0.015;
+        double cl = fmin(hypot(nb[0][0] - c, nb[0][1] - s), hypot(nb[0][0] + c, nb[0][1] + s));
+        best = fmax(best, fmin(cl, 0.03));
+    }
+    {
+        double c = cos(y + M3D_PI / 2) * 0.015, s = sin(y + M3D_PI / 2) * 0.015;
+        got = fmin(hypot(nb[0][0] - c, nb[0][1] - s), hypot(nb[0][0] + c, nb[0][1] + s));
+    }
+    assert_true(fmin(got, 0.03) >= best - 1e-12);
+    assert_true(got > 0.025);
+    /* It is still an equivalent of the object yaw. */
+    double d = (y - M3D_PI / 6) / PD_PERIOD_NUT;
+    assert_true(fabs(d - floor(d + 0.5)) < 1e-9);
+    /* No neighbours, or all far: the nearest yaw, as pd_grasp_yaw. */
+    assert_true(pd_grasp_yaw_clear(0.0, PD_PERIOD_NUT, M3D_PI / 6, 0.0, 0.0, -2.6, 2.6, 0.2, -1.0,
+                                   NULL, 0, 0.015, M3D_PI / 2, 0.03) == y0);
+    const double far[1][2] = { { 0.09, 0.0 } };
+    assert_true(fabs(pd_grasp_yaw_clear(0.0, PD_PERIOD_NUT, M3D_PI / 6, 0.0, 0.0, -2.6, 2.6, 0.2,
+                                        -1.0, far, 1, 0.015, M3D_PI / 2, 0.03) - y0) < 1e-12);
+}
+
 static void test_defaults_match_config(void **st)
 {
     (void)st;
@@ -176,6 +210,7 @@ int main(void)
         cmocka_unit_test(test_q6_sign),
         cmocka_unit_test(test_grasp_yaw_symmetry),
         cmocka_unit_test(test_grasp_yaw_joint_limits),
+        cmocka_unit_test(test_grasp_yaw_clear),
         cmocka_unit_test(test_defaults_match_config),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
