@@ -219,6 +219,40 @@ static void test_grasp_lift_release(void **state)
     world_destroy(w);
 }
 
+/* Every size of nut and bolt is grasped with the fingertips at the part's centroid
+ * height (not below 3 mm above the table), as the planner grasps. */
+static void test_grasp_sizes(void **state)
+{
+    (void)state;
+    int metric[4] = { 6, 8, 10, 12 };
+    for (int k = 0; k < 8; k++) {
+        world_t *w = make_world();
+        world_object_spec_t s = { k < 4 ? WORLD_CLASS_NUT : WORLD_CLASS_BOLT, metric[k % 4], 0, 0.35, 0.10, M3D_PI / 2 };
+        int id = world_add_object(w, &s);
+        world_settle(w, 0.3);
+        world_object_t o0;
+        world_object(w, id, &o0);
+        arm_fw_params_t fp;
+        arm_fw_default_params(&fp);
+        arm_fw_t fw;
+        double q[KIN_NJ];
+        world_joint_state(w, 0, q, NULL);
+        arm_fw_init(&fw, &fp, q);
+        /* fw_goto holds tool yaw 90 deg: the fingers close along base x, across a
+         * bolt whose axis is along y. */
+        double z = fmax(0.003, o0.pose.t.z);
+        fw_goto(w, &fw, v3(o0.pose.t.x, o0.pose.t.y, 0.06), 5.0);
+        fw_goto(w, &fw, v3(o0.pose.t.x, o0.pose.t.y, z), 2.0);
+        arm_fw_gripper(&fw, 1.0, 1.0);
+        fw_run(w, &fw, 1.2);
+        fprintf(stderr, "%s M%d: centroid z %.4f m, tip z %.4f m, grasped %d, gripper %.2f\n",
+                k < 4 ? "nut " : "bolt", metric[k % 4], o0.pose.t.z, fw.tool.t.z, world_grasped_object(w, 0) == id,
+                world_gripper_position(w, 0));
+        assert_int_equal(world_grasped_object(w, 0), id);
+        world_destroy(w);
+    }
+}
+
 /* A part dropped over its bin counts as sorted; over the other bin as wrong. */
 static void test_bins(void **state)
 {
@@ -273,6 +307,7 @@ int main(void)
         cmocka_unit_test(test_bins),
         cmocka_unit_test(test_ik_tracking_ode),
         cmocka_unit_test(test_grasp_lift_release),
+        cmocka_unit_test(test_grasp_sizes),
         cmocka_unit_test(test_arm_contact),
     };
     return cmocka_run_group_tests_name("sim_world", tests, NULL, NULL);
