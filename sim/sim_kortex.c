@@ -400,24 +400,3 @@ int sim_kortex_poll(sim_kortex_t *k, int timeout_ms, double sim_time)
     }
     return n;
 }
-
-int sim_kortex_read_credentials(const char *path, char *user, int ulen, char *pass, int plen)
-{
-    FILE *f = fopen(path, "r");
-    if (!f)
-        return -1;
-    char line[256];
-    int rc = -1;
-    if (fgets(line, sizeof line, f)) {
-        line[strcspn(line, "\r\n")] = '\0';
-        char *colon = strchr(line, ':');
-        if (colon && colon != line && colon[1]) {
-            *colon = '\0';
-            snprintf(user, (size_t)ulen, "%s", line);
-            snprintf(pass, (size_t)plen, "%s", colon + 1);
-            rc = 0;
-        }
-    }
-    fclose(f);
-    return rc;
-}

@@ -49,7 +49,5 @@ void sim_kortex_stop(sim_kortex_t *k);
 /* Handles what is ready (timeout_ms 0: never waits) and forwards the arm's action
  * events as notifications. Returns requests handled or a negative KORTEX_E_*. */
 int  sim_kortex_poll(sim_kortex_t *k, int timeout_ms, double sim_time);
-/* Reads "user:password" (first line) from path. Returns 0 or -1. */
-int  sim_kortex_read_credentials(const char *path, char *user, int ulen, char *pass, int plen);
 
 #endif

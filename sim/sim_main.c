@@ -25,6 +25,7 @@
 #include "common/log.h"
 #include "common/proc.h"
 #include "dataset.h"
+#include "kortex/kortex_client.h"
 #include "scenario.h"
 #include "sim_kortex.h"
 #include "simloop.h"
@@ -152,8 +153,8 @@ int main(int argc, char **argv)
     /* Credentials the simulated arms accept. */
     char user[KORTEX_NAME_LEN], pass[KORTEX_NAME_LEN];
     const char *cp = cred_path ? cred_path : cfg.kortex.credentials_file;
-    if (sim_kortex_read_credentials(cp, user, sizeof user, pass, sizeof pass) != 0) {
-        log_error("cannot read \"user:password\" from %s (arms.credentials_file or --credentials)", cp);
+    if (kortex_credentials_load(cp, user, sizeof user, pass, sizeof pass, err, sizeof err) != 0) {
+        log_error("credentials for the simulated arms (arms.credentials_file or --credentials): %s", err);
         return 2;
     }
 
