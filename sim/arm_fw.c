@@ -27,6 +27,8 @@ void arm_fw_default_params(arm_fw_params_t *p)
     memcpy(p->home_q, home, sizeof home);
     p->home_speed = 0.5; /* rad/s: Kinova's simulation joint speed (gen3-lite.md) */
     p->home_tol = 0.005;
+    /* "High-level commands run at about 40 Hz on the arm" (kortex-protocol.md). */
+    p->cmd_period = 0.025;
 }
 
 static void push_event(arm_fw_t *fw, int ev)
@@ -115,8 +117,17 @@ int arm_fw_twist(arm_fw_t *fw, v3_t v, v3_t w)
         fw->ref = fw->tool;
         fw->ref_valid = 1;
     }
-    fw->cmd_v = v3_clamp_norm(v, fw->p.lin_max);
-    fw->cmd_w = v3_clamp_norm(w, fw->p.ang_max);
+    fw->pend_v = v3_clamp_norm(v, fw->p.lin_max);
+    fw->pend_w = v3_clamp_norm(w, fw->p.ang_max);
+    fw->pend = 1;
+    if (fw->p.cmd_period <= 0) {
+        fw->cmd_v = fw->pend_v;
+        fw->cmd_w = fw->pend_w;
+        fw->pend = 0;
+    } else if (fw->mode != ARM_FW_TWIST) {
+        fw->cmd_v = fw->cur_v; /* hold the current motion until the command tick */
+        fw->cmd_w = fw->cur_w;
+    }
     fw->mode = ARM_FW_TWIST;
     fw->braking = 0;
     fw->cmd_count++;
@@ -167,6 +178,7 @@ void arm_fw_stop(arm_fw_t *fw)
     }
     fw->cmd_v = v3(0, 0, 0);
     fw->cmd_w = v3(0, 0, 0);
+    fw->pend = 0;
     memset(fw->cmd_qd, 0, sizeof fw->cmd_qd);
     fw->mode = ARM_FW_IDLE;
 }
@@ -175,6 +187,7 @@ static void halt(arm_fw_t *fw)
 {
     abort_action(fw);
     fw->cmd_v = fw->cmd_w = fw->cur_v = fw->cur_w = v3(0, 0, 0);
+    fw->pend = 0;
     memset(fw->cmd_qd, 0, sizeof fw->cmd_qd);
     fw->braking = 0;
     fw->ref_valid = 0;
@@ -428,6 +441,15 @@ void arm_fw_tick(arm_fw_t *fw, const double q[KIN_NJ], const double qd[KIN_NJ], 
         qd_out[i] = 0;
     if (!(dt > 0) || !isfinite(dt))
         dt = 0;
+    fw->cmd_clock += dt;
+    if (fw->cmd_clock + 1e-9 >= fw->p.cmd_period) {
+        fw->cmd_clock = fw->cmd_clock >= 2 * fw->p.cmd_period ? 0 : fw->cmd_clock - fw->p.cmd_period;
+        if (fw->pend && fw->mode == ARM_FW_TWIST) {
+            fw->cmd_v = fw->pend_v;
+            fw->cmd_w = fw->pend_w;
+        }
+        fw->pend = 0;
+    }
     switch (fw->mode) {
     case ARM_FW_TWIST:
         tick_twist(fw, dt, qd_out);

@@ -6,7 +6,8 @@
  * Behaviour emulated (../shared/docs/kortex-protocol.md, "Behaviour worth emulating";
  * gen3-lite.md, "Limits"):
  * - a twist (BASE frame) keeps executing until a new command, Stop, a fault, an
- *   e-stop or the connection inactivity stop (arm_fw_stop from the endpoint);
+ *   e-stop or the connection inactivity stop (arm_fw_stop from the endpoint); new
+ *   twists take effect at the arm's ~40 Hz high-level command tick (cmd_period);
  * - onboard IK: damped least squares on the geometric Jacobian (core/kin.h), with a
  *   joint leaving the solve when it would pass its limit, joint speed limits, and the
  *   Cartesian limits of Kinova's Gen3 Lite simulation (0.3 m/s, 0.85 rad/s, 0.4 m/s^2
@@ -68,6 +69,9 @@ typedef struct {
     double home_q[KIN_NJ]; /* rad, the Home action's joint angles */
     double home_speed;     /* rad/s, peak joint speed of the Home action (0.5) */
     double home_tol;       /* rad, Home ends when every joint is this close */
+    double cmd_period;     /* s: a new twist takes effect at the next tick of the
+                              arm's high-level command loop (0.025: ~40 Hz); 0 = at
+                              once */
 } arm_fw_params_t;
 
 /* Kinova-like defaults: see arm_fw.c for where each value comes from. */
@@ -83,7 +87,10 @@ typedef struct {
     tf_t   tool;             /* measured tool pose, base frame */
     v3_t   tool_v, tool_w;   /* m/s, rad/s: measured tool twist, base frame */
 
-    v3_t   cmd_v, cmd_w;     /* the twist commanded over Kortex, base frame */
+    v3_t   cmd_v, cmd_w;     /* the twist being executed (target of the ramp), base */
+    v3_t   pend_v, pend_w;   /* the last twist received, waiting for the command tick */
+    int    pend;
+    double cmd_clock;        /* s since the last command-loop tick */
     v3_t   cur_v, cur_w;     /* the acceleration-limited twist being executed */
     tf_t   ref;              /* reference pose the IK tracks while in TWIST */
     int    ref_valid;
