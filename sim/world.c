@@ -273,8 +273,9 @@ static void build_arm(world_t *w, int a)
         v3_t z = m3_col(parent.R, 2);
         dJointSetHingeAxis(j, z.x, z.y, z.z);
         dJointSetHingeParam(j, dParamVel, 0.0);
-        /* Gen3 Lite actuators: about 10 N m peak (large: 2 per the spec sheet,
-         * approximate); generous so that tracking is tight under contact loads. */
+        /* Motor torque limit: a modelling choice, not a Gen3 Lite figure (the arm
+         * has no torque sensors and its actuator torques are not in our sources);
+         * generous so that tracking stays tight under contact loads. */
         dJointSetHingeParam(j, dParamFMax, k < 3 ? 60.0 : 30.0);
         A->hinge[k] = j;
         A->last_raw[k] = 0;
