@@ -14,14 +14,15 @@
 
 #define STEEL_DENSITY 7850.0 /* kg/m^3, carbon steel */
 
-/* Link masses, kg: the Gen3 Lite URDF inertials in ros_kortex (public), rounded.
- * Link 1 shoulder, 2 arm, 3 forearm, 4 lower wrist, 5 upper wrist, 6 upper wrist +
- * 2-finger gripper. Only the motors move the links (gravity off on them), so the
- * masses matter for contacts with parts and with the other arm. */
+/* Link masses, kg: approximately the Gen3 Lite URDF inertials (ros_kortex), rounded;
+ * unverified here (not in shared/docs). Link 1 shoulder, 2 arm, 3 forearm, 4 lower
+ * wrist, 5 upper wrist, 6 upper wrist + 2-finger gripper; about 4.5 kg in all. Only
+ * the motors move the links (gravity off on them), so the masses matter for contacts
+ * with parts and with the other arm, not for tracking. */
 static const double link_mass[KIN_NJ] = { 0.96, 1.18, 0.60, 0.37, 0.44, 1.00 };
-/* Capsule radii (m) of the chain segments, from the Gen3 Lite's outer dimensions
- * (actuator housings of about 90 mm at the base to 70 mm at the wrist; measured on
- * the public drawings, approximate). Segment 6 is the gripper body. */
+/* Capsule radii (m) of the chain segments: estimates of the Gen3 Lite's outer
+ * dimensions (housings of roughly 100 mm at the base to 70 mm at the wrist),
+ * approximate and unverified. Segment 6 is the gripper body. */
 static const double seg_radius[KIN_NSEG] = { 0.050, 0.045, 0.045, 0.040, 0.035, 0.035, 0.035 };
 
 #define FINGER_THICK  0.010 /* m, along the closing direction */
