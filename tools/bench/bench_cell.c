@@ -239,6 +239,18 @@ static int run_one(const duet_config_t *base_cfg, int mode, uint64_t seed, int p
         fprintf(stderr, "  %-4s seed %-4llu sorted %d/%d in %6.1f s  min_dist %.3f m  contacts %d\n",
                 mode == CONFIG_MODE_IAPF ? "iapf" : "apf", (unsigned long long)seed, sorted,
                 sorted + remaining, simloop_time(&s), min_dist, s.collisions);
+    if (verbose && !simloop_all_sorted(&s)) {
+        const control_stats_t *cs = control_stats(c);
+        fprintf(stderr, "    planner: placed %lld grasp failures %lld aborts %lld; parts not sorted:\n",
+                (long long)cs->placed, (long long)cs->grasp_failures, (long long)cs->aborts);
+        for (int i = 0; i < world_object_count(s.world); i++) {
+            world_object_t o;
+            if (world_object(s.world, i, &o) == 0 && o.state != WORLD_IN_BIN)
+                fprintf(stderr, "      #%d %s M%d state %d at (%.3f, %.3f, %.3f) grasped %d times\n", o.id,
+                        o.cls == WORLD_CLASS_NUT ? "nut" : "bolt", o.metric, o.state, o.pose.t.x, o.pose.t.y,
+                        o.pose.t.z, o.times_grasped);
+        }
+    }
     control_destroy(c);
     simloop_free(&s);
     return 0;
