@@ -207,8 +207,43 @@ int scenario_load(const char *path, scenario_t *out, char *err, int err_len)
         o->x = v[0];
         o->y = v[1];
         o->yaw = v[2] * M3D_PI / 180.0;
+        int grasped = 0;
+        if (config_setting_lookup_int(e, "grasped", &grasped) == CONFIG_TRUE)
+            o->times_grasped = grasped >= 0 && grasped < 1000 ? grasped : 0;
     }
     out->n = n;
+    config_setting_t *res = config_lookup(&c, "resume");
+    if (res) {
+        const char *qn[WORLD_NARMS] = {"q_left", "q_right"};
+        double t0 = 0;
+        int contacts = 0;
+        if (config_setting_lookup_float(res, "time_s", &t0) != CONFIG_TRUE || !(t0 >= 0 && t0 < 1e7) ||
+            config_setting_lookup_int(res, "contacts", &contacts) != CONFIG_TRUE || contacts < 0) {
+            snprintf(err, (size_t)err_len, "%s:%d: resume needs time_s (s) and contacts", path,
+                     config_setting_source_line(res));
+            goto done;
+        }
+        for (int a = 0; a < WORLD_NARMS; a++) {
+            config_setting_t *q = config_setting_get_member(res, qn[a]);
+            if (!q || config_setting_length(q) != KIN_NJ) {
+                snprintf(err, (size_t)err_len, "%s:%d: resume.%s must hold %d joint angles (rad)", path,
+                         config_setting_source_line(res), qn[a], KIN_NJ);
+                goto done;
+            }
+            for (int j = 0; j < KIN_NJ; j++) {
+                double v = config_setting_get_float_elem(q, j);
+                if (!isfinite(v) || fabs(v) > 10.0) {
+                    snprintf(err, (size_t)err_len, "%s:%d: resume.%s[%d] is not a joint angle", path,
+                             config_setting_source_line(res), qn[a], j);
+                    goto done;
+                }
+                out->q0[a][j] = v;
+            }
+        }
+        out->resume = 1;
+        out->t0 = t0;
+        out->contacts0 = contacts;
+    }
     rc = 0;
 done:
     config_destroy(&c);

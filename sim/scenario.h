@@ -26,6 +26,12 @@ typedef struct {
     char name[64];
     int  n;
     world_object_spec_t obj[WORLD_MAX_OBJECTS];
+    /* A checkpoint (simloop_checkpoint) resumes a run: its sim time, contact count
+     * and the arms' joint angles. Absent (resume = 0) in scenario files. */
+    int    resume;
+    double t0;                          /* s of sim time at the checkpoint */
+    int    contacts0;                   /* arm-arm collisions before it */
+    double q0[WORLD_NARMS][KIN_NJ];     /* rad */
 } scenario_t;
 
 typedef struct {
@@ -44,7 +50,10 @@ typedef struct {
  * the base, by IK of the Gen3 Lite; 0.47 kept, inside the planner's 0.48). */
 void scenario_region_default(scenario_region_t *r);
 
-/* Loads a scenario file. Returns 0, or -1 with "file:line: problem" in err. */
+/* Loads a scenario file (or a checkpoint: an optional
+ *   resume = { time_s = 12.3; contacts = 0; q_left = [6 rad]; q_right = [6 rad]; };
+ * and per object an optional grasped = N, the times it was lifted).
+ * Returns 0, or -1 with "file:line: problem" in err. */
 int  scenario_load(const char *path, scenario_t *out, char *err, int err_len);
 /* n random parts (n <= WORLD_MAX_OBJECTS) from seed. Returns 0, or -1 when n is out
  * of range or the parts cannot be placed without overlap. */

@@ -18,6 +18,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "common/bus.h"
 #include "common/clock.h"
@@ -37,7 +38,7 @@ static void usage(void)
     fprintf(stderr,
             "usage: duet-sim [--config PATH] [--scenario FILE | --random SEED [--objects N]]\n"
             "                [--headless] [--no-camera] [--speed 1|N|max] [--time-limit S]\n"
-            "                [--credentials FILE] [--export-dataset N DIR]\n");
+            "                [--credentials FILE] [--checkpoint FILE] [--export-dataset N DIR]\n");
 }
 
 /* CAMERA sink, on the camera's encoder thread (lcm_publish is thread-safe). */
@@ -71,6 +72,7 @@ static int parse_double(const char *s, double lo, double hi, double *out)
 int main(int argc, char **argv)
 {
     const char *config_path = NULL, *scenario_path = NULL, *cred_path = NULL, *export_dir = NULL;
+    const char *checkpoint = NULL;
     double speed = -1, time_limit = -1;
     long long seed = -1;
     int objects = -1, camera = 1, export_n = 0;
@@ -102,6 +104,8 @@ int main(int argc, char **argv)
         } else if (!strcmp(a, "--time-limit") && i + 1 < argc && !parse_double(argv[i + 1], 0, 1e7, &v)) {
             time_limit = v;
             i++;
+        } else if (!strcmp(a, "--checkpoint") && i + 1 < argc) {
+            checkpoint = argv[++i];
         } else if (!strcmp(a, "--credentials") && i + 1 < argc) {
             cred_path = argv[++i];
         } else if (!strcmp(a, "--export-dataset") && i + 2 < argc && !parse_double(argv[i + 1], 1, 1e7, &v)) {
@@ -134,7 +138,17 @@ int main(int argc, char **argv)
     /* The scene. */
     static scenario_t sc;
     char err[512];
-    if (scenario_path || (seed < 0 && cfg.sim.scenario[0])) {
+    /* --checkpoint FILE: a restarted simulator (the launcher restarts a crashed one)
+     * resumes from the last checkpoint instead of starting the scenario afresh. */
+    if (checkpoint && access(checkpoint, R_OK) == 0) {
+        if (scenario_load(checkpoint, &sc, err, sizeof err) != 0 || !sc.resume) {
+            log_error("checkpoint %s is unusable (%s); remove it to start the scenario afresh", checkpoint,
+                      sc.resume ? err : "no resume block");
+            return 2;
+        }
+        log_info("resuming from %s at t = %.2f s (%d parts, %d contacts so far)", checkpoint, sc.t0, sc.n,
+                 sc.contacts0);
+    } else if (scenario_path || (seed < 0 && cfg.sim.scenario[0])) {
         const char *p = scenario_path ? scenario_path : cfg.sim.scenario;
         if (scenario_load(p, &sc, err, sizeof err) != 0) {
             log_error("%s", err);
@@ -204,7 +218,8 @@ int main(int argc, char **argv)
     int64_t steps = 0, frames = 0, lag_logged = 0;
     const char *result = "stopped";
     int all_sorted = 0;
-    log_limit_t srv_lim = { 0, 0 };
+    log_limit_t srv_lim = { 0, 0 }, ckpt_lim = { 0, 0 };
+    double next_checkpoint = 0;
 
     while (!proc_should_stop()) {
         int64_t now = clock_mono_us();
@@ -247,6 +262,11 @@ int main(int argc, char **argv)
                     sim_kortex_poll(&kx[a], 0, t);
         }
         double t = simloop_time(&sim);
+        if (checkpoint && t >= next_checkpoint) {
+            next_checkpoint = t + 0.5;
+            if (simloop_checkpoint(&sim, checkpoint) != 0 && log_every(&ckpt_lim, 10000000))
+                log_warn("cannot write the checkpoint %s: %s", checkpoint, strerror(errno));
+        }
         if (simloop_all_sorted(&sim)) {
             result = "all_sorted";
             all_sorted = 1;
@@ -291,7 +311,7 @@ int main(int argc, char **argv)
     bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_STOPPING, "%s", result);
     proc_stopping();
     printf("duet-sim: result=%s sorted=%d remaining=%d contacts=%d sim_time_s=%.2f wall_s=%.2f rtf=%.2f frames=%lld\n",
-           result, sorted, remaining, world_arm_contacts(sim.world), t, wall, wall > 0 ? t / wall : 0.0,
+           result, sorted, remaining, simloop_contacts(&sim), t, wall, wall > 0 ? t / wall : 0.0,
            (long long)frames);
     fflush(stdout);
     for (int a = 0; a < WORLD_NARMS; a++)

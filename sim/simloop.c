@@ -11,6 +11,13 @@ int simloop_init(simloop_t *s, const duet_config_t *cfg, const scenario_t *sc, i
     memset(s, 0, sizeof *s);
     if (cell_params_from_config(cfg, &s->cell, err, err_len) != 0)
         return -1;
+    if (sc && sc->resume) {
+        /* A restarted simulator finds the arms where they were (the real arms do not
+         * move when their controller restarts) and the parts where they lay. */
+        memcpy(s->cell.world.q0, sc->q0, sizeof s->cell.world.q0);
+        s->t0 = sc->t0;
+        s->contacts0 = sc->contacts0;
+    }
     s->world = world_create(&s->cell.world);
     if (!s->world) {
         snprintf(err, (size_t)err_len, "cannot create the ODE world");
@@ -50,7 +57,47 @@ void simloop_free(simloop_t *s)
     s->world = NULL;
 }
 
-double simloop_time(const simloop_t *s) { return world_time(s->world) - s->settle_s; }
+double simloop_time(const simloop_t *s) { return world_time(s->world) - s->settle_s + s->t0; }
+
+int simloop_contacts(const simloop_t *s) { return world_arm_contacts(s->world) + s->contacts0; }
+
+int simloop_checkpoint(const simloop_t *s, const char *path)
+{
+    char tmp[512];
+    if (snprintf(tmp, sizeof tmp, "%s.tmp", path) >= (int)sizeof tmp)
+        return -1;
+    FILE *f = fopen(tmp, "w");
+    if (!f)
+        return -1;
+    fprintf(f, "# duet-sim checkpoint: the run resumes from here after a restart.\n");
+    fprintf(f, "name = \"checkpoint\";\nobjects = (\n");
+    int n = world_object_count(s->world);
+    for (int i = 0; i < n; i++) {
+        world_object_t o;
+        world_object(s->world, i, &o);
+        v3_t ax = m3_col(o.pose.R, 0);
+        double yaw = atan2(ax.y, ax.x) * 180.0 / M3D_PI;
+        fprintf(f, "  { class = \"%s\"; size = %d; ", o.cls == WORLD_CLASS_NUT ? "nut" : "bolt", o.metric);
+        if (o.cls == WORLD_CLASS_BOLT)
+            fprintf(f, "length = %.4f; ", o.length);
+        fprintf(f, "pose = [%.5f, %.5f, %.3f]; grasped = %d; }%s\n", o.pose.t.x, o.pose.t.y, yaw,
+                o.times_grasped, i + 1 < n ? "," : "");
+    }
+    fprintf(f, ");\nresume = {\n  time_s = %.6f;\n  contacts = %d;\n", simloop_time(s), simloop_contacts(s));
+    for (int a = 0; a < WORLD_NARMS; a++) {
+        double q[KIN_NJ];
+        world_joint_state(s->world, a, q, NULL);
+        fprintf(f, "  %s = [%.9f, %.9f, %.9f, %.9f, %.9f, %.9f];\n", a == 0 ? "q_left" : "q_right", q[0], q[1],
+                q[2], q[3], q[4], q[5]);
+    }
+    fprintf(f, "};\n");
+    int bad = ferror(f);
+    if (fclose(f) != 0 || bad || rename(tmp, path) != 0) {
+        remove(tmp);
+        return -1;
+    }
+    return 0;
+}
 
 int simloop_step(simloop_t *s)
 {
@@ -101,7 +148,7 @@ void simloop_truth(simloop_t *s, int64_t utime, const int64_t last_cmd_us[WORLD_
     double axes = 0;
     msg->d_min = world_arm_distance(s->world, &axes);
     msg->d_min_axes = axes;
-    msg->contacts = world_arm_contacts(s->world);
+    msg->contacts = simloop_contacts(s);
     world_sort_counts(s->world, &msg->sorted, &msg->remaining);
     for (int a = 0; a < WORLD_NARMS; a++) {
         const arm_fw_t *fw = &s->fw[a];

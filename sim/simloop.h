@@ -31,6 +31,8 @@ typedef struct {
     int64_t       stopped_us[WORLD_NARMS]; /* sim us the arm came to rest, -1 moving */
     int           collisions;     /* arm-arm collisions (each faulted both arms) */
     double        settle_s;       /* s the parts settled before t = 0 */
+    double        t0;             /* s of sim time at start (a resumed run's checkpoint) */
+    int           contacts0;      /* arm-arm collisions before a resume */
     duet_sim_object_t truth_obj[WORLD_MAX_OBJECTS];
 } simloop_t;
 
@@ -55,5 +57,14 @@ void simloop_truth(simloop_t *s, int64_t utime, const int64_t last_cmd_us[WORLD_
                    duet_sim_truth_t *msg);
 /* 1 when there is at least one part and every part is in its right bin. */
 int  simloop_all_sorted(const simloop_t *s);
+/* Arm-arm collisions since the run began (a resumed run included). */
+int  simloop_contacts(const simloop_t *s);
+
+/* Writes the run's state as a scenario file with a resume block (scenario_load reads
+ * it back): every part where it is now (a grasped part where it would fall: on the
+ * table, or in a bin when above one), the arms' joint angles, sim time, contacts.
+ * Atomic (written beside, then renamed): a process killed while writing leaves the
+ * previous checkpoint. Returns 0, or -1 with errno set. */
+int  simloop_checkpoint(const simloop_t *s, const char *path);
 
 #endif

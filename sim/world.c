@@ -461,6 +461,7 @@ int world_add_object(world_t *w, const world_object_spec_t *sp)
     o->pub.cls = sp->cls;
     o->pub.metric = sp->metric;
     o->pub.grasped_by = -1;
+    o->pub.times_grasped = sp->times_grasped > 0 ? sp->times_grasped : 0;
     o->info.kind = G_OBJECT;
     o->info.index = i;
     o->body = dBodyCreate(w->world);

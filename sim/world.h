@@ -79,6 +79,7 @@ typedef struct {
     int    metric;       /* M size: 6, 8, 10, 12 */
     double length;       /* m, bolt shank length (0: the typical 30/40 mm) */
     double x, y, yaw;    /* m, m, rad: placement on the table, world */
+    int    times_grasped;/* carried over by a checkpoint (0 for a new part) */
 } world_object_spec_t;
 
 /* ISO sizes (m) of an M`metric` nut or bolt head: across flats, height (nut

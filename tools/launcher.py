@@ -96,7 +96,9 @@ def build_procs(args, run_dir):
         procs.append(Proc("lcm-logger", [logger, "-f", os.path.join(run_dir, "run.lcmlog")],
                           "Opening log file", run_dir))
     if exists("duet-sim"):
-        sim = [os.path.join(bin_dir, "duet-sim")] + cfg + ["--speed", str(args.speed)]
+        # The checkpoint lets a crashed simulator resume the run where it was.
+        sim = [os.path.join(bin_dir, "duet-sim")] + cfg + ["--speed", str(args.speed),
+               "--checkpoint", os.path.join(run_dir, "sim-checkpoint.conf")]
         if args.headless:
             sim.append("--headless")
         if args.scenario:
