@@ -61,13 +61,15 @@ spy: deps
 LCM_FILES   := $(sort $(wildcard lcmtypes/*.lcm))
 LCM_NAMES   := $(patsubst lcmtypes/%.lcm,%,$(LCM_FILES))
 LCM_C_SRCS  := $(patsubst %,$(B)/lcmtypes/c/duet_%.c,$(LCM_NAMES))
+LCM_C_HDRS  := $(patsubst %,$(B)/lcmtypes/c/duet_%.h,$(LCM_NAMES))
 LCM_STAMP   := $(B)/lcmtypes/.stamp
 
 $(LCM_STAMP): $(LCM_FILES) tools/lcmgen
 	@tools/lcmgen $(B)/lcmtypes $(LCM_FILES)
 	@touch $@
 
-$(LCM_C_SRCS): $(LCM_STAMP) ;
+# Headers too: objects that include them (found by -MMD) rebuild in the same run.
+$(LCM_C_SRCS) $(LCM_C_HDRS): $(LCM_STAMP) ;
 
 $(B)/obj/lcmtypes/%.o: $(B)/lcmtypes/c/%.c $(LCM_STAMP)
 	@mkdir -p $(@D)

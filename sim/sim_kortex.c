@@ -42,6 +42,14 @@ static int servo_check(sim_kortex_t *k, kortex_error_t *err)
     return -1;
 }
 
+/* The first halt (zero twist, Stop, inactivity stop) after the last motion command:
+ * SIM_TRUTH reports it so tests can measure how fast a silent planner stops the arm. */
+static void note_halt(sim_kortex_t *k)
+{
+    if (k->halt_sim_us < 0 && k->last_motion_sim_us >= 0)
+        k->halt_sim_us = sim_us(k);
+}
+
 static int cb_twist(void *u, const kortex_server_req_t *req, const kortex_twist_command_t *in, kortex_error_t *err)
 {
     (void)req;
@@ -75,6 +83,12 @@ static int cb_twist(void *u, const kortex_server_req_t *req, const kortex_twist_
     }
     k->twists++;
     k->last_twist_sim_us = k->last_cmd_sim_us = sim_us(k);
+    if (v3_norm(v) > 0.0 || v3_norm(w) > 0.0) {
+        k->last_motion_sim_us = k->last_twist_sim_us;
+        k->halt_sim_us = -1;
+    } else {
+        note_halt(k);
+    }
     return 0;
 }
 
@@ -148,6 +162,7 @@ static int cb_stop(void *u, const kortex_server_req_t *req, kortex_error_t *err)
     (void)req;
     (void)err;
     arm_fw_stop(((sim_kortex_t *)u)->fw);
+    note_halt(u);
     return 0;
 }
 
@@ -341,6 +356,7 @@ static void cb_inactivity(void *u, int conn, uint16_t session_id)
     (void)session_id;
     /* "stops any movement started by the session" (kortex-protocol.md) */
     arm_fw_stop(((sim_kortex_t *)u)->fw);
+    note_halt(u);
 }
 
 int sim_kortex_start(sim_kortex_t *k, const char *host, int port, const char *user, const char *password,
@@ -351,7 +367,7 @@ int sim_kortex_start(sim_kortex_t *k, const char *host, int port, const char *us
     k->world = world;
     k->arm = arm;
     k->servoing_mode = KORTEX_SERVOING_SINGLE_LEVEL;
-    k->last_twist_sim_us = k->last_cmd_sim_us = -1;
+    k->last_twist_sim_us = k->last_cmd_sim_us = k->last_motion_sim_us = k->halt_sim_us = -1;
     kortex_server_params_t p;
     kortex_server_params_default(&p);
     snprintf(p.bind_host, sizeof p.bind_host, "%s", host && host[0] ? host : "127.0.0.1");

@@ -36,6 +36,8 @@ typedef struct {
     uint32_t  frame_id;
     int64_t   last_twist_sim_us; /* sim time of the last accepted twist, -1 never */
     int64_t   last_cmd_sim_us;   /* any accepted motion/gripper command */
+    int64_t   last_motion_sim_us;/* sim time of the last non-zero twist, -1 never */
+    int64_t   halt_sim_us;       /* first zero twist, Stop or inactivity stop after it, -1 none */
     int64_t   twists, refused;
     double    sim_time;          /* s, kept current by the owner */
 } sim_kortex_t;

@@ -255,6 +255,10 @@ int main(int argc, char **argv)
                 duet_sim_truth_t tr;
                 int64_t last[WORLD_NARMS] = { kx[0].last_twist_sim_us, kx[1].last_twist_sim_us };
                 simloop_truth(&sim, clock_wall_us(), last, &tr);
+                for (int a = 0; a < WORLD_NARMS; a++) {
+                    tr.last_motion_sim_us[a] = kx[a].last_motion_sim_us;
+                    tr.halt_sim_us[a] = kx[a].halt_sim_us;
+                }
                 duet_sim_truth_t_publish(lcm, BUS_CH_SIM_TRUTH, &tr);
             }
             if (speed <= 0 && (i % 5) == 4)
