@@ -437,13 +437,13 @@ static void tick(int64_t now)
 
 static int usage(void)
 {
-    fprintf(stderr, "usage: duet-kortex --arm left|right [--config PATH]\n");
+    fprintf(stderr, "usage: duet-kortex --arm left|right [--config PATH] [--credentials FILE]\n");
     return 2;
 }
 
 int main(int argc, char **argv)
 {
-    const char *cfg_path = NULL, *arm_name = NULL;
+    const char *cfg_path = NULL, *arm_name = NULL, *cred_path = NULL;
     kortex_client_params_t kp;
     kortex_client_callbacks_t kcb;
     char err[320];
@@ -453,6 +453,7 @@ int main(int argc, char **argv)
     for (i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--arm") == 0 && i + 1 < argc) arm_name = argv[++i];
         else if (strcmp(argv[i], "--config") == 0 && i + 1 < argc) cfg_path = argv[++i];
+        else if (strcmp(argv[i], "--credentials") == 0 && i + 1 < argc) cred_path = argv[++i];
         else return usage();
     }
     g.arm = arm_name ? bus_arm_parse(arm_name) : -1;
@@ -476,6 +477,8 @@ int main(int argc, char **argv)
     snprintf(kp.name, sizeof kp.name, "%s", bus_arm_name(g.arm));
     snprintf(kp.host, sizeof kp.host, "%s", g.cfg.arm[g.arm].host);
     kp.port = g.cfg.arm[g.arm].port;
+    if (cred_path) /* overrides arms.credentials_file, as duet-sim's --credentials does */
+        snprintf(g.cfg.kortex.credentials_file, sizeof g.cfg.kortex.credentials_file, "%s", cred_path);
     if (kortex_credentials_load(g.cfg.kortex.credentials_file, kp.username, sizeof kp.username,
                                 kp.password, sizeof kp.password, err, sizeof err) < 0) {
         log_error("%s", err);

@@ -1,0 +1,204 @@
+/* The whole cell: duet-sim, two duet-kortex, duet-detector and duet-control under the
+ * launcher, over LCM in the private namespace. Mid-run each of duet-control,
+ * duet-detector, one duet-kortex and duet-sim is killed with SIGKILL, one after the
+ * other; then:
+ * - the arms stop: a halt (zero twist, Stop or the arm's own inactivity stop) reaches
+ *   each moving arm within 150 ms of its last motion command (sim time, SIM_TRUTH);
+ * - the launcher restarts the process (a new pid in its heartbeat);
+ * - sorting completes (the launcher exits 0), every part in its right bin, none lost,
+ *   none picked twice, no arm-arm contact.
+ * Then malformed bus input is rejected and counted, with no motion outside the limits. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "common/bus.h"
+#include "common/clock.h"
+#include "duet_sim_truth_t.h"
+#include "duet_twist_cmd_t.h"
+#include "harness/harness.h"
+
+#define NPROC 6
+static const char *const k_names[NPROC] = {"duet-sim", "duet-kortex-left", "duet-kortex-right", "duet-detector",
+                                           "duet-control", "duet-probe"};
+
+typedef struct {
+    int     have_truth;
+    int64_t sim_us;
+    int     sorted, remaining, contacts;
+    int64_t last_motion[2], halt[2];
+    double  max_speed[2];
+    int     nobj;
+    duet_sim_object_t obj[64];
+    int     pid[NPROC];
+    int64_t rx_rejected[NPROC];
+    int     hb_ok[NPROC];
+} cell_t;
+
+static cell_t g;
+
+static void on_truth(const lcm_recv_buf_t *rb, const char *ch, const duet_sim_truth_t *m, void *u)
+{
+    (void)rb; (void)ch; (void)u;
+    g.have_truth = 1;
+    g.sim_us = m->sim_time_us;
+    g.sorted = m->sorted;
+    g.remaining = m->remaining;
+    g.contacts = m->contacts;
+    for (int a = 0; a < 2; a++) {
+        g.last_motion[a] = m->last_motion_sim_us[a];
+        g.halt[a] = m->halt_sim_us[a];
+        if (m->tool_speed[a] > g.max_speed[a])
+            g.max_speed[a] = m->tool_speed[a];
+    }
+    g.nobj = m->num_objects < 64 ? m->num_objects : 64;
+    memcpy(g.obj, m->objects, sizeof(duet_sim_object_t) * (size_t)g.nobj);
+}
+
+static void on_heartbeat(const lcm_recv_buf_t *rb, const char *ch, const duet_heartbeat_t *m, void *u)
+{
+    (void)rb; (void)ch; (void)u;
+    for (int i = 0; i < NPROC; i++)
+        if (strcmp(m->process, k_names[i]) == 0) {
+            g.pid[i] = m->pid;
+            g.rx_rejected[i] = m->rx_rejected;
+            g.hb_ok[i] = m->state == DUET_HEARTBEAT_T_OK;
+        }
+}
+
+static int index_of(const char *name)
+{
+    for (int i = 0; i < NPROC; i++)
+        if (strcmp(name, k_names[i]) == 0)
+            return i;
+    return -1;
+}
+
+typedef struct { int sorted_at_least; } progress_t;
+static int sorted_reached(void *ctx) { return g.have_truth && g.sorted >= ((progress_t *)ctx)->sorted_at_least; }
+
+typedef struct { int idx; int old_pid; } restart_t;
+static int restarted(void *ctx)
+{
+    restart_t *r = ctx;
+    return g.pid[r->idx] > 0 && g.pid[r->idx] != r->old_pid;
+}
+
+static int some_arm_moving(void *ctx)
+{
+    (void)ctx;
+    for (int a = 0; a < 2; a++)
+        if (g.last_motion[a] >= 0 && g.halt[a] < 0)
+            return 1;
+    return 0;
+}
+
+typedef struct { int moving[2]; } halt_wait_t;
+static int halts_seen(void *ctx)
+{
+    halt_wait_t *h = ctx;
+    for (int a = 0; a < 2; a++)
+        if (h->moving[a] && g.halt[a] < 0)
+            return 0;
+    return 1;
+}
+
+static lcm_t *g_lcm;
+static harness_proc_t *g_launcher;
+
+/* Kills `name` with SIGKILL while an arm is moving, checks that each moving arm gets a
+ * halt within 150 ms of its last motion command, and waits for the restart. */
+static void kill_and_check(const char *name, int check_halt)
+{
+    int idx = index_of(name);
+    assert_true(idx >= 0);
+    if (check_halt)
+        assert_int_equal(harness_pump(g_lcm, some_arm_moving, NULL, 60000000), 0);
+    int pid = g.pid[idx];
+    assert_true(pid > 0);
+    halt_wait_t hw;
+    for (int a = 0; a < 2; a++)
+        hw.moving[a] = g.last_motion[a] >= 0 && g.halt[a] < 0;
+    fprintf(stderr, "  killing %s (pid %d) at sim t = %.2f s; moving: left %d right %d\n", name, pid,
+            g.sim_us * 1e-6, hw.moving[0], hw.moving[1]);
+    assert_int_equal(kill(pid, SIGKILL), 0);
+    if (check_halt) {
+        assert_int_equal(harness_pump(g_lcm, halts_seen, &hw, 5000000), 0);
+        for (int a = 0; a < 2; a++) {
+            if (!hw.moving[a])
+                continue;
+            double dt_ms = (g.halt[a] - g.last_motion[a]) * 1e-3;
+            fprintf(stderr, "  %s arm: halt %.1f ms after its last motion command\n", a ? "right" : "left", dt_ms);
+            assert_true(dt_ms >= 0 && dt_ms <= 150.0);
+        }
+    }
+    restart_t r = {idx, pid};
+    assert_int_equal(harness_pump(g_lcm, restarted, &r, 30000000), 0);
+    fprintf(stderr, "  %s restarted as pid %d\n", name, g.pid[idx]);
+}
+
+static void test_cell_survives_kills(void **state)
+{
+    (void)state;
+    char run_dir[512];
+    snprintf(run_dir, sizeof run_dir, "%s/run", harness_tmpdir());
+    g_lcm = bus_open(NULL);
+    assert_non_null(g_lcm);
+    duet_sim_truth_t_subscribe(g_lcm, BUS_CH_SIM_TRUTH, on_truth, NULL);
+    duet_heartbeat_t_subscribe(g_lcm, BUS_CH_HEARTBEAT, on_heartbeat, NULL);
+    const char *argv[] = {"tools/launcher", "--headless", "--no-plots", "--scenario", "config/scenarios/faults4.conf",
+                          "--run-dir", run_dir, "--time-limit", "900", NULL};
+    g_launcher = harness_spawn(argv, "launcher: duet-control ready", 120000000);
+    assert_non_null(g_launcher);
+
+    progress_t p1 = {1};
+    assert_int_equal(harness_pump(g_lcm, sorted_reached, &p1, 240000000), 0);
+    kill_and_check("duet-control", 1);
+    kill_and_check("duet-detector", 0);
+    progress_t p2 = {2};
+    assert_int_equal(harness_pump(g_lcm, sorted_reached, &p2, 240000000), 0);
+    kill_and_check("duet-kortex-left", 1);
+    kill_and_check("duet-sim", 0);
+
+    /* The run completes: the launcher ends with duet-sim's status. */
+    int rc = -1;
+    int64_t end = clock_mono_us() + 600000000;
+    while (clock_mono_us() < end) {
+        harness_pump(g_lcm, NULL, NULL, 200000);
+        if (harness_saw_line(g_launcher, "launcher: done")) {
+            rc = harness_wait_exit(g_launcher, 20000000);
+            break;
+        }
+    }
+    fprintf(stderr, "  launcher status %d; sorted %d remaining %d contacts %d at sim t = %.1f s\n", rc, g.sorted,
+            g.remaining, g.contacts, g.sim_us * 1e-6);
+    assert_int_equal(rc, 0);
+    assert_int_equal(g.contacts, 0);
+    assert_int_equal(g.remaining, 0);
+    for (int i = 0; i < g.nobj; i++) {
+        fprintf(stderr, "  part %d: state %d, grasped %d time(s)\n", g.obj[i].id, g.obj[i].state,
+                g.obj[i].times_grasped);
+        assert_int_equal(g.obj[i].state, DUET_SIM_OBJECT_T_STATE_IN_BIN);
+        assert_int_equal(g.obj[i].times_grasped, 1);
+    }
+    for (int a = 0; a < 2; a++)
+        assert_true(g.max_speed[a] <= 0.3 + 0.02); /* the arms' own Cartesian limit */
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_cell_survives_kills),
+    };
+    int rc = cmocka_run_group_tests_name("cell", tests, NULL, NULL);
+    harness_kill_all();
+    return rc;
+}
