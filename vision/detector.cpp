@@ -302,7 +302,15 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
         return;
     out->has_3d = 1;
     out->depth_m = (float)zs;
-    out->size = vgeom_size(vgeom_size_px(cls, box->w, box->h), p->fx, zs);
+    double side_px = vgeom_size_px(cls, box->w, box->h);
+    // A bolt's shank measured in the image beats the ISO ratio from the box width,
+    // when it agrees with it within 35 %.
+    double sw;
+    if (cls == VGEOM_BOLT && p->refine && gray &&
+        vgeom_shank_width(gray, w, h, gray_stride, &ob, out->angle_img, &sw) == 0 &&
+        std::fabs(sw - side_px) < 0.35 * side_px)
+        side_px = sw;
+    out->size = vgeom_size(side_px, p->fx, zs);
     double zc = zs + vgeom_center_offset(cls, out->size);
     vgeom_deproject(box->cx, box->cy, zc, p->fx, p->fy, p->cx, p->cy, out->xyz_cam);
     v3_t pb = tf_apply(p->base_left_from_cam, v3(out->xyz_cam[0], out->xyz_cam[1], out->xyz_cam[2]));

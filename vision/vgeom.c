@@ -321,3 +321,88 @@ int vgeom_axis_angle(const uint8_t *gray, int width, int height, int stride, con
         *coherence = diff / tr;
     return 0;
 }
+
+/* Bilinear sample of an 8-bit image (clamped to the border). */
+static double bilin8(const uint8_t *g, int w, int h, int stride, double x, double y)
+{
+    x -= 0.5;
+    y -= 0.5;
+    if (x < 0) x = 0;
+    if (y < 0) y = 0;
+    if (x > w - 1.001) x = w - 1.001;
+    if (y > h - 1.001) y = h - 1.001;
+    int i = (int)x, j = (int)y;
+    double fx = x - i, fy = y - j;
+    const uint8_t *r0 = g + (size_t)j * (size_t)stride + i, *r1 = r0 + stride;
+    return (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]);
+}
+
+int vgeom_shank_width(const uint8_t *gray, int width, int height, int stride, const vgeom_obb_t *box,
+                      double axis, double *width_px)
+{
+    if (!gray || !box || !width_px || width < 3 || height < 3 || stride < width)
+        return -1;
+    if (!isfinite(box->cx) || !isfinite(box->cy) || !isfinite(axis) || !(box->w > 2.0) || !(box->h > 2.0) ||
+        box->w > 2000 || box->h > 2000)
+        return -1;
+    double L = box->w > box->h ? box->w : box->h, Wd = box->w > box->h ? box->h : box->w;
+    double ax = cos(axis), ay = sin(axis), nx = -ay, ny = ax;
+    /* Profiles across the axis at 7 stations within +-0.25 L of the centre (the shank
+     * runs through it; the head is at one end), 0.25 px steps over +-0.75 x the box
+     * width. On each, the strongest intensity step on either side of the axis. */
+    double widths[7];
+    int nw = 0;
+    double ext = 0.45 * Wd;   /* shank radius ~0.27 of the box width, plus the box error */
+    enum { NS = 241 };
+    double prof[NS];
+    int ns = (int)(2 * ext / 0.25) + 1;
+    if (ns > NS)
+        ns = NS;
+    double step = 2 * ext / (ns - 1);
+    for (int k = -3; k <= 3; k++) {
+        double a = 0.25 * L * k / 3.0;
+        double px = box->cx + a * ax, py = box->cy + a * ay;
+        for (int t = 0; t < ns; t++) {
+            double o = -ext + t * step;
+            prof[t] = bilin8(gray, width, height, stride, px + o * nx, py + o * ny);
+        }
+        /* Derivative magnitude; on each side of the axis the outermost step of at
+         * least half that side's strongest (facet highlights inside the shank are
+         * steps too, the silhouette is the outermost). */
+        double der[NS];
+        double bl = 0, br = 0;
+        int mid = ns / 2;
+        der[0] = der[ns - 1] = 0;
+        for (int t = 1; t + 1 < ns; t++) {
+            der[t] = fabs(prof[t + 1] - prof[t - 1]);
+            if (t < mid && der[t] > bl) bl = der[t];
+            if (t > mid && der[t] > br) br = der[t];
+        }
+        if (bl < 8.0 || br < 8.0)
+            continue;
+        int il = -1, ir = -1;
+        for (int t = 1; t < mid && il < 0; t++)
+            if (der[t] >= 0.5 * bl) {
+                /* The local maximum of this step. */
+                il = t;
+                while (il + 1 < mid && der[il + 1] > der[il]) il++;
+            }
+        for (int t = ns - 2; t > mid && ir < 0; t--)
+            if (der[t] >= 0.5 * br) {
+                ir = t;
+                while (ir - 1 > mid && der[ir - 1] > der[ir]) ir--;
+            }
+        if (il < 0 || ir < 0)
+            continue;
+        widths[nw++] = (ir - il) * step;
+    }
+    if (nw < 3)
+        return -1;
+    /* Median of the stations. */
+    for (int i = 1; i < nw; i++)
+        for (int j = i; j > 0 && widths[j - 1] > widths[j]; j--) {
+            double t = widths[j]; widths[j] = widths[j - 1]; widths[j - 1] = t;
+        }
+    *width_px = widths[nw / 2];
+    return 0;
+}

@@ -86,4 +86,11 @@ int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, doub
 int vgeom_axis_angle(const uint8_t *gray, int width, int height, int stride, const vgeom_obb_t *box,
                      double *angle, double *coherence);
 
+/* Width (px) of a bolt's shank measured in the image: intensity profiles across the
+ * axis (direction `axis`, rad; +-0.45 x the box width) at 7 stations within +-0.25 of the box length around
+ * its centre; on each, the strongest step on either side of the axis; the median.
+ * Returns 0 and *width_px, or -1 (fewer than 3 usable profiles: low contrast). */
+int vgeom_shank_width(const uint8_t *gray, int width, int height, int stride, const vgeom_obb_t *box,
+                      double axis, double *width_px);
+
 #endif

@@ -232,6 +232,10 @@ int main(int argc, char **argv)
             centroid.v.push_back(e * 1e3);
             double ey = std::fabs(vgeom_wrap_period(d.yaw - t.yaw, vgeom_symmetry(c))) * 180.0 / M_PI;
             double es = std::fabs(d.size - t.size) * 1e3;
+            if (std::getenv("EVAL_DEBUG"))
+                std::printf("%s %s M%d vis %.2f score %.2f box %.1fx%.1f: centre %.2f mm, yaw %.2f deg, size %.2f vs %.2f mm\n",
+                            name, c ? "nut" : "bolt", t.metric, t.vis, d.box.score, d.box.w, d.box.h, e * 1e3, ey,
+                            d.size * 1e3, t.size * 1e3);
             (c == VGEOM_BOLT ? yaw_bolt : yaw_nut).v.push_back(ey);
             (c == VGEOM_BOLT ? size_bolt : size_nut).v.push_back(es);
             size_all.v.push_back(es);
