@@ -319,14 +319,12 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
     out->xyz_base_left[2] = pb.z;
 }
 
-extern "C" int detector_run(detector_t *d, const uint8_t *bgr, int w, int h, int stride,
-                            const uint16_t *depth, int depth_stride, detector_det_t *out, int max,
-                            detector_timing_t *timing)
+namespace {
+
+// Crop + letterbox + blob + forward; the output Mat stays valid until the next call.
+int forward(detector *d, const uint8_t *bgr, int w, int h, int stride, detector_letterbox_t *lb, cv::Mat &o,
+            double *pre_ms = nullptr)
 {
-    if (!d || !bgr || !out || w <= 0 || h <= 0 || stride < 3 * w || max < 0)
-        return -1;
-    if (depth && depth_stride < w)
-        return -1;
     auto t0 = std::chrono::steady_clock::now();
     const detector_params_t &p = d->p;
     int rx = p.roi_x, ry = p.roi_y, rw = p.roi_w, rh = p.roi_h;
@@ -340,31 +338,75 @@ extern "C" int detector_run(detector_t *d, const uint8_t *bgr, int w, int h, int
     ry = std::max(0, std::min(ry, h - 1));
     rw = std::min(rw, w - rx);
     rh = std::min(rh, h - ry);
-    detector_letterbox_t lb;
-    detector_letterbox(rx, ry, rw, rh, p.input_w, p.input_h, &lb);
-
+    detector_letterbox(rx, ry, rw, rh, p.input_w, p.input_h, lb);
     cv::Mat frame(h, w, CV_8UC3, const_cast<uint8_t *>(bgr), (size_t)stride);
     cv::Mat crop = frame(cv::Rect(rx, ry, rw, rh));
+    if (lb->new_w == p.input_w && lb->new_h == p.input_h && lb->scale == 1.0) {
+        cv::dnn::blobFromImage(crop, d->blob, 1.0 / 255.0, cv::Size(p.input_w, p.input_h), cv::Scalar(), true, false);
+    } else {
+        d->canvas.create(p.input_h, p.input_w, CV_8UC3);
+        d->canvas.setTo(cv::Scalar(114, 114, 114));
+        cv::Mat dst = d->canvas(cv::Rect((int)lb->pad_x, (int)lb->pad_y, lb->new_w, lb->new_h));
+        cv::resize(crop, dst, dst.size(), 0, 0, cv::INTER_LINEAR);
+        cv::dnn::blobFromImage(d->canvas, d->blob, 1.0 / 255.0, cv::Size(p.input_w, p.input_h), cv::Scalar(), true, false);
+    }
+    if (pre_ms)
+        *pre_ms = ms_since(t0);
+    d->net.setInput(d->blob);
+    o = d->net.forward();
+    if (o.dims != 3 || o.size[1] != d->rows || !o.isContinuous())
+        return -1;
+    return 0;
+}
+
+} // namespace
+
+extern "C" int detector_forward_raw(detector_t *d, const uint8_t *bgr, int w, int h, int stride, float *out,
+                                    int max_floats, int *rows, int *n)
+{
+    if (!d || !bgr || !out || w <= 0 || h <= 0 || stride < 3 * w)
+        return -1;
     try {
-        if (lb.new_w == p.input_w && lb.new_h == p.input_h && lb.scale == 1.0) {
-            cv::dnn::blobFromImage(crop, d->blob, 1.0 / 255.0, cv::Size(p.input_w, p.input_h), cv::Scalar(), true, false);
-        } else {
-            d->canvas.create(p.input_h, p.input_w, CV_8UC3);
-            d->canvas.setTo(cv::Scalar(114, 114, 114));
-            cv::Mat dst = d->canvas(cv::Rect((int)lb.pad_x, (int)lb.pad_y, lb.new_w, lb.new_h));
-            cv::resize(crop, dst, dst.size(), 0, 0, cv::INTER_LINEAR);
-            cv::dnn::blobFromImage(d->canvas, d->blob, 1.0 / 255.0, cv::Size(p.input_w, p.input_h), cv::Scalar(), true, false);
-        }
-        auto t1 = std::chrono::steady_clock::now();
-        if (timing)
-            timing->pre_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
-        d->net.setInput(d->blob);
-        cv::Mat o = d->net.forward();
-        auto t2 = std::chrono::steady_clock::now();
-        if (timing)
-            timing->infer_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
-        if (o.dims != 3 || o.size[1] != d->rows || !o.isContinuous())
+        detector_letterbox_t lb;
+        cv::Mat o;
+        if (forward(d, bgr, w, h, stride, &lb, o) != 0)
             return -1;
+        int total = o.size[1] * o.size[2];
+        if (total > max_floats)
+            return -1;
+        std::memcpy(out, o.ptr<float>(), sizeof(float) * (size_t)total);
+        if (rows)
+            *rows = o.size[1];
+        if (n)
+            *n = o.size[2];
+        return 0;
+    } catch (const cv::Exception &) {
+        return -1;
+    }
+}
+
+extern "C" int detector_run(detector_t *d, const uint8_t *bgr, int w, int h, int stride,
+                            const uint16_t *depth, int depth_stride, detector_det_t *out, int max,
+                            detector_timing_t *timing)
+{
+    if (!d || !bgr || !out || w <= 0 || h <= 0 || stride < 3 * w || max < 0)
+        return -1;
+    if (depth && depth_stride < w)
+        return -1;
+    auto t0 = std::chrono::steady_clock::now();
+    const detector_params_t &p = d->p;
+    cv::Mat frame(h, w, CV_8UC3, const_cast<uint8_t *>(bgr), (size_t)stride);
+    try {
+        detector_letterbox_t lb;
+        cv::Mat o;
+        double pre = 0.0;
+        if (forward(d, bgr, w, h, stride, &lb, o, &pre) != 0)
+            return -1;
+        auto t2 = std::chrono::steady_clock::now();
+        if (timing) {
+            timing->pre_ms = pre;
+            timing->infer_ms = std::chrono::duration<double, std::milli>(t2 - t0).count() - pre;
+        }
         d->boxes.resize((size_t)o.size[2]);
         int nb = detector_decode(o.ptr<float>(), d->rows, o.size[2], p.score, &lb, d->boxes.data(), (int)d->boxes.size());
         nb = detector_nms(d->boxes.data(), nb, p.nms_iou, std::min(max, p.max_det));

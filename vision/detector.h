@@ -97,6 +97,13 @@ int detector_run(detector_t *d, const uint8_t *bgr, int w, int h, int stride,
                  const uint16_t *depth, int depth_stride, detector_det_t *out, int max,
                  detector_timing_t *timing);
 
+/* The raw head output for one frame (letterbox + forward, no decoding): writes
+ * rows x n floats (row-major [rows][n]) into out when max_floats allows, sets *rows
+ * and *n. Returns 0, or -1 (bad arguments, buffer too small, inference failure).
+ * For checks against another runtime (test_vision_model: onnxruntime). */
+int detector_forward_raw(detector_t *d, const uint8_t *bgr, int w, int h, int stride, float *out,
+                         int max_floats, int *rows, int *n);
+
 /* Pure steps (exposed for tests). ------------------------------------------- */
 
 /* Letterbox of a roi_w x roi_h crop into in_w x in_h: scale and padding (px of the

@@ -235,16 +235,26 @@ int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, doub
     /* The patch pixel (i, j) has its centre at image (i0 + i + 0.5, j0 + j + 0.5). */
     double pcx = cx - i0 - 0.5, pcy = cy - j0 - 0.5;
     double rf0 = 0.5 * side * cos(VG_PI / 6.0);
-    /* Coarse search over the angle (1 deg), the flat distance (+-12 %) and the centre
-     * (+-1 px), then refine the angle to 0.1 deg around the best. */
+    /* Coarse search: the angle alone (2 deg steps) at the box's centre and size; then
+     * the flat distance (+-12 %) and the centre (+-1 px) around the best angle (+-2
+     * deg); then the angle to 0.1 deg. */
     double best = -1.0, bth = 0.0, brf = rf0, bx = pcx, by = pcy;
+    for (int t = 0; t < 60; t += 2) {
+        double th = t * VG_PI / 180.0;
+        double sc = hex_score(gx, gy, pw, pw, pcx, pcy, rf0, th);
+        if (sc > best) {
+            best = sc;
+            bth = th;
+        }
+    }
+    double thc = bth;
     for (int ri = -2; ri <= 2; ri++) {
         double rf = rf0 * (1.0 + 0.06 * ri);
         for (int dj = -2; dj <= 2; dj++)
             for (int di = -2; di <= 2; di++) {
                 double x = pcx + 0.5 * di, y = pcy + 0.5 * dj;
-                for (int t = 0; t < 60; t += 2) {
-                    double th = t * VG_PI / 180.0;
+                for (int t = -1; t <= 1; t++) {
+                    double th = thc + t * 2.0 * VG_PI / 180.0;
                     double sc = hex_score(gx, gy, pw, pw, x, y, rf, th);
                     if (sc > best) {
                         best = sc; bth = th; brf = rf; bx = x; by = y;

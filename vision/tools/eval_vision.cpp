@@ -4,9 +4,11 @@
 //   duet-eval-vision [--config PATH] [--model PATH] [--limit N] DIR
 //
 // mAP50 per class: rotated-box IoU >= 0.5 against the labels (cv::rotatedRectangle-
-// Intersection), detections ranked by score over the whole set, AP as the area under
+// Intersection), every detection with score >= 0.01 ranked by score over the whole
+// set (ultralytics' val ranks from 0.001), AP as the area under
 // the all-point interpolated precision-recall curve (VOC 2010+ / COCO style).
-// 3-D errors over the true positives of bolts and nuts: centroid (3-D distance in the
+// 3-D errors over the true positives of bolts and nuts at the config's operating
+// thresholds (detector.score_*): centroid (3-D distance in the
 // left base frame to the object's true centre), yaw (modulo the class symmetry),
 // size (nut across flats, bolt shank diameter).
 // Last line: EVAL vision map50_bolt=... map50_nut=... centroid_mm=... yaw_deg=... size_mm=...
@@ -131,6 +133,13 @@ int main(int argc, char **argv)
     detector_params_from_config(&cfg, &dp);
     if (model)
         std::snprintf(dp.model, sizeof dp.model, "%s", model);
+    // mAP ranks every detection (as ultralytics' val does with conf 0.001); the 3-D
+    // errors are taken at the operating thresholds of the config.
+    float op_thr[DETECTOR_MAX_CLASSES];
+    for (int c = 0; c < DETECTOR_MAX_CLASSES; c++) {
+        op_thr[c] = dp.score[c];
+        dp.score[c] = 0.01f;
+    }
     char err[512];
     detector_t *det = detector_create(&dp, err, sizeof err);
     if (!det) {
@@ -224,7 +233,7 @@ int main(int argc, char **argv)
                 continue;
             Truth &t = truth[(size_t)best];
             t.used = true;
-            if (c == VGEOM_REFERENCE || !d.has_3d)
+            if (c == VGEOM_REFERENCE || !d.has_3d || d.box.score < op_thr[c])
                 continue;
             double e = std::sqrt((d.xyz_base_left[0] - t.x) * (d.xyz_base_left[0] - t.x) +
                                  (d.xyz_base_left[1] - t.y) * (d.xyz_base_left[1] - t.y) +

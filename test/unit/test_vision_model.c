@@ -1,0 +1,263 @@
+/* The committed model end to end: OpenCV 4.6 loads and runs models/duet-obb-640x480.onnx
+ * (the graph fix applied), its raw output matches onnxruntime's on a committed frame,
+ * and on committed rendered frames (test/data/vision, seeds never used in training)
+ * every clearly visible nut and bolt is found with its class, centre, size and yaw
+ * within tolerances, with few false positives. A missing model is a clear error. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "common/config.h"
+#include "detector.h"
+#include "imgcodec.h"
+#include "vgeom.h"
+
+#define W 640
+#define H 480
+#define DATA "test/data/vision"
+#define MAX_TRUTH 64
+
+static duet_config_t cfg;
+static detector_t *det;
+static uint8_t bgr[W * H * 3];
+static uint16_t depth[W * H];
+
+typedef struct {
+    int cls, metric;
+    double u, v, x, y, z, yaw, size, vis;
+} truth_t;
+
+/* Reads a file into a malloc'ed buffer. */
+static uint8_t *slurp(const char *path, int *len)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    uint8_t *b = malloc((size_t)n);
+    if (b && fread(b, 1, (size_t)n, f) != (size_t)n) {
+        free(b);
+        b = NULL;
+    }
+    fclose(f);
+    *len = (int)n;
+    return b;
+}
+
+/* Loads frame NNNNNN (JPEG colour + PNG depth) through the CAMERA decoder. */
+static int load_frame(int idx)
+{
+    char p[256];
+    int jl = 0, dl = 0;
+    snprintf(p, sizeof p, DATA "/images/%06d.jpg", idx);
+    uint8_t *jpg = slurp(p, &jl);
+    snprintf(p, sizeof p, DATA "/depth/%06d.png", idx);
+    uint8_t *png = slurp(p, &dl);
+    if (!jpg || !png) {
+        free(jpg);
+        free(png);
+        return -1;
+    }
+    duet_image_t m;
+    memset(&m, 0, sizeof m);
+    m.width = W;
+    m.height = H;
+    m.color_encoding = DUET_IMAGE_T_COLOR_JPEG;
+    m.color_size = jl;
+    m.color = jpg;
+    m.depth_encoding = DUET_IMAGE_T_DEPTH_Z16_PNG;
+    m.depth_size = dl;
+    m.depth = png;
+    char why[128];
+    int r = imgcodec_decode(&m, bgr, depth, why, sizeof why);
+    free(jpg);
+    free(png);
+    return r;
+}
+
+static int load_truth(int idx, truth_t *t, int max)
+{
+    char p[256], line[512];
+    snprintf(p, sizeof p, DATA "/truth/%06d.txt", idx);
+    FILE *f = fopen(p, "r");
+    if (!f)
+        return -1;
+    int n = 0;
+    while (n < max && fgets(line, sizeof line, f)) {
+        if (line[0] == '#')
+            continue;
+        truth_t *q = &t[n];
+        if (sscanf(line, "%d %d %lf %lf %lf %lf %lf %lf %lf %lf", &q->cls, &q->metric, &q->u, &q->v, &q->x, &q->y,
+                   &q->z, &q->yaw, &q->size, &q->vis) == 10)
+            n++;
+    }
+    fclose(f);
+    return n;
+}
+
+static int setup(void **state)
+{
+    (void)state;
+    char err[512];
+    if (config_load("config/sim.conf", &cfg, err, sizeof err) != 0) {
+        fprintf(stderr, "%s\n", err);
+        return -1;
+    }
+    detector_params_t p;
+    detector_params_from_config(&cfg, &p);
+    det = detector_create(&p, err, sizeof err);
+    if (!det) {
+        fprintf(stderr, "%s\n", err);
+        return -1;
+    }
+    return 0;
+}
+
+static int teardown(void **state)
+{
+    (void)state;
+    detector_destroy(det);
+    return 0;
+}
+
+static void test_missing_model_is_one_line(void **state)
+{
+    (void)state;
+    detector_params_t p;
+    detector_params_from_config(&cfg, &p);
+    snprintf(p.model, sizeof p.model, "models/no-such-model.onnx");
+    char err[512];
+    assert_null(detector_create(&p, err, sizeof err));
+    assert_non_null(strstr(err, "no-such-model.onnx: cannot read the file"));
+    assert_null(strchr(err, '\n'));
+    /* A file that is not a model. */
+    snprintf(p.model, sizeof p.model, "config/sim.conf");
+    assert_null(detector_create(&p, err, sizeof err));
+    assert_non_null(strstr(err, "OpenCV cannot"));
+}
+
+static float raw[8 * 8400];
+
+static void test_matches_onnxruntime(void **state)
+{
+    (void)state;
+    /* ort_ref.txt (test/data/vision/make_testdata.py): onnxruntime's raw output on
+     * frame 0 for every anchor whose best class score >= 0.25: index, then its 8 rows.
+     * OpenCV 4.6 runs the fixed graph on the same decoded pixels; the rows must agree
+     * (the JPEG decoders may differ by a grey level here and there: 0.05 px, 0.01). */
+    FILE *f = fopen(DATA "/ort_ref.txt", "r");
+    assert_non_null(f);
+    assert_int_equal(load_frame(0), 0);
+    int rows = 0, n = 0;
+    assert_int_equal(detector_forward_raw(det, bgr, W, H, W * 3, raw, (int)(sizeof raw / sizeof raw[0]), &rows, &n), 0);
+    assert_int_equal(rows, 8);
+    assert_int_equal(n, 6300);
+    int idx, checked = 0;
+    double worst_box = 0, worst_score = 0, worst_angle = 0;
+    float v[8];
+    while (fscanf(f, "%d %f %f %f %f %f %f %f %f", &idx, &v[0], &v[1], &v[2], &v[3], &v[4], &v[5], &v[6], &v[7]) == 9) {
+        assert_true(idx >= 0 && idx < n);
+        for (int r = 0; r < 4; r++)
+            worst_box = fmax(worst_box, fabs(raw[r * n + idx] - v[r]));
+        for (int r = 4; r < 7; r++)
+            worst_score = fmax(worst_score, fabs(raw[r * n + idx] - v[r]));
+        worst_angle = fmax(worst_angle, fabs(raw[7 * n + idx] - v[7]));
+        checked++;
+    }
+    fclose(f);
+    print_message("%d anchors vs onnxruntime: box %.2g px, score %.2g, angle %.2g rad\n", checked, worst_box,
+                  worst_score, worst_angle);
+    assert_true(checked > 10);
+    assert_true(worst_box < 0.05);
+    assert_true(worst_score < 0.01);
+    assert_true(worst_angle < 0.01);
+}
+
+static void test_rendered_frames(void **state)
+{
+    (void)state;
+    int frames = 0, objects = 0, found = 0, false_pos = 0;
+    double worst_c = 0, worst_s = 0, worst_yb = 0, sum_c = 0;
+    for (int idx = 0; idx < 16; idx++) {
+        truth_t t[MAX_TRUTH];
+        int nt = load_truth(idx, t, MAX_TRUTH);
+        if (nt < 0)
+            break;
+        assert_int_equal(load_frame(idx), 0);
+        detector_det_t d[DETECTOR_MAX_DET];
+        detector_timing_t tm;
+        int n = detector_run(det, bgr, W, H, W * 3, depth, W, d, DETECTOR_MAX_DET, &tm);
+        assert_true(n >= 0);
+        frames++;
+        int used[DETECTOR_MAX_DET] = {0};
+        for (int k = 0; k < nt; k++) {
+            if (t[k].cls == VGEOM_REFERENCE || t[k].vis < 0.95)
+                continue;
+            objects++;
+            int best = -1;
+            double bd = 4.0;
+            for (int i = 0; i < n; i++) {
+                double e = hypot(d[i].box.cx - t[k].u, d[i].box.cy - t[k].v);
+                if (!used[i] && d[i].box.cls == t[k].cls && e < bd) {
+                    bd = e;
+                    best = i;
+                }
+            }
+            if (best < 0) {
+                print_message("frame %d: %s M%d at (%.0f, %.0f) not found\n", idx, t[k].cls ? "nut" : "bolt",
+                              t[k].metric, t[k].u, t[k].v);
+                continue;
+            }
+            used[best] = 1;
+            found++;
+            const detector_det_t *q = &d[best];
+            assert_int_equal(q->has_3d, 1);
+            double ec = sqrt(pow(q->xyz_base_left[0] - t[k].x, 2) + pow(q->xyz_base_left[1] - t[k].y, 2) +
+                             pow(q->xyz_base_left[2] - t[k].z, 2));
+            double es = fabs(q->size - t[k].size);
+            sum_c += ec;
+            worst_c = fmax(worst_c, ec);
+            worst_s = fmax(worst_s, es);
+            if (t[k].cls == VGEOM_BOLT)
+                worst_yb = fmax(worst_yb, fabs(vgeom_wrap_period(q->yaw - t[k].yaw, M3D_PI)));
+        }
+        for (int i = 0; i < n; i++)
+            if (!used[i] && d[i].box.cls != VGEOM_REFERENCE) {
+                /* Unmatched: a part partly hidden (vis < 0.95) is fine, else a false positive. */
+                int near_truth = 0;
+                for (int k = 0; k < nt; k++)
+                    if (hypot(d[i].box.cx - t[k].u, d[i].box.cy - t[k].v) < 6.0)
+                        near_truth = 1;
+                false_pos += !near_truth;
+            }
+    }
+    print_message("%d frames, %d parts, %d found, %d false positives; centroid mean %.2f worst %.2f mm, size worst "
+                  "%.2f mm, bolt yaw worst %.2f deg\n",
+                  frames, objects, found, false_pos, found ? sum_c / found * 1e3 : 0.0, worst_c * 1e3, worst_s * 1e3,
+                  worst_yb * 180 / M3D_PI);
+    assert_true(frames >= 3);
+    assert_true(found >= objects - 1);        /* at most one miss over the set */
+    assert_true(false_pos <= 1);
+    assert_true(worst_c < 0.006);
+    assert_true(worst_s < 0.003);
+    assert_true(worst_yb < 6.0 * M3D_PI / 180);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_missing_model_is_one_line),
+        cmocka_unit_test(test_matches_onnxruntime),
+        cmocka_unit_test(test_rendered_frames),
+    };
+    return cmocka_run_group_tests(tests, setup, teardown);
+}
