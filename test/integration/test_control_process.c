@@ -193,7 +193,8 @@ static void test_process(void **st)
     assert_true(RX.twist[1].linear[0] > 0.01);
     assert_true(fabs(RX.twist[1].linear[0] + R->v_cmd[0]) < 0.02);   /* same tick or next */
     assert_true(fabs(R->f_att[0]) > 0.0 && R->f_rep[0] == 0.0);      /* lock holder */
-    assert_true(RX.n_grip[1] > 0 && RX.grip[1] == 0.0);              /* open to pick */
+    /* Opened to the pre-grasp width: part size 0.02 + 0.015 m of an 0.085 m stroke. */
+    assert_true(RX.n_grip[1] > 0 && fabs(RX.grip[1] - (1.0 - 0.035 / 0.085)) < 1e-9);
     /* Left at home, idle: (almost) still; its repulsion is on. */
     double vl = sqrt(RX.status.arms[0].v_cmd[0] * RX.status.arms[0].v_cmd[0] +
                      RX.status.arms[0].v_cmd[1] * RX.status.arms[0].v_cmd[1]);
