@@ -36,17 +36,12 @@ extern "C" {
 }
 
 #include "imgcodec.h"
+#include "pipeline.h"
+#include <atomic>
 
 namespace {
 
-struct Frame {
-    cv::Mat bgr;
-    cv::Mat depth;      // CV_16U or empty
-    int64_t utime = 0;
-    int64_t seq = 0;
-    double fx = 0, fy = 0, cx = 0, cy = 0, depth_scale = 0;  // 0: from config
-    int64_t rx_mono = 0;
-};
+using Frame = VisionFrame;
 
 // ---- CAMERA over LCM ---------------------------------------------------------
 struct LcmSource {
@@ -240,10 +235,57 @@ int main(int argc, char **argv)
              kind == CONFIG_SOURCE_VIDEO ? "video " : "v4l2 ", spath.c_str(), dpath.empty() ? "" : (" + depth " + dpath).c_str());
     proc_ready("duet-detector");
 
-    std::vector<detector_det_t> dets((size_t)dp.max_det);
+    // Detection and publishing run on a worker thread (vision/pipeline.h) while this
+    // thread receives and decodes the next frame.
     std::vector<duet_detection_t> out((size_t)dp.max_det);
+    std::atomic<int64_t> frames{0};
+    std::atomic<int64_t> last_frame_mono{clock_mono_us()};
+    VisionPipeline pipe(det, dp.max_det, [&](const Frame &fr, const detector_det_t *dets, int n, const detector_timing_t &tm) {
+        duet_detection_list_t msg;
+        std::memset(&msg, 0, sizeof msg);
+        for (int i = 0; i < n; i++) {
+            const detector_det_t &d = dets[i];
+            duet_detection_t &o = out[(size_t)i];
+            std::memset(&o, 0, sizeof o);
+            o.cls = (int8_t)d.box.cls;
+            o.score = d.box.score;
+            o.px_cx = d.box.cx;
+            o.px_cy = d.box.cy;
+            o.px_w = d.box.w;
+            o.px_h = d.box.h;
+            o.px_angle = d.box.angle;
+            for (int k = 0; k < 3; k++) {
+                o.xyz_cam[k] = d.xyz_cam[k];
+                o.xyz_base_left[k] = d.xyz_base_left[k];
+            }
+            o.yaw = d.yaw;
+            o.size = d.size;
+            o.depth_m = d.depth_m;
+        }
+        msg.frame_utime = fr.utime;
+        msg.frame_seq = fr.seq;
+        msg.num = n;
+        msg.detections = out.data();
+        msg.utime = clock_wall_us();
+        msg.latency_ms = (float)((clock_mono_us() - fr.rx_mono) / 1000.0);
+        duet_detection_list_t_publish(lcm, BUS_CH_DETECTIONS, &msg);
+        frames++;
+        last_frame_mono = clock_mono_us();
+        if (print) {
+            std::printf("frame %lld: %d detections (pre %.1f infer %.1f post %.1f ms)\n", (long long)fr.seq, n, tm.pre_ms,
+                        tm.infer_ms, tm.post_ms);
+            for (int i = 0; i < n; i++) {
+                const detector_det_t &d = dets[i];
+                std::printf("  %s %.2f px (%.1f, %.1f) %.1fx%.1f %.1f deg | base (%.4f, %.4f, %.4f) m yaw %.1f deg size %.1f mm\n",
+                            d.box.cls == 0 ? "bolt" : d.box.cls == 1 ? "nut" : "reference", d.box.score, d.box.cx, d.box.cy,
+                            d.box.w, d.box.h, d.box.angle * 180 / M_PI, d.xyz_base_left[0], d.xyz_base_left[1],
+                            d.xyz_base_left[2], d.yaw * 180 / M_PI, d.size * 1e3);
+            }
+            std::fflush(stdout);
+        }
+    });
     Frame fr;
-    int64_t frames = 0, last_frame_mono = clock_mono_us(), bad = 0;
+    int64_t bad = 0, submitted = 0;
     clock_rate_t rate;
     double fhz = cfg.detector.file_rate_hz;
     clock_rate_init(&rate, fhz > 0 ? fhz : 1000.0);
@@ -325,7 +367,7 @@ int main(int argc, char **argv)
                     exit_code = 1;
                     break;
                 }
-                fr.seq = frames;
+                fr.seq = submitted;
                 fr.depth.release();
                 if (dcap.isOpened()) {
                     cv::Mat raw;
@@ -345,74 +387,28 @@ int main(int argc, char **argv)
         if (!have) {
             if (now - last_frame_mono > 2000000 && hb.state != DUET_HEARTBEAT_T_DEGRADED && frames > 0)
                 bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_DEGRADED, "no frames for 2 s");
+            if (frames > 0 && now - last_frame_mono < 2000000 && hb.state != DUET_HEARTBEAT_T_OK)
+                bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_OK, "detecting");
             continue;
         }
-        if (fr.fx > 0)
-            detector_set_intrinsics(det, fr.fx, fr.fy, fr.cx, fr.cy, fr.depth_scale);
-        detector_timing_t tm;
-        const uint16_t *dptr = fr.depth.empty() ? nullptr : fr.depth.ptr<uint16_t>();
-        int dstride = fr.depth.empty() ? 0 : (int)(fr.depth.step[0] / 2);
-        int n = detector_run(det, fr.bgr.ptr<uint8_t>(), fr.bgr.cols, fr.bgr.rows, (int)fr.bgr.step[0], dptr, dstride,
-                             dets.data(), (int)dets.size(), &tm);
-        if (n < 0) {
-            bad++;
-            if (log_every(&lim_bad, 5000000))
-                log_warn("frame %lld: inference failed (%lld so far)", (long long)fr.seq, (long long)bad);
-            continue;
-        }
-        duet_detection_list_t msg;
-        std::memset(&msg, 0, sizeof msg);
-        for (int i = 0; i < n; i++) {
-            const detector_det_t &d = dets[(size_t)i];
-            duet_detection_t &o = out[(size_t)i];
-            std::memset(&o, 0, sizeof o);
-            o.cls = (int8_t)d.box.cls;
-            o.score = d.box.score;
-            o.px_cx = d.box.cx;
-            o.px_cy = d.box.cy;
-            o.px_w = d.box.w;
-            o.px_h = d.box.h;
-            o.px_angle = d.box.angle;
-            for (int k = 0; k < 3; k++) {
-                o.xyz_cam[k] = d.xyz_cam[k];
-                o.xyz_base_left[k] = d.xyz_base_left[k];
-            }
-            o.yaw = d.yaw;
-            o.size = d.size;
-            o.depth_m = d.depth_m;
-        }
-        msg.frame_utime = fr.utime;
-        msg.frame_seq = fr.seq;
-        msg.num = n;
-        msg.detections = out.data();
-        msg.utime = clock_wall_us();
-        msg.latency_ms = (float)((clock_mono_us() - fr.rx_mono) / 1000.0);
-        duet_detection_list_t_publish(lcm, BUS_CH_DETECTIONS, &msg);
-        frames++;
-        last_frame_mono = clock_mono_us();
+        // Live sources: the newest frame wins; files: every frame is processed.
+        if (kind == CONFIG_SOURCE_LCM || kind == CONFIG_SOURCE_V4L2)
+            pipe.submit(fr);
+        else
+            pipe.submit_wait(fr);
+        submitted++;
         hb.rx_messages = frames;
-        hb.rx_rejected = bad;
-        if (hb.state != DUET_HEARTBEAT_T_OK)
+        hb.rx_rejected = bad + pipe.failed();
+        if (frames > 0 && hb.state != DUET_HEARTBEAT_T_OK)
             bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_OK, "detecting");
-        if (print) {
-            std::printf("frame %lld: %d detections (pre %.1f infer %.1f post %.1f ms)\n", (long long)fr.seq, n, tm.pre_ms,
-                        tm.infer_ms, tm.post_ms);
-            for (int i = 0; i < n; i++) {
-                const detector_det_t &d = dets[(size_t)i];
-                std::printf("  %s %.2f px (%.1f, %.1f) %.1fx%.1f %.1f deg | base (%.4f, %.4f, %.4f) m yaw %.1f deg size %.1f mm\n",
-                            d.box.cls == 0 ? "bolt" : d.box.cls == 1 ? "nut" : "reference", d.box.score, d.box.cx, d.box.cy,
-                            d.box.w, d.box.h, d.box.angle * 180 / M_PI, d.xyz_base_left[0], d.xyz_base_left[1],
-                            d.xyz_base_left[2], d.yaw * 180 / M_PI, d.size * 1e3);
-            }
-            std::fflush(stdout);
-        }
         proc_watchdog();
-        if (max_frames > 0 && frames >= max_frames)
+        if (max_frames > 0 && submitted >= max_frames)
             break;
     }
+    pipe.drain();
     proc_stopping();
-    log_info("stopping: %lld frames, %lld rejected, %lld dropped (newer frame arrived)", (long long)frames,
-             (long long)bad, (long long)ls.dropped);
+    log_info("stopping: %lld frames, %lld rejected, %lld dropped (newer frame arrived)", (long long)frames.load(),
+             (long long)(bad + pipe.failed()), (long long)(ls.dropped + pipe.dropped()));
     bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_STOPPING, "stopping");
     if (ls.pending)
         duet_image_t_destroy(ls.pending);

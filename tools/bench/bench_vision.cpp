@@ -21,6 +21,7 @@
 #include <string>
 #include <sys/stat.h>
 #include <vector>
+#include <mutex>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -28,6 +29,7 @@
 
 #include "detector.h"
 #include "imgcodec.h"
+#include "pipeline.h"
 
 extern "C" {
 #include "common/config.h"
@@ -201,8 +203,60 @@ int main(int argc, char **argv)
         lat.push_back(now_ms() - a);
     }
     double wall = now_ms() - t0;
-    double fps = frames / (wall / 1000.0);
+    double fps_seq = frames / (wall / 1000.0);
     std::sort(lat.begin(), lat.end());
+
+    // duet-detector's own arrangement (vision/pipeline.h): this thread decodes frame
+    // k+1 while the worker detects and publishes frame k. No frame is skipped here.
+    double fps;
+    std::vector<double> plat;
+    {
+        std::mutex mu;
+        VisionPipeline pipe(det, DETECTOR_MAX_DET, [&](const VisionFrame &f, const detector_det_t *d, int n,
+                                                       const detector_timing_t &) {
+            duet_detection_list_t dl;
+            std::memset(&dl, 0, sizeof dl);
+            std::vector<duet_detection_t> o((size_t)n);
+            for (int i = 0; i < n; i++) {
+                std::memset(&o[(size_t)i], 0, sizeof o[0]);
+                o[(size_t)i].cls = (int8_t)d[i].box.cls;
+                o[(size_t)i].score = d[i].box.score;
+                o[(size_t)i].px_cx = d[i].box.cx;
+                o[(size_t)i].px_cy = d[i].box.cy;
+                for (int k = 0; k < 3; k++)
+                    o[(size_t)i].xyz_base_left[k] = d[i].xyz_base_left[k];
+                o[(size_t)i].yaw = d[i].yaw;
+                o[(size_t)i].size = d[i].size;
+            }
+            dl.frame_utime = f.utime;
+            dl.frame_seq = f.seq;
+            dl.num = n;
+            dl.detections = o.data();
+            duet_detection_list_t_publish(c.lcm, "DETECTIONS", &dl);
+            std::lock_guard<std::mutex> lk(mu);
+            plat.push_back(now_ms() - (double)f.rx_mono / 1000.0);
+        });
+        double p0 = now_ms();
+        VisionFrame vf;
+        for (int i = 0; i < frames; i++) {
+            const auto &w = wire[(size_t)i % wire.size()];
+            double a = now_ms();
+            duet_image_t msg;
+            if (duet_image_t_decode(w.data(), 0, (int)w.size(), &msg) < 0)
+                continue;
+            std::string why;
+            imgcodec_decode_frame(&msg, vf.bgr, vf.depth, why);
+            vf.utime = msg.utime;
+            vf.seq = msg.seq;
+            vf.rx_mono = (int64_t)(a * 1000.0);
+            duet_image_t_decode_cleanup(&msg);
+            pipe.submit_wait(vf);
+        }
+        pipe.drain();
+        fps = frames / ((now_ms() - p0) / 1000.0);
+        while (lcm_handle_timeout(c.lcm, 0) > 0) {}
+    }
+    std::sort(plat.begin(), plat.end());
     // Stage breakdown on one frame set.
     detector_timing_t tm_sum = {0, 0, 0};
     {
@@ -220,13 +274,16 @@ int main(int argc, char **argv)
     }
     std::printf("model %s, input %dx%d, %d threads; %zu distinct frames from %s\n", dp.model, dp.input_w, dp.input_h,
                 dp.threads, wire.size(), dir.c_str());
-    std::printf("duet-detector path (image_t decode + JPEG/PNG decode + pre + infer + post + publish): "
-                "%.1f FPS over %d frames; latency median %.1f ms p95 %.1f ms; stages pre %.2f infer %.2f post %.2f ms; "
-                "%.1f detections/frame\n",
-                fps, frames, lat[lat.size() / 2], lat[(size_t)(0.95 * (lat.size() - 1))], tm_sum.pre_ms, tm_sum.infer_ms,
-                tm_sum.post_ms, (double)c.ndet / (frames + 5));
+    std::printf("per frame: image_t decode + JPEG/PNG decode + pre + infer + post (3-D) + publish\n");
+    std::printf("  sequential, one thread: %.1f FPS over %d frames; latency median %.1f ms p95 %.1f ms; stages pre %.2f "
+                "infer %.2f post %.2f ms; %.1f detections/frame\n",
+                fps_seq, frames, lat[lat.size() / 2], lat[(size_t)(0.95 * (lat.size() - 1))], tm_sum.pre_ms,
+                tm_sum.infer_ms, tm_sum.post_ms, (double)c.ndet / (frames + 5));
+    std::printf("  duet-detector pipeline (decode || detect+publish): %.1f FPS; latency median %.1f ms p95 %.1f ms\n",
+                fps, plat.empty() ? NAN : plat[plat.size() / 2], plat.empty() ? NAN : plat[(size_t)(0.95 * (plat.size() - 1))]);
     detector_destroy(det);
     lcm_destroy(c.lcm);
+    std::fflush(stdout);
 
     // Baselines in the training venv.
     double ufps = NAN, ofps = NAN;
@@ -254,7 +311,9 @@ int main(int argc, char **argv)
             std::printf("note: the baseline script failed; see %s\n", out.c_str());
         }
     }
-    std::printf("BENCH vision fps=%.1f ultralytics_fps=%.1f ratio=%.2f ort_fps=%.1f latency_p50_ms=%.1f latency_p95_ms=%.1f\n",
-                fps, ufps, std::isnan(ufps) ? NAN : fps / ufps, ofps, lat[lat.size() / 2], lat[(size_t)(0.95 * (lat.size() - 1))]);
+    std::printf("BENCH vision fps=%.1f ultralytics_fps=%.1f ratio=%.2f ort_fps=%.1f fps_sequential=%.1f "
+                "latency_p50_ms=%.1f latency_p95_ms=%.1f\n",
+                fps, ufps, std::isnan(ufps) ? NAN : fps / ufps, ofps, fps_seq,
+                plat.empty() ? NAN : plat[plat.size() / 2], plat.empty() ? NAN : plat[(size_t)(0.95 * (plat.size() - 1))]);
     return 0;
 }
