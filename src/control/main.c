@@ -254,6 +254,20 @@ int main(int argc, char **argv)
         publish_out(lcm, &out);
         clock_rate_advance(&rate);
         log_changes(&out, prev_state, prev_safety);
+        {
+            /* Task events, one line each (counters from the planner). */
+            static int64_t seen_placed, seen_failed, seen_aborts;
+            const control_stats_t *cs = control_stats(ctl);
+            if (cs->placed != seen_placed)
+                log_info("placed an object (%" PRId64 " in total)", cs->placed);
+            if (cs->grasp_failures != seen_failed)
+                log_warn("grasp failed: the fingers closed on nothing (%" PRId64 " so far)", cs->grasp_failures);
+            if (cs->aborts != seen_aborts)
+                log_warn("pick aborted: target lost or timed out (%" PRId64 " so far)", cs->aborts);
+            seen_placed = cs->placed;
+            seen_failed = cs->grasp_failures;
+            seen_aborts = cs->aborts;
+        }
 
         int ok = out.status.arms[0].safety != 2 && out.status.arms[1].safety != 2;
         if (ok)
