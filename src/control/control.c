@@ -446,6 +446,12 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
             break;
         default: break;
         }
+        /* Over its part the arm hides it from the overhead camera: from within 6 cm
+         * (xy) in PICK_LOCK the track is latched, so the occlusion does not count as the
+         * part vanishing (a part really taken away then shows as a failed grasp). */
+        if (a->state == FSM_PICK_LOCK && a->event == FSM_EV_NONE &&
+            hypot(tool[i].t.x - a->target.x, tool[i].t.y - a->target.y) < 0.06)
+            alloc_hold(&c->alloc, a->object_id, 1);
         if (a->state == FSM_PICK || a->state == FSM_PICK_LOCK || a->state == FSM_GRIP) {
             c->hold_yaw[i] = a->target_yaw;
         } else if (c->in[i].have) {

@@ -107,12 +107,20 @@ static void feed(cell_t *c, int64_t n)
         s.fault_text = (char *)"";
         assert_int_equal(control_feed_arm_state(c->ctl, a, &s, c->t), CONTROL_OK);
     }
-    /* Camera at 20 FPS: parts on the table, 1 mm noise, 10 % of sightings missed. */
+    /* Camera at 20 FPS: parts on the table, 1 mm noise, 10 % of sightings missed, and a
+     * part under a gripper (within 5 cm, xy) hidden from the overhead camera. */
     if (n % 5 == 0) {
         duet_detection_t d[MAXP];
         int k = 0;
+        v3_t tw[2] = { tool_world(c, 0).t, tool_world(c, 1).t };
         for (int i = 0; i < c->nparts; i++) {
             if (c->parts[i].state != 0 || urand(0, 1) < 0.1)
+                continue;
+            int hidden = 0;
+            for (int a = 0; a < 2; a++)
+                if (hypot(tw[a].x - c->parts[i].xyz.x, tw[a].y - c->parts[i].xyz.y) < 0.05)
+                    hidden = 1;
+            if (hidden)
                 continue;
             memset(&d[k], 0, sizeof d[k]);
             d[k].cls = (int8_t)c->parts[i].cls;
