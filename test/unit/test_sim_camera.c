@@ -57,7 +57,7 @@ static void test_projection(void **state)
     world_params_t wp;
     world_params_default(&wp);
     world_t *w = world_create(&wp);
-    world_object_spec_t s = { WORLD_CLASS_NUT, 12, 0, p.x, p.y, 0.0 };
+    world_object_spec_t s = { WORLD_CLASS_NUT, 12, 0, p.x, p.y, 0.0, 0 };
     world_add_object(w, &s);
     world_settle(w, 0.2);
     assert_int_equal(sim_camera_render(c, w), 0);
