@@ -33,7 +33,7 @@ static void rest_drift(int auto_disable)
     int metric[4] = { 6, 8, 10, 12 };
     for (int i = 0; i < 10; i++) {
         world_object_spec_t s = { i % 2 ? WORLD_CLASS_NUT : WORLD_CLASS_BOLT, metric[i % 4], 0,
-                                  0.25 + 0.05 * (i % 5), 0.05 + 0.1 * (i / 5), 0.3 * i };
+                                  0.25 + 0.05 * (i % 5), 0.05 + 0.1 * (i / 5), 0.3 * i, 0 };
         assert_true(world_add_object(w, &s) >= 0);
     }
     world_settle(w, 1.0);
@@ -169,7 +169,7 @@ static void test_grasp_lift_release(void **state)
     (void)state;
     world_t *w = make_world();
     /* A nut in front of the left arm, fingers will close across its flats. */
-    world_object_spec_t s = { WORLD_CLASS_NUT, 10, 0, 0.35, 0.10, 0.0 };
+    world_object_spec_t s = { WORLD_CLASS_NUT, 10, 0, 0.35, 0.10, 0.0, 0 };
     int id = world_add_object(w, &s);
     assert_true(id >= 0);
     world_settle(w, 0.5);
@@ -227,7 +227,7 @@ static void test_grasp_sizes(void **state)
     int metric[4] = { 6, 8, 10, 12 };
     for (int k = 0; k < 8; k++) {
         world_t *w = make_world();
-        world_object_spec_t s = { k < 4 ? WORLD_CLASS_NUT : WORLD_CLASS_BOLT, metric[k % 4], 0, 0.35, 0.10, M3D_PI / 2 };
+        world_object_spec_t s = { k < 4 ? WORLD_CLASS_NUT : WORLD_CLASS_BOLT, metric[k % 4], 0, 0.35, 0.10, M3D_PI / 2, 0 };
         int id = world_add_object(w, &s);
         world_settle(w, 0.3);
         world_object_t o0;
@@ -259,8 +259,8 @@ static void test_bins(void **state)
     (void)state;
     world_t *w = make_world();
     const world_params_t *p = world_params(w);
-    world_object_spec_t n = { WORLD_CLASS_NUT, 8, 0, p->bin_center[0].x, p->bin_center[0].y, 0 };
-    world_object_spec_t b = { WORLD_CLASS_NUT, 8, 0, p->bin_center[1].x, p->bin_center[1].y, 0 };
+    world_object_spec_t n = { WORLD_CLASS_NUT, 8, 0, p->bin_center[0].x, p->bin_center[0].y, 0, 0 };
+    world_object_spec_t b = { WORLD_CLASS_NUT, 8, 0, p->bin_center[1].x, p->bin_center[1].y, 0, 0 };
     world_add_object(w, &n);
     world_add_object(w, &b);
     world_settle(w, 0.2);
