@@ -89,7 +89,7 @@ static const broken_case_t k_broken[] = {
     {"table_z = 0.0;", "table_z = 0.0; tabel_height = 1.0;", "unknown key cell.tabel_height", 0},
     {"rate_hz = 30.0;", "rate_hz = 30.0 30;", "syntax error", 0},
     {"level = \"info\"", "level = \"loud\"", "log.level: \"loud\" is not allowed", 0},
-    {"workspace_min = [-0.30, -0.45, 0.005];", "workspace_min = [-0.30, -0.45];", "limits.workspace_min: wrong type", 0},
+    {"workspace_min = [-0.30, -0.45, 0.002];", "workspace_min = [-0.30, -0.45];", "limits.workspace_min: wrong type", 0},
 };
 
 static int line_of(const char *text, const char *needle)
