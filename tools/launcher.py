@@ -46,9 +46,13 @@ class Proc:
         self.restarts = 0
         self.ready_event = threading.Event()
         self.next_start = 0.0
+        self.keep = None            # a file the process writes that a restart must keep
 
     def start(self):
         self.ready_event.clear()
+        if self.keep and os.path.exists(self.keep):
+            # A restart must not overwrite what the last run of this process recorded.
+            os.replace(self.keep, "%s.%d" % (self.keep, self.restarts))
         logf = open(self.log_path, "ab")
         self.popen = subprocess.Popen(self.argv, cwd=ROOT, stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, start_new_session=True)
@@ -117,10 +121,13 @@ def build_procs(args, run_dir):
         procs.append(Proc("duet-detector", [os.path.join(bin_dir, "duet-detector")] + cfg,
                           "ready duet-detector", run_dir))
     if exists("duet-control"):
-        ctl = [os.path.join(bin_dir, "duet-control")] + cfg
+        journal = os.path.join(run_dir, "duet-control.journal")
+        ctl = [os.path.join(bin_dir, "duet-control")] + cfg + ["--journal", journal]
         if args.mode:
             ctl += ["--mode", args.mode]
-        procs.append(Proc("duet-control", ctl, "ready duet-control", run_dir))
+        p = Proc("duet-control", ctl, "ready duet-control", run_dir)
+        p.keep = journal  # replay with: build/bin/duet-control --replay RUN/duet-control.journal
+        procs.append(p)
     return procs
 
 

@@ -2,14 +2,21 @@
  * runs control_step() at control.rate_hz and publishes ARM_TWIST_*, ARM_GRIPPER_* and
  * PLANNER_STATUS. Every decision is in control.c; this file only moves bytes.
  *
- *   duet-control [--config PATH]
+ *   duet-control [--config PATH] [--mode iapf|apf] [--journal FILE]
  *   duet-control [--config PATH] --replay LOGFILE
  *
- * --replay feeds the ARM_STATE_* and DETECTIONS events of an lcm-logger file, with their
- * log timestamps as receive times, ticking at the configured rate, publishes nothing,
- * and prints one line "replay ticks=... hash=..." (FNV-1a of every command): the same
- * log gives the same line.
- */
+ * --journal FILE records, as an LCM log, every input message with its monotonic
+ * receive time, a CONTROL_TICK event per tick (its time, and the wall clock stamped on
+ * the outputs: 8 bytes big-endian) and every command sent. Writes are buffered (stdio),
+ * outside control_step().
+ *
+ * --replay feeds a log's ARM_STATE_* and DETECTIONS events to the same planner and
+ * publishes nothing. A journal replays exactly: the ticks happen where they happened,
+ * and each recorded command is compared, byte for byte, with the one the replay
+ * computes ("replay ticks=... compared=... mismatches=0 ...", exit 1 on a mismatch).
+ * A plain lcm-logger log has no ticks: the replay then ticks at the configured rate on
+ * the log's timestamps, which is deterministic (the same log gives the same hash) but
+ * not the live run's timing. */
 #include <inttypes.h>
 #include <math.h>
 #include <stdio.h>
@@ -30,9 +37,12 @@
 static uint8_t g_buf_status[16384];
 static uint8_t g_buf_small[512];
 
+#define CH_TICK "CONTROL_TICK"
+
 typedef struct {
     control_t *ctl;
     bus_heartbeat_t *hb;
+    lcm_eventlog_t *journal;   /* --journal, NULL when off */
     log_limit_t lim[CONTROL_REJ_NKINDS];
     log_limit_t lim_decode;
 } app_t;
@@ -85,21 +95,55 @@ static void feed_raw(app_t *app, const char *channel, const void *data, int len,
     }
 }
 
-static void on_msg(const lcm_recv_buf_t *rbuf, const char *channel, void *user)
+static void journal_write(app_t *app, int64_t t_us, const char *channel, const void *data, int len)
 {
-    feed_raw((app_t *)user, channel, rbuf->data, (int)rbuf->data_size, clock_mono_us());
+    if (!app->journal)
+        return;
+    lcm_eventlog_event_t ev;
+    memset(&ev, 0, sizeof ev);
+    ev.timestamp = t_us;
+    ev.channellen = (int32_t)strlen(channel);
+    ev.channel = (char *)channel;
+    ev.datalen = len;
+    ev.data = (void *)data;
+    lcm_eventlog_write_event(app->journal, &ev);
 }
 
-static void publish_out(lcm_t *lcm, const control_out_t *out)
+static void on_msg(const lcm_recv_buf_t *rbuf, const char *channel, void *user)
+{
+    int64_t t = clock_mono_us();
+    journal_write((app_t *)user, t, channel, rbuf->data, (int)rbuf->data_size);
+    feed_raw((app_t *)user, channel, rbuf->data, (int)rbuf->data_size, t);
+}
+
+static void put_be64(uint8_t b[8], int64_t v)
+{
+    for (int i = 0; i < 8; i++)
+        b[i] = (uint8_t)((uint64_t)v >> (56 - 8 * i));
+}
+
+static int64_t get_be64(const uint8_t b[8])
+{
+    uint64_t v = 0;
+    for (int i = 0; i < 8; i++)
+        v = v << 8 | b[i];
+    return (int64_t)v;
+}
+
+static void publish_out(lcm_t *lcm, app_t *app, int64_t t_us, const control_out_t *out)
 {
     for (int i = 0; i < 2; i++) {
         int n = duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]);
-        if (n > 0)
+        if (n > 0) {
             lcm_publish(lcm, bus_ch_arm_twist(i), g_buf_small, (unsigned)n);
+            journal_write(app, t_us, bus_ch_arm_twist(i), g_buf_small, n);
+        }
         if (out->send_gripper[i]) {
             n = duet_gripper_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->gripper[i]);
-            if (n > 0)
+            if (n > 0) {
                 lcm_publish(lcm, bus_ch_arm_gripper(i), g_buf_small, (unsigned)n);
+                journal_write(app, t_us, bus_ch_arm_gripper(i), g_buf_small, n);
+            }
         }
     }
     if (out->send_status) {
@@ -137,57 +181,120 @@ static uint64_t fnv(uint64_t h, const void *p, size_t n)
     return h;
 }
 
-static int run_replay(control_t *ctl, const char *path)
+/* 1 if the log holds CONTROL_TICK events (a --journal file). */
+static int log_has_ticks(const char *path)
 {
     lcm_eventlog_t *log = lcm_eventlog_create(path, "r");
+    if (!log)
+        return 0;
+    int found = 0;
+    lcm_eventlog_event_t *ev;
+    while (!found && (ev = lcm_eventlog_read_next_event(log)) != NULL) {
+        found = strcmp(ev->channel, CH_TICK) == 0;
+        lcm_eventlog_free_event(ev);
+    }
+    lcm_eventlog_destroy(log);
+    return found;
+}
+
+static uint64_t hash_out(uint64_t h, const control_out_t *out)
+{
+    for (int i = 0; i < 2; i++) {
+        h = fnv(h, out->twist[i].linear, sizeof out->twist[i].linear);
+        h = fnv(h, out->twist[i].angular, sizeof out->twist[i].angular);
+        h = fnv(h, &out->gripper[i].position, sizeof out->gripper[i].position);
+    }
+    return h;
+}
+
+/* Compares a recorded command with the replay's: 1 same, 0 different, -1 not a command. */
+static int same_command(const lcm_eventlog_event_t *ev, const control_out_t *out)
+{
+    for (int i = 0; i < 2; i++) {
+        int n = -1;
+        if (strcmp(ev->channel, bus_ch_arm_twist(i)) == 0)
+            n = duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]);
+        else if (strcmp(ev->channel, bus_ch_arm_gripper(i)) == 0)
+            n = out->send_gripper[i] ? duet_gripper_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->gripper[i]) : 0;
+        else
+            continue;
+        return n == ev->datalen && memcmp(g_buf_small, ev->data, (size_t)n) == 0;
+    }
+    return -1;
+}
+
+static int run_replay(control_t *ctl, const char *path)
+{
+    int journal = log_has_ticks(path);
+    lcm_eventlog_t *log = lcm_eventlog_create(path, "r");
     if (!log) {
-        log_error("cannot open log %s", path);
+        log_error("cannot open log %s (check the path; any lcm-logger file or --journal file)", path);
         return 1;
     }
     app_t app;
     memset(&app, 0, sizeof app);
     app.ctl = ctl;
-    control_out_t out;
-    int64_t period = control_period_us(ctl), next = -1, ticks = 0;
+    static control_out_t out;
+    int64_t period = control_period_us(ctl), next = -1, ticks = 0, compared = 0, mismatches = 0;
+    int have_out = 0;
     uint64_t h = 1469598103934665603ULL;
     lcm_eventlog_event_t *ev;
     while ((ev = lcm_eventlog_read_next_event(log)) != NULL) {
         int64_t ts = ev->timestamp;
-        if (next < 0)
-            next = ts;
-        while (next <= ts) {
-            control_step(ctl, next, next, &out);
-            for (int i = 0; i < 2; i++) {
-                h = fnv(h, out.twist[i].linear, sizeof out.twist[i].linear);
-                h = fnv(h, out.twist[i].angular, sizeof out.twist[i].angular);
-                h = fnv(h, &out.gripper[i].position, sizeof out.gripper[i].position);
+        if (journal) {
+            /* Exactly as it ran: ticks where they were, inputs in their order. */
+            int same;
+            if (strcmp(ev->channel, CH_TICK) == 0 && ev->datalen == 8) {
+                control_step(ctl, ts, get_be64(ev->data), &out);
+                h = hash_out(h, &out);
+                ticks++;
+                have_out = 1;
+            } else if (have_out && (same = same_command(ev, &out)) >= 0) {
+                compared++;
+                if (!same && mismatches++ == 0)
+                    log_warn("replay differs from the recorded %s at tick %" PRId64, ev->channel, ticks);
+            } else {
+                feed_raw(&app, ev->channel, ev->data, ev->datalen, ts);
             }
-            next += period;
-            ticks++;
+        } else {
+            if (next < 0)
+                next = ts;
+            while (next <= ts) {
+                control_step(ctl, next, next, &out);
+                h = hash_out(h, &out);
+                next += period;
+                ticks++;
+            }
+            feed_raw(&app, ev->channel, ev->data, ev->datalen, ts);
         }
-        feed_raw(&app, ev->channel, ev->data, ev->datalen, ts);
         lcm_eventlog_free_event(ev);
     }
     lcm_eventlog_destroy(log);
     const control_stats_t *st = control_stats(ctl);
-    printf("replay ticks=%" PRId64 " placed=%" PRId64 " d_min_seen=%.4f hash=%016" PRIx64 "\n",
-           ticks, st->placed, st->d_min_seen, h);
-    return 0;
+    printf("replay %s ticks=%" PRId64 " compared=%" PRId64 " mismatches=%" PRId64 " placed=%" PRId64
+           " d_min_seen=%.4f hash=%016" PRIx64 "\n",
+           journal ? "journal" : "log", ticks, compared, mismatches, st->placed, st->d_min_seen, h);
+    return mismatches ? 1 : 0;
 }
 
 static void usage(void)
 {
-    fprintf(stderr, "usage: duet-control [--config PATH] [--replay LOGFILE]\n");
+    fprintf(stderr, "usage: duet-control [--config PATH] [--mode iapf|apf] [--journal FILE] | --replay LOGFILE\n");
 }
 
 int main(int argc, char **argv)
 {
-    const char *cfg_path = config_default_path(), *replay = NULL;
+    const char *cfg_path = config_default_path(), *replay = NULL, *journal = NULL, *mode = NULL;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--config") == 0 && i + 1 < argc) {
             cfg_path = argv[++i];
         } else if (strcmp(argv[i], "--replay") == 0 && i + 1 < argc) {
             replay = argv[++i];
+        } else if (strcmp(argv[i], "--journal") == 0 && i + 1 < argc) {
+            journal = argv[++i];
+        } else if (strcmp(argv[i], "--mode") == 0 && i + 1 < argc &&
+                   (!strcmp(argv[i + 1], "iapf") || !strcmp(argv[i + 1], "apf"))) {
+            mode = argv[++i];
         } else if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0) {
             usage();
             return 0;
@@ -199,6 +306,8 @@ int main(int argc, char **argv)
     log_init("duet-control", LOG_INFO);
     static duet_config_t cfg;
     config_load_or_exit(cfg_path, &cfg);
+    if (mode) /* the launcher's and bench's comparison switch; config stays the default */
+        cfg.control.mode = strcmp(mode, "apf") == 0 ? CONFIG_MODE_APF : CONFIG_MODE_IAPF;
     char err[256];
     control_t *ctl = control_create(&cfg, err, sizeof err);
     if (!ctl) {
@@ -222,6 +331,16 @@ int main(int argc, char **argv)
     static app_t app;
     app.ctl = ctl;
     app.hb = &hb;
+    if (journal) {
+        app.journal = lcm_eventlog_create(journal, "w");
+        if (!app.journal) {
+            log_error("cannot write the journal %s (check the directory exists and is writable)", journal);
+            lcm_destroy(lcm);
+            control_destroy(ctl);
+            return 1;
+        }
+        log_info("journal: recording inputs, ticks and commands to %s", journal);
+    }
     lcm_subscription_t *subs[3];
     subs[0] = lcm_subscribe(lcm, bus_ch_arm_state(0), on_msg, &app);
     subs[1] = lcm_subscribe(lcm, bus_ch_arm_state(1), on_msg, &app);
@@ -248,10 +367,16 @@ int main(int argc, char **argv)
         if (proc_should_stop())
             break;
         int64_t t0 = clock_mono_us();
-        control_step(ctl, t0, clock_wall_us(), &out);
+        int64_t utime = clock_wall_us();
+        control_step(ctl, t0, utime, &out);
         int64_t t1 = clock_mono_us();
         out.status.tick_us = (float)(t1 - t0);
-        publish_out(lcm, &out);
+        if (app.journal) {
+            uint8_t tick[8];
+            put_be64(tick, utime);
+            journal_write(&app, t0, CH_TICK, tick, 8);
+        }
+        publish_out(lcm, &app, t0, &out);
         clock_rate_advance(&rate);
         log_changes(&out, prev_state, prev_safety);
         {
@@ -301,6 +426,8 @@ int main(int argc, char **argv)
             lcm_unsubscribe(lcm, subs[i]);
     lcm_destroy(lcm);
     control_destroy(ctl);
+    if (app.journal)
+        lcm_eventlog_destroy(app.journal);
     log_info("stopped");
     return 0;
 }

@@ -183,6 +183,19 @@ int harness_saw_line(harness_proc_t *p, const char *text)
     return seen;
 }
 
+int harness_line_with(harness_proc_t *p, const char *text, char *out, int len)
+{
+    int rc = -1;
+    pthread_mutex_lock(&p->mu);
+    for (int i = 0; i < p->nlines && rc < 0; i++)
+        if (strstr(p->lines[i], text)) {
+            snprintf(out, (size_t)len, "%s", p->lines[i]);
+            rc = 0;
+        }
+    pthread_mutex_unlock(&p->mu);
+    return rc;
+}
+
 void harness_signal(harness_proc_t *p, int sig)
 {
     if (p && !p->exited)

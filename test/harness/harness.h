@@ -22,6 +22,8 @@ harness_proc_t *harness_spawn(const char *const argv[], const char *ready, int64
 int  harness_wait_line(harness_proc_t *p, const char *text, int64_t timeout_us);
 /* 1 if any line so far contains text. */
 int  harness_saw_line(harness_proc_t *p, const char *text);
+/* Copies the first line containing text into out (len bytes); returns 0, or -1. */
+int  harness_line_with(harness_proc_t *p, const char *text, char *out, int len);
 /* Sends sig. */
 void harness_signal(harness_proc_t *p, int sig);
 /* Waits for exit up to timeout_us; returns the exit status (0-255), 128+signal, or

@@ -305,7 +305,7 @@ static void test_replay_deterministic(void **st)
         assert_int_equal(pclose(f), 0);
         fprintf(stderr, "replay %d: %s", r, lines[r]);
     }
-    assert_true(strncmp(lines[0], "replay ticks=599 ", 17) == 0);
+    assert_true(strncmp(lines[0], "replay log ticks=599 ", 21) == 0);
     assert_string_equal(lines[0], lines[1]);
 }
 
