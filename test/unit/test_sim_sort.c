@@ -135,8 +135,12 @@ static void test_sort_two(void **state)
     char err[256];
     assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
     /* One nut and one bolt well apart (a near-goal conflict is the planner's job). */
-    scenario_t sc = { "two", 2,
-                      { { WORLD_CLASS_NUT, 10, 0, 0.30, 0.10, 0.2 }, { WORLD_CLASS_BOLT, 10, 0.035, 0.46, 0.22, 1.0 } } };
+    static scenario_t sc; /* zeroed: not a resumed run */
+    snprintf(sc.name, sizeof sc.name, "two");
+    sc.n = 2;
+    sc.obj[0] = (world_object_spec_t){ .cls = WORLD_CLASS_NUT, .metric = 10, .x = 0.30, .y = 0.10, .yaw = 0.2 };
+    sc.obj[1] = (world_object_spec_t){ .cls = WORLD_CLASS_BOLT, .metric = 10, .length = 0.035, .x = 0.46, .y = 0.22,
+                                       .yaw = 1.0 };
     assert_int_equal(simloop_init(&sim, &cfg, &sc, 0, err, sizeof err), 0);
     assert_false(simloop_all_sorted(&sim));
     /* Nut (object 0) with the left arm, then the bolt (1) with the right arm, one
