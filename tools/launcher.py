@@ -236,11 +236,19 @@ def supervise(args, procs, run_dir):
         time.sleep(0.01)
     if tty:
         sys.stdout.write("\n")
+    rc = shutdown(procs, rc)
+    # duet-sim's own last line is the authoritative result (the bus may lag behind).
+    result = ""
+    if final is not None and os.path.exists(final.log_path):
+        lines = [l for l in open(final.log_path, errors="replace") if l.startswith("duet-sim: result=")]
+        result = lines[-1].strip() if lines else ""
     t = progress.truth
-    if t is not None:
-        print("summary: sorted %d remaining %d contacts %d min d %.3f m elapsed %.1f s" %
-              (t.sorted, t.remaining, t.contacts, t.d_min, time.monotonic() - t0))
-    return shutdown(procs, rc)
+    if result:
+        print("summary: %s (elapsed %.1f s)" % (result[len("duet-sim: "):], time.monotonic() - t0))
+    elif t is not None:
+        print("summary: sorted %d remaining %d contacts %d elapsed %.1f s" %
+              (t.sorted, t.remaining, t.contacts, time.monotonic() - t0))
+    return rc
 
 
 def shutdown(procs, rc):
