@@ -21,7 +21,7 @@ void safety_defaults(safety_params_t *p)
     p->retreat_speed = 0.05;
     p->state_max_age = 0.1;   /* 5 feedback periods at 50 Hz */
     p->det_max_age = 1.0;     /* 20 frames at 20 FPS */
-    p->ws_min = v3(-0.30, -0.45, 0.005);
+    p->ws_min = v3(-0.30, -0.45, 0.002);
     p->ws_max = v3(1.06, 0.45, 0.60);
     p->ws_horizon = 0.25;
     p->joint_margin = 0.15;   /* rad, ~9 deg before the user-guide limits */
