@@ -210,6 +210,27 @@ int scenario_load(const char *path, scenario_t *out, char *err, int err_len)
         int grasped = 0;
         if (config_setting_lookup_int(e, "grasped", &grasped) == CONFIG_TRUE)
             o->times_grasped = grasped >= 0 && grasped < 1000 ? grasped : 0;
+        const char *held = NULL;
+        config_setting_t *hp = config_setting_get_member(e, "held_pose");
+        if (config_setting_lookup_string(e, "held", &held) == CONFIG_TRUE) {
+            int arm = !strcmp(held, "left") ? 0 : (!strcmp(held, "right") ? 1 : -1);
+            if (arm < 0 || !hp || config_setting_length(hp) != 6) {
+                snprintf(err, (size_t)err_len, "%s:%d: held must be \"left\" or \"right\" with held_pose = [6]",
+                         path, line);
+                goto done;
+            }
+            double h[6];
+            for (int k = 0; k < 6; k++) {
+                h[k] = config_setting_get_float_elem(hp, k);
+                if (!isfinite(h[k]) || fabs(h[k]) > 360.0) {
+                    snprintf(err, (size_t)err_len, "%s:%d: held_pose values out of range", path, line);
+                    goto done;
+                }
+            }
+            const double d2r = M3D_PI / 180.0;
+            out->held[i] = 1 + arm;
+            out->held_pose[i] = tf_from_xyz_euler(v3(h[0], h[1], h[2]), v3(h[3] * d2r, h[4] * d2r, h[5] * d2r));
+        }
     }
     out->n = n;
     config_setting_t *res = config_lookup(&c, "resume");
@@ -239,6 +260,12 @@ int scenario_load(const char *path, scenario_t *out, char *err, int err_len)
                 }
                 out->q0[a][j] = v;
             }
+        }
+        const char *gn[WORLD_NARMS] = {"grip_left", "grip_right"};
+        for (int a = 0; a < WORLD_NARMS; a++) {
+            double g = 0;
+            if (config_setting_lookup_float(res, gn[a], &g) == CONFIG_TRUE && g >= 0 && g <= 1)
+                out->grip[a] = g;
         }
         out->resume = 1;
         out->t0 = t0;

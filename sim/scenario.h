@@ -32,6 +32,9 @@ typedef struct {
     double t0;                          /* s of sim time at the checkpoint */
     int    contacts0;                   /* arm-arm collisions before it */
     double q0[WORLD_NARMS][KIN_NJ];     /* rad */
+    double grip[WORLD_NARMS];           /* gripper positions, 0 open .. 1 closed */
+    int    held[WORLD_MAX_OBJECTS];     /* 0 on the table, 1 + arm when in a gripper */
+    tf_t   held_pose[WORLD_MAX_OBJECTS];/* world pose of a held part */
 } scenario_t;
 
 typedef struct {
@@ -52,7 +55,9 @@ void scenario_region_default(scenario_region_t *r);
 
 /* Loads a scenario file (or a checkpoint: an optional
  *   resume = { time_s = 12.3; contacts = 0; q_left = [6 rad]; q_right = [6 rad]; };
- * and per object an optional grasped = N, the times it was lifted).
+ * with grip_left / grip_right gripper positions; per object an optional grasped = N,
+ * the times it was lifted, and for a part in a gripper held = "left"|"right" with
+ * held_pose = [x, y, z m, rx, ry, rz deg]).
  * Returns 0, or -1 with "file:line: problem" in err. */
 int  scenario_load(const char *path, scenario_t *out, char *err, int err_len);
 /* n random parts (n <= WORLD_MAX_OBJECTS) from seed. Returns 0, or -1 when n is out

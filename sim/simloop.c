@@ -27,12 +27,20 @@ int simloop_init(simloop_t *s, const duet_config_t *cfg, const scenario_t *sc, i
         snprintf(err, (size_t)err_len, "scenario %s: a part could not be placed", sc->name);
         goto fail;
     }
+    for (int i = 0; sc && sc->resume && i < sc->n; i++)
+        if (sc->held[i] > 0 &&
+            world_attach_object(s->world, sc->held[i] - 1, i, sc->held_pose[i], sc->grip[sc->held[i] - 1]) != 0) {
+            snprintf(err, (size_t)err_len, "checkpoint: part %d cannot be put back in its gripper", i);
+            goto fail;
+        }
     s->settle_s = 0.5;
     world_settle(s->world, s->settle_s);
     for (int a = 0; a < WORLD_NARMS; a++) {
         double q[KIN_NJ];
         world_joint_state(s->world, a, q, NULL);
         arm_fw_init(&s->fw[a], &s->cell.fw[a], q);
+        if (sc && sc->resume)
+            s->fw[a].grip_target = sc->grip[a]; /* a closed gripper stays closed */
         s->stopped_us[a] = 0;
     }
     if (with_camera && cfg->sim.camera_hz > 0) {
@@ -80,10 +88,18 @@ int simloop_checkpoint(const simloop_t *s, const char *path)
         fprintf(f, "  { class = \"%s\"; size = %d; ", o.cls == WORLD_CLASS_NUT ? "nut" : "bolt", o.metric);
         if (o.cls == WORLD_CLASS_BOLT)
             fprintf(f, "length = %.4f; ", o.length);
-        fprintf(f, "pose = [%.5f, %.5f, %.3f]; grasped = %d; }%s\n", o.pose.t.x, o.pose.t.y, yaw,
-                o.times_grasped, i + 1 < n ? "," : "");
+        fprintf(f, "pose = [%.5f, %.5f, %.3f]; grasped = %d;", o.pose.t.x, o.pose.t.y, yaw, o.times_grasped);
+        if (o.state == WORLD_GRASPED && o.grasped_by >= 0) {
+            v3_t e = m3_to_euler(o.pose.R);
+            fprintf(f, " held = \"%s\"; held_pose = [%.6f, %.6f, %.6f, %.4f, %.4f, %.4f];",
+                    o.grasped_by ? "right" : "left", o.pose.t.x, o.pose.t.y, o.pose.t.z, e.x * 180 / M3D_PI,
+                    e.y * 180 / M3D_PI, e.z * 180 / M3D_PI);
+        }
+        fprintf(f, " }%s\n", i + 1 < n ? "," : "");
     }
     fprintf(f, ");\nresume = {\n  time_s = %.6f;\n  contacts = %d;\n", simloop_time(s), simloop_contacts(s));
+    fprintf(f, "  grip_left = %.6f;\n  grip_right = %.6f;\n", world_gripper_position(s->world, 0),
+            world_gripper_position(s->world, 1));
     for (int a = 0; a < WORLD_NARMS; a++) {
         double q[KIN_NJ];
         world_joint_state(s->world, a, q, NULL);

@@ -584,6 +584,28 @@ void world_set_joint_velocity(world_t *w, int arm, const double qd[KIN_NJ])
         dJointSetHingeParam(w->arm[arm].hinge[k], dParamVel, isfinite(qd[k]) ? qd[k] : 0.0);
 }
 
+int world_attach_object(world_t *w, int arm, int obj, tf_t pose, double position)
+{
+    if (!w || arm < 0 || arm >= WORLD_NARMS || obj < 0 || obj >= w->nobj || !isfinite(position) ||
+        w->arm[arm].grasped >= 0 || w->obj[obj].weld)
+        return -1;
+    arm_t *A = &w->arm[arm];
+    object_t *o = &w->obj[obj];
+    position = position < 0 ? 0 : (position > 1 ? 1 : position);
+    A->gap = A->gap_target = (1.0 - position) * w->p.gripper_stroke;
+    place_fingers(w, arm);
+    body_set_tf(o->body, tf_mul(pose, tf_inverse(o->body_from_render)));
+    dBodySetLinearVel(o->body, 0, 0, 0);
+    dBodySetAngularVel(o->body, 0, 0, 0);
+    dBodyEnable(o->body);
+    o->weld = dJointCreateFixed(w->world, 0);
+    dJointAttach(o->weld, o->body, A->body[KIN_NJ - 1]);
+    dJointSetFixed(o->weld);
+    o->pub.grasped_by = arm;
+    A->grasped = obj;
+    return 0;
+}
+
 void world_set_gripper(world_t *w, int arm, double position, double speed)
 {
     if (!w || arm < 0 || arm >= WORLD_NARMS || !isfinite(position) || !isfinite(speed))

@@ -133,6 +133,11 @@ void   world_joint_state(const world_t *w, int arm, double q[KIN_NJ], double qd[
 double world_gripper_position(const world_t *w, int arm);
 /* The object welded in arm's gripper, or -1. */
 int    world_grasped_object(const world_t *w, int arm);
+/* Puts object obj at pose (world_from_object, world_object_t conventions) welded in
+ * arm's gripper with the fingers at gripper position (0 open .. 1 closed): how a
+ * resumed run gets back a part that was held at the checkpoint. The grasp count is not
+ * changed. Returns 0, or -1 (bad index, the gripper already holds a part). */
+int    world_attach_object(world_t *w, int arm, int obj, tf_t pose, double position);
 /* Pose of link `link` (1..6) of `arm` in world, from the physics. */
 tf_t   world_link_pose(const world_t *w, int arm, int link);
 

@@ -101,11 +101,50 @@ static void test_grasp_count_and_bins(void **state)
     assert_non_null(strstr(err, "resume.q_left must hold 6 joint angles"));
 }
 
+static void test_held_part_stays_held(void **state)
+{
+    (void)state;
+    char err[512], path[512];
+    snprintf(path, sizeof path, "%s/ck3.conf", harness_tmpdir());
+    static scenario_t one;
+    memset(&one, 0, sizeof one);
+    one.n = 1;
+    one.obj[0] = (world_object_spec_t){ .cls = WORLD_CLASS_NUT, .metric = 10, .x = 0.30, .y = 0.10 };
+    assert_int_equal(simloop_init(&g_a, &g_cfg, &one, 0, err, sizeof err), 0);
+    /* Put the nut in the left gripper where the tool is, lift for 0.5 s. */
+    tf_t tool = tf_mul(g_a.cell.world.world_from_base[0], g_a.fw[0].tool);
+    assert_int_equal(world_attach_object(g_a.world, 0, 0, tool, 0.8), 0);
+    assert_int_equal(world_attach_object(g_a.world, 0, 0, tool, 0.8), -1); /* one part per gripper */
+    g_a.fw[0].grip_target = 0.8;
+    arm_fw_twist(&g_a.fw[0], v3(0, 0, 0.05), v3(0, 0, 0));
+    for (int i = 0; i < 500; i++)
+        simloop_step(&g_a);
+    world_object_t before;
+    world_object(g_a.world, 0, &before);
+    assert_int_equal(before.state, WORLD_GRASPED);
+    assert_int_equal(simloop_checkpoint(&g_a, path), 0);
+    assert_int_equal(scenario_load(path, &g_back, err, sizeof err), 0);
+    assert_int_equal(g_back.held[0], 1);
+    assert_int_equal(simloop_init(&g_b, &g_cfg, &g_back, 0, err, sizeof err), 0);
+    for (int i = 0; i < 1000; i++)  /* a second of the resumed run: still held */
+        simloop_step(&g_b);
+    world_object_t after;
+    world_object(g_b.world, 0, &after);
+    fprintf(stderr, "  held part moved %.2f mm across the restart\n", 1e3 * v3_dist(before.pose.t, after.pose.t));
+    assert_int_equal(after.state, WORLD_GRASPED);
+    assert_int_equal(after.grasped_by, 0);
+    assert_int_equal(after.times_grasped, before.times_grasped);
+    assert_true(v3_dist(before.pose.t, after.pose.t) < 0.005);
+    simloop_free(&g_a);
+    simloop_free(&g_b);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_round_trip),
         cmocka_unit_test(test_grasp_count_and_bins),
+        cmocka_unit_test(test_held_part_stays_held),
     };
     return cmocka_run_group_tests_name("sim_checkpoint", tests, NULL, NULL);
 }
