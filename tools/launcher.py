@@ -12,6 +12,7 @@ start.
 """
 
 import argparse
+import ctypes
 import os
 import select
 import signal
@@ -25,6 +26,15 @@ sys.path.insert(0, os.path.join(ROOT, "build", "lcmtypes", "python"))
 
 STATE_NAMES = ["IDLE", "PICK", "PICK_LOCK", "GRIP", "PLACE", "PLACE_LOCK", "UNGRIP", "DONE"]
 BACKOFF_MIN_S, BACKOFF_MAX_S, HEALTHY_RESET_S = 0.010, 1.0, 10.0
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _die_with_launcher():
+    """In the child: a SIGTERM when the launcher dies, even by SIGKILL (no orphans)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
 
 
 def log(msg):
@@ -55,7 +65,8 @@ class Proc:
             os.replace(self.keep, "%s.%d" % (self.keep, self.restarts))
         logf = open(self.log_path, "ab")
         self.popen = subprocess.Popen(self.argv, cwd=ROOT, stdout=subprocess.PIPE,
-                                      stderr=subprocess.STDOUT, start_new_session=True)
+                                      stderr=subprocess.STDOUT, start_new_session=True,
+                                      preexec_fn=_die_with_launcher)
         self.started_at = time.monotonic()
         threading.Thread(target=self._pump, args=(self.popen, logf), daemon=True).start()
 
