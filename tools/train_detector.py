@@ -234,6 +234,8 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--reuse-tiles", action="store_true", help="keep the crops of an earlier run")
     ap.add_argument("--init", default="", help="start from these weights (.pt) instead of the yaml")
+    ap.add_argument("--lr0", type=float, default=0.0, help="AdamW learning rate (0: ultralytics' auto choice)")
+    ap.add_argument("--mosaic", type=float, default=1.0)
     args = ap.parse_args()
     args.workdir = os.path.abspath(args.workdir)
     args.out = os.path.abspath(args.out)
@@ -281,7 +283,8 @@ def main():
     data_yaml, ntrain, nval = write_data_yaml(args.workdir, data_dirs, args.val_frac, args.seed)
     sample = list_images(data_dirs[0])
 
-    card = {"ultralytics": ultralytics.__version__, "torch": torch.__version__,
+    card = {"init": args.init, "lr0": args.lr0, "time_limit_min": args.time_limit_min,
+            "ultralytics": ultralytics.__version__, "torch": torch.__version__,
             "train_images": ntrain, "val_images": nval, "data": args.data, "photos": args.photos,
             "width": args.width, "reg_max": args.reg_max, "imgsz": args.imgsz, "tile": args.tile}
     if args.export_only:
@@ -303,7 +306,8 @@ def main():
                     # Geometry: the camera is fixed and parts lie flat, so no perspective or
                     # shear; small scale jitter (sizes in pixels carry the part size).
                     degrees=0.0, scale=0.1, translate=0.1, shear=0.0, perspective=0.0,
-                    flipud=0.5, fliplr=0.5, mosaic=1.0, close_mosaic=1, mixup=0.0,
+                    flipud=0.5, fliplr=0.5, mosaic=args.mosaic, close_mosaic=1, mixup=0.0,
+                    **({"optimizer": "AdamW", "lr0": args.lr0} if args.lr0 > 0 else {}),
                     # Short CPU runs: warm up over ~100 steps, not 3 epochs.
                     warmup_epochs=0.3,
                     # nbs = batch: one optimizer step per batch (ultralytics' default

@@ -300,6 +300,20 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
     double zs;
     if (vgeom_depth_robust(depth, w, h, depth_stride, &ob, cls, p->depth_scale, &zs) != 0)
         return;
+    if (cls == VGEOM_NUT && p->refine && gray && zs > 0.05) {
+        // Off the optical axis the camera sees a nut's side faces too: its top face
+        // (whose outline the hexagon fit wants) is displaced from the box centre
+        // (the whole nut's) radially by the perspective of its height. Fit there.
+        double side = 0.5 * (box->w + box->h);
+        double zc = zs + vgeom_center_offset(cls, vgeom_size(vgeom_size_px(cls, box->w, box->h), p->fx, zs));
+        double k = zc / zs;
+        double ut = p->cx + (box->cx - p->cx) * k, vt = p->cy + (box->cy - p->cy) * k;
+        double a;
+        if (vgeom_nut_angle(gray, w, h, gray_stride, ut, vt, side * k, &a) == 0) {
+            out->angle_img = vgeom_wrap_period(a, period);
+            out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, period);
+        }
+    }
     out->has_3d = 1;
     out->depth_m = (float)zs;
     double side_px = vgeom_size_px(cls, box->w, box->h);

@@ -229,8 +229,27 @@ int main(int argc, char **argv)
             if (c < 0 || c > 2)
                 continue;
             scored[c].push_back({d.box.score, best >= 0});
-            if (best < 0)
+            if (best < 0) {
+                if (std::getenv("EVAL_DEBUG") && d.box.score >= op_thr[c]) {
+                    // What the false positive is next to.
+                    int nk = -1;
+                    double nd = 1e9, niou = 0;
+                    for (size_t k = 0; k < truth.size(); k++) {
+                        double dd = std::hypot(truth[k].u - d.box.cx, truth[k].v - d.box.cy);
+                        if (dd < nd) {
+                            nd = dd;
+                            nk = (int)k;
+                            niou = iou(r, truth[k].rect);
+                        }
+                    }
+                    std::printf("%s FP %s score %.2f at (%.0f, %.0f) %.0fx%.0f: nearest truth %s M%d at %.1f px, IoU %.2f, vis %.2f%s\n",
+                                name, c == 0 ? "bolt" : c == 1 ? "nut" : "reference", d.box.score, d.box.cx, d.box.cy, d.box.w,
+                                d.box.h, nk >= 0 ? (truth[(size_t)nk].cls == 0 ? "bolt" : truth[(size_t)nk].cls == 1 ? "nut" : "ref") : "-",
+                                nk >= 0 ? truth[(size_t)nk].metric : 0, nd, niou, nk >= 0 ? truth[(size_t)nk].vis : 0,
+                                nk >= 0 && truth[(size_t)nk].used ? " (already matched)" : "");
+                }
                 continue;
+            }
             Truth &t = truth[(size_t)best];
             t.used = true;
             if (c == VGEOM_REFERENCE || !d.has_3d || d.box.score < op_thr[c])
@@ -255,8 +274,17 @@ int main(int argc, char **argv)
         return 2;
     }
     double ap[3];
-    for (int c = 0; c < 3; c++)
+    for (int c = 0; c < 3; c++) {
+        // Precision and recall at the operating threshold.
+        int tp = 0, fp = 0;
+        for (const Scored &x : scored[c])
+            if (x.score >= op_thr[c])
+                (x.tp ? tp : fp)++;
+        std::printf("%-9s at score >= %.2f: precision %.4f recall %.4f (tp %d, fp %d, missed %d)\n",
+                    c == 0 ? "bolt" : c == 1 ? "nut" : "reference", op_thr[c], tp + fp ? (double)tp / (tp + fp) : 0.0,
+                    npos[c] ? (double)tp / npos[c] : 0.0, tp, fp, npos[c] - tp);
         ap[c] = average_precision(scored[c], npos[c]);
+    }
     std::printf("images %d, objects bolt %d nut %d reference %d; per image %.1f ms median (pre+infer+post)\n", images,
                 npos[0], npos[1], npos[2], infer.pct(0.5));
     std::printf("AP50: bolt %.4f  nut %.4f  reference %.4f\n", ap[0], ap[1], ap[2]);
