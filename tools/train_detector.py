@@ -297,7 +297,7 @@ def main():
             model = YOLO(yml, task="obb")
         t0 = time.time()
         model.train(data=data_yaml, epochs=args.epochs, imgsz=args.imgsz, batch=args.batch,
-                    device="cpu", workers=0, pretrained=False, amp=False, plots=False,
+                    device="cpu", workers=0, pretrained=(args.init or False), amp=False, plots=False,
                     project=args.workdir, name="run", exist_ok=True, seed=args.seed,
                     # A time bound makes ultralytics fit the epoch count (and the LR
                     # schedule) to it after the first epoch; 0 = train --epochs.
