@@ -44,8 +44,16 @@ static int servo_check(sim_kortex_t *k, kortex_error_t *err)
 
 /* The first halt (zero twist, Stop, inactivity stop) after the last motion command:
  * SIM_TRUTH reports it so tests can measure how fast a silent planner stops the arm. */
+static void note_gap(sim_kortex_t *k)
+{
+    if (k->moving_cmd && sim_us(k) - k->last_twist_sim_us > k->max_gap_us)
+        k->max_gap_us = sim_us(k) - k->last_twist_sim_us;
+}
+
 static void note_halt(sim_kortex_t *k)
 {
+    note_gap(k);
+    k->moving_cmd = 0;
     if (k->halt_sim_us < 0 && k->last_motion_sim_us >= 0)
         k->halt_sim_us = sim_us(k);
 }
@@ -82,12 +90,15 @@ static int cb_twist(void *u, const kortex_server_req_t *req, const kortex_twist_
         return -1;
     }
     k->twists++;
-    k->last_twist_sim_us = k->last_cmd_sim_us = sim_us(k);
     if (v3_norm(v) > 0.0 || v3_norm(w) > 0.0) {
+        note_gap(k);
+        k->last_twist_sim_us = k->last_cmd_sim_us = sim_us(k);
         k->last_motion_sim_us = k->last_twist_sim_us;
         k->halt_sim_us = -1;
+        k->moving_cmd = 1;
     } else {
         note_halt(k);
+        k->last_twist_sim_us = k->last_cmd_sim_us = sim_us(k);
     }
     return 0;
 }

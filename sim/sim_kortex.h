@@ -38,6 +38,9 @@ typedef struct {
     int64_t   last_cmd_sim_us;   /* any accepted motion/gripper command */
     int64_t   last_motion_sim_us;/* sim time of the last non-zero twist, -1 never */
     int64_t   halt_sim_us;       /* first zero twist, Stop or inactivity stop after it, -1 none */
+    int64_t   max_gap_us;        /* longest time a non-zero twist ran without a newer command
+                                    or a halt (us of sim time): what a deadman must bound */
+    int       moving_cmd;        /* the last command was a non-zero twist */
     int64_t   twists, refused;
     double    sim_time;          /* s, kept current by the owner */
 } sim_kortex_t;

@@ -69,6 +69,19 @@ static int parse_double(const char *s, double lo, double hi, double *out)
     return 0;
 }
 
+static void publish_truth(lcm_t *lcm, simloop_t *sim, const sim_kortex_t kx[WORLD_NARMS])
+{
+    duet_sim_truth_t tr;
+    int64_t last[WORLD_NARMS] = { kx[0].last_twist_sim_us, kx[1].last_twist_sim_us };
+    simloop_truth(sim, clock_wall_us(), last, &tr);
+    for (int a = 0; a < WORLD_NARMS; a++) {
+        tr.last_motion_sim_us[a] = kx[a].last_motion_sim_us;
+        tr.halt_sim_us[a] = kx[a].halt_sim_us;
+        tr.max_cmd_gap_us[a] = kx[a].max_gap_us;
+    }
+    duet_sim_truth_t_publish(lcm, BUS_CH_SIM_TRUTH, &tr);
+}
+
 int main(int argc, char **argv)
 {
     const char *config_path = NULL, *scenario_path = NULL, *cred_path = NULL, *export_dir = NULL;
@@ -252,14 +265,7 @@ int main(int argc, char **argv)
                 frames++;
             if (t + 1e-9 >= next_truth) {
                 next_truth += truth_period;
-                duet_sim_truth_t tr;
-                int64_t last[WORLD_NARMS] = { kx[0].last_twist_sim_us, kx[1].last_twist_sim_us };
-                simloop_truth(&sim, clock_wall_us(), last, &tr);
-                for (int a = 0; a < WORLD_NARMS; a++) {
-                    tr.last_motion_sim_us[a] = kx[a].last_motion_sim_us;
-                    tr.halt_sim_us[a] = kx[a].halt_sim_us;
-                }
-                duet_sim_truth_t_publish(lcm, BUS_CH_SIM_TRUTH, &tr);
+                publish_truth(lcm, &sim, kx);
             }
             if (speed <= 0 && (i % 5) == 4)
                 for (int a = 0; a < WORLD_NARMS; a++)
@@ -308,6 +314,7 @@ int main(int argc, char **argv)
     }
 
     sim_camera_flush(sim.cam);
+    publish_truth(lcm, &sim, kx); /* the final state, so listeners see how the run ended */
     double t = simloop_time(&sim);
     double wall = (double)(clock_mono_us() - start_us) * 1e-6;
     int sorted, remaining;

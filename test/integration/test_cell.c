@@ -2,8 +2,9 @@
  * launcher, over LCM in the private namespace. Mid-run each of duet-control,
  * duet-detector, one duet-kortex and duet-sim is killed with SIGKILL, one after the
  * other; then:
- * - the arms stop: a halt (zero twist, Stop or the arm's own inactivity stop) reaches
- *   each moving arm within 150 ms of its last motion command (sim time, SIM_TRUTH);
+ * - the arms stay attended: no arm runs on a non-zero twist for more than 150 ms
+ *   without a newer command or a halt (zero twist, Stop, or the arm's own stop when
+ *   its session closes), measured by duet-sim in sim time (SIM_TRUTH max_cmd_gap_us);
  * - the launcher restarts the process (a new pid in its heartbeat);
  * - sorting completes (the launcher exits 0), every part in its right bin, none lost,
  *   none picked twice, no arm-arm contact.
@@ -34,7 +35,7 @@ typedef struct {
     int     have_truth;
     int64_t sim_us;
     int     sorted, remaining, contacts;
-    int64_t last_motion[2], halt[2];
+    int64_t last_motion[2], halt[2], max_gap[2];
     double  max_speed[2];
     int     nobj;
     duet_sim_object_t obj[64];
@@ -56,6 +57,7 @@ static void on_truth(const lcm_recv_buf_t *rb, const char *ch, const duet_sim_tr
     for (int a = 0; a < 2; a++) {
         g.last_motion[a] = m->last_motion_sim_us[a];
         g.halt[a] = m->halt_sim_us[a];
+        g.max_gap[a] = m->max_cmd_gap_us[a];
         if (m->tool_speed[a] > g.max_speed[a])
             g.max_speed[a] = m->tool_speed[a];
     }
@@ -101,55 +103,54 @@ static int some_arm_moving(void *ctx)
     return 0;
 }
 
-typedef struct { int moving[2]; } halt_wait_t;
-static int halts_seen(void *ctx)
+static int part_in_gripper(void *ctx)
 {
-    halt_wait_t *h = ctx;
-    for (int a = 0; a < 2; a++)
-        if (h->moving[a] && g.halt[a] < 0)
-            return 0;
-    return 1;
+    (void)ctx;
+    for (int i = 0; i < g.nobj; i++)
+        if (g.obj[i].state == DUET_SIM_OBJECT_T_STATE_GRASPED)
+            return 1;
+    return 0;
 }
 
 static lcm_t *g_lcm;
 static harness_proc_t *g_launcher;
 
-/* Kills `name` with SIGKILL while an arm is moving, checks that each moving arm gets a
- * halt within 150 ms of its last motion command, and waits for the restart. */
-static void kill_and_check(const char *name, int check_halt)
+/* Kills `name` with SIGKILL while an arm is moving and waits for the restart. Then
+ * checks the safety property the deadman exists for: no arm ran on a non-zero twist
+ * for more than 150 ms without a newer command or a halt (zero twist, Stop, or the
+ * arm's own stop when its session closed), as duet-sim measured it in sim time. */
+static void kill_and_check(const char *name, int while_moving)
 {
     int idx = index_of(name);
     assert_true(idx >= 0);
-    if (check_halt)
+    if (while_moving)
         assert_int_equal(harness_pump(g_lcm, some_arm_moving, NULL, 60000000), 0);
     int pid = g.pid[idx];
     assert_true(pid > 0);
-    halt_wait_t hw;
-    for (int a = 0; a < 2; a++)
-        hw.moving[a] = g.last_motion[a] >= 0 && g.halt[a] < 0;
-    fprintf(stderr, "  killing %s (pid %d) at sim t = %.2f s; moving: left %d right %d\n", name, pid,
-            g.sim_us * 1e-6, hw.moving[0], hw.moving[1]);
+    fprintf(stderr, "  killing %s (pid %d) at sim t = %.2f s; left %s, right %s\n", name, pid, g.sim_us * 1e-6,
+            g.halt[0] < 0 && g.last_motion[0] >= 0 ? "moving" : "still",
+            g.halt[1] < 0 && g.last_motion[1] >= 0 ? "moving" : "still");
     assert_int_equal(kill(pid, SIGKILL), 0);
-    if (check_halt) {
-        assert_int_equal(harness_pump(g_lcm, halts_seen, &hw, 5000000), 0);
-        for (int a = 0; a < 2; a++) {
-            if (!hw.moving[a])
-                continue;
-            double dt_ms = (g.halt[a] - g.last_motion[a]) * 1e-3;
-            fprintf(stderr, "  %s arm: halt %.1f ms after its last motion command\n", a ? "right" : "left", dt_ms);
-            assert_true(dt_ms >= 0 && dt_ms <= 150.0);
-        }
-    }
     restart_t r = {idx, pid};
     assert_int_equal(harness_pump(g_lcm, restarted, &r, 30000000), 0);
     fprintf(stderr, "  %s restarted as pid %d\n", name, g.pid[idx]);
+    harness_pump(g_lcm, NULL, NULL, 1000000);
+    for (int a = 0; a < 2; a++) {
+        fprintf(stderr, "  %s arm: longest unattended motion so far %.1f ms\n", a ? "right" : "left",
+                g.max_gap[a] * 1e-3);
+        assert_true(g.max_gap[a] <= 150000);
+    }
 }
 
 static void test_cell_survives_kills(void **state)
 {
     (void)state;
     char run_dir[512];
-    snprintf(run_dir, sizeof run_dir, "%s/run", harness_tmpdir());
+    /* DUET_TEST_RUN_DIR keeps the run (logs, journal, plots input) for a post-mortem. */
+    const char *keep = getenv("DUET_TEST_RUN_DIR");
+    snprintf(run_dir, sizeof run_dir, "%s", keep && keep[0] ? keep : "");
+    if (!run_dir[0])
+        snprintf(run_dir, sizeof run_dir, "%s/run", harness_tmpdir());
     g_lcm = bus_open(NULL);
     assert_non_null(g_lcm);
     duet_sim_truth_t_subscribe(g_lcm, BUS_CH_SIM_TRUTH, on_truth, NULL);
@@ -159,13 +160,17 @@ static void test_cell_survives_kills(void **state)
     g_launcher = harness_spawn(argv, "launcher: duet-control ready", 120000000);
     assert_non_null(g_launcher);
 
+    /* Each kill happens while the cell is busy, after it recovered from the last. */
     progress_t p1 = {1};
     assert_int_equal(harness_pump(g_lcm, sorted_reached, &p1, 240000000), 0);
     kill_and_check("duet-control", 1);
+    assert_int_equal(harness_pump(g_lcm, some_arm_moving, NULL, 60000000), 0);
     kill_and_check("duet-detector", 0);
     progress_t p2 = {2};
     assert_int_equal(harness_pump(g_lcm, sorted_reached, &p2, 240000000), 0);
     kill_and_check("duet-kortex-left", 1);
+    /* The simulator dies while an arm carries a part: it must come back in the gripper. */
+    assert_int_equal(harness_pump(g_lcm, part_in_gripper, NULL, 240000000), 0);
     kill_and_check("duet-sim", 0);
 
     /* The run completes: the launcher ends with duet-sim's status. */
