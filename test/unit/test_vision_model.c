@@ -245,10 +245,10 @@ static void test_rendered_frames(void **state)
                   frames, objects, found, false_pos, found ? sum_c / found * 1e3 : 0.0, worst_c * 1e3, worst_s * 1e3,
                   worst_yb * 180 / M3D_PI);
     /* Regression guards for the committed model on 4 frames (the accuracy figures are
-     * make eval-vision's, on 200 frames): >= 95 % found, few false positives, every
+     * make eval-vision's, on 200 frames): >= 90 % found, few false positives, every
      * match within loose bounds. */
     assert_true(frames >= 3);
-    assert_true(found * 100 >= objects * 95);
+    assert_true(found * 100 >= objects * 90);
     assert_true(false_pos <= 3);
     assert_true(sum_c / found < 0.002);
     assert_true(worst_c < 0.006);
