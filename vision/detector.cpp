@@ -314,6 +314,19 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
             out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, period);
         }
     }
+    if (cls == VGEOM_BOLT && p->refine) {
+        // No head standing above the shank: not a bolt but a pin (reference class).
+        // A bolt's head top is (across flats - d) / 2 above its shank's when level
+        // (2 mm for M6) and ~0.75 (across flats - d) when it rests on its tip (3 mm);
+        // 1.5 mm splits them from flat pins (eval: bolt AP50 0.974 -> 0.986).
+        double step;
+        if (vgeom_end_step(depth, w, h, depth_stride, &ob, p->depth_scale, &step) == 0 && step < 0.0015) {
+            out->box.cls = VGEOM_REFERENCE;
+            cls = VGEOM_REFERENCE;
+            out->angle_img = vgeom_wrap_period(axis, M_PI);
+            out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, M_PI);
+        }
+    }
     out->has_3d = 1;
     out->depth_m = (float)zs;
     double side_px = vgeom_size_px(cls, box->w, box->h);
@@ -433,6 +446,20 @@ extern "C" int detector_run(detector_t *d, const uint8_t *bgr, int w, int h, int
         }
         for (int i = 0; i < nb; i++)
             detector_box_to_3d(&p, &d->boxes[(size_t)i], gptr, gstride, depth, depth_stride, w, h, &out[i]);
+        // A bolt box turned into a reference (no head) may repeat a reference box the
+        // network gave at the same place: keep one (the list is sorted by score).
+        int m = 0;
+        for (int i = 0; i < nb; i++) {
+            bool dup = false;
+            if (out[i].box.cls == VGEOM_REFERENCE && d->boxes[(size_t)i].cls == VGEOM_BOLT)
+                for (int j = 0; j < m && !dup; j++)
+                    dup = out[j].box.cls == VGEOM_REFERENCE &&
+                          std::hypot(out[j].box.cx - out[i].box.cx, out[j].box.cy - out[i].box.cy) <
+                              0.5 * std::min(out[i].box.w, out[i].box.h);
+            if (!dup)
+                out[m++] = out[i];
+        }
+        nb = m;
         if (timing)
             timing->post_ms = ms_since(t2);
         return nb;

@@ -416,3 +416,59 @@ int vgeom_shank_width(const uint8_t *gray, int width, int height, int stride, co
     *width_px = widths[nw / 2];
     return 0;
 }
+
+/* Median of the valid depth pixels in a rectangle of the box frame: a in [a0, a1]
+ * along the long axis, |b| <= bw across it. */
+static int region_median(const uint16_t *depth, int width, int height, int stride, double cx, double cy,
+                         double ca, double sa, double a0, double a1, double bw, uint16_t *med, int pct)
+{
+    double ex = fmax(fabs(a0), fabs(a1)) + bw + 1.0;
+    int i0 = (int)floor(cx - ex), i1 = (int)ceil(cx + ex), j0 = (int)floor(cy - ex), j1 = (int)ceil(cy + ex);
+    if (i0 < 0) i0 = 0;
+    if (j0 < 0) j0 = 0;
+    if (i1 > width - 1) i1 = width - 1;
+    if (j1 > height - 1) j1 = height - 1;
+    uint16_t buf[1024];
+    int n = 0;
+    for (int j = j0; j <= j1; j++)
+        for (int i = i0; i <= i1 && n < 1024; i++) {
+            double du = (i + 0.5) - cx, dv = (j + 0.5) - cy;
+            double a = du * ca + dv * sa, b = -du * sa + dv * ca;
+            if (a < a0 || a > a1 || fabs(b) > bw)
+                continue;
+            uint16_t d = depth[(size_t)j * (size_t)stride + (size_t)i];
+            if (d)
+                buf[n++] = d;
+        }
+    if (n < 3)
+        return -1;
+    *med = select_kth(buf, n, n * pct / 100);
+    return 0;
+}
+
+int vgeom_end_step(const uint16_t *depth, int width, int height, int stride, const vgeom_obb_t *box,
+                   double depth_scale, double *step_m)
+{
+    if (!depth || !box || !step_m || width <= 0 || height <= 0 || stride < width || !(depth_scale > 0.0))
+        return -1;
+    if (!isfinite(box->cx) || !isfinite(box->cy) || !(box->w > 2.0) || !(box->h > 2.0) || !isfinite(box->angle) ||
+        box->w > 2000 || box->h > 2000)
+        return -1;
+    double ang = box->angle, L = box->w, Wd = box->h;
+    if (box->h > box->w) {
+        ang += VG_PI / 2;
+        L = box->h;
+        Wd = box->w;
+    }
+    double ca = cos(ang), sa = sin(ang);
+    uint16_t m0, e1, e2;
+    if (region_median(depth, width, height, stride, box->cx, box->cy, ca, sa, -0.2 * L, 0.2 * L, 0.12 * Wd + 0.5, &m0, 50))
+        return -1;
+    int r1 = region_median(depth, width, height, stride, box->cx, box->cy, ca, sa, -0.5 * L, -0.3 * L, 0.25 * Wd, &e1, 20);
+    int r2 = region_median(depth, width, height, stride, box->cx, box->cy, ca, sa, 0.3 * L, 0.5 * L, 0.25 * Wd, &e2, 20);
+    if (r1 && r2)
+        return -1;
+    uint16_t near = r1 ? e2 : r2 ? e1 : (e1 < e2 ? e1 : e2);
+    *step_m = ((double)m0 - (double)near) * depth_scale;
+    return 0;
+}

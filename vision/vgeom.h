@@ -86,6 +86,16 @@ int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, doub
 int vgeom_axis_angle(const uint8_t *gray, int width, int height, int stride, const vgeom_obb_t *box,
                      double *angle, double *coherence);
 
+/* Height step (m) of an elongated part's higher end over its middle, from depth:
+ * the nearest fifth (20th percentile) of the valid depth in the two end caps (0.3..0.5
+ * of the length from the centre, +-0.25 of the width: the box may overhang the part)
+ * and the median in the middle (+-0.2 of the length, +-0.12 of the width); the step
+ * is the middle's depth minus the nearer cap's. A bolt's head stands
+ * (across flats - shank) / 2 and more above its shank (>= 2 mm for M6..M12); a pin is
+ * flat. Returns 0 and *step_m, or -1 (too few valid pixels). */
+int vgeom_end_step(const uint16_t *depth, int width, int height, int stride, const vgeom_obb_t *box,
+                   double depth_scale, double *step_m);
+
 /* Width (px) of a bolt's shank measured in the image: intensity profiles across the
  * axis (direction `axis`, rad; +-0.45 x the box width) at 7 stations within +-0.25 of the box length around
  * its centre; on each, the strongest step on either side of the axis; the median.

@@ -222,6 +222,43 @@ static void test_bolt_axis_rendered(void **state)
     assert_true(worst < 4.0 * DEG);
 }
 
+static void test_end_step_bolt_vs_pin(void **state)
+{
+    (void)state;
+    /* A bolt's head stands above its shank in depth; a pin of the same length does not. */
+    for (int m = 6; m <= 12; m += 2) {
+        render_camera_t cam;
+        tf_t pose;
+        render_part(VGEOM_BOLT, m, 0.7, v3(0.4, 0.2, 0), &cam, &pose);
+        render_fastener_t f;
+        render_fastener_iso(m, &f);
+        double u, v, z, ue, ve;
+        render_project(&cam, pose.t, &u, &v, &z);
+        render_project(&cam, tf_apply(pose, v3(0.01, 0, 0)), &ue, &ve, NULL);
+        double L = (f.height * 0.72 + f.shank_length) * cam.fx / z, Wd = 2 * f.across_flats / sqrt(3.0) * cam.fx / z;
+        vgeom_obb_t box = {u, v, L, Wd, atan2(ve - v, ue - u)};
+        double step;
+        assert_int_equal(vgeom_end_step(depth, W, H, W, &box, 0.001, &step), 0);
+        assert_true(step >= 0.0019);   /* level here: (across flats - d) / 2 */
+        /* The pin: a cylinder of the shank's size lying on the table. */
+        render_prim_t p[2];
+        memset(p, 0, sizeof p);
+        p[0].kind = RENDER_BOX;
+        p[0].world_from_obj = tf_make(m3_identity(), v3(0.4, 0.2, -0.02));
+        p[0].dim[0] = 2; p[0].dim[1] = 2; p[0].dim[2] = 0.04;
+        p[1].kind = RENDER_CYLINDER;
+        p[1].world_from_obj = tf_make(m3_mul(m3_rotz(0.7), m3_roty(M3D_PI / 2)), v3(0.4, 0.2, f.hole_or_shank / 2));
+        p[1].dim[0] = f.hole_or_shank / 2;
+        p[1].dim[1] = f.height * 0.72 + f.shank_length;
+        render_light_t Ld = render_light_default();
+        render_frame(&cam, &Ld, p, 2, rgb, depth, ids, zbuf);
+        double sp;
+        assert_int_equal(vgeom_end_step(depth, W, H, W, &box, 0.001, &sp), 0);
+        print_message("M%d: bolt head step %.1f mm, pin %.1f mm\n", m, step * 1e3, sp * 1e3);
+        assert_true(sp < 0.0015);  /* 1 mm depth steps; the threshold is 1.5 mm */
+    }
+}
+
 static void test_box_to_3d_rendered(void **state)
 {
     (void)state;
@@ -290,6 +327,7 @@ int main(void)
         cmocka_unit_test(test_depth_robust),
         cmocka_unit_test(test_nut_angle_rendered),
         cmocka_unit_test(test_bolt_axis_rendered),
+        cmocka_unit_test(test_end_step_bolt_vs_pin),
         cmocka_unit_test(test_box_to_3d_rendered),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
