@@ -230,7 +230,7 @@ int main(int argc, char **argv)
                 continue;
             scored[c].push_back({d.box.score, best >= 0});
             if (best < 0) {
-                if (std::getenv("EVAL_DEBUG") && d.box.score >= op_thr[c]) {
+                if (std::getenv("EVAL_DEBUG") && d.box.score >= (std::getenv("EVAL_FP_MIN") ? std::atof(std::getenv("EVAL_FP_MIN")) : op_thr[c])) {
                     // What the false positive is next to.
                     int nk = -1;
                     double nd = 1e9, niou = 0;
