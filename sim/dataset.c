@@ -581,12 +581,12 @@ int dataset_export(const duet_config_t *cfg, int n, const char *dir, uint64_t se
         return -1;
     }
     char path[1024];
-    const char *sub[4] = {"images", "depth", "labels", "truth"};
+    const char *sub[5] = {"images", "depth", "labels", "truth", "difficult"};
     if (mkdir_p(dir)) {
         log_error("dataset: cannot create %s: %s", dir, strerror(errno));
         return -1;
     }
-    for (int k = 0; k < 4; k++) {
+    for (int k = 0; k < 5; k++) {
         snprintf(path, sizeof path, "%s/%s", dir, sub[k]);
         if (mkdir_p(path)) {
             log_error("dataset: cannot create %s: %s", path, strerror(errno));
@@ -672,6 +672,27 @@ int dataset_export(const duet_config_t *cfg, int n, const char *dir, uint64_t se
             fprintf(fl, "\n");
             fprintf(ft, "%d %d %.3f %.3f %.6f %.6f %.6f %.6f %.6f %.3f\n", L->cls, o->metric, L->u, L->v,
                     o->center.x, o->center.y, o->center.z, o->yaw, o->size, L->visible);
+        }
+        /* Parts in view but left unlabelled (under 45% visible, or cut by the frame's
+         * border): "difficult", as PASCAL VOC calls them. An evaluation ignores a
+         * detection on one instead of counting it as a false positive. */
+        snprintf(path, sizeof path, "%s/difficult/%06d.txt", dir, i);
+        FILE *fd = fopen(path, "w");
+        if (fd) {
+            fprintf(fd, "# cls u v radius_px (parts in view without a label)\n");
+            for (int j = 0; j < s->nobj; j++) {
+                int labelled = 0;
+                for (int k = 0; k < nl && !labelled; k++)
+                    labelled = labels[k].obj == j;
+                double u, v, z;
+                const dataset_object_t *o = &s->obj[j];
+                if (labelled || !render_project(&s->cam, o->center, &u, &v, &z) || z <= 0)
+                    continue;
+                double r = s->cam.fx * fmax(o->half_extent[0], fmax(o->half_extent[1], o->half_extent[2])) / z;
+                if (u > -r && v > -r && u < W + r && v < H + r)
+                    fprintf(fd, "%d %.2f %.2f %.2f\n", o->cls, u, v, r);
+            }
+            fclose(fd);
         }
         int e1 = fclose(fl), e2 = fclose(ft);
         if (e1 || e2) {

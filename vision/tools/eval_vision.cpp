@@ -11,6 +11,9 @@
 // thresholds (detector.score_*): centroid (3-D distance in the
 // left base frame to the object's true centre), yaw (modulo the class symmetry),
 // size (nut across flats, bolt shank diameter).
+// Parts in view that carry no label (under 45% visible, or cut by the frame's border)
+// are "difficult" (difficult/, as in PASCAL VOC): a detection that matches no label
+// but lies on one is ignored, neither a true nor a false positive.
 // Last line: EVAL vision map50_bolt=... map50_nut=... centroid_mm=... yaw_deg=... size_mm=...
 #include <algorithm>
 #include <cmath>
@@ -149,7 +152,7 @@ int main(int argc, char **argv)
     std::vector<Scored> scored[3];
     int npos[3] = {0, 0, 0};
     Stat centroid, yaw_bolt, yaw_nut, size_bolt, size_nut, size_all, infer;
-    int images = 0;
+    int images = 0, ignored = 0;
     std::vector<detector_det_t> dets(DETECTOR_MAX_DET);
     for (int idx = 0;; idx++) {
         if (limit && idx >= limit)
@@ -194,6 +197,18 @@ int main(int argc, char **argv)
             log_error("%s: labels and truth disagree (%zu vs %zu lines)", name, rects.size(), truth.size());
             return 1;
         }
+        // Unlabelled parts in view ("difficult"): a detection on one is ignored.
+        std::vector<cv::Vec3d> difficult; // u, v, radius px
+        std::ifstream df(base + "difficult/" + name + ".txt");
+        while (std::getline(df, line)) {
+            if (line.empty() || line[0] == '#')
+                continue;
+            std::istringstream ss(line);
+            int dc;
+            double du, dv, dr;
+            if (ss >> dc >> du >> dv >> dr)
+                difficult.push_back(cv::Vec3d(du, dv, dr));
+        }
         for (size_t k = 0; k < truth.size(); k++) {
             truth[k].rect = rects[k];
             if (truth[k].cls >= 0 && truth[k].cls < 3)
@@ -228,6 +243,16 @@ int main(int argc, char **argv)
             int c = d.box.cls;
             if (c < 0 || c > 2)
                 continue;
+            if (best < 0) {
+                bool on_difficult = false;
+                for (const cv::Vec3d &q : difficult)
+                    if (std::hypot(q[0] - d.box.cx, q[1] - d.box.cy) < q[2] + 0.5 * std::max(d.box.w, d.box.h))
+                        on_difficult = true;
+                if (on_difficult) {
+                    ignored++;
+                    continue;
+                }
+            }
             scored[c].push_back({d.box.score, best >= 0});
             if (best < 0) {
                 if (std::getenv("EVAL_DEBUG") && d.box.score >= (std::getenv("EVAL_FP_MIN") ? std::atof(std::getenv("EVAL_FP_MIN")) : op_thr[c])) {
@@ -299,9 +324,10 @@ int main(int argc, char **argv)
     std::printf("size mm: bolt mean %.2f p95 %.2f | nut mean %.2f p95 %.2f\n", size_bolt.mean(), size_bolt.pct(0.95),
                 size_nut.mean(), size_nut.pct(0.95));
     std::printf("EVAL vision map50_bolt=%.4f map50_nut=%.4f centroid_mm=%.2f yaw_deg=%.2f size_mm=%.2f "
-                "map50_reference=%.4f centroid_p95_mm=%.2f yaw_bolt_p95_deg=%.2f yaw_nut_deg=%.2f size_p95_mm=%.2f images=%d\n",
+                "map50_reference=%.4f centroid_p95_mm=%.2f yaw_bolt_p95_deg=%.2f yaw_nut_deg=%.2f size_p95_mm=%.2f images=%d "
+                "ignored_difficult=%d\n",
                 ap[0], ap[1], centroid.mean(), yaw_bolt.mean(), size_all.mean(), ap[2], centroid.pct(0.95),
-                yaw_bolt.pct(0.95), yaw_nut.mean(), size_all.pct(0.95), images);
+                yaw_bolt.pct(0.95), yaw_nut.mean(), size_all.pct(0.95), images, ignored);
     detector_destroy(det);
     return 0;
 }
