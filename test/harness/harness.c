@@ -10,6 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/prctl.h>
+#include <sys/stat.h>
 #include <sys/select.h>
 #include <sys/wait.h>
 #include <time.h>
@@ -264,6 +265,16 @@ const char *harness_bin(const char *name)
     const char *b = getenv("DUET_BUILD");
     snprintf(buf, sizeof buf, "%s/bin/%s", (b && b[0]) ? b : "build", name);
     return buf;
+}
+
+int harness_write_file(const char *path, const char *text, int mode)
+{
+    FILE *f = fopen(path, "w");
+    if (!f)
+        return -1;
+    int bad = fputs(text, f) < 0;
+    bad |= fclose(f) != 0;
+    return bad || chmod(path, (mode_t)mode) != 0 ? -1 : 0;
 }
 
 const char *harness_tmpdir(void)

@@ -39,6 +39,9 @@ int  harness_pump(lcm_t *lcm, int (*done)(void *ctx), void *ctx, int64_t timeout
 
 /* Path of a built binary: DUET_BUILD/bin/name (DUET_BUILD defaults to "build"). Static. */
 const char *harness_bin(const char *name);
+/* Writes text to path with the given mode (e.g. 0600 for a credentials file).
+ * Returns 0, or -1. */
+int harness_write_file(const char *path, const char *text, int mode);
 /* A fresh temporary directory for this test (removed at exit). Static storage. */
 const char *harness_tmpdir(void);
 

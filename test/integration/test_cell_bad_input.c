@@ -58,10 +58,7 @@ static void test_bad_input(void **state)
     char cred[512], run[512];
     snprintf(cred, sizeof cred, "%s/cred", harness_tmpdir());
     snprintf(run, sizeof run, "%s/ck.conf", harness_tmpdir());
-    FILE *f = fopen(cred, "w");
-    fputs("admin:admin\n", f);
-    fclose(f);
-    assert_int_equal(chmod(cred, 0600), 0);
+    assert_int_equal(harness_write_file(cred, "admin:admin\n", 0600), 0);
     setenv("DUET_LOG_LEVEL", "info", 1);
     const char *sim[] = {harness_bin("duet-sim"), "--config", "config/sim.conf", "--credentials", cred, "--scenario",
                          "config/scenarios/faults4.conf", "--no-camera", "--time-limit", "120", NULL};

@@ -104,13 +104,9 @@ static void publish_twist(double vx, double vy, double vz, double wx, double wy,
     duet_twist_cmd_t_publish(g_lcm, "ARM_TWIST_LEFT", &t);
 }
 
-static void write_text(const char *path, const char *text, mode_t mode)
+static void write_text(const char *path, const char *text, int mode)
 {
-    FILE *fp = fopen(path, "w");
-    assert_non_null(fp);
-    fputs(text, fp);
-    fclose(fp);
-    assert_int_equal(chmod(path, mode), 0);
+    assert_int_equal(harness_write_file(path, text, mode), 0);
 }
 
 /* A config: a copy of the repository's common.conf (libconfig resolves @include

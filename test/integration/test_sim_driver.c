@@ -57,13 +57,9 @@ static void on_truth(const lcm_recv_buf_t *rb, const char *ch, const duet_sim_tr
     g_truth_objects = m->num_objects;
 }
 
-static void write_text(const char *path, const char *text, mode_t mode)
+static void write_text(const char *path, const char *text, int mode)
 {
-    FILE *fp = fopen(path, "w");
-    assert_non_null(fp);
-    fputs(text, fp);
-    fclose(fp);
-    assert_int_equal(chmod(path, mode), 0);
+    assert_int_equal(harness_write_file(path, text, mode), 0);
 }
 
 /* A copy of common.conf (libconfig resolves @include next to the including file),
