@@ -51,8 +51,9 @@ struct LcmSource {
     log_limit_t lim_bad = {0, 0};
 };
 
-void on_camera(const lcm_recv_buf_t *, const char *, const duet_image_t *msg, void *user)
+void on_camera(const char *, const void *raw, void *user)
 {
+    const duet_image_t *msg = static_cast<const duet_image_t *>(raw);
     LcmSource *s = static_cast<LcmSource *>(user);
     s->received++;
     if (s->pending) {
@@ -224,9 +225,16 @@ int main(int argc, char **argv)
     bus_heartbeat_t hb;
     bus_heartbeat_init(&hb, lcm, "duet-detector");
     LcmSource ls;
+    bus_sub_t *camera_sub = nullptr;
     if (kind == CONFIG_SOURCE_LCM) {
-        duet_image_t_subscription_t *sub = duet_image_t_subscribe(lcm, BUS_CH_CAMERA, on_camera, &ls);
-        duet_image_t_subscription_set_queue_capacity(sub, 2);
+        // Undecodable CAMERA messages are counted in the heartbeat (bus_subscribe_typed).
+        camera_sub = bus_subscribe_typed(lcm, BUS_CH_CAMERA, duet_image_t_get_type_info(), on_camera, &ls, &hb, 2);
+        if (!camera_sub) {
+            log_error("cannot subscribe to %s", BUS_CH_CAMERA);
+            lcm_destroy(lcm);
+            detector_destroy(det);
+            return 1;
+        }
     }
     bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_STARTING, "waiting for frames");
     log_info("model %s (%d classes, input %dx%d, roi %d,%d %dx%d); source %s%s%s", dp.model,
@@ -412,6 +420,7 @@ int main(int argc, char **argv)
     bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_STOPPING, "stopping");
     if (ls.pending)
         duet_image_t_destroy(ls.pending);
+    bus_unsubscribe(lcm, camera_sub);
     lcm_destroy(lcm);
     detector_destroy(det);
     return exit_code;
