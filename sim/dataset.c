@@ -567,11 +567,26 @@ int dataset_write_png_gray16(const char *path, const uint16_t *v, int w, int h)
     return (path && v && w > 0 && h > 0) ? write_png(path, v, w, h, 1) : -1;
 }
 
+/* Like `mkdir -p`: creates the missing parents too (make's build/vision may not exist). */
 static int mkdir_p(const char *path)
 {
-    if (mkdir(path, 0755) == 0 || errno == EEXIST)
-        return 0;
-    return -1;
+    char buf[1024];
+    size_t n = strlen(path);
+    if (n == 0 || n >= sizeof buf) {
+        errno = ENAMETOOLONG;
+        return -1;
+    }
+    memcpy(buf, path, n + 1);
+    for (size_t i = 1; i <= n; i++) {
+        if (buf[i] != '/' && buf[i] != '\0')
+            continue;
+        char c = buf[i];
+        buf[i] = '\0';
+        if (mkdir(buf, 0755) != 0 && errno != EEXIST)
+            return -1;
+        buf[i] = c;
+    }
+    return 0;
 }
 
 int dataset_export(const duet_config_t *cfg, int n, const char *dir, uint64_t seed)
