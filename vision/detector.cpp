@@ -51,6 +51,7 @@ struct detector {
     cv::Mat blob;
     cv::Mat gray;
     std::vector<detector_box_t> boxes;
+    std::vector<char> changed;   // per kept result: its class was changed by the depth
 };
 
 extern "C" void detector_params_from_config(const duet_config_t *cfg, detector_params_t *p)
@@ -266,6 +267,12 @@ extern "C" int detector_nms(detector_box_t *boxes, int n, float iou, int max_kee
     return m;
 }
 
+// Depth profile thresholds of detector_box_to_3d (depth quantised to 1 mm here).
+#define NUT_BALL_DOME_MIN_M 0.001   // a ball's centre stands at least this above its ring
+#define NUT_BALL_DOME_TOL_M 0.0015  // ... and within this of a sphere's dome
+#define NUT_HOLE_MIN_M 0.002        // a nut's hole is at least this deeper than its top
+#define BOLT_HEAD_MIN_M 0.0015      // a bolt's head stands at least this above its shank
+
 extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_box_t *box,
                                    const uint8_t *gray, int gray_stride, const uint16_t *depth,
                                    int depth_stride, int w, int h, detector_det_t *out)
@@ -300,16 +307,33 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
     double zs;
     if (vgeom_depth_robust(depth, w, h, depth_stride, &ob, cls, p->depth_scale, &zs) != 0)
         return;
-    if (cls == VGEOM_NUT && p->refine && gray && zs > 0.05) {
+    // The depth profile of a round part (vgeom_centre_dome) settles nut against
+    // reference: a nut's centre is its hole, 2 mm and more deeper than the top face
+    // around it; a ball's centre is nearer than its flanks by what a sphere of the
+    // box's size gives (0.306 R on that ring); discs and pins have no hole.
+    // Eval: most nut false positives were balls, and M6 nuts were taken for references.
+    bool round = std::max(box->w, box->h) <= 1.3 * std::min(box->w, box->h);
+    if (p->refine && zs > 0.05 && (cls == VGEOM_NUT || (cls == VGEOM_REFERENCE && round))) {
         // Off the optical axis the camera sees a nut's side faces too: its top face
         // (whose outline the hexagon fit wants) is displaced from the box centre
-        // (the whole nut's) radially by the perspective of its height. Fit there.
+        // (the whole nut's) radially by the perspective of its height. Measure there.
         double side = 0.5 * (box->w + box->h);
-        double zc = zs + vgeom_center_offset(cls, vgeom_size(vgeom_size_px(cls, box->w, box->h), p->fx, zs));
+        double zc = zs + vgeom_center_offset(VGEOM_NUT, vgeom_size(vgeom_size_px(VGEOM_NUT, box->w, box->h), p->fx, zs));
         double k = zc / zs;
         double ut = p->cx + (box->cx - p->cx) * k, vt = p->cy + (box->cy - p->cy) * k;
+        double dome_m, R = 0.5 * side * zs / p->fx;
+        if (vgeom_centre_dome(depth, w, h, depth_stride, ut, vt, side * k, p->depth_scale, &dome_m) == 0) {
+            if (cls == VGEOM_NUT && dome_m >= NUT_BALL_DOME_MIN_M && std::fabs(dome_m - 0.306 * R) <= NUT_BALL_DOME_TOL_M)
+                cls = VGEOM_REFERENCE;
+            else if (cls == VGEOM_REFERENCE && dome_m <= -NUT_HOLE_MIN_M)
+                cls = VGEOM_NUT;
+        }
+        out->box.cls = cls;
+        period = vgeom_symmetry(cls);
+        out->angle_img = vgeom_wrap_period(cls == VGEOM_NUT ? out->angle_img : axis, period);
+        out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, period);
         double a;
-        if (vgeom_nut_angle(gray, w, h, gray_stride, ut, vt, side * k, &a) == 0) {
+        if (cls == VGEOM_NUT && gray && vgeom_nut_angle(gray, w, h, gray_stride, ut, vt, side * k, &a) == 0) {
             out->angle_img = vgeom_wrap_period(a, period);
             out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, period);
         }
@@ -318,9 +342,12 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
         // No head standing above the shank: not a bolt but a pin (reference class).
         // A bolt's head top is (across flats - d) / 2 above its shank's when level
         // (2 mm for M6) and ~0.75 (across flats - d) when it rests on its tip (3 mm);
-        // 1.5 mm splits them from flat pins (eval: bolt AP50 0.974 -> 0.986).
+        // 1.5 mm splits them from flat pins. Measuring the step against the tip cap
+        // too keeps short bolts, whose head reaches the middle, from being taken for
+        // pins (eval: bolt AP50 0.974 without the test, 0.986 against the middle
+        // alone, 0.993 now).
         double step;
-        if (vgeom_end_step(depth, w, h, depth_stride, &ob, p->depth_scale, &step) == 0 && step < 0.0015) {
+        if (vgeom_end_step(depth, w, h, depth_stride, &ob, p->depth_scale, &step) == 0 && step < BOLT_HEAD_MIN_M) {
             out->box.cls = VGEOM_REFERENCE;
             cls = VGEOM_REFERENCE;
             out->angle_img = vgeom_wrap_period(axis, M_PI);
@@ -446,18 +473,22 @@ extern "C" int detector_run(detector_t *d, const uint8_t *bgr, int w, int h, int
         }
         for (int i = 0; i < nb; i++)
             detector_box_to_3d(&p, &d->boxes[(size_t)i], gptr, gstride, depth, depth_stride, w, h, &out[i]);
-        // A bolt box turned into a reference (no head) may repeat a reference box the
-        // network gave at the same place: keep one (the list is sorted by score).
+        d->changed.assign((size_t)nb, 0);
+        // A box whose class the depth changed (a bolt without a head, a nut with a
+        // dome, a reference with a hole) may repeat a box the network gave that class
+        // at the same place: keep one (the list is sorted by score).
+        // Of two such, the better scored stays (NMS already separated the network's own).
         int m = 0;
         for (int i = 0; i < nb; i++) {
-            bool dup = false;
-            if (out[i].box.cls == VGEOM_REFERENCE && d->boxes[(size_t)i].cls == VGEOM_BOLT)
-                for (int j = 0; j < m && !dup; j++)
-                    dup = out[j].box.cls == VGEOM_REFERENCE &&
-                          std::hypot(out[j].box.cx - out[i].box.cx, out[j].box.cy - out[i].box.cy) <
-                              0.5 * std::min(out[i].box.w, out[i].box.h);
-            if (!dup)
+            bool changed = out[i].box.cls != d->boxes[(size_t)i].cls, dup = false;
+            for (int j = 0; j < m && !dup; j++)
+                dup = (changed || d->changed[(size_t)j]) && out[j].box.cls == out[i].box.cls &&
+                      std::hypot(out[j].box.cx - out[i].box.cx, out[j].box.cy - out[i].box.cy) <
+                          0.5 * std::min(out[i].box.w, out[i].box.h);
+            if (!dup) {
+                d->changed[(size_t)m] = changed;
                 out[m++] = out[i];
+            }
         }
         nb = m;
         if (timing)

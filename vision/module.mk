@@ -47,7 +47,7 @@ $(B)/bin/duet-eval-vision: LINKER = $(CXX)
 $(B)/bin/duet-eval-vision: EXTRA_LDLIBS += $(VISION_LDLIBS)
 $(call objs_of,vision/tools/eval_vision.cpp): EXTRA_CXXFLAGS += $(OPENCV_CFLAGS)
 
-VISION_EVAL_DIR  ?= $(B)/vision/ds_eval
+VISION_EVAL_DIR  ?= $(B)/vision/ds_eval_$(VISION_EVAL_SEED)_$(VISION_EVAL_N)
 VISION_EVAL_N    ?= 200
 VISION_EVAL_SEED ?= 900000
 $(VISION_EVAL_DIR)/.stamp: $(B)/bin/duet-export-dataset

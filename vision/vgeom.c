@@ -235,9 +235,9 @@ int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, doub
     /* The patch pixel (i, j) has its centre at image (i0 + i + 0.5, j0 + j + 0.5). */
     double pcx = cx - i0 - 0.5, pcy = cy - j0 - 0.5;
     double rf0 = 0.5 * side * cos(VG_PI / 6.0);
-    /* Coarse search: the angle alone (2 deg steps) at the box's centre and size; then
+    /* The outline: the angle alone (2 deg steps) at the box's centre and size; then
      * the flat distance (+-12 %) and the centre (+-1 px) around the best angle (+-2
-     * deg); then the angle to 0.1 deg. */
+     * deg). The final angle comes from the gradients around that outline (below). */
     double best = -1.0, bth = 0.0, brf = rf0, bx = pcx, by = pcy;
     for (int t = 0; t < 60; t += 2) {
         double th = t * VG_PI / 180.0;
@@ -262,17 +262,32 @@ int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, doub
                 }
             }
     }
-    double th0 = bth;
-    for (int t = -25; t <= 25; t++) {
-        double th = th0 + t * 0.1 * VG_PI / 180.0;
-        double sc = hex_score(gx, gy, pw, pw, bx, by, brf, th);
-        if (sc > best) {
-            best = sc;
-            bth = th;
-        }
-    }
     if (!(best > 0.0))
         return -1;
+    /* The angle in closed form from the fitted outline's neighbourhood: the gradients
+     * there are normal to the flats, so their directions phi are theta + k pi/3 and
+     * theta = arg(sum |g| e^{6 i phi}) / 6. Every edge pixel votes, at sub-pixel
+     * precision, and the hole (a circle: no sixth harmonic) inside 0.6 of the flat
+     * distance is left out (eval: nut yaw mean 3.2 -> 2.4 deg against the fit's
+     * 0.1-degree angle search). */
+    double rc = brf / cos(VG_PI / 6.0), sr = 0.0, si = 0.0;
+    for (int j = 0; j < pw; j++)
+        for (int i = 0; i < pw; i++) {
+            double dx = i - bx, dy = j - by, r2 = dx * dx + dy * dy;
+            if (r2 < 0.36 * brf * brf || r2 > (rc + 1.0) * (rc + 1.0))
+                continue;
+            double a = gx[j * pw + i], b = gy[j * pw + i], g = sqrt(a * a + b * b);
+            if (g > 0.0) {
+                /* e^{6 i phi} from the unit gradient (cos phi, sin phi), via (c + i s)^6. */
+                double c = a / g, sn = b / g;
+                double c2 = c * c - sn * sn, s2 = 2.0 * c * sn;         /* 2 phi */
+                double c6 = c2 * (c2 * c2 - 3.0 * s2 * s2), s6 = s2 * (3.0 * c2 * c2 - s2 * s2); /* 6 phi */
+                sr += g * c6;
+                si += g * s6;
+            }
+        }
+    if (sr != 0.0 || si != 0.0)
+        bth = atan2(si, sr) / 6.0;
     *angle = vgeom_wrap_period(bth, VG_PI / 3.0);
     return 0;
 }
@@ -468,7 +483,55 @@ int vgeom_end_step(const uint16_t *depth, int width, int height, int stride, con
     int r2 = region_median(depth, width, height, stride, box->cx, box->cy, ca, sa, 0.3 * L, 0.5 * L, 0.25 * Wd, &e2, 20);
     if (r1 && r2)
         return -1;
-    uint16_t near = r1 ? e2 : r2 ? e1 : (e1 < e2 ? e1 : e2);
-    *step_m = ((double)m0 - (double)near) * depth_scale;
+    if (r1 || r2) {
+        *step_m = ((double)m0 - (double)(r1 ? e2 : e1)) * depth_scale;
+        return 0;
+    }
+    /* The far cap too: on a short bolt the head reaches into the middle, and only the
+     * tip cap still shows the shank (or the table under a tilted tip). */
+    uint16_t near = e1 < e2 ? e1 : e2, far = e1 < e2 ? e2 : e1;
+    *step_m = ((double)(m0 > far ? m0 : far) - (double)near) * depth_scale;
+    return 0;
+}
+
+/* The pct-th percentile of the valid depth in the ring r0 <= r <= r1 (px) around
+ * (cx, cy). Returns 0, or -1 with fewer than 3 valid pixels. */
+static int ring_pct(const uint16_t *depth, int width, int height, int stride, double cx, double cy, double r0,
+                    double r1, int pct, uint16_t *out)
+{
+    int i0 = (int)floor(cx - r1 - 1), i1 = (int)ceil(cx + r1 + 1), j0 = (int)floor(cy - r1 - 1),
+        j1 = (int)ceil(cy + r1 + 1);
+    if (i0 < 0) i0 = 0;
+    if (j0 < 0) j0 = 0;
+    if (i1 > width - 1) i1 = width - 1;
+    if (j1 > height - 1) j1 = height - 1;
+    uint16_t buf[1024];
+    int n = 0;
+    for (int j = j0; j <= j1; j++)
+        for (int i = i0; i <= i1 && n < 1024; i++) {
+            double du = (i + 0.5) - cx, dv = (j + 0.5) - cy, r2 = du * du + dv * dv;
+            if (r2 < r0 * r0 || r2 > r1 * r1)
+                continue;
+            uint16_t d = depth[(size_t)j * (size_t)stride + (size_t)i];
+            if (d)
+                buf[n++] = d;
+        }
+    if (n < 3)
+        return -1;
+    *out = select_kth(buf, n, n * pct / 100);
+    return 0;
+}
+
+int vgeom_centre_dome(const uint16_t *depth, int width, int height, int stride, double cx, double cy, double side,
+                      double depth_scale, double *dome_m)
+{
+    if (!depth || !dome_m || width <= 0 || height <= 0 || stride < width || !(depth_scale > 0.0) || !isfinite(cx) ||
+        !isfinite(cy) || !(side > 2.0) || side > 60.0)
+        return -1;
+    uint16_t core, ring;
+    if (ring_pct(depth, width, height, stride, cx, cy, 0.0, fmax(0.12 * side, 1.0), 50, &core) ||
+        ring_pct(depth, width, height, stride, cx, cy, 0.30 * side, 0.42 * side, 50, &ring))
+        return -1;
+    *dome_m = ((double)ring - (double)core) * depth_scale;
     return 0;
 }

@@ -68,13 +68,15 @@ double vgeom_center_offset(int cls, double size_m);
  * head's width across corners, mean of M6..M12, max error 0.7 mm); reference: 0. */
 double vgeom_size_px(int cls, double w_px, double h_px);
 
-/* Direction (rad) in the image of a nut's flat normal, modulo pi/3: a hexagon of the
- * nut's size (side = the box side, its across-corners width) is fitted to the image's
- * edges: for candidate angles (2 deg, then 0.1 deg), flat distances (+-12 %) and centre
+/* Direction (rad) in the image of a nut's flat normal, modulo pi/3. First a hexagon of
+ * the nut's size (side = the box side, its across-corners width) is fitted to the
+ * image's edges: for candidate angles (2 deg steps), flat distances (+-12 %) and centre
  * offsets (+-1 px), the Scharr gradient (after a 3x3 binomial blur) along each flat's
- * normal is summed at points along the six edges; the best wins. Measured on rendered
- * nuts (test_vision_geom): M8..M12 mean ~1.6 deg, worst ~5 deg; an M6 nut (8 px
- * across) up to ~14 deg. gray: 8-bit, stride in bytes; side <= 60 px. Returns 0 and
+ * normal is summed at points along the six edges; the best wins. Then the angle is
+ * the sixth-harmonic mean of the gradient directions in a ring around that outline
+ * (0.6 of the flat distance to 1 px beyond the corners): arg(sum |g| e^{6 i phi}) / 6.
+ * Measured on rendered nuts (test_vision_geom): M8..M12 mean 1.1 deg, worst 3.3 deg;
+ * an M6 nut (8 px across) up to ~14 deg. gray: 8-bit, stride in bytes; side <= 60 px. Returns 0 and
  * *angle in (-pi/6, pi/6], or -1 (box too close to the border, flat image). */
 int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, double cx, double cy,
                     double side, double *angle);
@@ -86,11 +88,21 @@ int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, doub
 int vgeom_axis_angle(const uint8_t *gray, int width, int height, int stride, const vgeom_obb_t *box,
                      double *angle, double *coherence);
 
+/* Relief (m) of a round part's centre over its top face, from depth: the median of
+ * the valid depth in the ring 0.30..0.42 side around (cx, cy) (a nut's top face
+ * between its hole and its flats) minus the median within 0.12 side of the centre;
+ * side = the part's width in px (<= 60). Positive: the centre is nearer (a ball:
+ * 0.306 R for a sphere of radius R); negative: it is deeper (a nut's hole). Returns 0
+ * and *dome_m, or -1 (too few valid pixels, bad arguments). */
+int vgeom_centre_dome(const uint16_t *depth, int width, int height, int stride, double cx, double cy, double side,
+                      double depth_scale, double *dome_m);
+
 /* Height step (m) of an elongated part's higher end over its middle, from depth:
  * the nearest fifth (20th percentile) of the valid depth in the two end caps (0.3..0.5
  * of the length from the centre, +-0.25 of the width: the box may overhang the part)
  * and the median in the middle (+-0.2 of the length, +-0.12 of the width); the step
- * is the middle's depth minus the nearer cap's. A bolt's head stands
+ * is the farther of the middle and the other cap minus the nearer cap (the middle
+ * alone when one cap has too few pixels). A bolt's head stands
  * (across flats - shank) / 2 and more above its shank (>= 2 mm for M6..M12); a pin is
  * flat. Returns 0 and *step_m, or -1 (too few valid pixels). */
 int vgeom_end_step(const uint16_t *depth, int width, int height, int stride, const vgeom_obb_t *box,

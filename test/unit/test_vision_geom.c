@@ -160,8 +160,9 @@ static void test_nut_angle_rendered(void **state)
     (void)state;
     detector_params_t dp;
     detector_params_from_config(&cfg, &dp);
-    /* Measured: M8..M12 mean ~1.6 deg, worst ~5 deg; an M6 nut (8 px across) is too
-     * small for it (errors up to ~14 deg), so it is left out here. */
+    /* Measured: M8..M12 mean 1.10 deg, worst 3.25 deg (1.6 and 5 with the fit's own
+     * angle search, before the sixth-harmonic estimate); an M6 nut (8 px across) is
+     * too small for it (errors up to ~14 deg), so it is left out here. */
     double worst = 0, sum = 0;
     int cnt = 0;
     for (int m = 8; m <= 12; m += 2) {
@@ -187,8 +188,8 @@ static void test_nut_angle_rendered(void **state)
         }
     }
     print_message("nut yaw from the hexagon (M8..M12): mean %.2f deg, worst %.2f deg\n", sum / cnt / DEG, worst / DEG);
-    assert_true(worst < 6.0 * DEG);
-    assert_true(sum / cnt < 2.5 * DEG);
+    assert_true(worst < 4.5 * DEG);
+    assert_true(sum / cnt < 1.6 * DEG);
 }
 
 static void test_bolt_axis_rendered(void **state)
@@ -256,6 +257,180 @@ static void test_end_step_bolt_vs_pin(void **state)
         assert_int_equal(vgeom_end_step(depth, W, H, W, &box, 0.001, &sp), 0);
         print_message("M%d: bolt head step %.1f mm, pin %.1f mm\n", m, step * 1e3, sp * 1e3);
         assert_true(sp < 0.0015);  /* 1 mm depth steps; the threshold is 1.5 mm */
+    }
+}
+
+static void test_end_step_tilted_bolts(void **state)
+{
+    (void)state;
+    /* Bolts as the dataset places them (dataset.c place_part): resting on a head flat
+     * and the shank tip, over the table at several places, yaws and shank lengths
+     * (16 to 50 mm), each on its ideal box (what the labels say). Every head must stand
+     * 1.5 mm above. Against the box's middle alone some did not: on a short or
+     * oblique bolt the head reaches into the middle (eval: bolts missed at 0 to -6 mm). */
+    render_camera_t cam;
+    render_camera_from_config(&cfg, &cam);
+    render_light_t Ld = render_light_default();
+    int n = 0, low = 0;
+    double worst = 1.0;
+    for (int m = 6; m <= 12; m += 2)
+        for (double shank = 0.016; shank <= 0.0501; shank += 0.0085)
+            for (int k = 0; k < 6; k++) {
+                double x = 0.15 + 0.14 * k, y = -0.05 + 0.06 * (k % 3), yaw = -2.9 + 1.1 * k + 0.3 * m;
+                render_fastener_t f;
+                render_fastener_iso(m, &f);
+                f.shank_length = shank;
+                double hh = f.height * 0.72, L = hh + shank;
+                double beta = atan2((f.across_flats - f.hole_or_shank) / 2.0, L - hh);
+                m3_t R = m3_mul(m3_rotz(yaw), m3_roty(beta));
+                v3_t pivot = m3_apply(R, v3(-L / 2 + hh, 0, -f.across_flats / 2));
+                tf_t T = tf_make(R, v3(x, y, -pivot.z));
+                render_prim_t p[4];
+                memset(p, 0, sizeof p);
+                int np = 1;
+                p[0].kind = RENDER_BOX;
+                p[0].world_from_obj = tf_make(m3_identity(), v3(0.4, 0.2, -0.02));
+                p[0].dim[0] = 2; p[0].dim[1] = 2; p[0].dim[2] = 0.04;
+                uint8_t steel[3] = {185, 187, 192};
+                assert_int_equal(render_add_bolt(p, &np, 4, T, &f, steel, 2), 0);
+                render_frame(&cam, &Ld, p, np, rgb, depth, ids, zbuf);
+                /* The box: the bolt's extent projected (length along its axis, head
+                 * across corners wide), centred on its centre. */
+                double u, v, z, ue, ve;
+                render_project(&cam, T.t, &u, &v, &z);
+                render_project(&cam, tf_apply(T, v3(L / 2, 0, 0)), &ue, &ve, NULL);
+                double Lpx = 2 * hypot(ue - u, ve - v), Wd = 2 * f.across_flats / sqrt(3.0) * cam.fx / z;
+                vgeom_obb_t box = {u, v, Lpx, Wd, atan2(ve - v, ue - u)};
+                double step;
+                assert_int_equal(vgeom_end_step(depth, W, H, W, &box, 0.001, &step), 0);
+                n++;
+                low += step < 0.0015;
+                worst = fmin(worst, step);
+            }
+    print_message("%d tilted bolts: %d with a step below 1.5 mm, lowest %.1f mm\n", n, low, worst * 1e3);
+    assert_int_equal(low, 0);
+}
+
+/* A scene of the table and one round reference part (kind 0 ball of radius r, 1 disc
+ * of radius r) at (x, y); returns its box (the part's width, centred on its top). */
+static vgeom_obb_t render_round_ref(int kind, double r, double x, double y, render_camera_t *cam)
+{
+    render_camera_from_config(&cfg, cam);
+    render_light_t L = render_light_default();
+    render_prim_t p[2];
+    memset(p, 0, sizeof p);
+    p[0].kind = RENDER_BOX;
+    p[0].world_from_obj = tf_make(m3_identity(), v3(0.4, 0.2, -0.02));
+    p[0].dim[0] = 2; p[0].dim[1] = 2; p[0].dim[2] = 0.04;
+    p[0].rgb[0] = 180; p[0].rgb[1] = 130; p[0].rgb[2] = 85;
+    double top;
+    if (kind == 0) {
+        p[1].kind = RENDER_SPHERE;
+        p[1].world_from_obj = tf_make(m3_identity(), v3(x, y, r));
+        p[1].dim[0] = r;
+        top = 2 * r;
+    } else {
+        p[1].kind = RENDER_CYLINDER;
+        p[1].world_from_obj = tf_make(m3_identity(), v3(x, y, 0.001));
+        p[1].dim[0] = r; p[1].dim[1] = 0.002;
+        top = 0.002;
+    }
+    p[1].rgb[0] = p[1].rgb[1] = p[1].rgb[2] = 190;
+    p[1].id = 2;
+    render_frame(cam, &L, p, 2, rgb, depth, ids, zbuf);
+    for (int k = 0; k < W * H; k++)
+        gray[k] = (uint8_t)((rgb[3 * k] * 77 + rgb[3 * k + 1] * 150 + rgb[3 * k + 2] * 29) >> 8);
+    double u, v, z;
+    render_project(cam, v3(x, y, top), &u, &v, &z);
+    vgeom_obb_t b = {u, v, 2 * r * cam->fx / z, 2 * r * cam->fx / z, 0.0};
+    return b;
+}
+
+static void test_centre_dome(void **state)
+{
+    (void)state;
+    /* Nuts: the hole is 2 mm and more deeper than the top face (on the top face's
+     * centre, as duet-detector measures it); balls: the centre stands out by about a
+     * sphere's 0.306 R; discs: flat. Over the table, off and on the optical axis. */
+    render_camera_t cam;
+    tf_t pose;
+    double worst_nut = -1.0;
+    for (int m = 6; m <= 12; m += 2)
+        for (double x = 0.15; x <= 0.75; x += 0.2) {
+            render_part(VGEOM_NUT, m, 0.3, v3(x, 0.05 + 0.1 * (m - 6) / 2, 0), &cam, &pose);
+            render_fastener_t f;
+            render_fastener_iso(m, &f);
+            double u, v, z, dome;
+            render_project(&cam, tf_apply(pose, v3(0, 0, f.height / 2)), &u, &v, &z);
+            double side = 2 * f.across_flats / sqrt(3.0) * cam.fx / z;
+            assert_int_equal(vgeom_centre_dome(depth, W, H, W, u, v, side, 0.001, &dome), 0);
+            worst_nut = fmax(worst_nut, dome);
+        }
+    double worst_ball = 1.0, worst_fit = 0.0, worst_disc = 0.0;
+    /* Balls from 5 mm (8 px across): on a 4 mm one far off the axis the ring's 2 to 3 px
+     * reach the table. */
+    for (double r = 0.005; r <= 0.0091; r += 0.001)
+        for (double x = 0.15; x <= 0.75; x += 0.3) {
+            vgeom_obb_t b = render_round_ref(0, r, x, 0.1, &cam);
+            double dome;
+            assert_int_equal(vgeom_centre_dome(depth, W, H, W, b.cx, b.cy, b.w, 0.001, &dome), 0);
+            worst_ball = fmin(worst_ball, dome);
+            worst_fit = fmax(worst_fit, fabs(dome - 0.306 * r));
+            b = render_round_ref(1, r + 0.005, x, 0.1, &cam);
+            assert_int_equal(vgeom_centre_dome(depth, W, H, W, b.cx, b.cy, b.w, 0.001, &dome), 0);
+            worst_disc = fmax(worst_disc, fabs(dome));
+        }
+    print_message("dome: nuts at most %.1f mm; balls at least %.1f mm, within %.1f mm of 0.306 R; discs within %.1f mm\n",
+                  worst_nut * 1e3, worst_ball * 1e3, worst_fit * 1e3, worst_disc * 1e3);
+    assert_true(worst_nut <= -0.002);
+    assert_true(worst_ball >= 0.001);
+    assert_true(worst_fit <= 0.0015);
+    assert_true(worst_disc < 0.002);
+    double dome;
+    assert_int_equal(vgeom_centre_dome(NULL, W, H, W, 100, 100, 10, 0.001, &dome), -1);
+    assert_int_equal(vgeom_centre_dome(depth, W, H, W, NAN, 100, 10, 0.001, &dome), -1);
+    assert_int_equal(vgeom_centre_dome(depth, W, H, W, 100, 100, 1e9, 0.001, &dome), -1);
+}
+
+static void test_box_to_3d_depth_settles_class(void **state)
+{
+    (void)state;
+    /* The network's class corrected by the depth: a "nut" on a ball is a reference, a
+     * "reference" on a nut is a nut (with its hexagon yaw), and the right classes stay. */
+    detector_params_t dp;
+    detector_params_from_config(&cfg, &dp);
+    render_camera_t cam;
+    detector_det_t d;
+    int balls = 0, kept_nut = 0;
+    for (double r = 0.004; r <= 0.0091; r += 0.001)
+        for (double x = 0.15; x <= 0.75; x += 0.15) {
+            render_round_ref(0, r, x, 0.12, &cam);
+            double u, v, z; /* the network's box: the silhouette, centred on the ball's centre */
+            render_project(&cam, v3(x, 0.12, r), &u, &v, &z);
+            detector_box_t b = {VGEOM_NUT, 0.9f, u, v, 2 * r * cam.fx / z, 2 * r * cam.fx / z, 0.0};
+            detector_box_to_3d(&dp, &b, gray, W, depth, W, W, H, &d);
+            balls++;
+            kept_nut += d.box.cls == VGEOM_NUT;
+            b.cls = VGEOM_REFERENCE;
+            detector_box_to_3d(&dp, &b, gray, W, depth, W, W, H, &d);
+            assert_int_equal(d.box.cls, VGEOM_REFERENCE);
+        }
+    print_message("%d balls boxed as nuts: %d left nuts\n", balls, kept_nut);
+    assert_true(kept_nut * 10 <= balls);
+    tf_t pose;
+    double yaw = 0.2;
+    render_part(VGEOM_NUT, 8, yaw, v3(0.35, 0.2, 0), &cam, &pose);
+    render_fastener_t f;
+    render_fastener_iso(8, &f);
+    double u, v, z;
+    render_project(&cam, pose.t, &u, &v, &z);
+    double side = 2 * f.across_flats / sqrt(3.0) * cam.fx / z;
+    for (int cls = VGEOM_NUT; cls <= VGEOM_REFERENCE; cls++) {
+        detector_box_t bn = {cls, 0.6f, u, v, side, side, 0.0};
+        detector_box_to_3d(&dp, &bn, gray, W, depth, W, W, H, &d);
+        assert_int_equal(d.box.cls, VGEOM_NUT);
+        assert_true(fabs(vgeom_wrap_period(d.yaw - yaw, vgeom_symmetry(VGEOM_NUT))) < 3 * DEG);
+        assert_true(fabs(d.size - f.across_flats) < 0.002);
     }
 }
 
@@ -328,6 +503,9 @@ int main(void)
         cmocka_unit_test(test_nut_angle_rendered),
         cmocka_unit_test(test_bolt_axis_rendered),
         cmocka_unit_test(test_end_step_bolt_vs_pin),
+        cmocka_unit_test(test_end_step_tilted_bolts),
+        cmocka_unit_test(test_centre_dome),
+        cmocka_unit_test(test_box_to_3d_depth_settles_class),
         cmocka_unit_test(test_box_to_3d_rendered),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -295,8 +295,8 @@ int main(int argc, char **argv)
         }
         if (std::getenv("EVAL_DEBUG"))
             for (const Truth &t : truth)
-                if (!t.used && t.cls == 0)
-                    std::printf("%s MISSED bolt M%d at (%.0f, %.0f) vis %.2f\n", name, t.metric, t.u, t.v, t.vis);
+                if (!t.used && t.cls <= 1)
+                    std::printf("%s MISSED %s M%d at (%.0f, %.0f) vis %.2f\n", name, t.cls ? "nut" : "bolt", t.metric, t.u, t.v, t.vis);
     }
     if (images == 0) {
         log_error("%s: no images (expected images/000000.png ...)", dir);
