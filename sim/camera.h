@@ -1,9 +1,8 @@
 /* camera: the simulated overhead RGB-D camera of duet-sim. Builds the render list
  * from the world (table, bins, arms, grippers, parts), renders it with sim/render.h
  * and encodes a CAMERA frame (duet_image_t) that survives LCM at 30 Hz with default
- * socket buffers: colour as JPEG (COLOR_JPEG, libjpeg), depth as a 16-bit greyscale
- * PNG (DEPTH_Z16_PNG, libpng + zlib: lossless, big-endian samples as PNG stores them,
- * decodable with OpenCV's imdecode(IMREAD_UNCHANGED) or libpng).
+ * socket buffers: colour as JPEG (COLOR_JPEG), depth as a 16-bit greyscale PNG
+ * (DEPTH_Z16_PNG), with the codecs of sim/codec.h.
  *
  * Ownership: sim_camera_create() allocates every buffer once; the caller frees with
  * sim_camera_destroy(). The image message filled by sim_camera_encode() points into
@@ -18,6 +17,7 @@
 #include "common/config.h"
 #include "render.h"
 #include "world.h"
+#include "codec.h"
 #include "duet_image_t.h"
 
 typedef struct sim_camera sim_camera_t;
@@ -50,16 +50,5 @@ void sim_camera_flush(sim_camera_t *c);
 const render_camera_t *sim_camera_model(const sim_camera_t *c);
 const uint8_t  *sim_camera_rgb(const sim_camera_t *c);   /* w*h*3, RGB */
 const uint16_t *sim_camera_depth(const sim_camera_t *c); /* w*h, depth_scale units */
-
-/* Encoders (also used by tests). *buf is grown with realloc as needed (*cap bytes);
- * the caller frees it. Return 0 and *len, or -1. */
-int  sim_jpeg_encode(const uint8_t *rgb, int w, int h, int quality, uint8_t **buf,
-                     size_t *cap, size_t *len);
-int  sim_png16_encode(const uint16_t *v, int w, int h, int level, uint8_t **buf,
-                      size_t *cap, size_t *len);
-/* Decoders for tests and tools: into caller buffers of w*h*3 / w*h. Return 0 or -1
- * (also when the size differs from w x h). */
-int  sim_jpeg_decode(const uint8_t *buf, size_t len, int w, int h, uint8_t *rgb);
-int  sim_png16_decode(const uint8_t *buf, size_t len, int w, int h, uint16_t *v);
 
 #endif

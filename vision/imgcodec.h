@@ -1,4 +1,5 @@
-/* imgcodec: CAMERA (image_t) payloads, encode and decode, callable from C.
+/* imgcodec: decoding CAMERA (image_t) payloads, callable from C (the encoder is
+ * duet-sim's, sim/codec.h).
  *
  * Encodings (lcmtypes/image_t.lcm): colour COLOR_JPEG (what duet-sim sends; baseline
  * JPEG of RGB), COLOR_RGB8 / COLOR_BGR8 (raw, width*height*3 bytes, row-major);
@@ -17,14 +18,6 @@ extern "C" {
 #endif
 
 #include "duet_image_t.h"
-
-/* Fills msg (width, height, encodings, payload pointers and sizes; the caller sets
- * utime, seq, intrinsics, depth_scale) from rgb (RGB, w*h*3) and depth (w*h, may be
- * NULL: DEPTH_NONE). jpeg_quality 1..100. The payloads are malloc'ed into
- * msg->color / msg->depth: free them with imgcodec_free_payload(). Returns 0 or -1. */
-int imgcodec_encode(const uint8_t *rgb, const uint16_t *depth, int w, int h, int jpeg_quality,
-                    duet_image_t *msg);
-void imgcodec_free_payload(duet_image_t *msg);
 
 /* Decodes msg into bgr (w*h*3, BGR order) and depth (w*h, may be NULL) of the
  * message's size (w = msg->width, h = msg->height); depth is zero-filled when the

@@ -41,10 +41,10 @@ $(VISION_TESTS): EXTRA_LDLIBS += $(VISION_LDLIBS) $(RENDER_LDLIBS)
 # ---------------------------------------------------------------------------
 # Accuracy on a held-out rendered set (seed 900000: training uses seeds from 1).
 BINS += $(B)/bin/duet-eval-vision
-$(B)/bin/duet-eval-vision: $(call objs_of,vision/tools/eval_vision.cpp) $(LIB_VISION) $(C_LIBS)
+$(B)/bin/duet-eval-vision: $(call objs_of,vision/tools/eval_vision.cpp) $(LIB_VISION) $(LIB_SIM) $(C_LIBS)
 	$(link)
 $(B)/bin/duet-eval-vision: LINKER = $(CXX)
-$(B)/bin/duet-eval-vision: EXTRA_LDLIBS += $(VISION_LDLIBS)
+$(B)/bin/duet-eval-vision: EXTRA_LDLIBS += $(VISION_LDLIBS) $(SIM_LDLIBS)
 $(call objs_of,vision/tools/eval_vision.cpp): EXTRA_CXXFLAGS += $(OPENCV_CFLAGS)
 
 VISION_EVAL_DIR  ?= $(B)/vision/ds_eval_$(VISION_EVAL_SEED)_$(VISION_EVAL_N)
@@ -54,16 +54,20 @@ $(VISION_EVAL_DIR)/.stamp: $(B)/bin/duet-export-dataset
 	$(B)/bin/duet-export-dataset --seed $(VISION_EVAL_SEED) $(VISION_EVAL_N) $(VISION_EVAL_DIR)
 	@touch $@
 .PHONY: eval-vision
+# Twice: on the lossless frames, and as duet-detector sees them from duet-sim (CAMERA's
+# JPEG at the quality of config/sim.conf).
+VISION_EVAL_JPEG ?= $(shell sed -n 's/^ *jpeg_quality *= *\([0-9]*\);.*/\1/p' config/sim.conf)
 eval-vision: $(B)/bin/duet-eval-vision $(VISION_EVAL_DIR)/.stamp
 	$(B)/bin/duet-eval-vision $(VISION_EVAL_DIR)
+	$(B)/bin/duet-eval-vision --config config/sim.conf --jpeg $(VISION_EVAL_JPEG) $(VISION_EVAL_DIR)
 
 # ---------------------------------------------------------------------------
 # Benchmark: end-to-end FPS, ultralytics and onnxruntime baselines in the same run.
 BENCHES += $(B)/bench/bench_vision
-$(B)/bench/bench_vision: $(call objs_of,tools/bench/bench_vision.cpp) $(LIB_VISION) $(C_LIBS)
+$(B)/bench/bench_vision: $(call objs_of,tools/bench/bench_vision.cpp) $(LIB_VISION) $(LIB_SIM) $(C_LIBS)
 	$(link)
 $(B)/bench/bench_vision: LINKER = $(CXX)
-$(B)/bench/bench_vision: EXTRA_LDLIBS += $(VISION_LDLIBS)
+$(B)/bench/bench_vision: EXTRA_LDLIBS += $(VISION_LDLIBS) $(SIM_LDLIBS)
 $(call objs_of,tools/bench/bench_vision.cpp): EXTRA_CXXFLAGS += $(OPENCV_CFLAGS)
 
 # ---------------------------------------------------------------------------

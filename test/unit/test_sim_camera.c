@@ -231,11 +231,47 @@ static void test_scenario_files(void **state)
     remove("build/test_sim_bad_scenario.cfg");
 }
 
+static void test_jpeg_keeps_small_colours(void **state)
+{
+    (void)state;
+    /* A 3x3 px spot of colour on grey, placed across 2x2 chroma cells: with 4:4:4 its
+     * colour stays on it (measured red-green 144 of 170; 4:2:0 kept 36, and with it an
+     * 8-pixel nut's colour bled into the table and the detector missed small nuts);
+     * two pixels away only the 8x8 DCT's ringing remains (39). */
+    enum { N = 32 };
+    static uint8_t img[N * N * 3], back[N * N * 3];
+    memset(img, 128, sizeof img);
+    for (int j = 15; j < 18; j++)
+        for (int i = 15; i < 18; i++) {
+            uint8_t *p = img + 3 * (j * N + i);
+            p[0] = 230; p[1] = 60; p[2] = 40;
+        }
+    uint8_t *buf = NULL;
+    size_t cap = 0, len = 0;
+    assert_int_equal(sim_jpeg_encode(img, N, N, 90, &buf, &cap, &len), 0);
+    assert_int_equal(sim_jpeg_decode(buf, len, N, N, back), 0);
+    free(buf);
+    int worst_in = 255, worst_out = 0;
+    for (int j = 13; j < 20; j++)
+        for (int i = 13; i < 20; i++) {
+            const uint8_t *p = back + 3 * (j * N + i);
+            int redness = (int)p[0] - (int)p[1];
+            if (j >= 15 && j < 18 && i >= 15 && i < 18)
+                worst_in = redness < worst_in ? redness : worst_in;
+            else if (j < 14 || j > 18 || i < 14 || i > 18)
+                worst_out = abs(redness) > worst_out ? abs(redness) : worst_out;
+        }
+    print_message("spot red-green: at least %d on it, at most %d two pixels away\n", worst_in, worst_out);
+    assert_true(worst_in >= 120);
+    assert_true(worst_out <= 50);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_projection),
         cmocka_unit_test(test_encodings),
+        cmocka_unit_test(test_jpeg_keeps_small_colours),
         cmocka_unit_test(test_determinism),
         cmocka_unit_test(test_scenario_files),
     };

@@ -3,7 +3,7 @@
 //
 //   bench_vision [--config PATH] [--model ONNX] [--pt PT] [--frames N] [--data DIR]
 //
-// Frames: rendered scenes (duet-export-dataset output, DIR default build/vision/ds_eval,
+// Frames: rendered scenes (duet-export-dataset output, DIR default build/vision/ds_eval_900000_200,
 // else test/data/vision), each encoded once as duet-sim sends it on CAMERA (JPEG
 // colour + 16-bit PNG depth in an image_t). Per frame, timed: LCM decode of the
 // image_t, JPEG + PNG decode, preprocessing, inference, decoding, NMS, 3-D, building
@@ -27,6 +27,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "codec.h"
 #include "detector.h"
 #include "imgcodec.h"
 #include "pipeline.h"
@@ -123,11 +124,13 @@ int main(int argc, char **argv)
     if (model)
         std::snprintf(dp.model, sizeof dp.model, "%s", model);
     std::string ptp = pt ? pt : std::string(dp.model).substr(0, std::string(dp.model).rfind('-')) + ".pt";
-    std::string dir = data ? data : (exists("build/vision/ds_eval/images") ? "build/vision/ds_eval" : "test/data/vision");
+    std::string dir = data ? data : (exists("build/vision/ds_eval_900000_200/images") ? "build/vision/ds_eval_900000_200" : "test/data/vision");
 
     // Frames, encoded once as CAMERA messages.
     std::vector<std::string> paths;
     std::vector<std::vector<uint8_t>> wire;
+    uint8_t *jpg = nullptr, *png = nullptr;
+    size_t jpg_cap = 0, jpg_len = 0, png_cap = 0, png_len = 0;
     for (int i = 0; i < 64; i++) {
         char name[32];
         std::snprintf(name, sizeof name, "%06d", i);
@@ -140,11 +143,24 @@ int main(int argc, char **argv)
         cv::Mat depth = cv::imread(dir + "/depth/" + name + ".png", cv::IMREAD_UNCHANGED);
         cv::Mat rgb;
         cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+        // duet-sim's own encoders: the payload duet-detector gets in the simulated cell.
         duet_image_t m;
         std::memset(&m, 0, sizeof m);
-        if (imgcodec_encode(rgb.ptr<uint8_t>(), depth.empty() ? nullptr : depth.ptr<uint16_t>(), rgb.cols, rgb.rows,
-                            cfg.sim.jpeg_quality, &m) != 0)
+        if (!rgb.isContinuous() ||
+            sim_jpeg_encode(rgb.ptr<uint8_t>(), rgb.cols, rgb.rows, cfg.sim.jpeg_quality, &jpg, &jpg_cap, &jpg_len) != 0)
             break;
+        m.width = rgb.cols;
+        m.height = rgb.rows;
+        m.color_encoding = DUET_IMAGE_T_COLOR_JPEG;
+        m.color_size = (int32_t)jpg_len;
+        m.color = jpg;
+        m.depth_encoding = DUET_IMAGE_T_DEPTH_NONE;
+        if (!depth.empty() && depth.isContinuous() &&
+            sim_png16_encode(depth.ptr<uint16_t>(), depth.cols, depth.rows, 1, &png, &png_cap, &png_len) == 0) {
+            m.depth_encoding = DUET_IMAGE_T_DEPTH_Z16_PNG;
+            m.depth_size = (int32_t)png_len;
+            m.depth = png;
+        }
         m.utime = i;
         m.seq = i;
         m.fx = dp.fx; m.fy = dp.fy; m.cx = dp.cx; m.cy = dp.cy;
@@ -152,7 +168,6 @@ int main(int argc, char **argv)
         int len = duet_image_t_encoded_size(&m);
         std::vector<uint8_t> buf((size_t)len);
         duet_image_t_encode(buf.data(), 0, len, &m);
-        imgcodec_free_payload(&m);
         wire.push_back(std::move(buf));
         paths.push_back(p);
     }
@@ -315,5 +330,7 @@ int main(int argc, char **argv)
                 "latency_p50_ms=%.1f latency_p95_ms=%.1f\n",
                 fps, ufps, std::isnan(ufps) ? NAN : fps / ufps, ofps, fps_seq,
                 plat.empty() ? NAN : plat[plat.size() / 2], plat.empty() ? NAN : plat[(size_t)(0.95 * (plat.size() - 1))]);
+    std::free(jpg);
+    std::free(png);
     return 0;
 }

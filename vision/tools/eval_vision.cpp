@@ -1,7 +1,11 @@
 // duet-eval-vision: accuracy of the detector on a rendered held-out set
 // (duet-export-dataset output: images/, depth/, labels/, truth/).
 //
-//   duet-eval-vision [--config PATH] [--model PATH] [--limit N] DIR
+//   duet-eval-vision [--config PATH] [--model PATH] [--limit N] [--jpeg Q] DIR
+//
+// --jpeg Q first passes each colour frame through duet-sim's CAMERA encoder
+// (sim/codec.h) at quality Q and decodes it as duet-detector does: the accuracy the
+// detector has in the simulated cell. The EVAL line then says input=jpegQ.
 //
 // mAP50 per class: rotated-box IoU >= 0.5 against the labels (cv::rotatedRectangle-
 // Intersection), every detection with score >= 0.01 ranked by score over the whole
@@ -34,6 +38,7 @@
 extern "C" {
 #include "common/config.h"
 #include "common/log.h"
+#include "codec.h"
 #include "vgeom.h"
 }
 
@@ -113,23 +118,25 @@ struct Stat {
 int main(int argc, char **argv)
 {
     const char *cfg_path = nullptr, *model = nullptr, *dir = nullptr;
-    int limit = 0;
+    int limit = 0, jpeg_q = 0; // --jpeg Q: each frame through duet-sim's CAMERA encoder first
     for (int i = 1; i < argc; i++) {
         std::string a = argv[i];
         if (a == "--config" && i + 1 < argc) cfg_path = argv[++i];
         else if (a == "--model" && i + 1 < argc) model = argv[++i];
         else if (a == "--limit" && i + 1 < argc) limit = std::atoi(argv[++i]);
+        else if (a == "--jpeg" && i + 1 < argc) jpeg_q = std::atoi(argv[++i]);
         else if (a[0] != '-' && !dir) dir = argv[i];
         else {
-            std::fprintf(stderr, "usage: duet-eval-vision [--config PATH] [--model PATH] [--limit N] DIR\n");
+            std::fprintf(stderr, "usage: duet-eval-vision [--config PATH] [--model PATH] [--limit N] [--jpeg Q] DIR\n");
             return 2;
         }
     }
     if (!dir) {
-        std::fprintf(stderr, "usage: duet-eval-vision [--config PATH] [--model PATH] [--limit N] DIR\n");
+        std::fprintf(stderr, "usage: duet-eval-vision [--config PATH] [--model PATH] [--limit N] [--jpeg Q] DIR\n");
         return 2;
     }
     log_init("duet-eval-vision", LOG_INFO);
+    const std::string input = jpeg_q > 0 ? "jpeg" + std::to_string(jpeg_q) : "png";
     static duet_config_t cfg;
     config_load_or_exit(cfg_path ? cfg_path : config_default_path(), &cfg);
     detector_params_t dp;
@@ -154,6 +161,8 @@ int main(int argc, char **argv)
     Stat centroid, yaw_bolt, yaw_nut, size_bolt, size_nut, size_all, infer;
     int images = 0, ignored = 0;
     std::vector<detector_det_t> dets(DETECTOR_MAX_DET);
+    uint8_t *jpg = nullptr;
+    size_t jpg_cap = 0, jpg_len = 0;
     for (int idx = 0;; idx++) {
         if (limit && idx >= limit)
             break;
@@ -165,6 +174,18 @@ int main(int argc, char **argv)
             bgr = cv::imread(base + "images/" + name + ".jpg", cv::IMREAD_COLOR);
         if (bgr.empty())
             break;
+        if (jpeg_q > 0) {
+            // What duet-detector gets from duet-sim: the frame as CAMERA's JPEG, decoded
+            // as imgcodec does (cv::imdecode).
+            cv::Mat rgb;
+            cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+            if (!rgb.isContinuous() ||
+                sim_jpeg_encode(rgb.ptr<uint8_t>(), rgb.cols, rgb.rows, jpeg_q, &jpg, &jpg_cap, &jpg_len) != 0) {
+                log_error("%s: JPEG encoding failed", name);
+                return 1;
+            }
+            bgr = cv::imdecode(cv::Mat(1, (int)jpg_len, CV_8UC1, jpg), cv::IMREAD_COLOR);
+        }
         cv::Mat depth = cv::imread(base + "depth/" + name + ".png", cv::IMREAD_UNCHANGED);
         std::vector<Truth> truth;
         std::ifstream lf(base + "labels/" + name + ".txt"), tf(base + "truth/" + name + ".txt");
@@ -325,9 +346,10 @@ int main(int argc, char **argv)
                 size_nut.mean(), size_nut.pct(0.95));
     std::printf("EVAL vision map50_bolt=%.4f map50_nut=%.4f centroid_mm=%.2f yaw_deg=%.2f size_mm=%.2f "
                 "map50_reference=%.4f centroid_p95_mm=%.2f yaw_bolt_p95_deg=%.2f yaw_nut_deg=%.2f size_p95_mm=%.2f images=%d "
-                "ignored_difficult=%d\n",
+                "ignored_difficult=%d input=%s\n",
                 ap[0], ap[1], centroid.mean(), yaw_bolt.mean(), size_all.mean(), ap[2], centroid.pct(0.95),
-                yaw_bolt.pct(0.95), yaw_nut.mean(), size_all.pct(0.95), images, ignored);
+                yaw_bolt.pct(0.95), yaw_nut.mean(), size_all.pct(0.95), images, ignored, input.c_str());
     detector_destroy(det);
+    std::free(jpg);
     return 0;
 }
