@@ -90,3 +90,6 @@ $(TRAIN_DIR)/.stamp: $(B)/bin/duet-export-dataset
 train: train-venv $(TRAIN_DIR)/.stamp
 	$(VENV_TRAIN)/bin/python tools/train_detector.py --data $(TRAIN_DIR) --time-limit-min $(TRAIN_MINUTES) \
 	  --out models/duet-obb --export-sizes 480x640,384x512 $(TRAIN_ARGS)
+
+# bench_vision times the held-out frames (its default DIR is this set).
+bench-run: $(VISION_EVAL_DIR)/.stamp

@@ -156,37 +156,7 @@ static void scharr(const uint8_t *g, int stride, int i, int j, double *gx, doubl
 
 /* Bilinear sample of a float patch (pw x ph) at (x, y) in patch pixel-centre
  * coordinates; 0 outside. */
-static double bilin(const float *g, int pw, int ph, double x, double y)
-{
-    int i = (int)floor(x), j = (int)floor(y);
-    if (i < 0 || j < 0 || i + 1 >= pw || j + 1 >= ph)
-        return 0.0;
-    double fx = x - i, fy = y - j;
-    const float *r0 = g + (size_t)j * (size_t)pw + i, *r1 = r0 + pw;
-    return (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]);
-}
-
-#define NUT_PATCH 72
-
-/* Edge strength of a hexagon with flat normals at th + 60 k deg, centre (cx, cy) and
- * centre-to-flat distance rf (patch coordinates): the gradient component along each
- * flat's normal, summed over points spread along the six edges. */
-static double hex_score(const float *gx, const float *gy, int pw, int ph, double cx, double cy, double rf, double th)
-{
-    double half = rf / sqrt(3.0);   /* half an edge */
-    double sum = 0.0;
-    for (int k = 0; k < 6; k++) {
-        double a = th + k * VG_PI / 3.0;
-        double nx = cos(a), ny = sin(a);
-        for (int t = -3; t <= 3; t++) {
-            double s = 0.8 * half * t / 3.0;
-            double x = cx + rf * nx - s * ny, y = cy + rf * ny + s * nx;
-            double g = bilin(gx, pw, ph, x, y) * nx + bilin(gy, pw, ph, x, y) * ny;
-            sum += fabs(g);
-        }
-    }
-    return sum;
-}
+#define NUT_PATCH 72 /* px, the largest patch (side <= 60) */
 
 int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, double cx, double cy,
                     double side, double *angle)
@@ -220,7 +190,6 @@ int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, doub
             sm[j * sw + i] = (float)(acc / 16.0);
         }
     float gx[NUT_PATCH * NUT_PATCH], gy[NUT_PATCH * NUT_PATCH];
-    double total = 0.0;
     for (int j = 0; j < pw; j++)
         for (int i = 0; i < pw; i++) {
             const float *r0 = sm + (size_t)(j + 1) * sw + (i + 2), *r1 = r0 + sw, *r2 = r1 + sw;
@@ -228,53 +197,21 @@ int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, doub
             double b = 3.0 * (r2[-1] - r0[-1]) + 10.0 * (r2[0] - r0[0]) + 3.0 * (r2[1] - r0[1]);
             gx[j * pw + i] = (float)a;
             gy[j * pw + i] = (float)b;
-            total += fabs(a) + fabs(b);
         }
-    if (!(total > 0.0))
-        return -1;
     /* The patch pixel (i, j) has its centre at image (i0 + i + 0.5, j0 + j + 0.5). */
     double pcx = cx - i0 - 0.5, pcy = cy - j0 - 0.5;
-    double rf0 = 0.5 * side * cos(VG_PI / 6.0);
-    /* The outline: the angle alone (2 deg steps) at the box's centre and size; then
-     * the flat distance (+-12 %) and the centre (+-1 px) around the best angle (+-2
-     * deg). The final angle comes from the gradients around that outline (below). */
-    double best = -1.0, bth = 0.0, brf = rf0, bx = pcx, by = pcy;
-    for (int t = 0; t < 60; t += 2) {
-        double th = t * VG_PI / 180.0;
-        double sc = hex_score(gx, gy, pw, pw, pcx, pcy, rf0, th);
-        if (sc > best) {
-            best = sc;
-            bth = th;
-        }
-    }
-    double thc = bth;
-    for (int ri = -2; ri <= 2; ri++) {
-        double rf = rf0 * (1.0 + 0.06 * ri);
-        for (int dj = -2; dj <= 2; dj++)
-            for (int di = -2; di <= 2; di++) {
-                double x = pcx + 0.5 * di, y = pcy + 0.5 * dj;
-                for (int t = -1; t <= 1; t++) {
-                    double th = thc + t * 2.0 * VG_PI / 180.0;
-                    double sc = hex_score(gx, gy, pw, pw, x, y, rf, th);
-                    if (sc > best) {
-                        best = sc; bth = th; brf = rf; bx = x; by = y;
-                    }
-                }
-            }
-    }
-    if (!(best > 0.0))
-        return -1;
-    /* The angle in closed form from the fitted outline's neighbourhood: the gradients
-     * there are normal to the flats, so their directions phi are theta + k pi/3 and
+    double rf = 0.5 * side * cos(VG_PI / 6.0), rc = 0.5 * side; /* flat and corner radii */
+    /* The angle in closed form from the outline's neighbourhood: the gradients there
+     * are normal to the flats, so their directions phi are theta + k pi/3 and
      * theta = arg(sum |g| e^{6 i phi}) / 6. Every edge pixel votes, at sub-pixel
      * precision, and the hole (a circle: no sixth harmonic) inside 0.6 of the flat
-     * distance is left out (eval: nut yaw mean 3.2 -> 2.4 deg against the fit's
-     * 0.1-degree angle search). */
-    double rc = brf / cos(VG_PI / 6.0), sr = 0.0, si = 0.0;
+     * distance is left out. Eval: nut yaw mean 3.2 -> 2.4 deg against a hexagon fitted
+     * by search (angle, flat distance, centre), which is no better as a start for it. */
+    double sr = 0.0, si = 0.0;
     for (int j = 0; j < pw; j++)
         for (int i = 0; i < pw; i++) {
-            double dx = i - bx, dy = j - by, r2 = dx * dx + dy * dy;
-            if (r2 < 0.36 * brf * brf || r2 > (rc + 1.0) * (rc + 1.0))
+            double dx = i - pcx, dy = j - pcy, r2 = dx * dx + dy * dy;
+            if (r2 < 0.36 * rf * rf || r2 > (rc + 1.0) * (rc + 1.0))
                 continue;
             double a = gx[j * pw + i], b = gy[j * pw + i], g = sqrt(a * a + b * b);
             if (g > 0.0) {
@@ -286,9 +223,9 @@ int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, doub
                 si += g * s6;
             }
         }
-    if (sr != 0.0 || si != 0.0)
-        bth = atan2(si, sr) / 6.0;
-    *angle = vgeom_wrap_period(bth, VG_PI / 3.0);
+    if (sr == 0.0 && si == 0.0)
+        return -1;
+    *angle = vgeom_wrap_period(atan2(si, sr) / 6.0, VG_PI / 3.0);
     return 0;
 }
 

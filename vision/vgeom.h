@@ -68,16 +68,14 @@ double vgeom_center_offset(int cls, double size_m);
  * head's width across corners, mean of M6..M12, max error 0.7 mm); reference: 0. */
 double vgeom_size_px(int cls, double w_px, double h_px);
 
-/* Direction (rad) in the image of a nut's flat normal, modulo pi/3. First a hexagon of
- * the nut's size (side = the box side, its across-corners width) is fitted to the
- * image's edges: for candidate angles (2 deg steps), flat distances (+-12 %) and centre
- * offsets (+-1 px), the Scharr gradient (after a 3x3 binomial blur) along each flat's
- * normal is summed at points along the six edges; the best wins. Then the angle is
- * the sixth-harmonic mean of the gradient directions in a ring around that outline
- * (0.6 of the flat distance to 1 px beyond the corners): arg(sum |g| e^{6 i phi}) / 6.
- * Measured on rendered nuts (test_vision_geom): M8..M12 mean 1.1 deg, worst 3.3 deg;
- * an M6 nut (8 px across) up to ~14 deg. gray: 8-bit, stride in bytes; side <= 60 px. Returns 0 and
- * *angle in (-pi/6, pi/6], or -1 (box too close to the border, flat image). */
+/* Direction (rad) in the image of a nut's flat normal, modulo pi/3: the sixth-harmonic
+ * mean of the gradient directions (Scharr, after a 3x3 binomial blur) in a ring
+ * around the nut's outline, from 0.6 of the flat distance to 1 px beyond the corners
+ * (side = its across-corners width, px, centred on (cx, cy)): arg(sum |g| e^{6 i phi})
+ * / 6. Measured on rendered nuts (test_vision_geom): M8..M12 mean 1.2 deg, worst
+ * 3.7 deg; an M6 nut (8 px across) up to ~14 deg. gray: 8-bit, stride in bytes;
+ * side <= 60 px. Returns 0 and *angle in (-pi/6, pi/6], or -1 (box too close to the
+ * border, flat image). */
 int vgeom_nut_angle(const uint8_t *gray, int width, int height, int stride, double cx, double cy,
                     double side, double *angle);
 

@@ -160,8 +160,8 @@ static void test_nut_angle_rendered(void **state)
     (void)state;
     detector_params_t dp;
     detector_params_from_config(&cfg, &dp);
-    /* Measured: M8..M12 mean 1.10 deg, worst 3.25 deg (1.6 and 5 with the fit's own
-     * angle search, before the sixth-harmonic estimate); an M6 nut (8 px across) is
+    /* Measured: M8..M12 mean 1.18 deg, worst 3.72 deg (1.6 and 5 with a hexagon
+     * fitted by search, before the sixth-harmonic estimate); an M6 nut (8 px across) is
      * too small for it (errors up to ~14 deg), so it is left out here. */
     double worst = 0, sum = 0;
     int cnt = 0;
@@ -187,7 +187,7 @@ static void test_nut_angle_rendered(void **state)
             cnt++;
         }
     }
-    print_message("nut yaw from the hexagon (M8..M12): mean %.2f deg, worst %.2f deg\n", sum / cnt / DEG, worst / DEG);
+    print_message("nut yaw, sixth harmonic (M8..M12): mean %.2f deg, worst %.2f deg\n", sum / cnt / DEG, worst / DEG);
     assert_true(worst < 4.5 * DEG);
     assert_true(sum / cnt < 1.6 * DEG);
 }
