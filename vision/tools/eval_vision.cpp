@@ -5,7 +5,8 @@
 //
 // --jpeg Q first passes each colour frame through duet-sim's CAMERA encoder
 // (sim/codec.h) at quality Q and decodes it as duet-detector does: the accuracy the
-// detector has in the simulated cell. The EVAL line then says input=jpegQ.
+// detector has in the simulated cell. The EVAL line says input=jpegQ then, else png or
+// jpg (the files as they are).
 //
 // mAP50 per class: rotated-box IoU >= 0.5 against the labels (cv::rotatedRectangle-
 // Intersection), every detection with score >= 0.01 ranked by score over the whole
@@ -136,7 +137,7 @@ int main(int argc, char **argv)
         return 2;
     }
     log_init("duet-eval-vision", LOG_INFO);
-    const std::string input = jpeg_q > 0 ? "jpeg" + std::to_string(jpeg_q) : "png";
+    std::string input = jpeg_q > 0 ? "jpeg" + std::to_string(jpeg_q) : "png"; // what the detector got
     static duet_config_t cfg;
     config_load_or_exit(cfg_path ? cfg_path : config_default_path(), &cfg);
     detector_params_t dp;
@@ -170,8 +171,11 @@ int main(int argc, char **argv)
         std::snprintf(name, sizeof name, "%06d", idx);
         std::string base = std::string(dir) + "/";
         cv::Mat bgr = cv::imread(base + "images/" + name + ".png", cv::IMREAD_COLOR);
-        if (bgr.empty())
+        if (bgr.empty()) {
             bgr = cv::imread(base + "images/" + name + ".jpg", cv::IMREAD_COLOR);
+            if (jpeg_q <= 0)
+                input = "jpg";
+        }
         if (bgr.empty())
             break;
         if (jpeg_q > 0) {
