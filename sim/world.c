@@ -86,6 +86,7 @@ struct world {
     int64_t steps;
     int arm_contacts;
     int touching, touching_now;
+    double apart_s;            /* s since the arms last touched (large: never) */
     unsigned long rand_seed;   /* this world's state of ODE's global dRand */
 };
 
@@ -349,6 +350,7 @@ world_t *world_create(const world_params_t *p)
     if (!w)
         return NULL;
     w->p = *p;
+    w->apart_s = 1e9;
     if (!(w->p.gripper_full_speed > 0))
         w->p.gripper_full_speed = 0.1;
     w->world = dWorldCreate();
@@ -745,10 +747,18 @@ int world_step(world_t *w)
         w->arm[a].touch[0] = w->arm[a].touch[1] = 0;
     w->touching_now = 0;
     dSpaceCollide(w->space, w, near_cb);
+    /* One collision per touch episode: contacts that chatter while the arms bounce or
+     * separate (apart for less than WORLD_COLLISION_DEBOUNCE_S) are the same collision,
+     * not new ones that fault the arms again. */
     int began = 0;
-    if (w->touching_now && !w->touching) {
-        w->arm_contacts++;
-        began = 1;
+    if (w->touching_now) {
+        if (w->apart_s >= WORLD_COLLISION_DEBOUNCE_S) {
+            w->arm_contacts++;
+            began = 1;
+        }
+        w->apart_s = 0.0;
+    } else {
+        w->apart_s += 1.0 / w->p.physics_hz;
     }
     w->touching = w->touching_now;
     for (int a = 0; a < WORLD_NARMS; a++)

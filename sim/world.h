@@ -25,8 +25,10 @@
  * - Table: an ODE plane at cell.table_z (multi-point, stable resting contacts); parts
  *   outside the table's extent count as lost. Bins: thin boxes on the table.
  * - Contacts: dContactApprox1 | SoftERP | SoftCFM; adjacent links skipped; no contact
- *   between links of the same arm; every new touch between the two arms is counted
- *   as a collision (world_arm_contacts) and reported by world_step's return value.
+ *   between links of the same arm; a touch between the two arms after they were
+ *   apart for WORLD_COLLISION_DEBOUNCE_S is counted as a collision
+ *   (world_arm_contacts) and reported by world_step's return value (contact that
+ *   chatters as the arms bounce or separate stays one collision).
  * - 1 kHz dWorldQuickStep, auto-disable of resting parts.
  * Ownership: world_create() returns a world the caller frees with world_destroy().
  * Not thread-safe: one thread owns a world. ODE is initialised once per process
@@ -144,6 +146,7 @@ tf_t   world_link_pose(const world_t *w, int arm, int link);
 double  world_time(const world_t *w);        /* s of sim time since create */
 int64_t world_steps(const world_t *w);
 double  world_dt(const world_t *w);          /* s per step */
+#define WORLD_COLLISION_DEBOUNCE_S 0.1 /* s apart before a touch is a new collision */
 int     world_arm_contacts(const world_t *w);/* arm-arm collisions since create */
 int     world_arms_touching(const world_t *w);/* 1 while the arms are in contact */
 

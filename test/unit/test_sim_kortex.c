@@ -304,12 +304,14 @@ static void test_collision_faults(void **state)
     reply_t r;
     int64_t t0 = clock_mono_us();
     int n = 0;
+    v3_t u = v3(1, 0, 0); /* left base frame: from the left tool towards the right one */
     while (sim.collisions == 0 && n < 6000) {
         if (n % 20 == 0) {
             v3_t e = v3_sub(tf_apply(tf_inverse(sim.cell.world.world_from_base[0]),
                                      tf_apply(sim.cell.world.world_from_base[1], sim.fw[1].tool.t)),
                             sim.fw[0].tool.t);
-            twist(0.25 * e.x / v3_norm(e), 0.25 * e.y / v3_norm(e), 0.25 * e.z / v3_norm(e), &r);
+            u = v3_scale(e, 1.0 / v3_norm(e));
+            twist(0.25 * u.x, 0.25 * u.y, 0.25 * u.z, &r);
             if (r.status != 0)
                 break;
         }
@@ -325,10 +327,12 @@ static void test_collision_faults(void **state)
     call(KORTEX_UID_GET_ARM_STATE, NULL, 0, &r);
     assert_int_equal(kortex_dec_u32_msg(KORTEX_MSG_ARM_STATE, r.payload, r.len, &st), 0);
     assert_int_equal(st, KORTEX_ARMSTATE_IN_FAULT);
-    twist(-0.05, 0, 0, &r);
+    twist(-0.05 * u.x, -0.05 * u.y, -0.05 * u.z, &r);
     assert_int_equal(r.err.sub_code, KORTEX_SUB_ROBOT_IN_FAULT);
     call(KORTEX_UID_CLEAR_FAULTS, NULL, 0, &r);
-    twist(-0.05, 0, 0, &r);
+    /* Back the way it came (a fixed direction such as -x sometimes swung another link
+     * into the right arm, depending on where the touch happened). */
+    twist(-0.05 * u.x, -0.05 * u.y, -0.05 * u.z, &r);
     assert_int_equal(r.status, 0);
     pump(1500, 1);
     assert_int_equal(sim.collisions, 1); /* backed away: no second touch */

@@ -277,7 +277,7 @@ static void test_bins(void **state)
 }
 
 /* Swinging the left arm's first joint toward the right arm's tool: one collision,
- * counted once, and the capsule distance goes through zero. */
+ * counted once, and the capsule distance goes through zero; touches are debounced. */
 static void test_arm_contact(void **state)
 {
     (void)state;
@@ -296,6 +296,27 @@ static void test_arm_contact(void **state)
     assert_int_equal(began, 1);
     assert_int_equal(world_arm_contacts(w), 1);
     assert_true(dmin < 0.005);
+    /* Back off briefly and touch again: apart for less than the debounce, the same
+     * collision; back off for longer: a new one. */
+    double back[KIN_NJ] = { 0.4, 0, 0, 0, 0, 0 };
+    for (int pass = 0; pass < 2; pass++) {
+        int back_steps = pass == 0 ? 20 : 400, apart = 0, touched = 0;
+        for (int i = 0; i < back_steps; i++) {
+            world_set_joint_velocity(w, 0, back);
+            world_step(w);
+            apart += !world_arms_touching(w);
+        }
+        for (int i = 0; i < 3000 && !touched; i++) {
+            world_set_joint_velocity(w, 0, qd);
+            world_step(w);
+            touched = world_arms_touching(w);
+            apart += !touched;
+        }
+        assert_true(touched);
+        fprintf(stderr, "touched again after %.3f s apart: %d collision(s)\n", apart * world_dt(w), world_arm_contacts(w));
+        assert_true(pass == 0 ? apart * world_dt(w) < WORLD_COLLISION_DEBOUNCE_S : apart * world_dt(w) > WORLD_COLLISION_DEBOUNCE_S);
+        assert_int_equal(world_arm_contacts(w), pass == 0 ? 1 : 2);
+    }
     world_destroy(w);
 }
 
