@@ -267,7 +267,10 @@ int main(int argc, char **argv)
                 next_truth += truth_period;
                 publish_truth(lcm, &sim, kx);
             }
-            if (speed <= 0 && (i % 5) == 4)
+            /* Within a run of steps (as fast as possible, or catching up after a
+             * stall) the arms still take commands every 5 ms of sim time: a Stop must
+             * not wait for the end of the run. */
+            if ((i % 5) == 4)
                 for (int a = 0; a < WORLD_NARMS; a++)
                     sim_kortex_poll(&kx[a], 0, t);
         }
