@@ -369,13 +369,24 @@ int vgeom_shank_width(const uint8_t *gray, int width, int height, int stride, co
     return 0;
 }
 
-/* Median of the valid depth pixels in a rectangle of the box frame: a in [a0, a1]
- * along the long axis, |b| <= bw across it. */
-static int region_median(const uint16_t *depth, int width, int height, int stride, double cx, double cy,
-                         double ca, double sa, double a0, double a1, double bw, uint16_t *med, int pct)
+/* A region of the depth image: a rectangle of a box's frame (a in [a0, a1] along the
+ * axis (ca, sa), |b| <= bw across it) or, with ring set, the ring r0 <= r <= r1 (px),
+ * both around (cx, cy). */
+typedef struct {
+    double cx, cy;
+    int    ring;
+    double ca, sa, a0, a1, bw; /* rectangle */
+    double r0, r1;             /* ring */
+} region_t;
+
+/* The pct-th percentile of the valid depth in the region. Returns 0, or -1 with
+ * fewer than 3 valid pixels. */
+static int region_pct(const uint16_t *depth, int width, int height, int stride, const region_t *rg, int pct,
+                      uint16_t *out)
 {
-    double ex = fmax(fabs(a0), fabs(a1)) + bw + 1.0;
-    int i0 = (int)floor(cx - ex), i1 = (int)ceil(cx + ex), j0 = (int)floor(cy - ex), j1 = (int)ceil(cy + ex);
+    double ex = (rg->ring ? rg->r1 : fmax(fabs(rg->a0), fabs(rg->a1)) + rg->bw) + 1.0;
+    int i0 = (int)floor(rg->cx - ex), i1 = (int)ceil(rg->cx + ex), j0 = (int)floor(rg->cy - ex),
+        j1 = (int)ceil(rg->cy + ex);
     if (i0 < 0) i0 = 0;
     if (j0 < 0) j0 = 0;
     if (i1 > width - 1) i1 = width - 1;
@@ -384,18 +395,38 @@ static int region_median(const uint16_t *depth, int width, int height, int strid
     int n = 0;
     for (int j = j0; j <= j1; j++)
         for (int i = i0; i <= i1 && n < 1024; i++) {
-            double du = (i + 0.5) - cx, dv = (j + 0.5) - cy;
-            double a = du * ca + dv * sa, b = -du * sa + dv * ca;
-            if (a < a0 || a > a1 || fabs(b) > bw)
-                continue;
+            double du = (i + 0.5) - rg->cx, dv = (j + 0.5) - rg->cy;
+            if (rg->ring) {
+                double r2 = du * du + dv * dv;
+                if (r2 < rg->r0 * rg->r0 || r2 > rg->r1 * rg->r1)
+                    continue;
+            } else {
+                double a = du * rg->ca + dv * rg->sa, b = -du * rg->sa + dv * rg->ca;
+                if (a < rg->a0 || a > rg->a1 || fabs(b) > rg->bw)
+                    continue;
+            }
             uint16_t d = depth[(size_t)j * (size_t)stride + (size_t)i];
             if (d)
                 buf[n++] = d;
         }
     if (n < 3)
         return -1;
-    *med = select_kth(buf, n, n * pct / 100);
+    *out = select_kth(buf, n, n * pct / 100);
     return 0;
+}
+
+static int band_pct(const uint16_t *depth, int width, int height, int stride, const vgeom_obb_t *box, double ca,
+                    double sa, double a0, double a1, double bw, int pct, uint16_t *out)
+{
+    region_t rg = { box->cx, box->cy, 0, ca, sa, a0, a1, bw, 0.0, 0.0 };
+    return region_pct(depth, width, height, stride, &rg, pct, out);
+}
+
+static int ring_pct(const uint16_t *depth, int width, int height, int stride, double cx, double cy, double r0,
+                    double r1, int pct, uint16_t *out)
+{
+    region_t rg = { cx, cy, 1, 0.0, 0.0, 0.0, 0.0, 0.0, r0, r1 };
+    return region_pct(depth, width, height, stride, &rg, pct, out);
 }
 
 int vgeom_end_step(const uint16_t *depth, int width, int height, int stride, const vgeom_obb_t *box,
@@ -414,10 +445,10 @@ int vgeom_end_step(const uint16_t *depth, int width, int height, int stride, con
     }
     double ca = cos(ang), sa = sin(ang);
     uint16_t m0, e1, e2;
-    if (region_median(depth, width, height, stride, box->cx, box->cy, ca, sa, -0.2 * L, 0.2 * L, 0.12 * Wd + 0.5, &m0, 50))
+    if (band_pct(depth, width, height, stride, box, ca, sa, -0.2 * L, 0.2 * L, 0.12 * Wd + 0.5, 50, &m0))
         return -1;
-    int r1 = region_median(depth, width, height, stride, box->cx, box->cy, ca, sa, -0.5 * L, -0.3 * L, 0.25 * Wd, &e1, 20);
-    int r2 = region_median(depth, width, height, stride, box->cx, box->cy, ca, sa, 0.3 * L, 0.5 * L, 0.25 * Wd, &e2, 20);
+    int r1 = band_pct(depth, width, height, stride, box, ca, sa, -0.5 * L, -0.3 * L, 0.25 * Wd, 20, &e1);
+    int r2 = band_pct(depth, width, height, stride, box, ca, sa, 0.3 * L, 0.5 * L, 0.25 * Wd, 20, &e2);
     if (r1 && r2)
         return -1;
     if (r1 || r2) {
@@ -428,34 +459,6 @@ int vgeom_end_step(const uint16_t *depth, int width, int height, int stride, con
      * tip cap still shows the shank (or the table under a tilted tip). */
     uint16_t near = e1 < e2 ? e1 : e2, far = e1 < e2 ? e2 : e1;
     *step_m = ((double)(m0 > far ? m0 : far) - (double)near) * depth_scale;
-    return 0;
-}
-
-/* The pct-th percentile of the valid depth in the ring r0 <= r <= r1 (px) around
- * (cx, cy). Returns 0, or -1 with fewer than 3 valid pixels. */
-static int ring_pct(const uint16_t *depth, int width, int height, int stride, double cx, double cy, double r0,
-                    double r1, int pct, uint16_t *out)
-{
-    int i0 = (int)floor(cx - r1 - 1), i1 = (int)ceil(cx + r1 + 1), j0 = (int)floor(cy - r1 - 1),
-        j1 = (int)ceil(cy + r1 + 1);
-    if (i0 < 0) i0 = 0;
-    if (j0 < 0) j0 = 0;
-    if (i1 > width - 1) i1 = width - 1;
-    if (j1 > height - 1) j1 = height - 1;
-    uint16_t buf[1024];
-    int n = 0;
-    for (int j = j0; j <= j1; j++)
-        for (int i = i0; i <= i1 && n < 1024; i++) {
-            double du = (i + 0.5) - cx, dv = (j + 0.5) - cy, r2 = du * du + dv * dv;
-            if (r2 < r0 * r0 || r2 > r1 * r1)
-                continue;
-            uint16_t d = depth[(size_t)j * (size_t)stride + (size_t)i];
-            if (d)
-                buf[n++] = d;
-        }
-    if (n < 3)
-        return -1;
-    *out = select_kth(buf, n, n * pct / 100);
     return 0;
 }
 

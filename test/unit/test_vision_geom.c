@@ -125,6 +125,17 @@ static void test_depth_robust(void **state)
 }
 
 /* Renders one part on a wood table at a yaw and returns it in gray/depth. */
+/* The table under every test scene: a wooden top at z = 0 (2 m square). */
+static void table_prim(render_prim_t *p)
+{
+    p->kind = RENDER_BOX;
+    p->world_from_obj = tf_make(m3_identity(), v3(0.4, 0.2, -0.02));
+    p->dim[0] = 2; p->dim[1] = 2; p->dim[2] = 0.04;
+    p->rgb[0] = 180; p->rgb[1] = 130; p->rgb[2] = 85;
+    p->rgb2[0] = 130; p->rgb2[1] = 90; p->rgb2[2] = 55;
+    p->texture = RENDER_TEX_WOOD;
+}
+
 static void render_part(int cls, int metric, double yaw, v3_t at, render_camera_t *cam_out, tf_t *pose)
 {
     render_camera_t cam;
@@ -133,12 +144,7 @@ static void render_part(int cls, int metric, double yaw, v3_t at, render_camera_
     render_prim_t p[4];
     memset(p, 0, sizeof p);
     int n = 1;
-    p[0].kind = RENDER_BOX;
-    p[0].world_from_obj = tf_make(m3_identity(), v3(0.4, 0.2, -0.02));
-    p[0].dim[0] = 2; p[0].dim[1] = 2; p[0].dim[2] = 0.04;
-    p[0].rgb[0] = 180; p[0].rgb[1] = 130; p[0].rgb[2] = 85;
-    p[0].rgb2[0] = 130; p[0].rgb2[1] = 90; p[0].rgb2[2] = 55;
-    p[0].texture = RENDER_TEX_WOOD;
+    table_prim(&p[0]);
     render_fastener_t f;
     render_fastener_iso(metric, &f);
     uint8_t steel[3] = {185, 187, 192};
@@ -244,9 +250,7 @@ static void test_end_step_bolt_vs_pin(void **state)
         /* The pin: a cylinder of the shank's size lying on the table. */
         render_prim_t p[2];
         memset(p, 0, sizeof p);
-        p[0].kind = RENDER_BOX;
-        p[0].world_from_obj = tf_make(m3_identity(), v3(0.4, 0.2, -0.02));
-        p[0].dim[0] = 2; p[0].dim[1] = 2; p[0].dim[2] = 0.04;
+        table_prim(&p[0]);
         p[1].kind = RENDER_CYLINDER;
         p[1].world_from_obj = tf_make(m3_mul(m3_rotz(0.7), m3_roty(M3D_PI / 2)), v3(0.4, 0.2, f.hole_or_shank / 2));
         p[1].dim[0] = f.hole_or_shank / 2;
@@ -288,9 +292,7 @@ static void test_end_step_tilted_bolts(void **state)
                 render_prim_t p[4];
                 memset(p, 0, sizeof p);
                 int np = 1;
-                p[0].kind = RENDER_BOX;
-                p[0].world_from_obj = tf_make(m3_identity(), v3(0.4, 0.2, -0.02));
-                p[0].dim[0] = 2; p[0].dim[1] = 2; p[0].dim[2] = 0.04;
+                table_prim(&p[0]);
                 uint8_t steel[3] = {185, 187, 192};
                 assert_int_equal(render_add_bolt(p, &np, 4, T, &f, steel, 2), 0);
                 render_frame(&cam, &Ld, p, np, rgb, depth, ids, zbuf);
@@ -319,10 +321,7 @@ static vgeom_obb_t render_round_ref(int kind, double r, double x, double y, rend
     render_light_t L = render_light_default();
     render_prim_t p[2];
     memset(p, 0, sizeof p);
-    p[0].kind = RENDER_BOX;
-    p[0].world_from_obj = tf_make(m3_identity(), v3(0.4, 0.2, -0.02));
-    p[0].dim[0] = 2; p[0].dim[1] = 2; p[0].dim[2] = 0.04;
-    p[0].rgb[0] = 180; p[0].rgb[1] = 130; p[0].rgb[2] = 85;
+    table_prim(&p[0]);
     double top;
     if (kind == 0) {
         p[1].kind = RENDER_SPHERE;
