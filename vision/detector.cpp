@@ -315,7 +315,7 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
     bool round = std::max(box->w, box->h) <= 1.3 * std::min(box->w, box->h);
     if (p->refine && zs > 0.05 && (cls == VGEOM_NUT || (cls == VGEOM_REFERENCE && round))) {
         // Off the optical axis the camera sees a nut's side faces too: its top face
-        // (whose outline the hexagon fit wants) is displaced from the box centre
+        // (whose outline gives the yaw) is displaced from the box centre
         // (the whole nut's) radially by the perspective of its height. Measure there.
         double side = 0.5 * (box->w + box->h);
         double zc = zs + vgeom_center_offset(VGEOM_NUT, vgeom_size(vgeom_size_px(VGEOM_NUT, box->w, box->h), p->fx, zs));
