@@ -273,6 +273,15 @@ extern "C" int detector_nms(detector_box_t *boxes, int n, float iou, int max_kee
 #define NUT_HOLE_MIN_M 0.002        // a nut's hole is at least this deeper than its top
 #define BOLT_HEAD_MIN_M 0.0015      // a bolt's head stands at least this above its shank
 
+// The result's image angle and base-frame yaw from an image angle, modulo the class's
+// symmetry.
+static void set_angle(const detector_params_t *p, double angle_img, int cls, detector_det_t *out)
+{
+    double period = vgeom_symmetry(cls);
+    out->angle_img = vgeom_wrap_period(angle_img, period);
+    out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, period);
+}
+
 extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_box_t *box,
                                    const uint8_t *gray, int gray_stride, const uint16_t *depth,
                                    int depth_stride, int w, int h, detector_det_t *out)
@@ -280,33 +289,38 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
     std::memset(out, 0, sizeof *out);
     out->box = *box;
     int cls = box->cls;
-    double period = vgeom_symmetry(cls);
     // The image direction of the object's axis (bolt: long side; nut: the network's
-    // angle is not meaningful for a square label, the hexagon is measured instead).
+    // angle is not meaningful for a square label, the nut's outline is measured).
     double axis = box->w >= box->h ? box->angle : box->angle + M_PI / 2;
     if (cls == VGEOM_NUT)
         axis = box->angle;
-    if (p->refine && gray) {
-        if (cls == VGEOM_NUT) {
-            double a;
-            if (vgeom_nut_angle(gray, w, h, gray_stride, box->cx, box->cy, 0.5 * (box->w + box->h), &a) == 0)
-                axis = a;
-        } else if (cls == VGEOM_BOLT) {
-            vgeom_obb_t ob = {box->cx, box->cy, box->w, box->h, box->angle};
-            double a, coh;
-            if (vgeom_axis_angle(gray, w, h, gray_stride, &ob, &a, &coh) == 0 && coh > 0.3 &&
-                std::fabs(vgeom_wrap_period(a - axis, M_PI)) < 12.0 * M_PI / 180.0)
-                axis = a;
-        }
+    if (p->refine && gray && cls == VGEOM_BOLT) {
+        vgeom_obb_t ob = {box->cx, box->cy, box->w, box->h, box->angle};
+        double a, coh;
+        if (vgeom_axis_angle(gray, w, h, gray_stride, &ob, &a, &coh) == 0 && coh > 0.3 &&
+            std::fabs(vgeom_wrap_period(a - axis, M_PI)) < 12.0 * M_PI / 180.0)
+            axis = a;
     }
-    out->angle_img = vgeom_wrap_period(axis, period);
-    out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, period);
-    if (!depth)
-        return;
+    set_angle(p, axis, cls, out);
+    // A nut's yaw from its outline centred on (u, v), side px across corners: once,
+    // where its top face is when the depth tells (below), else at the box centre.
+    auto nut_yaw = [&](double u, double v, double side) {
+        double a;
+        if (!p->refine || !gray || vgeom_nut_angle(gray, w, h, gray_stride, u, v, side, &a) != 0)
+            return false;
+        set_angle(p, a, VGEOM_NUT, out);
+        return true;
+    };
+    auto nut_yaw_at_box = [&] {
+        if (cls == VGEOM_NUT)
+            nut_yaw(box->cx, box->cy, 0.5 * (box->w + box->h));
+    };
     vgeom_obb_t ob = {box->cx, box->cy, box->w, box->h, box->angle};
     double zs;
-    if (vgeom_depth_robust(depth, w, h, depth_stride, &ob, cls, p->depth_scale, &zs) != 0)
+    if (!depth || vgeom_depth_robust(depth, w, h, depth_stride, &ob, cls, p->depth_scale, &zs) != 0) {
+        nut_yaw_at_box();
         return;
+    }
     // The depth profile of a round part (vgeom_centre_dome) settles nut against
     // reference: a nut's centre is its hole, 2 mm and more deeper than the top face
     // around it; a ball's centre is nearer than its flanks by what a sphere of the
@@ -329,14 +343,11 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
                 cls = VGEOM_NUT;
         }
         out->box.cls = cls;
-        period = vgeom_symmetry(cls);
-        out->angle_img = vgeom_wrap_period(cls == VGEOM_NUT ? out->angle_img : axis, period);
-        out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, period);
-        double a;
-        if (cls == VGEOM_NUT && gray && vgeom_nut_angle(gray, w, h, gray_stride, ut, vt, side * k, &a) == 0) {
-            out->angle_img = vgeom_wrap_period(a, period);
-            out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, period);
-        }
+        set_angle(p, axis, cls, out);
+        if (cls == VGEOM_NUT && !nut_yaw(ut, vt, side * k))
+            nut_yaw_at_box();
+    } else {
+        nut_yaw_at_box();
     }
     if (cls == VGEOM_BOLT && p->refine) {
         // No head standing above the shank: not a bolt but a pin (reference class).
@@ -350,8 +361,7 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
         if (vgeom_end_step(depth, w, h, depth_stride, &ob, p->depth_scale, &step) == 0 && step < BOLT_HEAD_MIN_M) {
             out->box.cls = VGEOM_REFERENCE;
             cls = VGEOM_REFERENCE;
-            out->angle_img = vgeom_wrap_period(axis, M_PI);
-            out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, M_PI);
+            set_angle(p, axis, cls, out);
         }
     }
     out->has_3d = 1;
