@@ -57,13 +57,19 @@ class Proc:
         self.ready_event = threading.Event()
         self.next_start = 0.0
         self.keep = None            # a file the process writes that a restart must keep
+        self.output_lost = False    # its log file could not be written
+        self.gave_up = None         # why it is no longer restarted (None: it is)
 
     def start(self):
         self.ready_event.clear()
         if self.keep and os.path.exists(self.keep):
             # A restart must not overwrite what the last run of this process recorded.
             os.replace(self.keep, "%s.%d" % (self.keep, self.restarts))
-        logf = open(self.log_path, "ab")
+        try:
+            logf = open(self.log_path, "ab")
+        except OSError as e:
+            log("cannot open %s (%s): %s output is discarded" % (self.log_path, e.strerror or e, self.name))
+            logf, self.output_lost = None, True
         self.popen = subprocess.Popen(self.argv, cwd=ROOT, stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, start_new_session=True,
                                       preexec_fn=_die_with_launcher)
@@ -71,12 +77,30 @@ class Proc:
         threading.Thread(target=self._pump, args=(self.popen, logf), daemon=True).start()
 
     def _pump(self, popen, logf):
+        """Copies the child's output to its log. A log that cannot be written (a full disk)
+        is reported once and the output is drained unwritten: a child never blocks on a
+        full pipe, and readiness is still seen."""
         for line in iter(popen.stdout.readline, b""):
-            logf.write(line)
-            logf.flush()
+            if logf is not None:
+                try:
+                    logf.write(line)
+                    logf.flush()
+                except OSError as e:
+                    log("cannot write %s (%s): %s output is discarded from now on" %
+                        (self.log_path, e.strerror or e, self.name))
+                    self.output_lost = True
+                    try:
+                        logf.close()
+                    except OSError:
+                        pass
+                    logf = None
             if self.ready and self.ready.encode() in line:
                 self.ready_event.set()
-        logf.close()
+        if logf is not None:
+            try:
+                logf.close()
+            except OSError:
+                pass
 
     def wait_ready(self, timeout):
         if not self.ready:
@@ -108,7 +132,9 @@ def build_procs(args, run_dir):
     procs = []
     logger = "/usr/bin/lcm-logger"
     if os.access(logger, os.X_OK):
-        procs.append(Proc("lcm-logger", [logger, "-f", os.path.join(run_dir, "run.lcmlog")],
+        # -a: a restarted logger appends (LCM's reader resynchronises after a record
+        # cut by a kill); -f would truncate what the last logger recorded.
+        procs.append(Proc("lcm-logger", [logger, "-a", os.path.join(run_dir, "run.lcmlog")],
                           "Opening log file", run_dir))
     if exists("duet-sim"):
         # The checkpoint lets a crashed simulator resume the run where it was.
@@ -217,7 +243,7 @@ def supervise(args, procs, run_dir):
         for p in procs:
             code = p.popen.poll() if p.popen else None
             if p.popen is None or code is None:
-                if p.popen is None and now >= p.next_start:
+                if p.popen is None and now >= p.next_start and not p.gave_up:
                     p.start()
                     log("%s restarted (restart %d)" % (p.name, p.restarts))
                 continue
@@ -226,6 +252,14 @@ def supervise(args, procs, run_dir):
                 log("%s exited with status %d" % (p.name, code))
                 stopping["flag"] = True
                 break
+            if p.gave_up:
+                continue
+            if p.name == "lcm-logger" and disk_full(run_dir):
+                # Restarting would only crash-loop: the cell runs on without its log.
+                p.gave_up = "disk full after %.1f s: run.lcmlog holds only what came before" % (now - t0)
+                log("lcm-logger exited with status %d and the disk is full; logging stopped, "
+                    "the cell runs on (free space in %s)" % (code, run_dir))
+                continue
             if now - p.started_at > HEALTHY_RESET_S:
                 p.backoff = BACKOFF_MIN_S
             log("%s exited with status %d; restarting in %.0f ms" % (p.name, code, p.backoff * 1e3))
@@ -254,6 +288,11 @@ def supervise(args, procs, run_dir):
         lines = [l for l in open(final.log_path, errors="replace") if l.startswith("duet-sim: result=")]
         result = lines[-1].strip() if lines else ""
     t = progress.truth
+    for p in procs:
+        if p.gave_up:
+            print("lost: %s %s" % (p.name, p.gave_up))
+        if p.output_lost:
+            print("lost: %s output after its log could not be written (%s)" % (p.name, p.log_path))
     if result:
         print("summary: %s (elapsed %.1f s)" % (result[len("duet-sim: "):], time.monotonic() - t0))
     elif t is not None:
@@ -276,8 +315,19 @@ def shutdown(procs, rc):
     return rc
 
 
+def disk_full(path, reserve=16 << 20):
+    """Under `reserve` bytes free where the run is recorded."""
+    try:
+        st = os.statvfs(path)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < reserve
+
+
 def write_credentials(config_path):
-    """The simulated arms accept admin:admin; the file is created 0600 as the driver demands."""
+    """The simulated arms accept admin:admin. The file is created 0600 as the driver
+    demands, and only when it does not exist: an existing file may hold a real arm's
+    credential (cell.conf names /etc/duet/kortex-credentials) and is never written."""
     path = None
     with open(os.path.join(ROOT, config_path)) as f:
         for line in f:
@@ -288,10 +338,16 @@ def write_credentials(config_path):
         return
     full = path if os.path.isabs(path) else os.path.join(ROOT, path)
     os.makedirs(os.path.dirname(full), exist_ok=True)
-    fd = os.open(full, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    os.fchmod(fd, 0o600)
-    os.write(fd, b"admin:admin\n")
-    os.close(fd)
+    try:
+        fd = os.open(full, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except FileExistsError:
+        log("credentials: using the existing %s (the launcher never writes a file it did not create)" % full)
+        return
+    try:
+        os.fchmod(fd, 0o600)
+        os.write(fd, b"admin:admin\n")
+    finally:
+        os.close(fd)
 
 
 def main():

@@ -3,7 +3,10 @@
  * missing keys, wrong types and ranges, then walks the file for unknown keys. */
 #include "common/config.h"
 
+#include <ctype.h>
+#include <errno.h>
 #include <libconfig.h>
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -188,8 +191,10 @@ static const cfg_key_t k_schema[] = {
     K_DBL("safety.position_uncertainty_m", safety.position_uncertainty, 0.0, 0.5, "m"),
     K_DBL("safety.slow_margin_m", safety.slow_margin, 0.001, 1.0, "m"),
     K_DBL("safety.retreat_speed_mps", safety.retreat_speed, 0.0, 0.5, "m/s"),
-    K_DBL("safety.state_max_age_s", safety.state_max_age, 0.001, 10.0, "s"),
-    K_DBL("safety.det_max_age_s", safety.det_max_age, 0.01, 60.0, "s"),
+    /* Safety-critical ages: beyond these an arm moves on a picture of the cell that is
+     * too old to trust (0.5 s is 25 arm-state periods at 50 Hz, 5 s about 100 frames). */
+    K_DBL("safety.state_max_age_s", safety.state_max_age, 0.001, 0.5, "s"),
+    K_DBL("safety.det_max_age_s", safety.det_max_age, 0.01, 5.0, "s"),
     K_DBL("safety.workspace_horizon_s", safety.ws_horizon, 0.001, 10.0, "s"),
     K_DBL("safety.joint_margin_rad", safety.joint_margin, 0.001, 1.0, "rad"),
     K_DBL("safety.manip_slow", safety.manip_slow, 1e-9, 1.0, "m^3"),
@@ -375,6 +380,47 @@ static void range_text(const cfg_key_t *k, char *out, size_t n)
         snprintf(out, n, "%s in %g .. %g%s%s", type_name(k), k->min, k->max, k->unit[0] ? " " : "", k->unit);
 }
 
+/* The integer written for key `path` on line `line` of `file`, read from the text with
+ * strtoll (libconfig silently wraps integers beyond 32 bits that lack an L suffix).
+ * Returns 0, or -1 when the text cannot be found (then libconfig's value stands). */
+static int raw_integer(const char *file, int line, const char *path, long long *out)
+{
+    FILE *f = line > 0 ? fopen(file, "r") : NULL;
+    if (!f)
+        return -1;
+    char text[1024];
+    int n = 0, found = -1;
+    while (n < line && fgets(text, sizeof text, f))
+        n++;
+    fclose(f);
+    if (n != line)
+        return -1;
+    const char *leaf = strrchr(path, '.') ? strrchr(path, '.') + 1 : path;
+    size_t ll = strlen(leaf);
+    for (const char *p = strstr(text, leaf); p && found != 0; p = strstr(p + 1, leaf)) {
+        if (p > text && (isalnum((unsigned char)p[-1]) || p[-1] == '_'))
+            continue;
+        const char *q = p + ll;
+        while (*q == ' ' || *q == '\t')
+            q++;
+        if (*q != '=' && *q != ':')
+            continue;
+        q++;
+        errno = 0;
+        char *end;
+        while (*q == ' ' || *q == '\t')
+            q++;
+        int hex = (q[0] == '-' || q[0] == '+') ? (q[1] == '0' && (q[2] == 'x' || q[2] == 'X'))
+                                               : (q[0] == '0' && (q[1] == 'x' || q[1] == 'X'));
+        long long v = strtoll(q, &end, hex ? 16 : 10);
+        if (end == q)
+            continue;
+        *out = errno == ERANGE ? (v < 0 ? LLONG_MIN : LLONG_MAX) : v;
+        found = 0;
+    }
+    return found;
+}
+
 static int load_key(config_t *c, const cfg_key_t *k, duet_config_t *cfg, const char *file, char *err, int len)
 {
     char *base = (char *)cfg + k->offset;
@@ -401,6 +447,12 @@ static int load_key(config_t *c, const cfg_key_t *k, duet_config_t *cfg, const c
             return -1;
         }
         double v = setting_number(s);
+        long long raw;
+        if (raw_integer(sf, line, k->path, &raw) == 0 && (double)raw != v) {
+            /* libconfig keeps the low 32 bits of an integer without an L suffix. */
+            put_err(err, len, sf, line, "%s: %lld is out of range (expected %s)", k->path, raw, range);
+            return -1;
+        }
         if (v < k->min || v > k->max) {
             put_err(err, len, sf, line, "%s: %g is out of range (expected %s)", k->path, v, range);
             return -1;

@@ -61,7 +61,7 @@ struct control {
 };
 
 static const char *k_rej_names[CONTROL_REJ_NKINDS] = { "ok", "wrong arm", "non-finite",
-                                                      "absurd value", "too many", "old" };
+                                                      "absurd value", "too many", "duplicate" };
 
 const char *control_reject_name(control_reject_t r)
 {
@@ -233,8 +233,16 @@ control_reject_t control_feed_arm_state(control_t *c, int arm, const duet_arm_st
         m->link < 0 || m->link > 2)
         return reject(c, CONTROL_REJ_ABSURD);
     arm_in_t *a = &c->in[arm];
-    if (a->have && (m->seq < a->seq || m->feedback_utime < a->feedback_utime))
-        return reject(c, CONTROL_REJ_OLD);
+    /* An exact repeat is dropped. Any other step back in seq or feedback time is a new
+     * sender life (a restarted driver counts from 0 again), not an old message: refusing
+     * it would lock the real driver out for as long as its predecessor had run, and one
+     * message with a huge seq would lock it out for good. */
+    if (a->have && m->seq == a->seq && m->feedback_utime == a->feedback_utime)
+        return reject(c, CONTROL_REJ_DUPLICATE);
+    if (a->have && (m->seq <= a->seq || m->feedback_utime < a->feedback_utime)) {
+        c->st.sender_restarts[arm]++;
+        iapf_vel_reset(&a->vel);   /* no velocity across two senders' clocks */
+    }
     a->have = 1;
     a->t_rx = t_us;
     a->seq = m->seq;

@@ -33,7 +33,7 @@ typedef enum {
     CONTROL_REJ_NONFINITE = 2,   /* NaN or inf in a field used */
     CONTROL_REJ_ABSURD = 3,      /* finite but outside any physical range */
     CONTROL_REJ_TOO_MANY = 4,    /* more detections than ALLOC_MAX_DETS */
-    CONTROL_REJ_OLD = 5,         /* seq or feedback time went backwards */
+    CONTROL_REJ_DUPLICATE = 5,   /* the same arm state again (same seq, same feedback) */
     CONTROL_REJ_NKINDS = 6
 } control_reject_t;
 
@@ -42,6 +42,7 @@ typedef struct {
     int64_t rx_state[2], rx_detections;
     int64_t rejected[CONTROL_REJ_NKINDS];   /* messages, by reason */
     int64_t rejected_detections;            /* single detections skipped in accepted lists */
+    int64_t sender_restarts[2];             /* arm states whose seq or feedback time went back */
     int64_t safety_stops[2];                /* ticks an arm spent in SAFETY_STOP */
     int64_t placed, grasp_failures, aborts;
     double  d_min_seen;                     /* m, smallest d_min since start (1e9 before) */

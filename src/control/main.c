@@ -17,6 +17,7 @@
  * A plain lcm-logger log has no ticks: the replay then ticks at the configured rate on
  * the log's timestamps, which is deterministic (the same log gives the same hash) but
  * not the live run's timing. */
+#include <errno.h>
 #include <inttypes.h>
 #include <math.h>
 #include <stdio.h>
@@ -38,6 +39,9 @@ static uint8_t g_buf_status[16384];
 static uint8_t g_buf_small[512];
 
 #define CH_TICK "CONTROL_TICK"
+/* Written once on a clean stop (8 bytes: the tick count): a journal without it was cut. */
+#define CH_END "CONTROL_END"
+#define JOURNAL_FLUSH_US 1000000   /* a SIGKILL loses at most this much of the journal */
 
 typedef struct {
     control_t *ctl;
@@ -45,6 +49,9 @@ typedef struct {
     lcm_eventlog_t *journal;   /* --journal, NULL when off */
     log_limit_t lim[CONTROL_REJ_NKINDS];
     log_limit_t lim_decode;
+    log_limit_t lim_restart;
+    int64_t last_seq[2];       /* of the latest decoded arm state, for the restart line */
+    int64_t journal_flushed_us;
 } app_t;
 
 static void note_reject(app_t *app, control_reject_t r, const char *what)
@@ -86,7 +93,13 @@ static void feed_raw(app_t *app, const char *channel, const void *data, int len,
                 app->hb->rx_rejected++;
             return;
         }
+        int64_t restarts = control_stats(app->ctl)->sender_restarts[arm];
         control_reject_t r = control_feed_arm_state(app->ctl, arm, &m, t_us);
+        if (control_stats(app->ctl)->sender_restarts[arm] != restarts &&
+            log_every(&app->lim_restart, 1000000))
+            log_info("%s: seq %" PRId64 " after %" PRId64 ": a new sender (driver restarted)",
+                     channel, m.seq, app->last_seq[arm]);
+        app->last_seq[arm] = m.seq;
         duet_arm_state_t_decode_cleanup(&m);
         if (r != CONTROL_OK)
             note_reject(app, r, channel);
@@ -106,7 +119,22 @@ static void journal_write(app_t *app, int64_t t_us, const char *channel, const v
     ev.channel = (char *)channel;
     ev.datalen = len;
     ev.data = (void *)data;
-    lcm_eventlog_write_event(app->journal, &ev);
+    if (lcm_eventlog_write_event(app->journal, &ev) != 0) {
+        /* Disk full or gone: the journal stops, the cell runs on. */
+        log_error("journal: write failed (%s); journaling stopped, the cell runs on (free disk space)",
+                  strerror(errno));
+        lcm_eventlog_destroy(app->journal);
+        app->journal = NULL;
+    }
+}
+
+/* At least once a second, so that a killed process leaves its journal but the last second. */
+static void journal_flush(app_t *app, int64_t t_us)
+{
+    if (app->journal && t_us - app->journal_flushed_us >= JOURNAL_FLUSH_US) {
+        fflush(app->journal->f);
+        app->journal_flushed_us = t_us;
+    }
 }
 
 static void on_msg(const lcm_recv_buf_t *rbuf, const char *channel, void *user)
@@ -236,15 +264,19 @@ static int run_replay(control_t *ctl, const char *path)
     app.ctl = ctl;
     static control_out_t out;
     int64_t period = control_period_us(ctl), next = -1, ticks = 0, compared = 0, mismatches = 0;
-    int have_out = 0;
+    int have_out = 0, ended = 0;
     uint64_t h = 1469598103934665603ULL;
     lcm_eventlog_event_t *ev;
+    long read_to = 0;   /* file offset after the last whole event */
     while ((ev = lcm_eventlog_read_next_event(log)) != NULL) {
         int64_t ts = ev->timestamp;
+        read_to = ftell(log->f);
         if (journal) {
             /* Exactly as it ran: ticks where they were, inputs in their order. */
             int same;
-            if (strcmp(ev->channel, CH_TICK) == 0 && ev->datalen == 8) {
+            if (strcmp(ev->channel, CH_END) == 0) {
+                ended = 1;
+            } else if (strcmp(ev->channel, CH_TICK) == 0 && ev->datalen == 8) {
                 control_step(ctl, ts, get_be64(ev->data), &out);
                 h = hash_out(h, &out);
                 ticks++;
@@ -269,11 +301,20 @@ static int run_replay(control_t *ctl, const char *path)
         }
         lcm_eventlog_free_event(ev);
     }
+    /* The reader stops at the first event it cannot read whole: bytes after the last
+     * whole event mean a file cut mid-record. */
+    int cut = fseek(log->f, 0, SEEK_END) == 0 && ftell(log->f) > read_to;
     lcm_eventlog_destroy(log);
     const control_stats_t *st = control_stats(ctl);
     printf("replay %s ticks=%" PRId64 " compared=%" PRId64 " mismatches=%" PRId64 " placed=%" PRId64
            " d_min_seen=%.4f hash=%016" PRIx64 "\n",
            journal ? "journal" : "log", ticks, compared, mismatches, st->placed, st->d_min_seen, h);
+    if (cut || (journal && !ended)) {
+        log_error("replay: %s %s at tick %" PRId64 " (%s); only the ticks before it were compared",
+                  journal ? "the journal" : "the log", cut ? "is cut mid-record" : "ends without its end record",
+                  ticks, "the recording was truncated, or its process was killed or ran out of disk");
+        return 3;
+    }
     return mismatches ? 1 : 0;
 }
 
@@ -377,6 +418,7 @@ int main(int argc, char **argv)
             journal_write(&app, t0, CH_TICK, tick, 8);
         }
         publish_out(lcm, &app, t0, &out);
+        journal_flush(&app, t0);
         clock_rate_advance(&rate);
         log_changes(&out, prev_state, prev_safety);
         {
@@ -425,6 +467,11 @@ int main(int argc, char **argv)
         if (subs[i])
             lcm_unsubscribe(lcm, subs[i]);
     lcm_destroy(lcm);
+    if (app.journal) {
+        uint8_t n[8];
+        put_be64(n, control_stats(ctl)->ticks);
+        journal_write(&app, clock_mono_us(), CH_END, n, 8);
+    }
     control_destroy(ctl);
     if (app.journal)
         lcm_eventlog_destroy(app.journal);

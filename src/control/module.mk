@@ -7,6 +7,7 @@ $(B)/bin/duet-control: $(call objs_of,src/control/main.c) $(CONTROL_OBJS) $(C_LI
 # Tests that drive control_step() directly link the planner object.
 $(B)/test/test_control_process: $(CONTROL_OBJS)
 $(B)/test/test_control_cycle: $(CONTROL_OBJS)
+$(B)/test/test_control_inputs: $(CONTROL_OBJS)
 
 BENCHES += $(B)/bench/bench_control
 $(B)/bench/bench_control: $(call objs_of,tools/bench/bench_control.c) $(CONTROL_OBJS) $(C_LIBS)

@@ -94,6 +94,30 @@ static void test_journal_replays_exactly(void **state)
     harness_proc_t *ap = harness_spawn(aargv, NULL, 0);
     assert_int_equal(harness_wait_exit(ap, 30000000), 1);
     assert_true(harness_saw_line(ap, "replay differs from the recorded ARM_TWIST"));
+    /* A journal cut short (a killed logger, a full disk): the replay fails and says at
+     * which tick, instead of passing on the part it could read. */
+    char cut[512];
+    snprintf(cut, sizeof cut, "%s/cut.journal", harness_tmpdir());
+    FILE *in = fopen(journal, "rb"), *outf = fopen(cut, "wb");
+    assert_non_null(in);
+    assert_non_null(outf);
+    fseek(in, 0, SEEK_END);
+    long size = ftell(in), keep = size / 2;
+    fseek(in, 0, SEEK_SET);
+    static char chunk[1 << 16];
+    for (long done = 0; done < keep;) {
+        size_t n = fread(chunk, 1, (size_t)(keep - done < (long)sizeof chunk ? keep - done : (long)sizeof chunk), in);
+        assert_true(n > 0);
+        assert_int_equal(fwrite(chunk, 1, n, outf), n);
+        done += (long)n;
+    }
+    fclose(in);
+    fclose(outf);
+    const char *cargv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--replay", cut, NULL};
+    harness_proc_t *c = harness_spawn(cargv, NULL, 0);
+    assert_int_equal(harness_wait_exit(c, 30000000), 3);
+    assert_true(harness_saw_line(c, "replay: the journal is cut mid-record at tick") ||
+                harness_saw_line(c, "replay: the journal ends without its end record at tick"));
     /* A file that is not a journal: one clear line, status 1. */
     char bad[512];
     snprintf(bad, sizeof bad, "%s/missing.journal", harness_tmpdir());

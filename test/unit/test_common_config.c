@@ -90,6 +90,13 @@ static const broken_case_t k_broken[] = {
     {"rate_hz = 30.0;", "rate_hz = 30.0 30;", "syntax error", 0},
     {"level = \"info\"", "level = \"loud\"", "log.level: \"loud\" is not allowed", 0},
     {"workspace_min = [-0.30, -0.45, 0.002];", "workspace_min = [-0.30, -0.45];", "limits.workspace_min: wrong type", 0},
+    /* libconfig keeps the low 32 bits of 4294967936 (= 2^32 + 640): read as 640, "ok". */
+    {"width = 640;", "width = 4294967936;", "camera.width: 4294967936 is out of range", 0},
+    {"width = 640;", "width = 0x100000280;", "camera.width: 4294967936 is out of range", 0},
+    {"width = 640;", "width = -4294966656;", "camera.width: -4294966656 is out of range", 0},
+    /* Safety-critical ages have tight upper bounds. */
+    {"state_max_age_s = 0.1;", "state_max_age_s = 2.0;", "safety.state_max_age_s: 2 is out of range", 0},
+    {"det_max_age_s = 1.0;", "det_max_age_s = 30.0;", "safety.det_max_age_s: 30 is out of range", 0},
 };
 
 static int line_of(const char *text, const char *needle)

@@ -1,0 +1,123 @@
+/* control inputs: what the planner accepts from the bus. A restarted driver (seq back
+ * to 0) is taken at once; one forged message with a huge seq or feedback time cannot
+ * lock the real driver out; an exact repeat is dropped. The oracle is the planner's own
+ * verdict per message and the safety reason of the next tick (stale = locked out). */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <string.h>
+
+#include "common/config.h"
+#include "control/control.h"
+#include "core/kin.h"
+
+static const double q_home[6] = { -0.0181, 0.2347, 2.1408, -1.5708, -1.2355, 1.5522 };
+
+typedef struct {
+    control_t *ctl;
+    int64_t t_us;             /* monotonic receive time */
+} fix_t;
+
+static int setup(void **st)
+{
+    static fix_t f;
+    duet_config_t cfg;
+    char err[256];
+    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    f.ctl = control_create(&cfg, err, sizeof err);
+    assert_non_null(f.ctl);
+    f.t_us = 1000000;
+    *st = &f;
+    return 0;
+}
+
+static int teardown(void **st)
+{
+    control_destroy(((fix_t *)*st)->ctl);
+    return 0;
+}
+
+static control_reject_t feed(fix_t *f, int arm, int64_t seq, int64_t feedback_utime)
+{
+    duet_arm_state_t s;
+    memset(&s, 0, sizeof s);
+    s.utime = s.feedback_utime = feedback_utime;
+    s.seq = seq;
+    s.arm = (int8_t)arm;
+    s.link = DUET_ARM_STATE_T_LINK_CONNECTED;
+    s.fresh = 1;
+    memcpy(s.q, q_home, sizeof s.q);
+    s.fault_text = (char *)"";
+    return control_feed_arm_state(f->ctl, arm, &s, f->t_us);
+}
+
+/* Both arms report for `ms` at 50 Hz from seq0 / time0 (us); then one tick. Returns
+ * the left arm's safety reason on that tick. */
+static const char *run(fix_t *f, int64_t seq0, int64_t time0, int ms, int *n_ok)
+{
+    *n_ok = 0;
+    for (int k = 0; k < ms / 20; k++) {
+        f->t_us += 20000;
+        for (int a = 0; a < 2; a++)
+            *n_ok += feed(f, a, seq0 + k, time0 + (int64_t)k * 20000) == CONTROL_OK;
+    }
+    static control_out_t out;
+    control_step(f->ctl, f->t_us, f->t_us, &out);
+    return out.status.arms[0].safety_reason;
+}
+
+static void test_driver_restart_taken_at_once(void **st)
+{
+    fix_t *f = *st;
+    int ok;
+    run(f, 0, 5000000, 2000, &ok);                  /* 100 states per arm */
+    assert_int_equal(ok, 200);
+    /* The driver restarts: its seq counts from 0 again, its feedback clock goes on. */
+    f->t_us += 1000000;                             /* past state_max_age: stale now */
+    const char *why = run(f, 0, 8000000, 100, &ok);
+    assert_int_equal(ok, 10);
+    assert_string_not_equal(why, "stale arm state");
+    assert_int_equal(control_stats(f->ctl)->sender_restarts[0], 1);
+    assert_int_equal(control_stats(f->ctl)->sender_restarts[1], 1);
+}
+
+static void test_forged_huge_seq_cannot_lock_out(void **st)
+{
+    fix_t *f = *st;
+    int ok;
+    run(f, 0, 5000000, 400, &ok);
+    f->t_us += 20000;
+    assert_int_equal(feed(f, 0, INT64_C(1) << 62, 5400000), CONTROL_OK);
+    assert_int_equal(feed(f, 0, 21, INT64_C(1) << 62), CONTROL_OK);  /* and a huge time */
+    f->t_us += 1000000;
+    const char *why = run(f, 22, 5440000, 200, &ok);
+    assert_int_equal(ok, 20);
+    assert_string_not_equal(why, "stale arm state");
+}
+
+static void test_exact_repeat_dropped(void **st)
+{
+    fix_t *f = *st;
+    int ok;
+    run(f, 0, 5000000, 100, &ok);
+    int64_t before = control_stats(f->ctl)->rx_state[0];
+    f->t_us += 20000;
+    assert_int_equal(feed(f, 0, 4, 5080000), CONTROL_REJ_DUPLICATE);
+    assert_int_equal(feed(f, 0, 5, 5100000), CONTROL_OK);
+    assert_int_equal(control_stats(f->ctl)->rx_state[0], before + 1);
+    assert_int_equal(control_stats(f->ctl)->rejected[CONTROL_REJ_DUPLICATE], 1);
+    assert_int_equal(control_stats(f->ctl)->sender_restarts[0], 0);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test_setup_teardown(test_driver_restart_taken_at_once, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_forged_huge_seq_cannot_lock_out, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_exact_repeat_dropped, setup, teardown),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
