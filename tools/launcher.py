@@ -38,7 +38,10 @@ def _die_with_launcher():
 
 
 def log(msg):
-    sys.stderr.write("launcher: %s\n" % msg)
+    """One line, stamped like duet's C processes (UTC, ms, ISO 8601)."""
+    now = time.time()
+    stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(now)) + ".%03dZ" % (int(now * 1000) % 1000)
+    sys.stderr.write("%s launcher: %s\n" % (stamp, msg))
     sys.stderr.flush()
 
 

@@ -13,6 +13,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "common/log.h"
 
@@ -578,6 +579,45 @@ static int check_unknown(const config_setting_t *s, const char *prefix, const ch
     return 0;
 }
 
+/* A relative file name from the config, as a path that exists when one does: relative
+ * to the working directory (a checkout), to the config file's folder, or to the data
+ * folder installed beside the binary (<bindir>/../share/duet, as `make install` lays it
+ * out, also under DESTDIR): a service started from / finds its model. Left as written
+ * when none exists, so that the error names the path the user wrote. */
+static void resolve_path(char *name, size_t size, const char *config_dir)
+{
+    if (!name[0] || name[0] == '/' || access(name, F_OK) == 0)
+        return;
+    char cand[2 * CONFIG_STR + 64];
+    if (config_dir[0]) {
+        snprintf(cand, sizeof cand, "%s/%s", config_dir, name);
+        if (access(cand, F_OK) == 0 && strlen(cand) < size) {
+            snprintf(name, size, "%s", cand);
+            return;
+        }
+    }
+    char exe[CONFIG_STR];
+    ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+    if (n <= 0)
+        return;
+    exe[n] = '\0';
+    char *slash = strrchr(exe, '/');
+    if (!slash)
+        return;
+    *slash = '\0';
+    snprintf(cand, sizeof cand, "%s/../share/duet/%s", exe, name);
+    if (access(cand, F_OK) == 0 && strlen(cand) < size)
+        snprintf(name, size, "%s", cand);
+}
+
+static void resolve_paths(duet_config_t *cfg, const char *config_dir)
+{
+    char *paths[] = { cfg->detector.model, cfg->kortex.credentials_file, cfg->sim.scenario,
+                      cfg->detector.source_path, cfg->detector.depth_path };
+    for (size_t i = 0; i < sizeof paths / sizeof paths[0]; i++)
+        resolve_path(paths[i], CONFIG_STR, config_dir);
+}
+
 int config_load(const char *path, duet_config_t *cfg, char *err, int err_len)
 {
     memset(cfg, 0, sizeof *cfg);
@@ -591,6 +631,8 @@ int config_load(const char *path, duet_config_t *cfg, char *err, int err_len)
     if (slash) {
         *slash = '\0';
         config_set_include_dir(&c, dir);
+    } else {
+        dir[0] = '\0';
     }
     int rc = -1;
     if (!config_read_file(&c, path)) {
@@ -624,6 +666,7 @@ int config_load(const char *path, duet_config_t *cfg, char *err, int err_len)
             goto done;
         }
     }
+    resolve_paths(cfg, dir);
     rc = 0;
 done:
     config_destroy(&c);

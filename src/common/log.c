@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "common/clock.h"
@@ -12,6 +13,7 @@
 static char g_component[32] = "duet";
 static log_level_t g_level = LOG_INFO;
 static int g_env_checked;
+static int g_stamp = 1;   /* 0 under journald, which stamps each line itself */
 
 static const char *const k_names[] = {"debug", "info", "warn", "error"};
 
@@ -30,6 +32,8 @@ static void log_check_env(void)
     if (g_env_checked)
         return;
     g_env_checked = 1;
+    /* systemd sets JOURNAL_STREAM when stderr is the journal (systemd.exec(5)). */
+    g_stamp = getenv("JOURNAL_STREAM") == NULL;
     int l = log_level_parse(getenv("DUET_LOG_LEVEL"));
     if (l >= 0)
         g_level = (log_level_t)l;
@@ -54,8 +58,17 @@ void log_msg(log_level_t level, const char *fmt, ...)
     log_check_env();
     if (level < g_level || level >= LOG_OFF)
         return;
-    char line[1024];
-    int n = snprintf(line, sizeof line, "%s %s: ", k_names[level], g_component);
+    char line[1024], stamp[64] = "";
+    if (g_stamp) {
+        /* UTC to the millisecond, ISO 8601: lines of all processes sort together. */
+        int64_t us = clock_wall_us();
+        time_t sec = (time_t)(us / 1000000);
+        struct tm tm;
+        if (gmtime_r(&sec, &tm))
+            snprintf(stamp, sizeof stamp, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ ", tm.tm_year + 1900,
+                     tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, (int)(us / 1000 % 1000));
+    }
+    int n = snprintf(line, sizeof line, "%s%s %s: ", stamp, k_names[level], g_component);
     if (n < 0)
         return;
     va_list ap;

@@ -1,5 +1,6 @@
 /* log, clock and bus helpers: line format, rate limiting, URL choice, failure
  * messages, heartbeats over memq://, channel names. */
+#define _DEFAULT_SOURCE /* timegm, the test's oracle for the UTC stamp */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -9,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "common/bus.h"
@@ -42,6 +44,8 @@ static void test_log_lines(void **state)
 {
     (void)state;
     unsetenv("DUET_LOG_LEVEL");
+    /* Under journald (JOURNAL_STREAM set) the journal stamps each line itself. */
+    setenv("JOURNAL_STREAM", "8:1234", 1);
     log_init("duet-test", LOG_INFO);
     cap_begin();
     log_debug("hidden %d", 1);
@@ -50,12 +54,27 @@ static void test_log_lines(void **state)
     log_error("e");
     const char *out = cap_end();
     assert_string_equal(out, "info duet-test: shown 2\nwarn duet-test: two lines\nerror duet-test: e\n");
+    /* Elsewhere every line starts with the UTC time to the millisecond. */
+    unsetenv("JOURNAL_STREAM");
+    log_init("duet-test", LOG_INFO);
+    int64_t before = clock_wall_us();
+    cap_begin();
+    log_info("stamped");
+    out = cap_end();
+    int64_t after = clock_wall_us();
+    int Y, M, D, h, m, sec, ms;
+    char rest[64];
+    assert_int_equal(sscanf(out, "%4d-%2d-%2dT%2d:%2d:%2d.%3dZ %63[^\n]", &Y, &M, &D, &h, &m, &sec, &ms, rest), 8);
+    assert_string_equal(rest, "info duet-test: stamped");
+    struct tm tm = { .tm_year = Y - 1900, .tm_mon = M - 1, .tm_mday = D, .tm_hour = h, .tm_min = m, .tm_sec = sec };
+    int64_t t_ms = (int64_t)timegm(&tm) * 1000 + ms;
+    assert_true(t_ms >= before / 1000 && t_ms <= after / 1000);
     setenv("DUET_LOG_LEVEL", "error", 1);
     log_init("x", LOG_DEBUG);
     cap_begin();
     log_info("no");
     log_error("yes");
-    assert_string_equal(cap_end(), "error x: yes\n");
+    assert_non_null(strstr(cap_end(), "Z error x: yes\n"));
     unsetenv("DUET_LOG_LEVEL");
     assert_int_equal(log_level_parse("warn"), LOG_WARN);
     assert_int_equal(log_level_parse("loud"), -1);
