@@ -196,6 +196,7 @@ static const cfg_key_t k_schema[] = {
      * too old to trust (0.5 s is 25 arm-state periods at 50 Hz, 5 s about 100 frames). */
     K_DBL("safety.state_max_age_s", safety.state_max_age, 0.001, 0.5, "s"),
     K_DBL("safety.det_max_age_s", safety.det_max_age, 0.01, 5.0, "s"),
+    K_DBL("safety.clock_skew_s", safety.clock_skew, 0.0, 0.5, "s"),
     K_DBL("safety.workspace_horizon_s", safety.ws_horizon, 0.001, 10.0, "s"),
     K_DBL("safety.joint_margin_rad", safety.joint_margin, 0.001, 1.0, "rad"),
     K_DBL("safety.manip_slow", safety.manip_slow, 1e-9, 1.0, "m^3"),

@@ -149,6 +149,7 @@ typedef struct {
         double retreat_speed;      /* m/s */
         double state_max_age;      /* s */
         double det_max_age;        /* s */
+        double clock_skew;         /* s, tolerated between a sender's clock and ours */
         double ws_horizon;         /* s */
         double joint_margin;       /* rad */
         double manip_slow;         /* m^3 */

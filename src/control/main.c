@@ -52,6 +52,9 @@ typedef struct {
     log_limit_t lim_restart;
     int64_t last_seq[2];       /* of the latest decoded arm state, for the restart line */
     int64_t journal_flushed_us;
+    double state_max_age, det_max_age, clock_skew;   /* s, from safety.* */
+    int64_t stale_dropped;     /* messages older than their limit by their own stamp */
+    log_limit_t lim_stale[2];  /* arm states, detections */
 } app_t;
 
 static void note_reject(app_t *app, control_reject_t r, const char *what)
@@ -137,13 +140,6 @@ static void journal_flush(app_t *app, int64_t t_us)
     }
 }
 
-static void on_msg(const lcm_recv_buf_t *rbuf, const char *channel, void *user)
-{
-    int64_t t = clock_mono_us();
-    journal_write((app_t *)user, t, channel, rbuf->data, (int)rbuf->data_size);
-    feed_raw((app_t *)user, channel, rbuf->data, (int)rbuf->data_size, t);
-}
-
 static void put_be64(uint8_t b[8], int64_t v)
 {
     for (int i = 0; i < 8; i++)
@@ -157,6 +153,51 @@ static int64_t get_be64(const uint8_t b[8])
         v = v << 8 | b[i];
     return (int64_t)v;
 }
+
+/* A message's own stamp: arm states and detection lists begin, after the 8-byte LCM
+ * fingerprint, with their utime (wall clock, us); a detection list's picture is as old
+ * as its frame_utime, the field after it. 0 when the message is too short to say. */
+static int64_t message_stamp(const char *channel, const uint8_t *d, int len)
+{
+    if (strcmp(channel, BUS_CH_DETECTIONS) == 0)
+        return len >= 24 ? get_be64(d + 16) > 0 ? get_be64(d + 16) : get_be64(d + 8) : 0;
+    return len >= 16 ? get_be64(d + 8) : 0;
+}
+
+/* Messages are aged by their own stamp, not by when they are dispatched: after a
+ * stall of this process the socket still holds seconds-old states, and a detection
+ * list stamped an hour ago is not a picture of the table. Dropped before the journal,
+ * so that a replay sees exactly what the planner was fed. */
+static int too_old(app_t *app, const char *channel, const void *data, int len)
+{
+    int64_t stamp = message_stamp(channel, data, len);
+    if (stamp == 0)
+        return 0;  /* undecodable: feed_raw says so */
+    int det = strcmp(channel, BUS_CH_DETECTIONS) == 0;
+    double age = (double)(clock_wall_us() - stamp) * 1e-6;
+    double max_age = det ? app->det_max_age : app->state_max_age;
+    if (age <= max_age + app->clock_skew && age >= -app->clock_skew)
+        return 0;
+    app->stale_dropped++;
+    if (app->hb)
+        app->hb->rx_rejected++;
+    if (log_every(&app->lim_stale[det], 5000000))
+        log_warn("dropped %s stamped %.3f s %s (limit %.3f s): %" PRId64 " so far; check the sender's clock",
+                 channel, fabs(age), age >= 0 ? "ago" : "in the future", age >= 0 ? max_age : app->clock_skew,
+                 app->stale_dropped);
+    return 1;
+}
+
+static void on_msg(const lcm_recv_buf_t *rbuf, const char *channel, void *user)
+{
+    app_t *app = user;
+    int64_t t = clock_mono_us();
+    if (too_old(app, channel, rbuf->data, (int)rbuf->data_size))
+        return;
+    journal_write(app, t, channel, rbuf->data, (int)rbuf->data_size);
+    feed_raw(app, channel, rbuf->data, (int)rbuf->data_size, t);
+}
+
 
 static void publish_out(lcm_t *lcm, app_t *app, int64_t t_us, const control_out_t *out)
 {
@@ -372,6 +413,9 @@ int main(int argc, char **argv)
     static app_t app;
     app.ctl = ctl;
     app.hb = &hb;
+    app.state_max_age = cfg.safety.state_max_age;
+    app.det_max_age = cfg.safety.det_max_age;
+    app.clock_skew = cfg.safety.clock_skew;
     if (journal) {
         app.journal = lcm_eventlog_create(journal, "w");
         if (!app.journal) {

@@ -89,12 +89,13 @@ static void on_hb(const lcm_recv_buf_t *rb, const char *ch, const duet_heartbeat
 static lcm_t *L;
 static int64_t g_seq[2];
 static int g_feed_states = 1;
+static int64_t g_stamp_offset_us;   /* added to every message's own stamp */
 
 static void publish_state(int arm, int8_t arm_field, double q0)
 {
     duet_arm_state_t s;
     memset(&s, 0, sizeof s);
-    s.utime = s.feedback_utime = clock_wall_us();
+    s.utime = s.feedback_utime = clock_wall_us() + g_stamp_offset_us;
     s.seq = g_seq[arm]++;
     s.arm = arm_field;
     s.link = DUET_ARM_STATE_T_LINK_CONNECTED;
@@ -109,7 +110,7 @@ static void publish_dets(const duet_detection_t *d, int n)
 {
     duet_detection_list_t dl;
     memset(&dl, 0, sizeof dl);
-    dl.utime = dl.frame_utime = clock_wall_us();
+    dl.utime = dl.frame_utime = clock_wall_us() + 1000 * g_stamp_offset_us;
     dl.num = n;
     dl.detections = (duet_detection_t *)d;
     duet_detection_list_t_publish(L, BUS_CH_DETECTIONS, &dl);
@@ -214,6 +215,28 @@ static void test_process(void **st)
         feed_for(100, &bolt, 1);
     assert_true(RX.hb_rejected >= rej0 + 3);
     assert_int_equal(RX.status.arms[1].state, DUET_ARM_PLAN_T_STATE_PICK_LOCK);
+
+    /* 3b. Aged by their own stamp, not by their arrival: arm states stamped 2 s ago (a
+     * stalled sender's backlog) and detections stamped 2000 s ago are dropped, and the
+     * arms stop as if nothing had come. */
+    int64_t rej1 = RX.hb_rejected;
+    g_stamp_offset_us = -2000000;
+    feed_for(400, &bolt, 1);
+    for (int a = 0; a < 2; a++) {
+        assert_int_equal(RX.status.arms[a].safety, DUET_ARM_PLAN_T_SAFETY_STOP);
+        for (int k = 0; k < 3; k++)
+            assert_true(RX.twist[a].linear[k] == 0.0 && RX.twist[a].angular[k] == 0.0);
+    }
+    assert_string_equal(RX.status.arms[1].safety_reason, "stale arm state");
+    t_end = clock_mono_us() + 2500000;       /* the heartbeat comes once a second */
+    while (clock_mono_us() < t_end && RX.hb_rejected < rej1 + 20)
+        feed_for(100, &bolt, 1);
+    assert_true(RX.hb_rejected >= rej1 + 20);
+    assert_true(harness_saw_line(p, "dropped ARM_STATE_"));
+    assert_true(harness_saw_line(p, "dropped DETECTIONS stamped 2000."));
+    g_stamp_offset_us = 0;
+    feed_for(300, &bolt, 1);
+    assert_int_not_equal(RX.status.arms[1].safety, DUET_ARM_PLAN_T_SAFETY_STOP);
 
     /* 4. Arm states stop: within the 0.1 s age limit both arms get zero twists. */
     g_feed_states = 0;
