@@ -131,6 +131,7 @@ typedef struct {
         int    max_retries;
         v3_t   pick_min, pick_max; /* m, world box where objects are picked */
         double reach_max;          /* m, horizontal reach from a base */
+        double reach_min;          /* m, nearer a base a detection is implausible */
         double bin_exclusion;      /* m, detections this near (xy) a drop pose are ignored */
         double gripper_stroke;     /* m, finger gap at gripper position 0 (fully open) */
         double pregrasp_margin;    /* m, pre-grasp gap = part size + this */

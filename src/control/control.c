@@ -267,6 +267,26 @@ control_reject_t control_feed_arm_state(control_t *c, int arm, const duet_arm_st
     return CONTROL_OK;
 }
 
+/* Smallest part width a detection may report (m): under an M6 thread's 6 mm by a margin. */
+#define DET_SIZE_MIN_M 0.002
+
+/* A part the cell could hold: in the pick region (world), not nearer either base than
+ * reach_min (a phantom there drives the arm into its joint limits), and no wider than
+ * the gripper opens. */
+static int detection_plausible(const control_t *c, v3_t xyz, double size)
+{
+    const duet_config_t *cfg = &c->cfg;
+    v3_t lo = cfg->control.pick_min, hi = cfg->control.pick_max;
+    if (xyz.x < lo.x || xyz.x > hi.x || xyz.y < lo.y || xyz.y > hi.y || xyz.z < lo.z || xyz.z > hi.z)
+        return 0;
+    for (int i = 0; i < 2; i++) {
+        v3_t b = c->world_from_base[i].t;
+        if (hypot(xyz.x - b.x, xyz.y - b.y) < cfg->control.reach_min)
+            return 0;
+    }
+    return size >= DET_SIZE_MIN_M && size <= cfg->control.gripper_stroke;
+}
+
 control_reject_t control_feed_detections(control_t *c, const duet_detection_list_t *m,
                                          int64_t t_us)
 {
@@ -286,8 +306,14 @@ control_reject_t control_feed_detections(control_t *c, const duet_detection_list
         }
         if (d->cls == DUET_DETECTION_T_CLASS_REFERENCE)
             continue; /* the background class trained as negatives: never picked */
+        v3_t xyz = tf_apply(c->cfg.cell.world_from_left, v3_from_array(d->xyz_base_left));
+        if (!detection_plausible(c, xyz, d->size)) {
+            c->st.rejected_detections++;
+            c->st.implausible_detections++;
+            continue;
+        }
         alloc_det_t *o = &dets[n++];
-        o->xyz = tf_apply(c->cfg.cell.world_from_left, v3_from_array(d->xyz_base_left));
+        o->xyz = xyz;
         o->yaw = d->yaw + c->world_yaw_of_left;
         o->size = d->size;
         o->cls = d->cls;

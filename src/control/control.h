@@ -42,6 +42,8 @@ typedef struct {
     int64_t rx_state[2], rx_detections;
     int64_t rejected[CONTROL_REJ_NKINDS];   /* messages, by reason */
     int64_t rejected_detections;            /* single detections skipped in accepted lists */
+    int64_t implausible_detections;         /* of those: outside the pick region, nearer a base
+                                               than reach_min, or a size no part has */
     int64_t sender_restarts[2];             /* arm states whose seq or feedback time went back */
     int64_t safety_stops[2];                /* ticks an arm spent in SAFETY_STOP */
     int64_t placed, grasp_failures, aborts;

@@ -112,12 +112,51 @@ static void test_exact_repeat_dropped(void **st)
     assert_int_equal(control_stats(f->ctl)->sender_restarts[0], 0);
 }
 
+static duet_detection_t det_at(double x, double y, int cls, double size)
+{
+    duet_detection_t d;
+    memset(&d, 0, sizeof d);
+    d.cls = (int8_t)cls;
+    d.score = 0.9f;
+    d.xyz_base_left[0] = x;
+    d.xyz_base_left[1] = y;
+    d.xyz_base_left[2] = 0.005;
+    d.size = size;
+    return d;
+}
+
+/* A phantom nut 7 cm from the left base (it drove the arm into its joint limits), a
+ * part wider than the gripper opens, one outside the pick region: rejected and counted;
+ * the real part beside them is tracked. */
+static void test_implausible_detections_rejected(void **st)
+{
+    fix_t *f = *st;
+    duet_detection_t d[4] = { det_at(0.07, 0.0, DUET_DETECTION_T_CLASS_NUT, 0.016),
+                              det_at(0.40, 0.10, DUET_DETECTION_T_CLASS_BOLT, 0.20),
+                              det_at(0.40, 0.70, DUET_DETECTION_T_CLASS_NUT, 0.016),
+                              det_at(0.30, 0.12, DUET_DETECTION_T_CLASS_NUT, 0.016) };
+    duet_detection_list_t dl;
+    memset(&dl, 0, sizeof dl);
+    dl.num = 4;
+    dl.detections = d;
+    static control_out_t out;
+    for (int k = 0; k < 6; k++) {
+        f->t_us += 50000;
+        assert_int_equal(control_feed_detections(f->ctl, &dl, f->t_us), CONTROL_OK);
+        control_step(f->ctl, f->t_us, f->t_us, &out);
+    }
+    assert_int_equal(control_stats(f->ctl)->implausible_detections, 18);
+    assert_int_equal(control_stats(f->ctl)->rejected_detections, 18);
+    assert_int_equal(out.status.objects_known, 1);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test_setup_teardown(test_driver_restart_taken_at_once, setup, teardown),
         cmocka_unit_test_setup_teardown(test_forged_huge_seq_cannot_lock_out, setup, teardown),
         cmocka_unit_test_setup_teardown(test_exact_repeat_dropped, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_implausible_detections_rejected, setup, teardown),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
