@@ -15,6 +15,7 @@
 #include "duet_gripper_cmd_t.h"
 #include "duet_heartbeat_t.h"
 #include "duet_image_t.h"
+#include "duet_operator_cmd_t.h"
 #include "duet_planner_status_t.h"
 #include "duet_sim_object_t.h"
 #include "duet_sim_truth_t.h"
@@ -63,6 +64,10 @@ static void fill_gripper(duet_gripper_cmd_t *m)
     m->utime = fill_i64(); m->seq = fill_i64(); m->arm = fill_i8(); m->position = fill_d();
 }
 static void fill_action(duet_arm_action_t *m) { m->utime = fill_i64(); m->arm = fill_i8(); m->action = fill_i8(); }
+static void fill_operator(duet_operator_cmd_t *m)
+{
+    m->utime = fill_i64(); m->seq = fill_i64(); m->sender = fill_str(7); m->command = fill_i8(); m->speed = fill_d();
+}
 static uint8_t fill_bytes[2][4096];
 static void fill_image(duet_image_t *m)
 {
@@ -105,6 +110,8 @@ static void fill_planner_status(duet_planner_status_t *m)
     m->closest_right = fill_i8(); fill_darr(m->closest_xyz_left, 3); fill_darr(m->closest_xyz_right, 3);
     for (int i = 0; i < 7; i++) fill_darr(m->dist[i], 7);
     m->tick_us = fill_f(); m->objects_sorted = fill_i32(); m->objects_known = fill_i32();
+    m->operator_mode = fill_i8(); m->speed_scale = fill_d(); m->operator_seq = fill_i64();
+    m->operator_sender = fill_str(6); m->operator_verdict = fill_i8();
 }
 static void fill_sim_object(duet_sim_object_t *m)
 {

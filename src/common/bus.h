@@ -63,6 +63,7 @@ void       bus_unsubscribe(lcm_t *lcm, bus_sub_t *sub);  /* NULL is fine */
 #define BUS_CH_PLANNER_STATUS "PLANNER_STATUS"
 #define BUS_CH_SIM_TRUTH      "SIM_TRUTH"
 #define BUS_CH_HEARTBEAT      "HEARTBEAT"
+#define BUS_CH_OPERATOR       "OPERATOR"      /* operator_cmd_t, duet-ctl -> duet-control */
 const char *bus_ch_arm_state(int arm);    /* "ARM_STATE_LEFT" / "ARM_STATE_RIGHT" */
 const char *bus_ch_arm_twist(int arm);    /* "ARM_TWIST_*" */
 const char *bus_ch_arm_gripper(int arm);  /* "ARM_GRIPPER_*" */

@@ -223,6 +223,8 @@ static const cfg_key_t k_schema[] = {
     O_STR("detector.depth_path", detector.depth_path, ""),
     O_DBL("detector.file_rate_hz", detector.file_rate_hz, 0.0, 1000.0, "Hz", 10.0),
     O_BOOL("detector.loop", detector.loop, 0),
+    /* Optional, and absent means disabled: a cell never starts moving by omission. */
+    O_BOOL("operator.start_enabled", control.start_enabled, 0),
     O_BOOL("detector.refine", detector.refine, 1),
 };
 
@@ -688,8 +690,14 @@ void config_load_or_exit(const char *path, duet_config_t *cfg)
 
 const char *config_default_path(void)
 {
+    /* A checkout's simulated cell, else an installed cell (make install), else the
+     * checkout's name again so that the error says which file is missing. */
     const char *env = getenv("DUET_CONFIG");
-    return (env && env[0]) ? env : "config/sim.conf";
+    if (env && env[0])
+        return env;
+    if (access("config/sim.conf", F_OK) != 0 && access("/etc/duet/cell.conf", F_OK) == 0)
+        return "/etc/duet/cell.conf";
+    return "config/sim.conf";
 }
 
 tf_t config_world_from_base(const duet_config_t *cfg, int arm)

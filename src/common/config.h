@@ -132,6 +132,7 @@ typedef struct {
         v3_t   pick_min, pick_max; /* m, world box where objects are picked */
         double reach_max;          /* m, horizontal reach from a base */
         double reach_min;          /* m, nearer a base a detection is implausible */
+        int    start_enabled;      /* operator.start_enabled: move without duet-ctl enable */
         double bin_exclusion;      /* m, detections this near (xy) a drop pose are ignored */
         double gripper_stroke;     /* m, finger gap at gripper position 0 (fully open) */
         double pregrasp_margin;    /* m, pre-grasp gap = part size + this */
@@ -184,7 +185,8 @@ int config_load(const char *path, duet_config_t *cfg, char *err, int err_len);
  * main calls. */
 void config_load_or_exit(const char *path, duet_config_t *cfg);
 
-/* The default config path: $DUET_CONFIG, else "config/sim.conf". */
+/* The default config path: $DUET_CONFIG, else "config/sim.conf" in a checkout, else an
+ * installed "/etc/duet/cell.conf". */
 const char *config_default_path(void);
 
 /* Frames derived from the config. */

@@ -15,6 +15,7 @@
 #include "core/kin.h"
 #include "core/pd.h"
 #include "core/safety.h"
+#include "control/operator.h"
 
 typedef struct {
     int     have;            /* a state was accepted */
@@ -57,6 +58,10 @@ struct control {
     double        grip_sent[2];
     int64_t       grip_sent_tick[2];
     int64_t       seq;
+    op_gate_t     op;                 /* what the operator allows */
+    op_verdict_t  op_verdict;         /* of the latest operator command */
+    int64_t       op_seq;             /* its seq, -1 none */
+    char          op_sender[OP_SENDER_MAX];
     control_stats_t st;
 };
 
@@ -188,6 +193,11 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
     double se = rate / (cfg->control.status_hz > 0.0 ? cfg->control.status_hz : rate);
     c->status_every = se < 1.0 ? 1 : (int)(se + 0.5);
     c->st.d_min_seen = 1e9;
+    /* Operator commands older than this by their own stamp are refused (s): a person
+     * waits about a second for an answer; a backlog replayed later must not act. */
+    const op_params_t opp = { .max_age_s = 1.0, .clock_skew_s = cfg->safety.clock_skew, .speed_min = 0.1 };
+    op_init(&c->op, &opp, cfg->control.start_enabled);
+    c->op_seq = -1;
     return c;
 }
 
@@ -325,6 +335,18 @@ control_reject_t control_feed_detections(control_t *c, const duet_detection_list
     return CONTROL_OK;
 }
 
+op_verdict_t control_feed_operator(control_t *c, const duet_operator_cmd_t *m, double age_s)
+{
+    const char *sender = m && m->sender ? m->sender : "";
+    op_verdict_t v = m ? op_command(&c->op, sender, m->seq, m->command, m->speed, age_s) : OP_REJ_INVALID;
+    c->op_verdict = v;
+    c->op_seq = m ? m->seq : -1;
+    snprintf(c->op_sender, sizeof c->op_sender, "%s", sender);
+    return v;
+}
+
+const op_gate_t *control_operator(const control_t *c) { return &c->op; }
+
 /* ------------------------------------------------------------------------------ tick */
 
 static void v3_out(double d[3], v3_t v) { v3_to_array(v, d); }
@@ -382,13 +404,17 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
     if (have_both && d_min < c->st.d_min_seen)
         c->st.d_min_seen = d_min;
 
+    /* The operator's gate: unless enabled, no new task, no FSM step (the gripper
+     * keeps what it holds), no motion. */
+    const int moves = op_moves(&c->op);
+
     /* Task allocation: timeouts, then claims for idle arms. */
     int lost[2];
     alloc_expire(&c->alloc, t_us, lost);
     int free_arm[2];
     v3_t tool_pos[2] = { tool[0].t, tool[1].t };
     for (int i = 0; i < 2; i++)
-        free_arm[i] = c->in[i].have && c->fsm[i].state == FSM_IDLE;
+        free_arm[i] = moves && c->in[i].have && c->fsm[i].state == FSM_IDLE;
     int claimed[2];
     alloc_assign(&c->alloc, free_arm, tool_pos, t_us, claimed);
 
@@ -460,7 +486,11 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
             f->pregrasp = pos < 0.0 ? 0.0 : (pos > 0.8 ? 0.8 : pos);
         }
     }
-    fsm_step(&c->fp, c->fsm, fin);
+    if (moves) {
+        fsm_step(&c->fp, c->fsm, fin);
+    } else {
+        c->fsm[0].event = c->fsm[1].event = FSM_EV_NONE;   /* each event counts once */
+    }
     for (int i = 0; i < 2; i++) {
         fsm_arm_t *a = &c->fsm[i];
         switch (a->event) {
@@ -579,6 +609,14 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
         double wmax = v3_norm(c->w_prev[i]) + cfg->limits.angular_accel * dt;
         so.v = v3_clamp_norm(so.v, vmax);
         so.w = v3_clamp_norm(so.w, wmax);
+        /* The operator's speed (commissioning at 10 %, say) caps the limits; not
+         * enabled, the arm stops at once and the planner ramps from zero after. */
+        so.v = v3_clamp_norm(so.v, c->op.speed_scale * cfg->limits.linear);
+        so.w = v3_clamp_norm(so.w, c->op.speed_scale * cfg->limits.angular);
+        if (!moves) {
+            so.v = so.w = c->v_plan[i] = c->w_plan[i] = v3(0, 0, 0);
+            pd_reset(&c->pd[i]);
+        }
         c->v_prev[i] = so.v;
         c->w_prev[i] = so.w;
 
@@ -645,5 +683,18 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
     S->tick_us = 0.0f;
     S->objects_sorted = (int32_t)c->alloc.sorted;
     S->objects_known = alloc_known(&c->alloc);
+    S->operator_mode = (int8_t)c->op.mode;
+    S->speed_scale = c->op.speed_scale;
+    S->operator_seq = c->op_seq;
+    S->operator_sender = c->op_sender;
+    S->operator_verdict = (int8_t)c->op_verdict;
     out->send_status = (c->st.ticks % c->status_every) == 0;
+    out->send_twist = c->op.mode != OP_HOMING;   /* a twist would cancel the Home action */
+    int action = op_take_action(&c->op);
+    for (int i = 0; i < 2; i++) {
+        out->send_action[i] = action != 0;
+        out->action[i].utime = utime;
+        out->action[i].arm = (int8_t)i;
+        out->action[i].action = (int8_t)action;
+    }
 }

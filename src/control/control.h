@@ -23,6 +23,9 @@
 #include "duet_gripper_cmd_t.h"
 #include "duet_planner_status_t.h"
 #include "duet_twist_cmd_t.h"
+#include "duet_operator_cmd_t.h"
+#include "duet_arm_action_t.h"
+#include "control/operator.h"
 
 typedef struct control control_t;
 
@@ -58,6 +61,9 @@ typedef struct {
     duet_twist_cmd_t      twist[2];
     duet_gripper_cmd_t    gripper[2];
     int                   send_gripper[2];
+    int                   send_twist;      /* 0 while the arms run their own Home action */
+    duet_arm_action_t     action[2];       /* operator's stop, home, clear faults ... */
+    int                   send_action[2];  /* ... forwarded once to each driver */
     int                   send_status;
     duet_planner_status_t status;
 } control_out_t;
@@ -79,6 +85,10 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
 
 const control_stats_t *control_stats(const control_t *c);
 const char *control_reject_name(control_reject_t r);
+/* An operator command (duet-ctl); age_s is now minus its own stamp (s). The verdict
+ * and the resulting mode go out in PLANNER_STATUS. */
+op_verdict_t control_feed_operator(control_t *c, const duet_operator_cmd_t *m, double age_s);
+const op_gate_t *control_operator(const control_t *c);
 /* The loop period (us) from config. */
 int64_t control_period_us(const control_t *c);
 

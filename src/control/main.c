@@ -55,6 +55,7 @@ typedef struct {
     double state_max_age, det_max_age, clock_skew;   /* s, from safety.* */
     int64_t stale_dropped;     /* messages older than their limit by their own stamp */
     log_limit_t lim_stale[2];  /* arm states, detections */
+    int64_t tick_utime, tick_mono;   /* the latest tick's wall and monotonic time, us */
 } app_t;
 
 static void note_reject(app_t *app, control_reject_t r, const char *what)
@@ -66,8 +67,43 @@ static void note_reject(app_t *app, control_reject_t r, const char *what)
                  control_reject_name(r), app->lim[r].suppressed);
 }
 
+static const char *const k_op_names[] = { "?", "enable", "pause", "resume", "stop", "home",
+                                           "clear-faults", "speed" };
+
+/* An operator command: aged on the planner's own tick clock (the latest tick's wall time
+ * plus the monotonic time since), which a replay has too, so a replay judges it alike.
+ * Every command is logged with its sender and what became of it. */
+static void feed_operator(app_t *app, const void *data, int len, int64_t t_us)
+{
+    duet_operator_cmd_t m;
+    if (duet_operator_cmd_t_decode(data, 0, len, &m) < 0) {
+        if (log_every(&app->lim_decode, 5000000))
+            log_warn("undecodable %s message", BUS_CH_OPERATOR);
+        if (app->hb)
+            app->hb->rx_rejected++;
+        return;
+    }
+    double age = app->tick_utime ? (double)(app->tick_utime + (t_us - app->tick_mono) - m.utime) * 1e-6 : NAN;
+    op_verdict_t v = control_feed_operator(app->ctl, &m, age);
+    const op_gate_t *g = control_operator(app->ctl);
+    const char *name = m.command >= 1 && m.command <= 7 ? k_op_names[m.command] : "unknown command";
+    if (v == OP_TAKEN)
+        log_info("operator: %s from %s (seq %" PRId64 "): taken; now %s, speed %.0f %%", name, m.sender, m.seq,
+                 op_mode_name(g->mode), 100.0 * g->speed_scale);
+    else
+        log_warn("operator: %s from %s (seq %" PRId64 ", %.3f s old): refused (%s); still %s", name, m.sender,
+                 m.seq, age, op_verdict_name(v), op_mode_name(g->mode));
+    if (app->hb)
+        v == OP_TAKEN ? app->hb->rx_messages++ : app->hb->rx_rejected++;
+    duet_operator_cmd_t_decode_cleanup(&m);
+}
+
 static void feed_raw(app_t *app, const char *channel, const void *data, int len, int64_t t_us)
 {
+    if (strcmp(channel, BUS_CH_OPERATOR) == 0) {
+        feed_operator(app, data, len, t_us);
+        return;
+    }
     if (strcmp(channel, BUS_CH_DETECTIONS) == 0) {
         duet_detection_list_t m;
         if (duet_detection_list_t_decode(data, 0, len, &m) < 0) {
@@ -155,12 +191,11 @@ static int64_t get_be64(const uint8_t b[8])
 }
 
 /* A message's own stamp: arm states and detection lists begin, after the 8-byte LCM
- * fingerprint, with their utime (wall clock, us); a detection list's picture is as old
- * as its frame_utime, the field after it. 0 when the message is too short to say. */
-static int64_t message_stamp(const char *channel, const uint8_t *d, int len)
+ * fingerprint, with their utime (wall clock, us, when published). Not a detection
+ * list's frame_utime: that is the camera's clock (sim time in duet-sim, the device's
+ * in duet-camera), which need not be ours. 0 when the message is too short to say. */
+static int64_t message_stamp(const uint8_t *d, int len)
 {
-    if (strcmp(channel, BUS_CH_DETECTIONS) == 0)
-        return len >= 24 ? get_be64(d + 16) > 0 ? get_be64(d + 16) : get_be64(d + 8) : 0;
     return len >= 16 ? get_be64(d + 8) : 0;
 }
 
@@ -170,7 +205,9 @@ static int64_t message_stamp(const char *channel, const uint8_t *d, int len)
  * so that a replay sees exactly what the planner was fed. */
 static int too_old(app_t *app, const char *channel, const void *data, int len)
 {
-    int64_t stamp = message_stamp(channel, data, len);
+    if (strcmp(channel, BUS_CH_OPERATOR) == 0)
+        return 0;  /* judged by the operator gate, and logged, in feed_operator */
+    int64_t stamp = message_stamp(data, len);
     if (stamp == 0)
         return 0;  /* undecodable: feed_raw says so */
     int det = strcmp(channel, BUS_CH_DETECTIONS) == 0;
@@ -202,7 +239,15 @@ static void on_msg(const lcm_recv_buf_t *rbuf, const char *channel, void *user)
 static void publish_out(lcm_t *lcm, app_t *app, int64_t t_us, const control_out_t *out)
 {
     for (int i = 0; i < 2; i++) {
-        int n = duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]);
+        int n;
+        if (out->send_action[i]) {
+            n = duet_arm_action_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->action[i]);
+            if (n > 0) {
+                lcm_publish(lcm, bus_ch_arm_action(i), g_buf_small, (unsigned)n);
+                journal_write(app, t_us, bus_ch_arm_action(i), g_buf_small, n);
+            }
+        }
+        n = out->send_twist ? duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]) : 0;
         if (n > 0) {
             lcm_publish(lcm, bus_ch_arm_twist(i), g_buf_small, (unsigned)n);
             journal_write(app, t_us, bus_ch_arm_twist(i), g_buf_small, n);
@@ -282,7 +327,9 @@ static int same_command(const lcm_eventlog_event_t *ev, const control_out_t *out
     for (int i = 0; i < 2; i++) {
         int n = -1;
         if (strcmp(ev->channel, bus_ch_arm_twist(i)) == 0)
-            n = duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]);
+            n = out->send_twist ? duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]) : 0;
+        else if (strcmp(ev->channel, bus_ch_arm_action(i)) == 0)
+            n = out->send_action[i] ? duet_arm_action_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->action[i]) : 0;
         else if (strcmp(ev->channel, bus_ch_arm_gripper(i)) == 0)
             n = out->send_gripper[i] ? duet_gripper_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->gripper[i]) : 0;
         else
@@ -319,6 +366,8 @@ static int run_replay(control_t *ctl, const char *path)
                 ended = 1;
             } else if (strcmp(ev->channel, CH_TICK) == 0 && ev->datalen == 8) {
                 control_step(ctl, ts, get_be64(ev->data), &out);
+                app.tick_utime = get_be64(ev->data);
+                app.tick_mono = ts;
                 h = hash_out(h, &out);
                 ticks++;
                 have_out = 1;
@@ -334,6 +383,7 @@ static int run_replay(control_t *ctl, const char *path)
                 next = ts;
             while (next <= ts) {
                 control_step(ctl, next, next, &out);
+                app.tick_utime = app.tick_mono = next;
                 h = hash_out(h, &out);
                 next += period;
                 ticks++;
@@ -426,16 +476,21 @@ int main(int argc, char **argv)
         }
         log_info("journal: recording inputs, ticks and commands to %s", journal);
     }
-    lcm_subscription_t *subs[3];
+    lcm_subscription_t *subs[4];
     subs[0] = lcm_subscribe(lcm, bus_ch_arm_state(0), on_msg, &app);
     subs[1] = lcm_subscribe(lcm, bus_ch_arm_state(1), on_msg, &app);
     subs[2] = lcm_subscribe(lcm, BUS_CH_DETECTIONS, on_msg, &app);
-    for (int i = 0; i < 3; i++)
+    subs[3] = lcm_subscribe(lcm, BUS_CH_OPERATOR, on_msg, &app);
+    for (int i = 0; i < 4; i++)
         if (subs[i])
             lcm_subscription_set_queue_capacity(subs[i], 64);
     log_info("mode %s, %.0f Hz, allocation %s, config %s",
              cfg.control.mode == CONFIG_MODE_APF ? "apf" : "iapf", cfg.control.rate_hz,
              cfg.control.alloc_mode == CONFIG_ALLOC_NEAREST ? "nearest" : "class", cfg_path);
+    if (cfg.control.start_enabled)
+        log_info("operator: motion enabled at start (operator.start_enabled)");
+    else
+        log_info("operator: motion disabled until 'duet-ctl enable'");
     proc_ready("duet-control");
 
     clock_rate_t rate;
@@ -454,6 +509,8 @@ int main(int argc, char **argv)
         int64_t t0 = clock_mono_us();
         int64_t utime = clock_wall_us();
         control_step(ctl, t0, utime, &out);
+        app.tick_utime = utime;
+        app.tick_mono = t0;
         int64_t t1 = clock_mono_us();
         out.status.tick_us = (float)(t1 - t0);
         if (app.journal) {
@@ -507,7 +564,7 @@ int main(int argc, char **argv)
     }
     proc_stopping();
     bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_STOPPING, "stopping");
-    for (int i = 0; i < 3; i++)
+    for (int i = 0; i < 4; i++)
         if (subs[i])
             lcm_unsubscribe(lcm, subs[i]);
     lcm_destroy(lcm);

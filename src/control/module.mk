@@ -1,5 +1,5 @@
 # duet-control: the planner process (src/control) and its benchmark.
-CONTROL_OBJS := $(call objs_of,src/control/control.c)
+CONTROL_OBJS := $(call objs_of,src/control/control.c src/control/operator.c)
 BINS += $(B)/bin/duet-control
 $(B)/bin/duet-control: $(call objs_of,src/control/main.c) $(CONTROL_OBJS) $(C_LIBS)
 	$(link)
@@ -8,6 +8,7 @@ $(B)/bin/duet-control: $(call objs_of,src/control/main.c) $(CONTROL_OBJS) $(C_LI
 $(B)/test/test_control_process: $(CONTROL_OBJS)
 $(B)/test/test_control_cycle: $(CONTROL_OBJS)
 $(B)/test/test_control_inputs: $(CONTROL_OBJS)
+$(B)/test/test_control_operator: $(CONTROL_OBJS)
 
 BENCHES += $(B)/bench/bench_control
 $(B)/bench/bench_control: $(call objs_of,tools/bench/bench_control.c) $(CONTROL_OBJS) $(C_LIBS)

@@ -14,6 +14,7 @@
 #include "common/log.h"
 #include "common/proc.h"
 #include "duet_arm_action_t.h"
+#include "duet_operator_cmd_t.h"
 #include "duet_arm_plan_t.h"
 #include "duet_arm_state_t.h"
 #include "duet_detection_list_t.h"
@@ -45,6 +46,7 @@ ECHO(arm_state_t)
 ECHO(twist_cmd_t)
 ECHO(gripper_cmd_t)
 ECHO(arm_action_t)
+ECHO(operator_cmd_t)
 ECHO(image_t)
 ECHO(detection_t)
 ECHO(detection_list_t)
@@ -90,7 +92,7 @@ int main(int argc, char **argv)
         return 1;
     bus_heartbeat_init(&g_hb, lcm, "duet-probe");
     SUB(heartbeat_t); SUB(arm_state_t); SUB(twist_cmd_t); SUB(gripper_cmd_t);
-    SUB(arm_action_t); SUB(image_t); SUB(detection_t); SUB(detection_list_t);
+    SUB(arm_action_t); SUB(operator_cmd_t); SUB(image_t); SUB(detection_t); SUB(detection_list_t);
     SUB(arm_plan_t); SUB(planner_status_t); SUB(sim_object_t); SUB(sim_truth_t);
     bus_heartbeat_set(&g_hb, DUET_HEARTBEAT_T_OK, "echoing");
     proc_ready("duet-probe");

@@ -19,10 +19,11 @@
 #include "harness/harness.h"
 #include "lcm_fill.h"
 
-#define NTYPES 12
+#define NTYPES 13
 static const char *const k_types[NTYPES] = {
     "heartbeat_t", "arm_state_t", "twist_cmd_t", "gripper_cmd_t", "arm_action_t", "image_t",
-    "detection_t", "detection_list_t", "arm_plan_t", "planner_status_t", "sim_object_t", "sim_truth_t"};
+    "detection_t", "detection_list_t", "arm_plan_t", "planner_status_t", "sim_object_t", "sim_truth_t",
+    "operator_cmd_t"};
 
 typedef struct {
     uint8_t *sent[NTYPES];
@@ -90,6 +91,7 @@ static int encode_type(int i, uint8_t **out)
     case 9: ENC(planner_status_t, fill_planner_status)
     case 10: ENC(sim_object_t, fill_sim_object)
     case 11: ENC(sim_truth_t, fill_sim_truth)
+    case 12: ENC(operator_cmd_t, fill_operator)
     }
     return -1;
 #undef ENC

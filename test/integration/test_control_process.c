@@ -110,7 +110,8 @@ static void publish_dets(const duet_detection_t *d, int n)
 {
     duet_detection_list_t dl;
     memset(&dl, 0, sizeof dl);
-    dl.utime = dl.frame_utime = clock_wall_us() + 1000 * g_stamp_offset_us;
+    dl.utime = clock_wall_us() + 1000 * g_stamp_offset_us;
+    dl.frame_utime = 1;   /* the camera's own clock: not ours */
     dl.num = n;
     dl.detections = (duet_detection_t *)d;
     duet_detection_list_t_publish(L, BUS_CH_DETECTIONS, &dl);

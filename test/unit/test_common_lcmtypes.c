@@ -46,6 +46,9 @@ ROUND_TRIP(twist_cmd_t, fill_twist,
            { assert_memory_equal(a.linear, b.linear, sizeof a.linear); assert_true(a.seq == b.seq); })
 ROUND_TRIP(gripper_cmd_t, fill_gripper, { assert_true(a.position == b.position); })
 ROUND_TRIP(arm_action_t, fill_action, { assert_int_equal(a.action, b.action); })
+ROUND_TRIP(operator_cmd_t, fill_operator,
+           { assert_string_equal(a.sender, b.sender); assert_true(a.seq == b.seq && a.speed == b.speed);
+             duet_operator_cmd_t_decode_cleanup(&b); })
 ROUND_TRIP(image_t, fill_image,
            { assert_int_equal(a.color_size, b.color_size);
              assert_memory_equal(a.depth, b.depth, (size_t)a.depth_size); duet_image_t_decode_cleanup(&b); })
@@ -57,7 +60,8 @@ ROUND_TRIP(detection_list_t, fill_detection_list,
 ROUND_TRIP(arm_plan_t, fill_arm_plan0,
            { assert_memory_equal(a.f_rep, b.f_rep, sizeof a.f_rep); duet_arm_plan_t_decode_cleanup(&b); })
 ROUND_TRIP(planner_status_t, fill_planner_status,
-           { assert_memory_equal(a.dist, b.dist, sizeof a.dist); duet_planner_status_t_decode_cleanup(&b); })
+           { assert_memory_equal(a.dist, b.dist, sizeof a.dist); assert_string_equal(a.operator_sender, b.operator_sender);
+             duet_planner_status_t_decode_cleanup(&b); })
 ROUND_TRIP(sim_object_t, fill_sim_object, { assert_true(a.xyz[2] == b.xyz[2]); })
 ROUND_TRIP(sim_truth_t, fill_sim_truth,
            { assert_int_equal(a.num_objects, b.num_objects); duet_sim_truth_t_decode_cleanup(&b); })
@@ -68,6 +72,7 @@ int main(void)
         cmocka_unit_test(test_heartbeat_t),     cmocka_unit_test(test_arm_state_t),
         cmocka_unit_test(test_twist_cmd_t),     cmocka_unit_test(test_gripper_cmd_t),
         cmocka_unit_test(test_arm_action_t),    cmocka_unit_test(test_image_t),
+        cmocka_unit_test(test_operator_cmd_t),
         cmocka_unit_test(test_detection_t),     cmocka_unit_test(test_detection_list_t),
         cmocka_unit_test(test_arm_plan_t),      cmocka_unit_test(test_planner_status_t),
         cmocka_unit_test(test_sim_object_t),    cmocka_unit_test(test_sim_truth_t),
