@@ -24,8 +24,8 @@ GEN_CFLAGS  := -std=gnu99 $(OPT) -w
 CPPFLAGS    := -Isrc -Ivision -Isim -Itest -I$(B)/lcmtypes/c -I$(B)/gen -MMD -MP
 
 # pkg-config is evaluated lazily (=) so that `make deps` can install it first.
-PKG_C       = $(shell pkg-config --cflags lcm libconfig libsystemd libprotobuf-c 2>/dev/null)
-PKG_LIBS    = $(shell pkg-config --libs lcm libconfig libsystemd libprotobuf-c 2>/dev/null) -lm -lpthread
+PKG_C       = $(shell pkg-config --cflags lcm libconfig libsystemd libprotobuf-c libsodium 2>/dev/null)
+PKG_LIBS    = $(shell pkg-config --libs lcm libconfig libsystemd libprotobuf-c libsodium 2>/dev/null) -lm -lpthread
 CMOCKA_LIBS = -lcmocka
 LINKER      = $(CC)
 

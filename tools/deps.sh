@@ -10,6 +10,7 @@ PKGS=(
   libglib2.0-dev                    # lcm.pc requires glib
   libcmocka-dev                     # unit tests
   libconfig-dev                     # configuration
+  libsodium-dev                     # bus message authentication (crypto_auth, src/common/auth.c)
   libsystemd-dev                    # sd_notify
   libprotobuf-c-dev protobuf-c-compiler  # Kortex messages
   libode-dev libccd-dev             # simulator physics (ODE uses libccd)
