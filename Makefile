@@ -138,7 +138,13 @@ $(B)/test/%: $(B)/obj/test/integration/%.o $(HARNESS_OBJS) $(C_LIBS)
 	$(link) $(CMOCKA_LIBS)
 
 
-all: $(BINS) $(UNIT_TESTS) $(INTEG_TESTS) $(B)/lcmtypes/duet_types.jar
+all: $(BINS) $(UNIT_TESTS) $(INTEG_TESTS) $(B)/lcmtypes/duet_types.jar $(B)/run/bus.key
+
+# The simulated cell's bus key (config/sim.conf bus.key_file; src/common/auth.h): made
+# once per checkout, never committed. The real cell's is made by `make install`.
+$(B)/run/bus.key:
+	@mkdir -p $(@D)
+	@umask 077 && head -c 32 /dev/urandom > $@
 
 check: all $(TEST_EXTRA)
 	@test/run $(UNIT_TESTS) -- $(INTEG_TESTS) $(SCRIPT_TESTS)

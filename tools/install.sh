@@ -36,6 +36,14 @@ if [ -z "$DESTDIR" ]; then
     echo "install: write 'user:password' for the arms into $cred (mode 0600, owner duet)"
   fi
   chown duet:duet "$cred"; chmod 0600 "$cred"
+  # The cell's bus key (src/common/auth.h): made once on this computer, never shipped.
+  key="$CONFDIR/bus.key"
+  if [ ! -e "$key" ]; then
+    install -m 0600 -o duet -g duet /dev/null "$key"
+    head -c 32 /dev/urandom > "$key"
+    echo "install: created the bus key $key"
+  fi
+  chown duet:duet "$key"; chmod 0600 "$key"
   systemctl daemon-reload 2>/dev/null || true
   echo "install: done. Edit $CONFDIR/cell.conf, then: systemctl enable --now duet.target"
 fi

@@ -327,6 +327,36 @@ def disk_full(path, reserve=16 << 20):
     return st.f_bavail * st.f_frsize < reserve
 
 
+def config_string(config_path, key):
+    """The value of `key = "...";` in the config file (the launcher's only config reads)."""
+    path = None
+    with open(os.path.join(ROOT, config_path)) as f:
+        for line in f:
+            line = line.split("#", 1)[0]
+            for part in line.split(";"):
+                if key in part and "=" in part and part.split("=", 1)[0].strip().endswith(key):
+                    path = part.split("=", 1)[1].strip().strip('"')
+    return path
+
+
+def write_bus_key(config_path):
+    """The simulated cell's bus key (bus.key_file): 32 random bytes, mode 0600, created
+    only when missing. Every process of the run reads it (src/common/auth.h)."""
+    path = config_string(config_path, "key_file")
+    if not path:
+        return
+    full = path if os.path.isabs(path) else os.path.join(ROOT, path)
+    os.makedirs(os.path.dirname(full), exist_ok=True)
+    try:
+        fd = os.open(full, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except FileExistsError:
+        return
+    try:
+        os.write(fd, os.urandom(32))
+    finally:
+        os.close(fd)
+
+
 def write_credentials(config_path):
     """The simulated arms accept admin:admin. The file is created 0600 as the driver
     demands, and only when it does not exist: an existing file may hold a real arm's
@@ -380,6 +410,7 @@ def main():
     run_dir = args.run_dir or os.path.join(ROOT, "runs", time.strftime("%Y%m%d-%H%M%S"))
     os.makedirs(run_dir, exist_ok=True)
     write_credentials(args.config)
+    write_bus_key(args.config)
     procs = build_procs(args, run_dir)
     if not any(p.name.startswith("duet-") for p in procs):
         log("no duet process is built yet: run 'make all' (nothing to run)")

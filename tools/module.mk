@@ -10,3 +10,8 @@ BENCH_CELL_ARGS ?= --runs 50
 bench-cell: deps
 	@$(MAKE) --no-print-directory $(BENCH_CELL)
 	@$(BENCH_CELL) $(BENCH_CELL_ARGS)
+
+# The bus's message authentication cost (BENCH bus), part of `make bench`.
+BENCHES += $(B)/bench/bench_auth
+$(B)/bench/bench_auth: $(call objs_of,tools/bench/bench_auth.c) $(C_LIBS)
+	$(link)

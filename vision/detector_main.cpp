@@ -25,6 +25,7 @@
 #include "detector.h"
 
 extern "C" {
+#include "common/auth.h"
 #include "common/bus.h"
 #include "common/clock.h"
 #include "common/config.h"
@@ -224,6 +225,18 @@ int main(int argc, char **argv)
     }
     bus_heartbeat_t hb;
     bus_heartbeat_init(&hb, lcm, "duet-detector");
+    // DETECTIONS are sealed with the cell's key (common/auth.h): duet-control refuses
+    // anything else. Off the cell (photos from a folder) a missing key only warns.
+    char auth_err[512];
+    int sealed = bus_auth_init(cfg.bus.key_file, AUTH_SENDER_DETECTOR, auth_err, sizeof auth_err) == 0;
+    if (!sealed && kind == CONFIG_SOURCE_LCM) {
+        log_error("%s", auth_err);
+        lcm_destroy(lcm);
+        detector_destroy(det);
+        return 2;
+    }
+    if (!sealed)
+        log_warn("%s: DETECTIONS go out unsealed (duet-control refuses them)", auth_err);
     LcmSource ls;
     bus_sub_t *camera_sub = nullptr;
     if (kind == CONFIG_SOURCE_LCM) {
@@ -276,7 +289,14 @@ int main(int argc, char **argv)
         msg.detections = out.data();
         msg.utime = clock_wall_us();
         msg.latency_ms = (float)((clock_mono_us() - fr.rx_mono) / 1000.0);
-        duet_detection_list_t_publish(lcm, BUS_CH_DETECTIONS, &msg);
+        static std::vector<uint8_t> wire;
+        int len = duet_detection_list_t_encoded_size(&msg);
+        wire.resize((size_t)len);
+        len = duet_detection_list_t_encode(wire.data(), 0, len, &msg);
+        if (len > 0 && sealed)
+            bus_publish_sealed(lcm, BUS_CH_DETECTIONS, wire.data(), len);
+        else if (len > 0)
+            lcm_publish(lcm, BUS_CH_DETECTIONS, wire.data(), (unsigned)len);
         frames++;
         last_frame_mono = clock_mono_us();
         if (print) {

@@ -23,6 +23,10 @@
 
 #include <stdint.h>
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define AUTH_KEY_BYTES 32
 #define AUTH_TAG_BYTES 32
 #define AUTH_TRAILER_BYTES (4 + 2 + 8 + 8 + AUTH_TAG_BYTES)
@@ -75,5 +79,9 @@ auth_verdict_t auth_open(auth_t *a, const char *channel, const uint8_t *buf, int
 int auth_allowed(const char *channel, auth_sender_t sender);
 const char *auth_verdict_name(auth_verdict_t v);
 const char *auth_sender_name(auth_sender_t s);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

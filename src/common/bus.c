@@ -9,6 +9,7 @@
 #include <sys/select.h>
 #include <unistd.h>
 
+#include "common/auth.h"
 #include "common/clock.h"
 #include "common/log.h"
 
@@ -151,11 +152,61 @@ struct bus_sub {
     void                  *msg;   /* decode target, struct_size() bytes */
 };
 
+static auth_t g_auth;
+static log_limit_t g_auth_lim;
+
+int bus_auth_init(const char *key_file, int self, char *err, int err_len)
+{
+    if (auth_load_key(&g_auth, key_file, err, err_len) != 0)
+        return -1;
+    auth_set_self(&g_auth, (auth_sender_t)self, clock_wall_us());
+    return 0;
+}
+
+const int64_t *bus_auth_rejected(void) { return g_auth.rejected; }
+
+int bus_auth_check(const char *channel, const void *data, int *len, bus_heartbeat_t *hb)
+{
+    int safety = 0;
+    for (int s = 1; s < AUTH_SENDER_COUNT && !safety; s++)
+        safety = auth_allowed(channel, (auth_sender_t)s);
+    if (!safety)
+        return 0;
+    int n;
+    auth_sender_t who;
+    auth_verdict_t v = auth_open(&g_auth, channel, data, *len, &n, &who);
+    if (v == AUTH_OK) {
+        *len = n;
+        return 0;
+    }
+    if (hb)
+        hb->rx_rejected++;
+    if (log_every(&g_auth_lim, 5000000))
+        log_warn("refused %s: %s (%lld unsealed, %lld bad tag, %lld wrong sender, %lld replayed so far)", channel,
+                 auth_verdict_name(v), (long long)g_auth.rejected[AUTH_REJ_UNSEALED],
+                 (long long)g_auth.rejected[AUTH_REJ_TAG], (long long)g_auth.rejected[AUTH_REJ_SENDER],
+                 (long long)g_auth.rejected[AUTH_REJ_REPLAY]);
+    return -1;
+}
+
+int bus_publish_sealed(lcm_t *lcm, const char *channel, const void *buf, int len)
+{
+    static uint8_t out[1 << 16];
+    if (len < 0 || len > (int)sizeof out - AUTH_TRAILER_BYTES)
+        return -1;
+    memcpy(out, buf, (size_t)len);
+    int n = auth_seal(&g_auth, channel, out, len, (int)sizeof out);
+    return n > 0 ? lcm_publish(lcm, channel, out, (unsigned)n) : -1;
+}
+
 static void on_typed(const lcm_recv_buf_t *rb, const char *channel, void *user)
 {
     bus_sub_t *s = user;
+    int len = (int)rb->data_size;
+    if (bus_auth_check(channel, rb->data, &len, s->hb) != 0)
+        return;
     memset(s->msg, 0, (size_t)s->ti->struct_size());
-    if (s->ti->decode(rb->data, 0, (int)rb->data_size, s->msg) < 0) {
+    if (s->ti->decode(rb->data, 0, len, s->msg) < 0) {
         if (s->hb)
             s->hb->rx_rejected++;
         if (log_every(&s->lim, 5000000))

@@ -57,6 +57,20 @@ bus_sub_t *bus_subscribe_typed(lcm_t *lcm, const char *channel, const lcm_type_i
                                void *user, bus_heartbeat_t *hb, int queue_capacity);
 void       bus_unsubscribe(lcm_t *lcm, bus_sub_t *sub);  /* NULL is fine */
 
+/* The process's seal on safety-relevant messages (common/auth.h). Once bus_auth_init
+ * has loaded the cell's key, bus_subscribe_typed refuses (counts in hb, logs once per
+ * 5 s) anything on a safety channel that is not sealed by that channel's publisher,
+ * and bus_publish_sealed seals what this process sends as `self`. Returns 0, or -1
+ * with a one-line reason and fix in err. */
+int  bus_auth_init(const char *key_file, int self, char *err, int err_len);
+/* 0 if a received message may be used (no safety channel, or sealed by its publisher);
+ * counts a refusal in hb (may be NULL). *len becomes the encoding's length. */
+int  bus_auth_check(const char *channel, const void *data, int *len, bus_heartbeat_t *hb);
+/* Seals a copy of buf[0..len) and publishes it; 0, or -1. */
+int  bus_publish_sealed(lcm_t *lcm, const char *channel, const void *buf, int len);
+/* The counters of refusals by kind (auth_verdict_t), for heartbeats and tests. */
+const int64_t *bus_auth_rejected(void);
+
 /* Channel names, one place. arm: 0 left, 1 right. */
 #define BUS_CH_CAMERA         "CAMERA"
 #define BUS_CH_DETECTIONS     "DETECTIONS"

@@ -60,6 +60,7 @@ typedef struct {
 static const cfg_key_t k_schema[] = {
     /* bus and logging */
     K_STR("lcm.url", lcm.url),
+    K_STR("bus.key_file", bus.key_file),
     K_ENUM("log.level", log.level, "debug|info|warn|error"),
 
     /* cell geometry (paper.md section 5) */
@@ -617,7 +618,7 @@ static void resolve_path(char *name, size_t size, const char *config_dir)
 static void resolve_paths(duet_config_t *cfg, const char *config_dir)
 {
     char *paths[] = { cfg->detector.model, cfg->kortex.credentials_file, cfg->sim.scenario,
-                      cfg->detector.source_path, cfg->detector.depth_path };
+                      cfg->detector.source_path, cfg->detector.depth_path, cfg->bus.key_file };
     for (size_t i = 0; i < sizeof paths / sizeof paths[0]; i++)
         resolve_path(paths[i], CONFIG_STR, config_dir);
 }

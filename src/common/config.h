@@ -32,6 +32,7 @@ typedef struct {
     char source_path[CONFIG_STR];  /* the file that was loaded */
 
     struct { char url[CONFIG_STR]; } lcm;
+    struct { char key_file[CONFIG_STR]; } bus;   /* bus.key_file: the cell's message key */
     struct { int level; } log;                 /* log_level_t */
 
     struct {

@@ -27,6 +27,7 @@
 #include <lcm/eventlog.h>
 #include <lcm/lcm.h>
 
+#include "common/auth.h"
 #include "common/bus.h"
 #include "common/clock.h"
 #include "common/config.h"
@@ -229,36 +230,39 @@ static void on_msg(const lcm_recv_buf_t *rbuf, const char *channel, void *user)
 {
     app_t *app = user;
     int64_t t = clock_mono_us();
-    if (too_old(app, channel, rbuf->data, (int)rbuf->data_size))
+    /* Every input is sealed by its channel's publisher (common/auth.h): anything else
+     * is refused, counted and logged before it is looked at. */
+    int len = (int)rbuf->data_size;
+    if (bus_auth_check(channel, rbuf->data, &len, app->hb) != 0 || too_old(app, channel, rbuf->data, len))
         return;
-    journal_write(app, t, channel, rbuf->data, (int)rbuf->data_size);
-    feed_raw(app, channel, rbuf->data, (int)rbuf->data_size, t);
+    journal_write(app, t, channel, rbuf->data, len);
+    feed_raw(app, channel, rbuf->data, len, t);
 }
 
+
+/* One command out: the journal keeps its encoding (what a replay recomputes; t_us < 0:
+ * not a tick's command, not journaled), the bus gets it sealed as ours. */
+static void send_command(lcm_t *lcm, app_t *app, int64_t t_us, const char *channel, int n)
+{
+    if (n <= 0)
+        return;
+    if (t_us >= 0)
+        journal_write(app, t_us, channel, g_buf_small, n);
+    bus_publish_sealed(lcm, channel, g_buf_small, n);
+}
 
 static void publish_out(lcm_t *lcm, app_t *app, int64_t t_us, const control_out_t *out)
 {
     for (int i = 0; i < 2; i++) {
-        int n;
-        if (out->send_action[i]) {
-            n = duet_arm_action_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->action[i]);
-            if (n > 0) {
-                lcm_publish(lcm, bus_ch_arm_action(i), g_buf_small, (unsigned)n);
-                journal_write(app, t_us, bus_ch_arm_action(i), g_buf_small, n);
-            }
-        }
-        n = out->send_twist ? duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]) : 0;
-        if (n > 0) {
-            lcm_publish(lcm, bus_ch_arm_twist(i), g_buf_small, (unsigned)n);
-            journal_write(app, t_us, bus_ch_arm_twist(i), g_buf_small, n);
-        }
-        if (out->send_gripper[i]) {
-            n = duet_gripper_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->gripper[i]);
-            if (n > 0) {
-                lcm_publish(lcm, bus_ch_arm_gripper(i), g_buf_small, (unsigned)n);
-                journal_write(app, t_us, bus_ch_arm_gripper(i), g_buf_small, n);
-            }
-        }
+        if (out->send_action[i])
+            send_command(lcm, app, t_us, bus_ch_arm_action(i),
+                         duet_arm_action_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->action[i]));
+        if (out->send_twist)
+            send_command(lcm, app, t_us, bus_ch_arm_twist(i),
+                         duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]));
+        if (out->send_gripper[i])
+            send_command(lcm, app, t_us, bus_ch_arm_gripper(i),
+                         duet_gripper_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->gripper[i]));
     }
     if (out->send_status) {
         int n = duet_planner_status_t_encode(g_buf_status, 0, sizeof g_buf_status, &out->status);
@@ -463,6 +467,12 @@ int main(int argc, char **argv)
     static app_t app;
     app.ctl = ctl;
     app.hb = &hb;
+    if (bus_auth_init(cfg.bus.key_file, AUTH_SENDER_CONTROL, err, sizeof err) != 0) {
+        log_error("%s", err);
+        lcm_destroy(lcm);
+        control_destroy(ctl);
+        return 2;
+    }
     app.state_max_age = cfg.safety.state_max_age;
     app.det_max_age = cfg.safety.det_max_age;
     app.clock_skew = cfg.safety.clock_skew;
@@ -558,9 +568,8 @@ int main(int argc, char **argv)
         memset(out.twist[i].linear, 0, sizeof out.twist[i].linear);
         memset(out.twist[i].angular, 0, sizeof out.twist[i].angular);
         out.twist[i].utime = clock_wall_us();
-        int n = duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out.twist[i]);
-        if (n > 0)
-            lcm_publish(lcm, bus_ch_arm_twist(i), g_buf_small, (unsigned)n);
+        send_command(lcm, &app, -1, bus_ch_arm_twist(i),
+                     duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out.twist[i]));
     }
     proc_stopping();
     bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_STOPPING, "stopping");

@@ -17,6 +17,7 @@
 
 #include <lcm/lcm.h>
 
+#include "common/auth.h"
 #include "common/bus.h"
 #include "common/clock.h"
 #include "common/config.h"
@@ -85,13 +86,23 @@ static void print_status(const seen_t *s)
         printf("  %s\n", s->hb[i]);
 }
 
+/* Publishes the command sealed with the cell's key (common/auth.h); each resend is a
+ * new seal of the same (sender, seq), so duet-control acts on it once. */
+static void send_sealed(lcm_t *lcm, const duet_operator_cmd_t *cmd)
+{
+    static uint8_t buf[1024];
+    int n = duet_operator_cmd_t_encode(buf, 0, (int)sizeof buf, cmd);
+    if (n > 0)
+        bus_publish_sealed(lcm, BUS_CH_OPERATOR, buf, n);
+}
+
 /* Waits up to timeout for a status that judged our (sender, seq); 1 when seen. */
 static int wait_verdict(lcm_t *lcm, seen_t *s, const duet_operator_cmd_t *cmd, int64_t timeout_us)
 {
     int64_t end = clock_mono_us() + timeout_us, next_send = 0;
     while (clock_mono_us() < end) {
         if (clock_mono_us() >= next_send) {
-            duet_operator_cmd_t_publish(lcm, BUS_CH_OPERATOR, cmd);
+            send_sealed(lcm, cmd);
             next_send = clock_mono_us() + RESEND_US;
         }
         bus_handle_for(lcm, 10000);
@@ -179,6 +190,11 @@ int main(int argc, char **argv)
     log_init("duet-ctl", LOG_WARN);
     static duet_config_t cfg;
     config_load_or_exit(cfg_path, &cfg);
+    char err[512];
+    if (cmd != 0 && bus_auth_init(cfg.bus.key_file, AUTH_SENDER_OPERATOR, err, sizeof err) != 0) {
+        fprintf(stderr, "duet-ctl: %s\n", err);
+        return 2;
+    }
     lcm_t *lcm = bus_open(cfg.lcm.url);
     if (!lcm)
         return 1;

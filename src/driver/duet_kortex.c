@@ -22,6 +22,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "common/auth.h"
 #include "common/bus.h"
 #include "common/clock.h"
 #include "common/config.h"
@@ -391,7 +392,10 @@ static void publish_state(void)
     else if (kortex_client_auth_failed(g.kc))
         snprintf(text, sizeof text, "INVALID_PASSWORD: login refused");
     s.fault_text = text;
-    duet_arm_state_t_publish(g.lcm, bus_ch_arm_state(g.arm), &s);
+    static uint8_t buf[2048];
+    int n = duet_arm_state_t_encode(buf, 0, (int)sizeof buf, &s);
+    if (n > 0)
+        bus_publish_sealed(g.lcm, bus_ch_arm_state(g.arm), buf, n);
 
     if (kortex_client_auth_failed(g.kc))
         bus_heartbeat_set(&g.hb, DUET_HEARTBEAT_T_FAULT, "login refused: INVALID_PASSWORD");
@@ -495,6 +499,13 @@ int main(int argc, char **argv)
     kcb.on_link = on_link;
     kcb.on_notification = on_notification;
 
+    /* ARM_STATE goes out sealed; twists, gripper and actions come in sealed (auth.h). */
+    char auth_err[512];
+    if (bus_auth_init(g.cfg.bus.key_file, g.arm ? AUTH_SENDER_KORTEX_RIGHT : AUTH_SENDER_KORTEX_LEFT, auth_err,
+                      sizeof auth_err) != 0) {
+        log_error("%s", auth_err);
+        return 2;
+    }
     g.lcm = bus_open(g.cfg.lcm.url);
     if (g.lcm == NULL) return 1;
     bus_heartbeat_init(&g.hb, g.lcm, g.name);

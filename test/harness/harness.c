@@ -2,6 +2,10 @@
 #define _GNU_SOURCE
 #include "harness/harness.h"
 
+#include "common/auth.h"
+#include "common/clock.h"
+#include "common/config.h"
+
 #include <errno.h>
 #include <fcntl.h>
 #include <pthread.h>
@@ -35,6 +39,7 @@ struct harness_proc {
     int status;
 };
 
+int harness_bus_key(uint8_t key[32]);
 static harness_proc_t *g_procs[MAX_PROCS];
 static int g_nprocs;
 static int g_atexit;
@@ -100,6 +105,8 @@ static void at_exit(void)
 
 harness_proc_t *harness_spawn(const char *const argv[], const char *ready, int64_t timeout_us)
 {
+    uint8_t key[32];
+    (void)harness_bus_key(key);   /* the processes under test read it (config/sim.conf) */
     if (!g_atexit) {
         atexit(at_exit);
         g_atexit = 1;
@@ -289,4 +296,86 @@ const char *harness_tmpdir(void)
         }
     }
     return g_tmpdir;
+}
+
+/* ------------------------------------------------------------------ sealed publishing */
+
+int harness_bus_key(uint8_t key[32])
+{
+    static uint8_t k[32];
+    static int have;
+    if (have) {
+        memcpy(key, k, 32);
+        return 0;
+    }
+    duet_config_t cfg;
+    char err[512];
+    if (config_load("config/sim.conf", &cfg, err, sizeof err) != 0) {
+        fprintf(stderr, "harness: %s\n", err);
+        return -1;
+    }
+    /* Created once, as the launcher does: 32 random bytes, owner-only. */
+    char dir[sizeof cfg.bus.key_file];
+    snprintf(dir, sizeof dir, "%s", cfg.bus.key_file);
+    char *slash = strrchr(dir, '/');
+    if (slash) {
+        *slash = '\0';
+        mkdir(dir, 0755);
+    }
+    int fd = open(cfg.bus.key_file, O_WRONLY | O_CREAT | O_EXCL, 0600);
+    if (fd >= 0) {
+        uint8_t r[32];
+        int ok = getentropy(r, sizeof r) == 0 && write(fd, r, sizeof r) == (ssize_t)sizeof r;
+        close(fd);
+        if (!ok)
+            return -1;
+    }
+    auth_t a;
+    memset(&a, 0, sizeof a);
+    if (auth_load_key(&a, cfg.bus.key_file, err, sizeof err) != 0) {
+        fprintf(stderr, "harness: %s\n", err);
+        return -1;
+    }
+    memcpy(k, a.key, 32);
+    have = 1;
+    memcpy(key, k, 32);
+    return 0;
+}
+
+int harness_publish_sealed(lcm_t *lcm, const char *channel, const void *buf, int len)
+{
+    static auth_t senders[AUTH_SENDER_COUNT];
+    static uint8_t out[1 << 16];
+    auth_sender_t who = AUTH_SENDER_NONE;
+    for (int s = 1; s < AUTH_SENDER_COUNT && who == AUTH_SENDER_NONE; s++)
+        if (auth_allowed(channel, (auth_sender_t)s))
+            who = (auth_sender_t)s;
+    uint8_t key[32];
+    if (who == AUTH_SENDER_NONE || len < 0 || len > (int)sizeof out - AUTH_TRAILER_BYTES ||
+        harness_bus_key(key) != 0)
+        return -1;
+    auth_t *a = &senders[who];
+    if (!a->have_key) {
+        auth_set_key(a, key);
+        auth_set_self(a, who, clock_wall_us());
+    }
+    memcpy(out, buf, (size_t)len);
+    int n = auth_seal(a, channel, out, len, (int)sizeof out);
+    return n > 0 ? lcm_publish(lcm, channel, out, (unsigned)n) : -1;
+}
+
+const char *harness_bus_key_path(void)
+{
+    static char path[1024];
+    uint8_t key[32];
+    duet_config_t cfg;
+    char err[512], cwd[512];
+    if (harness_bus_key(key) != 0 || config_load("config/sim.conf", &cfg, err, sizeof err) != 0 ||
+        !getcwd(cwd, sizeof cwd))
+        return "";
+    if (cfg.bus.key_file[0] == '/')
+        snprintf(path, sizeof path, "%s", cfg.bus.key_file);
+    else
+        snprintf(path, sizeof path, "%s/%s", cwd, cfg.bus.key_file);
+    return path;
 }

@@ -45,4 +45,22 @@ int harness_write_file(const char *path, const char *text, int mode);
 /* A fresh temporary directory for this test (removed at exit). Static storage. */
 const char *harness_tmpdir(void);
 
+/* Publishes buf[0..len) on channel sealed as that channel's own publisher would seal it
+ * (src/common/auth.h), with the key of config/sim.conf's bus.key_file, which it creates
+ * when missing as the launcher does. Each sender identity has one life per test
+ * process. Returns 0, or -1. */
+int harness_publish_sealed(lcm_t *lcm, const char *channel, const void *buf, int len);
+/* The same key, for tests that check what a receiver would accept. */
+int harness_bus_key(uint8_t key[32]);
+/* Its file, as an absolute path (created if missing), for configs a test writes. */
+const char *harness_bus_key_path(void);
+/* Encodes an LCM message of type duet_T and publishes it sealed. */
+#define HARNESS_PUBLISH(T, lcm, channel, msg)                                         \
+    do {                                                                              \
+        static uint8_t hp_buf_[1 << 16];                                              \
+        int hp_n_ = duet_##T##_encode(hp_buf_, 0, (int)sizeof hp_buf_ - 64, (msg));   \
+        if (hp_n_ > 0)                                                                \
+            harness_publish_sealed((lcm), (channel), hp_buf_, hp_n_);                 \
+    } while (0)
+
 #endif

@@ -103,7 +103,7 @@ static void publish_state(int arm, int8_t arm_field, double q0)
     memcpy(s.q, q_home, sizeof s.q);
     s.q[0] = q0;
     s.fault_text = (char *)"";
-    duet_arm_state_t_publish(L, bus_ch_arm_state(arm), &s);
+    HARNESS_PUBLISH(arm_state_t, L, bus_ch_arm_state(arm), &s);
 }
 
 static void publish_dets(const duet_detection_t *d, int n)
@@ -114,7 +114,7 @@ static void publish_dets(const duet_detection_t *d, int n)
     dl.frame_utime = 1;   /* the camera's own clock: not ours */
     dl.num = n;
     dl.detections = (duet_detection_t *)d;
-    duet_detection_list_t_publish(L, BUS_CH_DETECTIONS, &dl);
+    HARNESS_PUBLISH(detection_list_t, L, BUS_CH_DETECTIONS, &dl);
 }
 
 static duet_detection_t det(double x, double y, int cls)

@@ -55,7 +55,7 @@ static void test_journal_replays_exactly(void **state)
         for (int a = 0; a < 2; a++) {
             duet_arm_state_t m;
             arm_state(a, seq, &m);
-            duet_arm_state_t_publish(lcm, bus_ch_arm_state(a), &m);
+            HARNESS_PUBLISH(arm_state_t, lcm, bus_ch_arm_state(a), &m);
         }
         seq++;
         if (clock_mono_us() >= next_det) {
@@ -65,7 +65,7 @@ static void test_journal_replays_exactly(void **state)
             dl.frame_seq = seq;
             dl.num = 2;
             dl.detections = det;
-            duet_detection_list_t_publish(lcm, BUS_CH_DETECTIONS, &dl);
+            HARNESS_PUBLISH(detection_list_t, lcm, BUS_CH_DETECTIONS, &dl);
             next_det = clock_mono_us() + 33000;
         }
         harness_pump(lcm, NULL, NULL, 20000);

@@ -101,7 +101,7 @@ static void publish_twist(double vx, double vy, double vz, double wx, double wy,
     t.arm = 0;
     t.linear[0] = vx; t.linear[1] = vy; t.linear[2] = vz;
     t.angular[0] = wx; t.angular[1] = wy; t.angular[2] = wz;
-    duet_twist_cmd_t_publish(g_lcm, "ARM_TWIST_LEFT", &t);
+    HARNESS_PUBLISH(twist_cmd_t, g_lcm, "ARM_TWIST_LEFT", &t);
 }
 
 static void write_text(const char *path, const char *text, int mode)
@@ -125,12 +125,13 @@ static void write_config(const char *path, const char *cred, int port_left, int 
     fclose(out);
     snprintf(text, sizeof text,
              "@include \"common.conf\"\n"
+             "bus = { key_file = \"%s\"; };\n"
              "arms = {\n"
              "  credentials_file = \"%s\";\n"
              "  left  = { host = \"127.0.0.1\"; port = %d; };\n"
              "  right = { host = \"127.0.0.1\"; port = %d; };\n"
              "};\n",
-             cred, port_left, port_right);
+             harness_bus_key_path(), cred, port_left, port_right);
     write_text(path, text, 0644);
 }
 
@@ -230,7 +231,7 @@ static void test_driver(void **state)
         gcmd.utime = clock_wall_us();
         gcmd.arm = 0;
         gcmd.position = 0.7;
-        duet_gripper_cmd_t_publish(g_lcm, "ARM_GRIPPER_LEFT", &gcmd);
+        HARNESS_PUBLISH(gripper_cmd_t, g_lcm, "ARM_GRIPPER_LEFT", &gcmd);
         serve(300, NULL);
         assert_int_equal(g_arm.last_gripper.mode, KORTEX_GRIPPER_POSITION);
         assert_int_equal(g_arm.last_gripper.gripper.finger[0].finger_identifier, 1);
@@ -245,7 +246,7 @@ static void test_driver(void **state)
         act.utime = clock_wall_us();
         act.arm = 0;
         act.action = DUET_ARM_ACTION_T_HOME;
-        duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &act);
+        HARNESS_PUBLISH(arm_action_t, g_lcm, "ARM_ACTION_LEFT", &act);
         serve(500, NULL);
         assert_int_equal(g_arm.n_home, 1);
         assert_int_equal(harness_wait_line(drv, "home: done", 1000000), 0);
@@ -264,19 +265,19 @@ static void test_driver(void **state)
         act.utime = clock_wall_us();
         act.arm = 0;
         act.action = DUET_ARM_ACTION_T_HOME;
-        duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &act);
+        HARNESS_PUBLISH(arm_action_t, g_lcm, "ARM_ACTION_LEFT", &act);
         serve(300, NULL);
         assert_int_equal(harness_wait_line(drv, "home: not started", 1000000), 0);
         memset(&act, 0, sizeof act);
         act.utime = clock_wall_us();
         act.arm = 0;
         act.action = DUET_ARM_ACTION_T_CLEAR_FAULTS;
-        duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &act);
+        HARNESS_PUBLISH(arm_action_t, g_lcm, "ARM_ACTION_LEFT", &act);
         assert_true(serve(1000, left_not_faulted));
         assert_int_equal(g_arm.fault, 0);
         act.utime = clock_wall_us();
         act.action = DUET_ARM_ACTION_T_HOME;
-        duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &act);
+        HARNESS_PUBLISH(arm_action_t, g_lcm, "ARM_ACTION_LEFT", &act);
         serve(300, NULL);
         assert_int_equal(g_arm.n_home, 2);
         assert_int_equal(harness_wait_line(drv, "home: done", 1000000), 0);

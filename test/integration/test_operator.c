@@ -14,7 +14,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
+#include "common/auth.h"
 #include "common/bus.h"
 #include "common/clock.h"
 #include "duet_arm_action_t.h"
@@ -27,7 +29,43 @@
 
 /* A tool-down pose near each arm's home (own base), as test_control_process. */
 static const double q_home[6] = { -0.0181, 0.2347, 2.1408, -1.5708, -1.2355, 1.5522 };
-static const char *const CONF = "config/cell.conf";
+static char CONF[512];   /* the real cell's config, with the test's bus key */
+
+/* tmp/cell.conf: config/cell.conf as shipped but for the key file (the harness's, as
+ * an integrator's /etc/duet/bus.key), beside a copy of common.conf. */
+static void write_cell_conf(void)
+{
+    uint8_t key[32];
+    assert_int_equal(harness_bus_key(key), 0);
+    char cwd[256], path[600];
+    assert_non_null(getcwd(cwd, sizeof cwd));
+    static char text[1 << 16];
+    const char *files[2] = { "common.conf", "cell.conf" };
+    for (int f = 0; f < 2; f++) {
+        snprintf(path, sizeof path, "config/%s", files[f]);
+        FILE *in = fopen(path, "r");
+        assert_non_null(in);
+        size_t n = fread(text, 1, sizeof text - 1, in);
+        fclose(in);
+        text[n] = '\0';
+        char *hit = strstr(text, "\"/etc/duet/bus.key\"");
+        static char out[1 << 17];
+        out[0] = '\0';
+        if (hit) {
+            *hit = '\0';
+            strcat(out, text);
+            strcat(out, "\"");
+            strcat(out, cwd);
+            strcat(out, "/build/run/bus.key\"");
+            strcat(out, hit + strlen("\"/etc/duet/bus.key\""));
+        } else {
+            strcat(out, text);
+        }
+        snprintf(path, sizeof path, "%s/%s", harness_tmpdir(), files[f]);
+        assert_int_equal(harness_write_file(path, out, 0644), 0);
+    }
+    snprintf(CONF, sizeof CONF, "%s/cell.conf", harness_tmpdir());
+}
 
 static struct {
     duet_twist_cmd_t twist[2];
@@ -89,7 +127,7 @@ static void feed_for(int ms)
                 s.fresh = 1;
                 memcpy(s.q, q_home, sizeof s.q);
                 s.fault_text = (char *)"";
-                duet_arm_state_t_publish(L, bus_ch_arm_state(a), &s);
+                HARNESS_PUBLISH(arm_state_t, L, bus_ch_arm_state(a), &s);
             }
         }
         if (t % 50 == 0) {
@@ -98,7 +136,7 @@ static void feed_for(int ms)
             dl.utime = clock_wall_us();
             dl.num = 1;
             dl.detections = &bolt;
-            duet_detection_list_t_publish(L, BUS_CH_DETECTIONS, &dl);
+            HARNESS_PUBLISH(detection_list_t, L, BUS_CH_DETECTIONS, &dl);
         }
         harness_pump(L, NULL, NULL, 10000);
     }
@@ -139,6 +177,7 @@ static void test_operator_gate(void **st)
     duet_twist_cmd_t_subscribe(L, "ARM_TWIST_.*", on_twist, NULL);
     duet_arm_action_t_subscribe(L, "ARM_ACTION_.*", on_action, NULL);
     duet_planner_status_t_subscribe(L, BUS_CH_PLANNER_STATUS, on_status, NULL);
+    write_cell_conf();
     harness_proc_t *p = start_control();
     assert_true(harness_saw_line(p, "motion disabled until 'duet-ctl enable'"));
 
@@ -186,13 +225,27 @@ static void test_operator_gate(void **st)
     assert_int_equal(ctl("resume", NULL, "refused: not now"), 1);
     assert_int_equal(RX.mode, DUET_PLANNER_STATUS_T_OP_STOPPED);
 
-    /* 6. An enable from a backlog (5 s old) and a repeat of a taken one never act. */
+    /* 6. Enables that must not act: one from a backlog (5 s old, sealed), one without
+     * the cell's seal, one sealed by a process that is no operator. */
     duet_operator_cmd_t m = { .utime = clock_wall_us() - 5000000, .seq = 7, .sender = (char *)"forger@x:1",
                               .command = DUET_OPERATOR_CMD_T_ENABLE, .speed = 0 };
+    HARNESS_PUBLISH(operator_cmd_t, L, BUS_CH_OPERATOR, &m);
+    m.utime = clock_wall_us();
+    m.seq = 8;
     duet_operator_cmd_t_publish(L, BUS_CH_OPERATOR, &m);
+    uint8_t key[32], buf[512];
+    assert_int_equal(harness_bus_key(key), 0);
+    auth_t planner = {0};
+    auth_set_key(&planner, key);
+    auth_set_self(&planner, AUTH_SENDER_CONTROL, clock_wall_us());
+    int n = duet_operator_cmd_t_encode(buf, 0, 400, &m);
+    n = auth_seal(&planner, BUS_CH_OPERATOR, buf, n, (int)sizeof buf);
+    assert_true(n > 0);
+    lcm_publish(L, BUS_CH_OPERATOR, buf, (unsigned)n);
     feed_for(200);
     assert_int_equal(RX.mode, DUET_PLANNER_STATUS_T_OP_STOPPED);
     assert_true(harness_saw_line(p, "refused (stale)"));
+    assert_true(harness_saw_line(p, "refused OPERATOR: unsealed"));
 
     /* 7. Home: the drivers run the arms' own Home action; no twist meanwhile. */
     assert_int_equal(ctl("home", NULL, "home: taken; cell homing"), 0);

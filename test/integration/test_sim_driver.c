@@ -79,13 +79,14 @@ static void write_config(const char *path, const char *cred)
     fclose(out);
     snprintf(text, sizeof text,
              "@include \"common.conf\"\n"
+             "bus = { key_file = \"%s\"; };\n"
              "arms = {\n"
              "  credentials_file = \"%s\";\n"
              "  left  = { host = \"127.0.0.1\"; port = 17201; };\n"
              "  right = { host = \"127.0.0.1\"; port = 17202; };\n"
              "};\n"
              "sim = { speed = 1.0; time_limit_s = 0.0; camera_hz = 10.0; };\n",
-             cred);
+             harness_bus_key_path(), cred);
     write_text(path, text, 0644);
 }
 
@@ -113,7 +114,7 @@ static void publish_twist(double vx, double vy, double vz)
     t.linear[0] = vx;
     t.linear[1] = vy;
     t.linear[2] = vz;
-    duet_twist_cmd_t_publish(g_lcm, "ARM_TWIST_LEFT", &t);
+    HARNESS_PUBLISH(twist_cmd_t, g_lcm, "ARM_TWIST_LEFT", &t);
 }
 
 static double g_grip_target;
@@ -184,7 +185,7 @@ static void test_sim_with_driver(void **state)
     g.arm = 0;
     g.position = 0.8;
     g_grip_target = 0.8;
-    duet_gripper_cmd_t_publish(g_lcm, "ARM_GRIPPER_LEFT", &g);
+    HARNESS_PUBLISH(gripper_cmd_t, g_lcm, "ARM_GRIPPER_LEFT", &g);
     assert_true(serve(3000, gripper_there));
 
     /* Home: back to poses.left.home (common.conf), tool down. */
@@ -196,7 +197,7 @@ static void test_sim_with_driver(void **state)
     a.utime = clock_wall_us();
     a.arm = 0;
     a.action = DUET_ARM_ACTION_T_HOME;
-    duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &a);
+    HARNESS_PUBLISH(arm_action_t, g_lcm, "ARM_ACTION_LEFT", &a);
     assert_true(serve(15000, at_home));
     assert_false(g_st.faulted);
 

@@ -222,9 +222,9 @@ int main(int argc, char **argv)
     fclose(out);
     snprintf(conf, sizeof conf, "%s/bench.conf", dir);
     snprintf(text, sizeof text,
-             "@include \"common.conf\"\narms = { credentials_file = \"%s\";\n"
+             "@include \"common.conf\"\nbus = { key_file = \"%s\"; };\narms = { credentials_file = \"%s\";\n"
              "  left = { host = \"127.0.0.1\"; port = %d; };\n"
-             "  right = { host = \"127.0.0.1\"; port = %d; }; };\n", cred, port, port);
+             "  right = { host = \"127.0.0.1\"; port = %d; }; };\n", harness_bus_key_path(), cred, port, port);
     write_text(conf, text, 0644);
 
     lcm = bus_open(NULL);
@@ -259,7 +259,7 @@ int main(int argc, char **argv)
             t.arm = 0;
             t.linear[2] = (k + 1) * 1e-4;
             g_sent_us[k] = clock_mono_us();
-            duet_twist_cmd_t_publish(lcm, "ARM_TWIST_LEFT", &t);
+            HARNESS_PUBLISH(twist_cmd_t, lcm, "ARM_TWIST_LEFT", &t);
             /* Serve until it arrives (or the slot ends), then until the next slot. */
             next += PERIOD_US;
             /* poll() wakes at the frame's arrival, so waiting costs no accuracy. */
