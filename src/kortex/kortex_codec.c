@@ -278,6 +278,8 @@ int kortex_frame_decode(const uint8_t *data, size_t len, kortex_frame_t *out)
         if (read_varint(data, len, &pos, &key) < 0) return KORTEX_E_MALFORMED;
         switch (key & 7) {
         case 0: if (read_varint(data, len, &pos, &l) < 0) return KORTEX_E_MALFORMED; break;
+        /* fixed64 / fixed32: a field cut short by the end of the Frame is refused
+         * (stepping past the end would end the loop and accept the frame). */
         case 1: if (len - pos < 8) return KORTEX_E_MALFORMED; pos += 8; break;
         case 5: if (len - pos < 4) return KORTEX_E_MALFORMED; pos += 4; break;
         case 2:

@@ -253,10 +253,13 @@ static void test_malformed_payloads(void **state)
         kortex_feedback_t fb;
         kortex_gripper_command_t g;
         kortex_frame_t f;
-        assert_true(kortex_dec_twist_command(b, n, &t) < 0 || i >= 6);
-        (void)kortex_dec_feedback(b, n, &fb);
-        (void)kortex_dec_gripper_command(b, n, &g);
-        assert_true(kortex_frame_decode(b, n, &f) < 0);
+        /* Every one is refused by every decoder (none of them is a valid prefix of
+         * a message: the nested ones break inside a submessage or on a wire type
+         * that does not match the field). */
+        assert_int_equal(kortex_dec_twist_command(b, n, &t), KORTEX_E_MALFORMED);
+        assert_int_equal(kortex_dec_feedback(b, n, &fb), KORTEX_E_MALFORMED);
+        assert_int_equal(kortex_dec_gripper_command(b, n, &g), KORTEX_E_MALFORMED);
+        assert_int_equal(kortex_frame_decode(b, n, &f), KORTEX_E_MALFORMED);
     }
     /* More repeated entries than the struct holds: rejected, not truncated silently. */
     {
@@ -288,6 +291,53 @@ static void test_malformed_payloads(void **state)
         /* Version 2 is refused. */
         fr[12 + 2 + 4] = 0x21;
         assert_int_equal(kortex_frame_decode(fr + 12, (size_t)n - 12, &f), KORTEX_E_VERSION);
+    }
+}
+
+/* A fixed32 (wire type 5) or fixed64 (wire type 1) field cut short at the end of a
+ * Frame: the hand-written Frame parser must refuse it, not step past the end. The
+ * same bytes complete are an unknown field and accepted (proto3 skips them). */
+static void test_truncated_fixed_fields(void **state)
+{
+    static const struct { const char *tail; int want; } cases[] = {
+        { "1D", KORTEX_E_MALFORMED },                 /* field 3, fixed32, no bytes */
+        { "1D010203", KORTEX_E_MALFORMED },           /* fixed32, 3 of 4 bytes */
+        { "1D01020304", 0 },                          /* fixed32 complete */
+        { "19", KORTEX_E_MALFORMED },                 /* field 3, fixed64, no bytes */
+        { "1901020304050607", KORTEX_E_MALFORMED },   /* fixed64, 7 of 8 bytes */
+        { "190102030405060708", 0 },                  /* fixed64 complete */
+    };
+    uint8_t fr[128];
+    kortex_header_t h = kortex_header_make(KORTEX_FRAME_REQUEST, 5, 9, KORTEX_UID_STOP);
+    int n = kortex_frame_encode(&h, NULL, 0, fr, sizeof fr);
+    size_t i;
+    (void)state;
+    assert_true(n > KORTEX_PREFIX_LEN);
+    for (i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        uint8_t b[160];
+        size_t body = (size_t)n - KORTEX_PREFIX_LEN, m;
+        kortex_frame_t f;
+        memcpy(b, fr + KORTEX_PREFIX_LEN, body);
+        m = from_hex(cases[i].tail, b + body);
+        assert_int_equal(kortex_frame_decode(b, body + m, &f), cases[i].want);
+        if (cases[i].want == 0) {
+            assert_int_equal(f.h.session_id, 5);
+            assert_int_equal(f.h.message_id, 9);
+            assert_int_equal(kortex_header_uid(&f.h), KORTEX_UID_STOP);
+            assert_int_equal(f.payload_len, 0);
+        }
+    }
+    /* Inside the Header (parsed by protobuf-c): frame_info with 3 of its 4 bytes. */
+    {
+        uint8_t b[] = { 0x0A, 0x04, 0x0D, 0x00, 0x00, 0x11 };
+        kortex_frame_t f;
+        assert_int_equal(kortex_frame_decode(b, sizeof b, &f), KORTEX_E_MALFORMED);
+    }
+    /* And in a payload: Feedback.frame_id (fixed32) cut short. */
+    {
+        uint8_t b[] = { 0x0D, 0x01, 0x02 };
+        kortex_feedback_t fb;
+        assert_int_equal(kortex_dec_feedback(b, sizeof b, &fb), KORTEX_E_MALFORMED);
     }
 }
 
@@ -371,6 +421,7 @@ int main(void)
         cmocka_unit_test(test_header_bits),
         cmocka_unit_test(test_message_round_trips),
         cmocka_unit_test(test_malformed_payloads),
+        cmocka_unit_test(test_truncated_fixed_fields),
         cmocka_unit_test(test_stream),
         cmocka_unit_test(test_names),
     };
