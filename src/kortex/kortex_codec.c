@@ -29,6 +29,7 @@ const char *kortex_strerror(int status)
     case KORTEX_E_REMOTE: return "error frame";
     case KORTEX_E_BUSY: return "busy";
     case KORTEX_E_VERSION: return "unsupported version";
+    case KORTEX_E_UNSUPPORTED: return "unsupported";
     default: return "unknown status";
     }
 }
@@ -55,6 +56,8 @@ const char *kortex_sub_code_name(uint32_t sub)
     case KORTEX_SUB_UNSUPPORTED_SERVICE: return "UNSUPPORTED_SERVICE";
     case KORTEX_SUB_UNSUPPORTED_METHOD: return "UNSUPPORTED_METHOD";
     case KORTEX_SUB_FRAME_DECODING_ERR: return "FRAME_DECODING_ERR";
+    case KORTEX_SUB_INCOMPATIBLE_HEADER_VERSION: return "INCOMPATIBLE_HEADER_VERSION";
+    case KORTEX_SUB_UNSUPPORTED_FRAME_TYPE: return "UNSUPPORTED_FRAME_TYPE";
     case KORTEX_SUB_INVALID_SESSION: return "INVALID_SESSION";
     case KORTEX_SUB_INVALID_PASSWORD: return "INVALID_PASSWORD";
     case KORTEX_SUB_ROBOT_IN_FAULT: return "ROBOT_IN_FAULT";
@@ -305,6 +308,7 @@ int kortex_frame_decode(const uint8_t *data, size_t len, kortex_frame_t *out)
         w[3] = h->payload_info;
     }
     kortex_header_unpack(w, &out->h);
+    out->header_read = 1;
     if (out->h.version != 1) return KORTEX_E_VERSION;
     /* payload_info duplicates the payload's own length. A sender that leaves it 0 is
      * tolerated (the doc does not promise every response fills it); a nonzero value

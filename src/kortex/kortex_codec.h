@@ -48,7 +48,8 @@ enum {
     KORTEX_E_TIMEOUT   = -8,
     KORTEX_E_REMOTE    = -9,  /* the peer answered with an error frame */
     KORTEX_E_BUSY      = -10, /* too many requests in flight / tx queue full */
-    KORTEX_E_VERSION   = -11  /* unsupported header version */
+    KORTEX_E_VERSION   = -11, /* unsupported header version */
+    KORTEX_E_UNSUPPORTED = -12 /* no handler for that service or function */
 };
 /* Short name of a KORTEX_E_* value ("malformed"). Static storage. */
 const char *kortex_strerror(int status);
@@ -62,11 +63,13 @@ enum { /* Error.error_code and frame_info [15:12] */
     KORTEX_ERR_NONE = 0, KORTEX_ERR_PROTOCOL_SERVER = 1, KORTEX_ERR_PROTOCOL_CLIENT = 2,
     KORTEX_ERR_DEVICE = 3, KORTEX_ERR_INTERNAL = 4
 };
-enum { /* Error.error_sub_code and frame_info [11:0]. 12, 15, 22, 25, 27, 75 from the
-        * protocol doc; 1-8 as in Kinova's public SubErrorCodes list (unverified). */
+enum { /* Error.error_sub_code and frame_info [11:0]: the numbers of Kinova's public
+        * SubErrorCodes enum (the Kortex API reference, Api/SubErrorCodes; 12, 15, 22,
+        * 25, 27, 75 also in docs/kortex-protocol.md). */
     KORTEX_SUB_NONE = 0, KORTEX_SUB_METHOD_FAILED = 1, KORTEX_SUB_UNIMPLEMENTED = 2,
     KORTEX_SUB_INVALID_PARAM = 3, KORTEX_SUB_UNSUPPORTED_SERVICE = 4,
     KORTEX_SUB_UNSUPPORTED_METHOD = 5, KORTEX_SUB_FRAME_DECODING_ERR = 8,
+    KORTEX_SUB_INCOMPATIBLE_HEADER_VERSION = 9, KORTEX_SUB_UNSUPPORTED_FRAME_TYPE = 10,
     KORTEX_SUB_INVALID_SESSION = 12, KORTEX_SUB_INVALID_PASSWORD = 15,
     KORTEX_SUB_ROBOT_IN_FAULT = 22, KORTEX_SUB_ROBOT_IN_EMERGENCY_STOP = 25,
     KORTEX_SUB_LOW_LEVEL_SERVOING = 27, KORTEX_SUB_WRONG_SERVOING_MODE = 75
@@ -153,6 +156,9 @@ typedef struct {
     kortex_header_t h;
     const uint8_t  *payload;
     size_t          payload_len;
+    int             header_read; /* 1 once the Header parsed: also set when the frame
+                                    is then refused (KORTEX_E_VERSION, a payload_info
+                                    mismatch), so that a server can still answer it */
 } kortex_frame_t;
 
 /* Writes prefix + serialized Frame{h, payload} into out (one buffer, so it can go
@@ -186,7 +192,8 @@ int kortex_stream_read_fd(kortex_stream_t *s, int fd);
 /* Next complete frame: 1 and *out (payload valid until the next call on s), 0 when
  * more bytes are needed, KORTEX_E_MAGIC / KORTEX_E_TOOLONG (the stream is out of sync:
  * close the connection), or KORTEX_E_MALFORMED / KORTEX_E_VERSION (that frame was
- * dropped; the stream stays in sync and the next call goes on). */
+ * dropped; the stream stays in sync and the next call goes on; out->header_read says
+ * whether out->h holds its header). */
 int kortex_stream_next(kortex_stream_t *s, kortex_frame_t *out);
 
 /* ---- Messages (payloads) ---------------------------------------------------- */

@@ -20,11 +20,23 @@
  * - unknown service/function ids get PROTOCOL_CLIENT / UNSUPPORTED_METHOD; a payload
  *   that does not parse gets PROTOCOL_CLIENT / FRAME_DECODING_ERR; bad magic or an
  *   oversized length closes that connection (the stream is out of sync).
+ * - a frame whose header could be read is answered even when it is refused: a
+ *   wrong header version gets INCOMPATIBLE_HEADER_VERSION, a payload_info that
+ *   disagrees with the payload FRAME_DECODING_ERR, a frame type other than REQUEST
+ *   UNSUPPORTED_FRAME_TYPE (a RESPONSE is dropped: nobody waits for its answer).
  * - connection inactivity: when a session has sent nothing for its
- *   connection_inactivity_timeout, on_inactivity() is called once ("stop what this
- *   session started"); it is also called when a session's connection closes or the
- *   session is closed. session_inactivity_timeout closes the session. A connection
- *   that sends nothing for 10 s without a session is closed (its slot is freed).
+ *   connection_inactivity_timeout, on_inactivity() is called once ("the robot stops
+ *   any movements initiated from this session", Kinova's CreateSessionInfo
+ *   reference); it is also called when a session's connection closes or the session
+ *   is closed. It names the connection and session: the owner decides what that
+ *   session had started. session_inactivity_timeout closes the session ("times out
+ *   and closes on its own"). Both are clamped to the bounds in the parameters; 0
+ *   (proto3's "not set") takes the default.
+ * - a connection without a session (never logged in, or its session ended) for
+ *   login_timeout_ms gets INVALID_SESSION (message id 0) and is closed: its slot is
+ *   freed. A connection beyond max_conn gets an error frame (PROTOCOL_SERVER /
+ *   METHOD_FAILED, "connection refused: all N connections ... in use"), and every
+ *   request it sends in the next 0.5 s gets the same answer, then it is closed.
  *
  * Units on the callbacks are the wire's: m, m/s, deg, deg/s (see kortex_codec.h).
  */
@@ -52,7 +64,30 @@ typedef struct {
     /* Used when a client asks for 0 ms (= "no timeout" on the wire is not allowed
      * here: a driverless arm must stop). ms. Default 2000 (Kinova's examples). */
     uint32_t default_connection_timeout_ms;
+    uint32_t default_session_timeout_ms;   /* for 0, ms; default 60000 (Kinova's examples) */
+    /* What a CreateSession asks for is clamped to these (ms; defaults below). */
+    uint32_t connection_timeout_min_ms, connection_timeout_max_ms;
+    uint32_t session_timeout_min_ms, session_timeout_max_ms;
+    uint32_t login_timeout_ms;             /* a connection without a session is closed */
 } kortex_server_params_t;
+
+/* Bounds of the inactivity timeouts, ms. Kinova's public material documents none:
+ * the CreateSessionInfo reference gives only the meaning and the unit, the examples
+ * use 2000 / 60000 (Kinova support suggested 60000 for the connection in kortex
+ * issue 95, ros_kortex defaults to 20000 / 35000). These are the simulator's:
+ * - connection 20 ms .. 60 s: 20 ms is under one period of the arm's ~40 Hz
+ *   high-level command loop (docs/kortex-protocol.md), finer than anything the arm
+ *   could act on; 60 s is the largest value in Kinova's own material;
+ * - session 1 s .. 1 h (the session only holds a slot; motion is the connection
+ *   timeout's business);
+ * - login 1 s: Kinova's clients send CreateSession as their first frame right after
+ *   connecting (every example), so 1 s is generous on a LAN, and a socket that
+ *   never logs in holds one of max_conn slots for at most that long. */
+#define KORTEX_SERVER_CONN_TIMEOUT_MIN_MS    20u
+#define KORTEX_SERVER_CONN_TIMEOUT_MAX_MS    60000u
+#define KORTEX_SERVER_SESSION_TIMEOUT_MIN_MS 1000u
+#define KORTEX_SERVER_SESSION_TIMEOUT_MAX_MS 3600000u
+#define KORTEX_SERVER_LOGIN_TIMEOUT_MS       1000u
 
 /* Fills defaults (127.0.0.1, port KORTEX_PORT_TCP, max_conn 4, no credentials:
  * set username/password before create or provide on_login). */
@@ -69,14 +104,14 @@ typedef struct {
 } kortex_server_req_t;
 
 /* Callback table. Every RPC callback returns 0 (success: the response is sent,
- * filled from *out where there is one) or -1 (an error frame is sent from *err,
- * which arrives zeroed; code 0 is sent as KORTEX_ERR_DEVICE). A NULL callback
+ * filled from *out where there is one) or a negative value (an error frame is sent
+ * from *err, which arrives zeroed; code 0 is sent as KORTEX_ERR_DEVICE). A NULL callback
  * makes that RPC answer PROTOCOL_CLIENT / UNSUPPORTED_METHOD, except where noted.
  * `user` is kortex_server_callbacks_t.user. *out arrives zeroed. */
 typedef struct {
     void *user;
 
-    /* Optional: decides a login (return 0 accept, -1 refuse -> INVALID_PASSWORD).
+    /* Optional: decides a login (return 0 accept, negative refuse -> INVALID_PASSWORD).
      * NULL: params username/password are compared. */
     int  (*on_login)(void *user, int conn, const kortex_session_info_t *info);
     /* Optional: a session opened (after login) or closed (CloseSession, socket
@@ -135,7 +170,7 @@ typedef struct {
  * Session CreateSession / CloseSession / KeepAlive are handled by the server. */
 
 /* Listens on params->bind_host:port. cb is copied. Returns NULL on failure with a
- * one-line reason in err (e.g. "bind 127.0.0.1:10000: Address already in use").
+ * one-line reason in err (the one constructor here that returns a pointer) (e.g. "bind 127.0.0.1:10000: Address already in use").
  * The caller owns the result: kortex_server_destroy(). */
 kortex_server_t *kortex_server_create(const kortex_server_params_t *params,
                                       const kortex_server_callbacks_t *cb,
@@ -165,8 +200,14 @@ int kortex_server_notify_action(kortex_server_t *s, uint32_t action_event,
 
 /* Serves an already connected stream socket (socket activation, socketpair tests,
  * fuzzing) as a new connection; the server owns fd from then on (closes it).
- * Returns the connection slot, or -1 (no free slot: fd is closed). */
+ * Returns the connection slot (>= 0), or KORTEX_E_BUSY (no free slot: refused as
+ * above), KORTEX_E_IO or KORTEX_E_ARG (fd closed). */
 int kortex_server_adopt(kortex_server_t *s, int fd);
+
+/* The inactivity timeouts in force for connection conn's session (after clamping),
+ * ms. Returns 0, or KORTEX_E_ARG when conn has no session. */
+int kortex_server_timeouts(const kortex_server_t *s, int conn, uint32_t *connection_ms,
+                           uint32_t *session_ms);
 
 /* Closes one connection (as if the peer had gone): tests, fault injection. */
 void kortex_server_drop(kortex_server_t *s, int conn);
@@ -180,6 +221,8 @@ typedef struct {
     int64_t errors_sent;    /* error frames */
     int64_t rejected;       /* malformed/oversized/bad magic input */
     int64_t inactivity;     /* on_inactivity calls */
+    int64_t refused;        /* connections beyond max_conn */
+    int64_t login_timeouts; /* connections closed for not logging in in time */
     int     sessions;       /* sessions open now */
 } kortex_server_stats_t;
 void kortex_server_stats(const kortex_server_t *s, kortex_server_stats_t *out);
