@@ -54,13 +54,20 @@ static void note_halt(sim_kortex_t *k)
 {
     note_gap(k);
     k->moving_cmd = 0;
+    k->owner_conn = -1;
     if (k->halt_sim_us < 0 && k->last_motion_sim_us >= 0)
         k->halt_sim_us = sim_us(k);
 }
 
+/* The session of req now owns the motion the arm executes. */
+static void note_owner(sim_kortex_t *k, const kortex_server_req_t *req)
+{
+    k->owner_conn = req->conn;
+    k->owner_session = req->session_id;
+}
+
 static int cb_twist(void *u, const kortex_server_req_t *req, const kortex_twist_command_t *in, kortex_error_t *err)
 {
-    (void)req;
     sim_kortex_t *k = u;
     if (servo_check(k, err))
         return -1;
@@ -96,6 +103,7 @@ static int cb_twist(void *u, const kortex_server_req_t *req, const kortex_twist_
         k->last_motion_sim_us = k->last_twist_sim_us;
         k->halt_sim_us = -1;
         k->moving_cmd = 1;
+        note_owner(k, req);
     } else {
         note_halt(k);
         k->last_twist_sim_us = k->last_cmd_sim_us = sim_us(k);
@@ -106,7 +114,6 @@ static int cb_twist(void *u, const kortex_server_req_t *req, const kortex_twist_
 static int cb_joint_speeds(void *u, const kortex_server_req_t *req, const kortex_joint_speeds_t *in,
                            kortex_error_t *err)
 {
-    (void)req;
     sim_kortex_t *k = u;
     if (servo_check(k, err))
         return -1;
@@ -134,6 +141,7 @@ static int cb_joint_speeds(void *u, const kortex_server_req_t *req, const kortex
         return -1;
     }
     k->last_cmd_sim_us = sim_us(k);
+    note_owner(k, req);
     return 0;
 }
 
@@ -272,7 +280,6 @@ static int cb_actions(void *u, const kortex_server_req_t *req, uint32_t type, ko
 
 static int cb_execute(void *u, const kortex_server_req_t *req, const kortex_action_handle_t *in, kortex_error_t *err)
 {
-    (void)req;
     sim_kortex_t *k = u;
     if (in->identifier != SIM_KORTEX_HOME_ID) {
         fw_error(ARM_FW_ERR_ARG, err);
@@ -288,6 +295,7 @@ static int cb_execute(void *u, const kortex_server_req_t *req, const kortex_acti
         return -1;
     }
     k->last_cmd_sim_us = sim_us(k);
+    note_owner(k, req);
     return 0;
 }
 
@@ -363,11 +371,14 @@ static int cb_feedback(void *u, const kortex_server_req_t *req, kortex_feedback_
 
 static void cb_inactivity(void *u, int conn, uint16_t session_id)
 {
-    (void)conn;
-    (void)session_id;
-    /* "stops any movement started by the session" (kortex-protocol.md) */
-    arm_fw_stop(((sim_kortex_t *)u)->fw);
-    note_halt(u);
+    sim_kortex_t *k = u;
+    /* "the robot stops any movements initiated from this session" (Kinova's
+     * CreateSessionInfo reference, docs/kortex-protocol.md): only the motion this
+     * session commanded; another session's motion goes on. */
+    if (k->owner_conn != conn || k->owner_session != session_id)
+        return;
+    arm_fw_stop(k->fw);
+    note_halt(k);
 }
 
 int sim_kortex_start(sim_kortex_t *k, const char *host, int port, const char *user, const char *password,
@@ -379,6 +390,7 @@ int sim_kortex_start(sim_kortex_t *k, const char *host, int port, const char *us
     k->arm = arm;
     k->servoing_mode = KORTEX_SERVOING_SINGLE_LEVEL;
     k->last_twist_sim_us = k->last_cmd_sim_us = k->last_motion_sim_us = k->halt_sim_us = -1;
+    k->owner_conn = -1;
     kortex_server_params_t p;
     kortex_server_params_default(&p);
     snprintf(p.bind_host, sizeof p.bind_host, "%s", host && host[0] ? host : "127.0.0.1");
@@ -405,7 +417,7 @@ int sim_kortex_start(sim_kortex_t *k, const char *host, int port, const char *us
     cb.get_arm_state = cb_arm_state;
     cb.refresh_feedback = cb_feedback;
     k->srv = kortex_server_create(&p, &cb, err, err_len);
-    return k->srv ? 0 : -1;
+    return k->srv ? 0 : KORTEX_E_IO;
 }
 
 void sim_kortex_stop(sim_kortex_t *k)

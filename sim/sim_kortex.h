@@ -10,7 +10,9 @@
  * (ACTION_START, then ACTION_END or ACTION_ABORT); GetMeasuredJointAngles (deg wrapped
  * to [0, 360)), GetMeasuredCartesianPose, GetMeasuredGripperMovement, GetArmState,
  * BaseCyclic RefreshFeedback; Get/SetServoingMode (high-level commands need
- * SINGLE_LEVEL_SERVOING, as on the arm); the connection inactivity stop. A refused
+ * SINGLE_LEVEL_SERVOING, as on the arm); the connection inactivity stop, of the
+ * session that commanded the motion only (a viewer's session ending or going quiet
+ * does not stop what a driver commanded). A refused
  * command gets the firmware's error (ROBOT_IN_FAULT, ROBOT_IN_EMERGENCY_STOP,
  * WRONG_SERVOING_MODE, INVALID_PARAM).
  * Timing: the server's timers (inactivity) run on the monotonic wall clock, like the
@@ -41,12 +43,17 @@ typedef struct {
     int64_t   max_gap_us;        /* longest time a non-zero twist ran without a newer command
                                     or a halt (us of sim time): what a deadman must bound */
     int       moving_cmd;        /* the last command was a non-zero twist */
+    /* The session whose command the arm is executing (twist, joint speeds, Home):
+     * its connection inactivity timeout or its end stops the arm; another
+     * session's does not ("stops any movements initiated from this session"). */
+    int       owner_conn;        /* -1: no motion commanded since the last halt */
+    uint16_t  owner_session;
     int64_t   twists, refused;
     double    sim_time;          /* s, kept current by the owner */
 } sim_kortex_t;
 
 /* Starts serving arm `arm` on host:port with the accepted credentials. Returns 0, or
- * -1 with a reason in err (e.g. the port is taken). */
+ * a negative KORTEX_E_* with a reason in err (e.g. the port is taken). */
 int  sim_kortex_start(sim_kortex_t *k, const char *host, int port, const char *user,
                       const char *password, arm_fw_t *fw, world_t *world, int arm,
                       char *err, int err_len);

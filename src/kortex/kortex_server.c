@@ -1016,13 +1016,18 @@ int kortex_server_poll(kortex_server_t *s, int timeout_ms)
     return handled;
 }
 
-int kortex_server_timeouts(const kortex_server_t *s, int conn, uint32_t *connection_ms, uint32_t *session_ms)
+int kortex_server_timeouts(const kortex_server_t *s, uint16_t session_id, uint32_t *connection_ms,
+                           uint32_t *session_ms)
 {
-    if (s == NULL || conn < 0 || conn >= s->p.max_conn || s->c[conn].fd < 0 || !s->c[conn].logged_in)
-        return KORTEX_E_ARG;
-    if (connection_ms) *connection_ms = s->c[conn].conn_timeout_ms;
-    if (session_ms) *session_ms = s->c[conn].session_timeout_ms;
-    return 0;
+    int i;
+    for (i = 0; s != NULL && i < s->p.max_conn; i++) {
+        const conn_t *c = &s->c[i];
+        if (c->fd < 0 || !c->logged_in || c->session_id != session_id) continue;
+        if (connection_ms) *connection_ms = c->conn_timeout_ms;
+        if (session_ms) *session_ms = c->session_timeout_ms;
+        return 0;
+    }
+    return KORTEX_E_ARG;
 }
 
 int kortex_server_notify_action(kortex_server_t *s, uint32_t action_event,

@@ -204,9 +204,9 @@ int kortex_server_notify_action(kortex_server_t *s, uint32_t action_event,
  * above), KORTEX_E_IO or KORTEX_E_ARG (fd closed). */
 int kortex_server_adopt(kortex_server_t *s, int fd);
 
-/* The inactivity timeouts in force for connection conn's session (after clamping),
- * ms. Returns 0, or KORTEX_E_ARG when conn has no session. */
-int kortex_server_timeouts(const kortex_server_t *s, int conn, uint32_t *connection_ms,
+/* The inactivity timeouts in force for an open session (after clamping), ms.
+ * Returns 0, or KORTEX_E_ARG when no connection has that session open. */
+int kortex_server_timeouts(const kortex_server_t *s, uint16_t session_id, uint32_t *connection_ms,
                            uint32_t *session_ms);
 
 /* Closes one connection (as if the peer had gone): tests, fault injection. */

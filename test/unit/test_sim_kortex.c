@@ -1,7 +1,10 @@
 /* sim Kortex endpoint, in one process over loopback TCP: the project's Kortex client
  * drives a simulated arm (simloop + sim_kortex) through login (good and bad
  * credentials), twist, joint angles, gripper, feedback, faults, Home with its
- * notifications and the connection inactivity stop. The same with the real
+ * notifications and the connection inactivity stop. Raw clients (frames written by
+ * hand on a socket) check the firmware's session rules: the timeouts a CreateSession
+ * asks for are honoured (clamped), a quiet session's motion stops within its
+ * timeout, and a session's end or silence stops only the motion it commanded. The same with the real
  * duet-kortex binary is test/integration/test_sim_kortex.c. */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -9,9 +12,14 @@
 #include <stdint.h>
 #include <cmocka.h>
 
+#include <arpa/inet.h>
+#include <fcntl.h>
 #include <math.h>
+#include <netinet/in.h>
 #include <stdio.h>
 #include <string.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include "common/clock.h"
 #include "kortex/kortex_client.h"
@@ -292,7 +300,10 @@ static void test_inactivity_stop(void **state)
     double waited = (double)(clock_mono_us() - t0) * 1e-6;
     fprintf(stderr, "inactivity stop after %.3f s of silence\n", waited);
     assert_int_equal(sim.fw[0].mode, ARM_FW_IDLE);
-    assert_true(waited > 0.25 && waited < 1.0);
+    /* The client's last frame went out at most one keepalive period (0.15 s) before
+     * the silence began (0.25 s here failed 1 in 4 runs); the exact bound is
+     * test_quiet_session_stops_within_its_timeout's. */
+    assert_true(waited > 0.3 - 0.15 - 0.01 && waited < 1.0);
 }
 
 /* Driving the left tool into the right arm: one collision, both arms faulted (the
@@ -344,6 +355,219 @@ static void test_collision_faults(void **state)
     assert_false(tr.arm_faulted[0]);
 }
 
+/* ---- Raw clients: one socket, frames by hand, no keepalives of their own. ---- */
+static int g_cli_alive = 1; /* whether waiting on a raw client also serves `cli` */
+
+typedef struct {
+    int fd;
+    kortex_stream_t *rx;
+    uint16_t session, msg;
+    int64_t last_tx_us;
+} raw_t;
+
+static void raw_open(raw_t *r)
+{
+    struct sockaddr_in a;
+    memset(r, 0, sizeof *r);
+    memset(&a, 0, sizeof a);
+    a.sin_family = AF_INET;
+    a.sin_port = htons((uint16_t)kortex_server_port(kx.srv));
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    r->fd = socket(AF_INET, SOCK_STREAM, 0);
+    assert_true(r->fd >= 0);
+    assert_int_equal(connect(r->fd, (struct sockaddr *)&a, sizeof a), 0);
+    assert_int_equal(fcntl(r->fd, F_SETFL, O_NONBLOCK), 0);
+    r->rx = kortex_stream_create();
+    assert_non_null(r->rx);
+}
+
+static void raw_close(raw_t *r)
+{
+    close(r->fd);
+    kortex_stream_destroy(r->rx);
+    r->fd = -1;
+}
+
+static uint16_t raw_send(raw_t *r, uint32_t uid, const uint8_t *p, int n)
+{
+    uint8_t fr[KORTEX_MSG_MAX + 64];
+    kortex_header_t h = kortex_header_make(KORTEX_FRAME_REQUEST, r->session, ++r->msg, uid);
+    int m = kortex_frame_encode(&h, p, n > 0 ? (size_t)n : 0, fr, sizeof fr);
+    assert_true(m > 0);
+    assert_int_equal(send(r->fd, fr, (size_t)m, MSG_NOSIGNAL), m);
+    r->last_tx_us = clock_mono_us();
+    return r->msg;
+}
+
+/* Steps the sim (and serves `cli` if g_cli_alive) until the answer to msg arrives:
+ * its header. */
+static kortex_header_t raw_answer(raw_t *r, uint16_t msg)
+{
+    int64_t t0 = clock_mono_us();
+    while (clock_mono_us() - t0 < 3000000) {
+        kortex_frame_t f;
+        int rc;
+        pump(1, g_cli_alive);
+        if (kortex_stream_read_fd(r->rx, r->fd) < 0)
+            break;
+        while ((rc = kortex_stream_next(r->rx, &f)) != 0) {
+            assert_true(rc > 0);
+            if (f.h.message_id == msg)
+                return f.h;
+        }
+    }
+    fail_msg("no answer to message %u", (unsigned)msg);
+    return kortex_header_make(0, 0, 0, 0);
+}
+
+static void raw_login(raw_t *r, uint32_t conn_ms, uint32_t session_ms)
+{
+    kortex_session_info_t si = { "admin", "s3cret", session_ms, conn_ms };
+    uint8_t pl[256];
+    int n = kortex_enc_session_info(&si, pl, sizeof pl);
+    kortex_header_t h = raw_answer(r, raw_send(r, KORTEX_UID_CREATE_SESSION, pl, n));
+    assert_int_equal(h.error_code, 0);
+    assert_true(h.session_id != 0);
+    r->session = h.session_id;
+}
+
+static void raw_call(raw_t *r, uint32_t uid, const uint8_t *p, int n)
+{
+    kortex_header_t h = raw_answer(r, raw_send(r, uid, p, n));
+    assert_int_equal(h.error_code, 0);
+}
+
+static void raw_twist(raw_t *r, double vz)
+{
+    kortex_twist_command_t t;
+    uint8_t pl[128];
+    memset(&t, 0, sizeof t);
+    t.reference_frame = KORTEX_REF_FRAME_BASE;
+    t.linear[2] = (float)vz;
+    raw_call(r, KORTEX_UID_SEND_TWIST_COMMAND, pl, kortex_enc_twist_command(&t, pl, sizeof pl));
+}
+
+static int64_t inactivity_count(void)
+{
+    kortex_server_stats_t st;
+    kortex_server_stats(kx.srv, &st);
+    return st.inactivity;
+}
+
+/* What CreateSession asks for is what the arm does, within the stated bounds. */
+static void test_timeouts_honoured_and_clamped(void **state)
+{
+    (void)state;
+    static const struct { uint32_t conn, sess, want_conn, want_sess; } cases[] = {
+        { 100, 5000, 100, 5000 },
+        { 5, 10, KORTEX_SERVER_CONN_TIMEOUT_MIN_MS, KORTEX_SERVER_SESSION_TIMEOUT_MIN_MS },
+        { 600000, 86400000, KORTEX_SERVER_CONN_TIMEOUT_MAX_MS, KORTEX_SERVER_SESSION_TIMEOUT_MAX_MS },
+        { 0, 0, 2000, 60000 }, /* not set: Kinova's example values */
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        raw_t r;
+        uint32_t c = 0, s = 0;
+        raw_open(&r);
+        raw_login(&r, cases[i].conn, cases[i].sess);
+        assert_int_equal(kortex_server_timeouts(kx.srv, r.session, &c, &s), 0);
+        assert_int_equal(c, cases[i].want_conn);
+        assert_int_equal(s, cases[i].want_sess);
+        raw_close(&r);
+        pump(5, 1);
+    }
+}
+
+/* A client that logs in with a 100 ms connection timeout and commands a twist: kept
+ * alive, the arm moves on; quiet, the arm is stopped within 100 ms plus one period
+ * of the arm's command loop, and is at rest soon after. */
+static void test_quiet_session_stops_within_its_timeout(void **state)
+{
+    (void)state;
+    raw_t r;
+    const double timeout_s = 0.100, period_s = sim.fw[0].p.cmd_period;
+    raw_open(&r);
+    raw_login(&r, 100, 10000);
+    raw_twist(&r, 0.03);
+    int64_t n0 = inactivity_count();
+    /* Kept alive every 40 ms for 0.5 s: not stopped. */
+    int64_t t0 = clock_mono_us();
+    while (clock_mono_us() - t0 < 500000) {
+        if (clock_mono_us() - r.last_tx_us > 40000)
+            raw_call(&r, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+        pump(1, 1);
+    }
+    assert_int_equal(sim.fw[0].mode, ARM_FW_TWIST);
+    assert_int_equal(inactivity_count(), n0);
+    /* Quiet: stopped after the timeout, not before, and not much later. */
+    int64_t quiet_from = r.last_tx_us;
+    while (sim.fw[0].mode == ARM_FW_TWIST && clock_mono_us() - quiet_from < 2000000)
+        pump(1, 1);
+    double waited = (double)(clock_mono_us() - quiet_from) * 1e-6;
+    fprintf(stderr, "100 ms session: stopped %.1f ms after its last frame\n", waited * 1e3);
+    assert_int_equal(sim.fw[0].mode, ARM_FW_IDLE);
+    assert_int_equal(inactivity_count(), n0 + 1);
+    assert_true(waited >= timeout_s - 0.001);
+    assert_true(waited <= timeout_s + period_s);
+    /* Braking from 0.03 m/s at the stop deceleration (2 m/s^2: 15 ms): within one
+     * period the firmware commands nothing any more (what the measured tool speed
+     * shows meanwhile is the joints settling in the physics). */
+    pump((int)(period_s * 1000), 1);
+    assert_false(sim.fw[0].braking);
+    assert_true(v3_norm(sim.fw[0].cur_v) < 1e-9);
+    for (int j = 0; j < KIN_NJ; j++)
+        assert_true(fabs(sim.fw[0].out_qd[j]) < 1e-9);
+    raw_close(&r);
+    pump(5, 1);
+}
+
+/* Two sessions on one arm: the end or silence of the one that did not command the
+ * motion leaves it running; the commanding session's silence stops it. */
+static void test_session_stops_only_its_own_motion(void **state)
+{
+    (void)state;
+    raw_t drv, viewer;
+    raw_open(&drv);
+    raw_login(&drv, 150, 10000);
+    raw_open(&viewer);
+    raw_login(&viewer, 50, 10000);
+    raw_twist(&drv, -0.03);
+    int64_t n0 = inactivity_count();
+    /* The viewer goes quiet (50 ms) while the driver keeps alive. */
+    int64_t t0 = clock_mono_us();
+    while (clock_mono_us() - t0 < 300000) {
+        if (clock_mono_us() - drv.last_tx_us > 40000)
+            raw_call(&drv, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+        pump(1, 1);
+    }
+    assert_int_equal(inactivity_count(), n0 + 1); /* the viewer's timeout fired... */
+    assert_int_equal(sim.fw[0].mode, ARM_FW_TWIST); /* ...and the driver's twist runs on */
+    /* The viewer closes its session, then its socket: still moving. */
+    raw_call(&viewer, KORTEX_UID_CLOSE_SESSION, NULL, 0);
+    raw_close(&viewer);
+    raw_call(&drv, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+    pump(20, 1);
+    assert_int_equal(sim.fw[0].mode, ARM_FW_TWIST);
+    /* The project's client (session of test_login, not commanding) goes quiet past
+     * its 0.3 s: its inactivity fires, the driver's motion goes on. */
+    int64_t n1 = inactivity_count();
+    g_cli_alive = 0;
+    t0 = clock_mono_us();
+    while (clock_mono_us() - t0 < 450000) {
+        if (clock_mono_us() - drv.last_tx_us > 40000)
+            raw_call(&drv, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+        pump(1, 0);
+    }
+    g_cli_alive = 1;
+    assert_true(inactivity_count() > n1);
+    assert_int_equal(sim.fw[0].mode, ARM_FW_TWIST);
+    /* Now the driver's own session closes: its motion stops at once. */
+    raw_call(&drv, KORTEX_UID_CLOSE_SESSION, NULL, 0);
+    pump(2, 1);
+    assert_int_equal(sim.fw[0].mode, ARM_FW_IDLE);
+    raw_close(&drv);
+    wait_link();
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -354,6 +578,9 @@ int main(void)
         cmocka_unit_test(test_home),
         cmocka_unit_test(test_inactivity_stop),
         cmocka_unit_test(test_collision_faults),
+        cmocka_unit_test(test_timeouts_honoured_and_clamped),
+        cmocka_unit_test(test_quiet_session_stops_within_its_timeout),
+        cmocka_unit_test(test_session_stops_only_its_own_motion),
     };
     return cmocka_run_group_tests_name("sim_kortex", tests, setup, teardown);
 }
