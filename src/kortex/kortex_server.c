@@ -764,7 +764,6 @@ static void refuse(kortex_server_t *s, int fd, int64_t now)
     s->st.refused++;
     s->st.errors_sent++;
     if (n > 0) (void)!send(fd, fr, (size_t)n, MSG_NOSIGNAL);
-    shutdown(fd, SHUT_WR);
     for (k = 0; k < MAX_REFUSED && s->refused[k].fd >= 0; k++) {}
     if (k == MAX_REFUSED) {
         close(fd);

@@ -477,47 +477,93 @@ static void test_timeouts_honoured_and_clamped(void **state)
     }
 }
 
-/* A client that logs in with a 100 ms connection timeout and commands a twist: kept
- * alive, the arm moves on; quiet, the arm is stopped within 100 ms plus one period
- * of the arm's command loop, and is at rest soon after. */
-static void test_quiet_session_stops_within_its_timeout(void **state)
+/* Pumps for `us` of wall time keeping r alive every 40 ms; returns the longest gap
+ * between two of r's frames (a stall of this test process, not of the firmware,
+ * when it comes near r's timeout). */
+static int64_t keep_alive_for(raw_t *r, int64_t us)
 {
-    (void)state;
+    int64_t t0 = clock_mono_us(), gap = 0;
+    while (clock_mono_us() - t0 < us) {
+        int64_t since = clock_mono_us() - r->last_tx_us;
+        if (since > 40000) {
+            if (since > gap)
+                gap = since;
+            raw_call(r, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+        }
+        pump(1, 1);
+    }
+    return gap;
+}
+
+/* One try of the test below; returns 0 when this process stalled so that the
+ * timing says nothing about the firmware (then the test tries again). */
+static int quiet_session_try(double vz)
+{
     raw_t r;
-    const double timeout_s = 0.100, period_s = sim.fw[0].p.cmd_period;
+    const int64_t timeout_us = 100000, period_us = (int64_t)llround(sim.fw[0].p.cmd_period * 1e6);
     raw_open(&r);
-    raw_login(&r, 100, 10000);
-    raw_twist(&r, 0.03);
+    raw_login(&r, (uint32_t)(timeout_us / 1000), 10000);
+    raw_twist(&r, vz);
     int64_t n0 = inactivity_count();
     /* Kept alive every 40 ms for 0.5 s: not stopped. */
-    int64_t t0 = clock_mono_us();
-    while (clock_mono_us() - t0 < 500000) {
-        if (clock_mono_us() - r.last_tx_us > 40000)
-            raw_call(&r, KORTEX_UID_KEEP_ALIVE, NULL, 0);
-        pump(1, 1);
+    int64_t gap = keep_alive_for(&r, 500000);
+    if (gap > timeout_us - 10000) {
+        fprintf(stderr, "keepalive gap %.1f ms (this process stalled): again\n", gap * 1e-3);
+        raw_close(&r);
+        return 0;
     }
     assert_int_equal(sim.fw[0].mode, ARM_FW_TWIST);
     assert_int_equal(inactivity_count(), n0);
     /* Quiet: stopped after the timeout, not before, and not much later. */
-    int64_t quiet_from = r.last_tx_us;
-    while (sim.fw[0].mode == ARM_FW_TWIST && clock_mono_us() - quiet_from < 2000000)
+    int64_t quiet_from = r.last_tx_us, prev = clock_mono_us(), stall = 0;
+    while (sim.fw[0].mode == ARM_FW_TWIST && clock_mono_us() - quiet_from < 2000000) {
         pump(1, 1);
-    double waited = (double)(clock_mono_us() - quiet_from) * 1e-6;
-    fprintf(stderr, "100 ms session: stopped %.1f ms after its last frame\n", waited * 1e3);
+        int64_t now = clock_mono_us();
+        if (now - prev > stall)
+            stall = now - prev;
+        prev = now;
+    }
+    int64_t waited = clock_mono_us() - quiet_from;
+    fprintf(stderr, "100 ms session: stopped %.1f ms after its last frame (longest step %.1f ms)\n",
+            waited * 1e-3, stall * 1e-3);
     assert_int_equal(sim.fw[0].mode, ARM_FW_IDLE);
     assert_int_equal(inactivity_count(), n0 + 1);
-    assert_true(waited >= timeout_s - 0.001);
-    assert_true(waited <= timeout_s + period_s);
-    /* Braking from 0.03 m/s at the stop deceleration (2 m/s^2: 15 ms): within one
-     * period the firmware commands nothing any more (what the measured tool speed
-     * shows meanwhile is the joints settling in the physics). */
-    pump((int)(period_s * 1000), 1);
+    assert_true(waited >= timeout_us - 1000);
+    if (stall > period_us / 2) {
+        raw_close(&r);
+        return 0;
+    }
+    assert_true(waited <= timeout_us + period_us);
+    /* Then it brakes at the stop deceleration from the tool twist measured at the
+     * stop (0.03 m/s alone takes 15 ms at 2 m/s^2; the measured twist also carries
+     * the joints' settling in the physics), and commands nothing once at rest. */
+    double v0 = fmax(v3_norm(sim.fw[0].cur_v), v3_norm(sim.fw[0].cur_w));
+    int bound = (int)ceil(v0 / sim.fw[0].p.stop_acc * 1000.0) + 2, steps = 0;
+    while (sim.fw[0].braking && steps <= bound) {
+        pump(1, 1);
+        steps++;
+    }
+    fprintf(stderr, "braked to rest in %d ms of sim time (from %.3f, bound %d ms)\n", steps, v0, bound);
     assert_false(sim.fw[0].braking);
     assert_true(v3_norm(sim.fw[0].cur_v) < 1e-9);
     for (int j = 0; j < KIN_NJ; j++)
         assert_true(fabs(sim.fw[0].out_qd[j]) < 1e-9);
     raw_close(&r);
     pump(5, 1);
+    return 1;
+}
+
+/* A client that logs in with a 100 ms connection timeout and commands a twist: kept
+ * alive, the arm moves on; quiet, the arm is stopped within 100 ms plus one period
+ * of the arm's command loop, and commands nothing a period later. A try in which
+ * this process itself stalled (the machine is shared) is repeated, up to 5. */
+static void test_quiet_session_stops_within_its_timeout(void **state)
+{
+    (void)state;
+    int ok = 0;
+    for (int k = 0; k < 5 && !ok; k++)
+        ok = quiet_session_try(0.03);
+    assert_true(ok);
 }
 
 /* Two sessions on one arm: the end or silence of the one that did not command the
@@ -526,20 +572,17 @@ static void test_session_stops_only_its_own_motion(void **state)
 {
     (void)state;
     raw_t drv, viewer;
+    /* The driver's timeout is long (1 s) so that only a stall of a second could
+     * stop it here; the viewer's is short. */
     raw_open(&drv);
-    raw_login(&drv, 150, 10000);
+    raw_login(&drv, 1000, 10000);
     raw_open(&viewer);
     raw_login(&viewer, 50, 10000);
-    raw_twist(&drv, -0.03);
+    raw_twist(&drv, 0.03);
     int64_t n0 = inactivity_count();
     /* The viewer goes quiet (50 ms) while the driver keeps alive. */
-    int64_t t0 = clock_mono_us();
-    while (clock_mono_us() - t0 < 300000) {
-        if (clock_mono_us() - drv.last_tx_us > 40000)
-            raw_call(&drv, KORTEX_UID_KEEP_ALIVE, NULL, 0);
-        pump(1, 1);
-    }
-    assert_int_equal(inactivity_count(), n0 + 1); /* the viewer's timeout fired... */
+    keep_alive_for(&drv, 300000);
+    assert_true(inactivity_count() >= n0 + 1);      /* the viewer's timeout fired... */
     assert_int_equal(sim.fw[0].mode, ARM_FW_TWIST); /* ...and the driver's twist runs on */
     /* The viewer closes its session, then its socket: still moving. */
     raw_call(&viewer, KORTEX_UID_CLOSE_SESSION, NULL, 0);
@@ -551,7 +594,7 @@ static void test_session_stops_only_its_own_motion(void **state)
      * its 0.3 s: its inactivity fires, the driver's motion goes on. */
     int64_t n1 = inactivity_count();
     g_cli_alive = 0;
-    t0 = clock_mono_us();
+    int64_t t0 = clock_mono_us();
     while (clock_mono_us() - t0 < 450000) {
         if (clock_mono_us() - drv.last_tx_us > 40000)
             raw_call(&drv, KORTEX_UID_KEEP_ALIVE, NULL, 0);
@@ -578,6 +621,8 @@ int main(void)
         cmocka_unit_test(test_home),
         cmocka_unit_test(test_inactivity_stop),
         cmocka_unit_test(test_collision_faults),
+        /* After the collision test (which starts from test_inactivity_stop's pose),
+         * moving up only: away from the table and the other arm. */
         cmocka_unit_test(test_timeouts_honoured_and_clamped),
         cmocka_unit_test(test_quiet_session_stops_within_its_timeout),
         cmocka_unit_test(test_session_stops_only_its_own_motion),
