@@ -256,7 +256,7 @@ static int chol_solve(int n, double A[6][6], const double b[6], double x[6])
                 s -= L[i][k] * L[j][k];
             if (i == j) {
                 if (!(s > 1e-18))
-                    return -1;
+                    return ARM_FW_ERR_SOLVE;
                 L[i][i] = sqrt(s);
             } else {
                 L[i][j] = s / L[j][j];
@@ -296,7 +296,7 @@ int arm_fw_dls(double J[6][KIN_NJ], const double twist[6], double lambda,
     if (chol_solve(6, A, twist, x) != 0) {
         for (int k = 0; k < KIN_NJ; k++)
             qd[k] = 0;
-        return -1;
+        return ARM_FW_ERR_SOLVE;
     }
     for (int k = 0; k < KIN_NJ; k++) {
         double s = 0;
@@ -513,6 +513,18 @@ void arm_fw_commanded_pose(const arm_fw_t *fw, v3_t *xyz, v3_t *euler)
         *euler = m3_to_euler(t->R);
 }
 
+const char *arm_fw_strerror(int rc)
+{
+    switch (rc) {
+    case 0: return "ok";
+    case ARM_FW_ERR_FAULT: return "robot in fault: ClearFaults first";
+    case ARM_FW_ERR_ESTOP: return "robot in emergency stop: ClearFaults first";
+    case ARM_FW_ERR_ARG: return "non-finite or out-of-range argument";
+    case ARM_FW_ERR_SOLVE: return "solve did not converge";
+    default: return "unknown arm_fw error";
+    }
+}
+
 const char *arm_fw_mode_name(arm_fw_mode_t m)
 {
     switch (m) {
@@ -543,5 +555,5 @@ int arm_fw_ik_pose(const tf_t *goal, double q[KIN_NJ], int iters)
             q[i] += dq[i];
         kin_clamp_to_limits(q);
     }
-    return -1;
+    return ARM_FW_ERR_SOLVE;
 }

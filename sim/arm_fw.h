@@ -3,8 +3,8 @@
  * measured joint state every physics tick and applies the joint velocities it returns
  * to the hinge motors; the Kortex endpoint calls the command functions.
  *
- * Behaviour emulated (../shared/docs/kortex-protocol.md, "Behaviour worth emulating";
- * gen3-lite.md, "Limits"):
+ * Behaviour emulated (docs/kortex-protocol.md, "Behaviour worth emulating";
+ * docs/gen3-lite.md, "Limits"):
  * - a twist (BASE frame) keeps executing until a new command, Stop, a fault, an
  *   e-stop or the connection inactivity stop (arm_fw_stop from the endpoint); new
  *   twists take effect at the arm's ~40 Hz high-level command tick (cmd_period);
@@ -29,11 +29,15 @@
 
 #include "core/kin.h"
 
-/* Return values of the command functions: 0 accepted, else one of these (negative).
- * The endpoint maps them to Kortex error sub-codes. */
+/* Every function here that can fail returns 0 or one of these (negative), named by
+ * arm_fw_strerror(). The endpoint maps the command errors to Kortex sub-codes. */
 #define ARM_FW_ERR_FAULT  (-22) /* ROBOT_IN_FAULT */
 #define ARM_FW_ERR_ESTOP  (-25) /* ROBOT_IN_EMERGENCY_STOP */
 #define ARM_FW_ERR_ARG    (-2)  /* non-finite or out-of-range argument */
+#define ARM_FW_ERR_SOLVE  (-3)  /* a least-squares or IK solve did not converge */
+
+/* "robot in fault" etc. for an ARM_FW_ERR_* (or 0); static storage. */
+const char *arm_fw_strerror(int rc);
 
 typedef enum {
     ARM_FW_IDLE = 0,        /* holding position */
@@ -158,14 +162,15 @@ const char *arm_fw_mode_name(arm_fw_mode_t m);
 
 /* Damped least squares step (exposed for tests): qd = J^T (J J^T + l^2 I)^-1 twist,
  * with columns whose mask entry is 0 left out. twist = (vx vy vz wx wy wz).
- * Returns 0, or -1 if the system could not be solved (qd set to 0). */
+ * Returns 0, or ARM_FW_ERR_SOLVE if the system could not be solved (qd set to 0). */
 int  arm_fw_dls(double J[6][KIN_NJ], const double twist[6], double lambda,
                 const int mask[KIN_NJ], double qd[KIN_NJ]);
 
 /* Position IK by iterated damped least squares from the seed q (rad, in place):
  * the tool at `goal` (base frame), at most `iters` iterations. Used at start-up (the
  * initial and Home joint angles from a configured tool pose); not in a control tick.
- * Returns 0 when within 0.1 mm and 1 mrad and inside the joint limits, else -1. */
+ * Returns 0 when within 0.1 mm and 1 mrad and inside the joint limits, else
+ * ARM_FW_ERR_SOLVE. */
 int  arm_fw_ik_pose(const tf_t *goal, double q[KIN_NJ], int iters);
 
 #endif

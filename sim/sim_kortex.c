@@ -39,7 +39,7 @@ static int servo_check(sim_kortex_t *k, kortex_error_t *err)
     err->sub_code = KORTEX_SUB_WRONG_SERVOING_MODE;
     snprintf(err->text, sizeof err->text, "WRONG_SERVOING_MODE");
     k->refused++;
-    return -1;
+    return KORTEX_E_REMOTE;
 }
 
 /* The first halt (zero twist, Stop, inactivity stop) after the last motion command:
@@ -70,7 +70,7 @@ static int cb_twist(void *u, const kortex_server_req_t *req, const kortex_twist_
 {
     sim_kortex_t *k = u;
     if (servo_check(k, err))
-        return -1;
+        return KORTEX_E_REMOTE;
     v3_t v = v3(in->linear[0], in->linear[1], in->linear[2]);
     v3_t w = v3(in->angular[0] * RAD, in->angular[1] * RAD, in->angular[2] * RAD);
     m3_t R = k->fw->tool.R;
@@ -88,13 +88,13 @@ static int cb_twist(void *u, const kortex_server_req_t *req, const kortex_twist_
     default:
         fw_error(ARM_FW_ERR_ARG, err);
         k->refused++;
-        return -1;
+        return KORTEX_E_REMOTE;
     }
     int rc = arm_fw_twist(k->fw, v, w);
     if (rc) {
         fw_error(rc, err);
         k->refused++;
-        return -1;
+        return KORTEX_E_REMOTE;
     }
     k->twists++;
     if (v3_norm(v) > 0.0 || v3_norm(w) > 0.0) {
@@ -116,7 +116,7 @@ static int cb_joint_speeds(void *u, const kortex_server_req_t *req, const kortex
 {
     sim_kortex_t *k = u;
     if (servo_check(k, err))
-        return -1;
+        return KORTEX_E_REMOTE;
     double qd[KIN_NJ] = { 0 };
     int seen = 0;
     for (int i = 0; i < in->n; i++) {
@@ -124,7 +124,7 @@ static int cb_joint_speeds(void *u, const kortex_server_req_t *req, const kortex
         if (id >= KIN_NJ) {
             fw_error(ARM_FW_ERR_ARG, err);
             k->refused++;
-            return -1;
+            return KORTEX_E_REMOTE;
         }
         qd[id] = in->joint[i].value * RAD;
         seen |= 1 << id;
@@ -132,13 +132,13 @@ static int cb_joint_speeds(void *u, const kortex_server_req_t *req, const kortex
     if (seen != (1 << KIN_NJ) - 1) { /* "all joints must be sent" */
         fw_error(ARM_FW_ERR_ARG, err);
         k->refused++;
-        return -1;
+        return KORTEX_E_REMOTE;
     }
     int rc = arm_fw_joint_speeds(k->fw, qd);
     if (rc) {
         fw_error(rc, err);
         k->refused++;
-        return -1;
+        return KORTEX_E_REMOTE;
     }
     k->last_cmd_sim_us = sim_us(k);
     note_owner(k, req);
@@ -153,7 +153,7 @@ static int cb_gripper(void *u, const kortex_server_req_t *req, const kortex_grip
     if (in->gripper.n < 1) {
         fw_error(ARM_FW_ERR_ARG, err);
         k->refused++;
-        return -1;
+        return KORTEX_E_REMOTE;
     }
     double v = in->gripper.finger[0].value;
     int rc;
@@ -170,7 +170,7 @@ static int cb_gripper(void *u, const kortex_server_req_t *req, const kortex_grip
     if (rc) {
         fw_error(rc, err);
         k->refused++;
-        return -1;
+        return KORTEX_E_REMOTE;
     }
     k->last_cmd_sim_us = sim_us(k);
     return 0;
@@ -256,7 +256,7 @@ static int cb_get_gripper(void *u, const kortex_server_req_t *req, const kortex_
         out->finger[0].value = 0.0f; /* finger speed is not measured */
     } else {
         fw_error(ARM_FW_ERR_ARG, err);
-        return -1;
+        return KORTEX_E_REMOTE;
     }
     return 0;
 }
@@ -284,15 +284,15 @@ static int cb_execute(void *u, const kortex_server_req_t *req, const kortex_acti
     if (in->identifier != SIM_KORTEX_HOME_ID) {
         fw_error(ARM_FW_ERR_ARG, err);
         k->refused++;
-        return -1;
+        return KORTEX_E_REMOTE;
     }
     if (servo_check(k, err))
-        return -1;
+        return KORTEX_E_REMOTE;
     int rc = arm_fw_home(k->fw);
     if (rc) {
         fw_error(rc, err);
         k->refused++;
-        return -1;
+        return KORTEX_E_REMOTE;
     }
     k->last_cmd_sim_us = sim_us(k);
     note_owner(k, req);
@@ -305,7 +305,7 @@ static int cb_set_servo(void *u, const kortex_server_req_t *req, uint32_t mode, 
     sim_kortex_t *k = u;
     if (mode != KORTEX_SERVOING_SINGLE_LEVEL && mode != KORTEX_SERVOING_LOW_LEVEL && mode != KORTEX_SERVOING_BYPASS) {
         fw_error(ARM_FW_ERR_ARG, err);
-        return -1;
+        return KORTEX_E_REMOTE;
     }
     if (mode != k->servoing_mode)
         arm_fw_stop(k->fw);

@@ -159,6 +159,19 @@ static void test_faults_and_estop(void **state)
     /* Bad input is refused, not executed. */
     assert_int_equal(arm_fw_twist(&fw, v3(NAN, 0, 0), v3(0, 0, 0)), ARM_FW_ERR_ARG);
     assert_int_equal(fw.mode, ARM_FW_IDLE);
+    /* One convention: 0 or a negative ARM_FW_ERR_*, each with its own text. */
+    assert_string_equal(arm_fw_strerror(0), "ok");
+    assert_non_null(strstr(arm_fw_strerror(ARM_FW_ERR_FAULT), "ClearFaults"));
+    assert_non_null(strstr(arm_fw_strerror(ARM_FW_ERR_ESTOP), "emergency stop"));
+    assert_string_not_equal(arm_fw_strerror(ARM_FW_ERR_ARG), arm_fw_strerror(ARM_FW_ERR_SOLVE));
+    assert_string_equal(arm_fw_strerror(-999), "unknown arm_fw error");
+    /* A singular system (zero Jacobian, no damping) is a solve error, qd zeroed. */
+    {
+        double J[6][KIN_NJ] = { { 0 } }, tw[6] = { 0.1, 0, 0, 0, 0, 0 }, qd[KIN_NJ] = { 1, 1, 1, 1, 1, 1 };
+        assert_int_equal(arm_fw_dls(J, tw, 0.0, NULL, qd), ARM_FW_ERR_SOLVE);
+        for (int i = 0; i < KIN_NJ; i++)
+            assert_true(qd[i] == 0.0);
+    }
 }
 
 static void test_home_action(void **state)
