@@ -197,7 +197,10 @@ static void close_session(kortex_server_t *s, int i)
     if (s->cb.on_session) s->cb.on_session(s->cb.user, i, c->session_id, 0);
     c->logged_in = 0;
     c->inactive_fired = 0;
-    c->login_deadline_us = mono_us() + (int64_t)s->p.login_timeout_ms * 1000;
+    /* The arm keeps the connection of an ended session open (a client then gets
+     * INVALID_SESSION and may log in again); one that stays without a session for
+     * the ended session's own timeout gives its slot back. */
+    c->login_deadline_us = mono_us() + (int64_t)c->session_timeout_ms * 1000;
     memset(c->subs, 0, sizeof c->subs);
     s->st.sessions--;
 }

@@ -32,9 +32,12 @@
  *   session had started. session_inactivity_timeout closes the session ("times out
  *   and closes on its own"). Both are clamped to the bounds in the parameters; 0
  *   (proto3's "not set") takes the default.
- * - a connection without a session (never logged in, or its session ended) for
- *   login_timeout_ms gets INVALID_SESSION (message id 0) and is closed: its slot is
- *   freed. A connection beyond max_conn gets an error frame (PROTOCOL_SERVER /
+ * - a connection that has not logged in within login_timeout_ms of connecting gets
+ *   INVALID_SESSION (message id 0) and is closed: its slot is freed. The connection
+ *   of an ended session (CloseSession, session timeout) stays open as on the arm
+ *   (requests get INVALID_SESSION, CreateSession works again) until it has been
+ *   without a session for that session's timeout. A connection beyond max_conn gets
+ *   an error frame (PROTOCOL_SERVER /
  *   METHOD_FAILED, "connection refused: all N connections ... in use"), and every
  *   request it sends in the next 0.5 s gets the same answer, then it is closed.
  *

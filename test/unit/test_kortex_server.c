@@ -3,7 +3,8 @@
  * - a connection beyond max_conn gets an error frame before the close, and its
  *   CreateSession is answered with the same error (not left to time out);
  * - a socket that never logs in is told so and closed after login_timeout_ms, and
- *   its slot serves the next client;
+ *   its slot serves the next client; the connection of a closed session stays open
+ *   and can log in again;
  * - every frame whose header can be read gets an answer: a bad header version, a
  *   payload_info that disagrees with the payload, a non-request frame type; a
  *   RESPONSE from a client is dropped and the stream stays in sync;
@@ -306,6 +307,13 @@ static void test_dispatch_table_routes(void **state)
     raw_request(&a, session, 201, KORTEX_UID_KEEP_ALIVE, NULL, 0);
     assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
     assert_int_equal(h.sub_error, KORTEX_SUB_INVALID_SESSION);
+    /* The connection stays open past the login timeout (as on the arm: the client
+     * gets INVALID_SESSION, not a closed socket), and logs in again on it. */
+    assert_int_equal(raw_next(&a, (int)KORTEX_SERVER_LOGIN_TIMEOUT_MS + 200, &h, &e), -1);
+    raw_request(&a, session, 202, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+    assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
+    assert_int_equal(h.sub_error, KORTEX_SUB_INVALID_SESSION);
+    assert_true(raw_login(&a, 203) != session);
     raw_close(&a);
     for (int i = 0; i < 5; i++) karm_step(&g_arm, 1);
 }
