@@ -318,6 +318,32 @@ static void test_dispatch_table_routes(void **state)
     for (int i = 0; i < 5; i++) karm_step(&g_arm, 1);
 }
 
+/* session_inactivity_timeout: a session quiet for that long closes on its own (its
+ * motion stopped: on_inactivity), the connection stays and answers INVALID_SESSION. */
+static void test_session_timeout_closes_the_session(void **state)
+{
+    raw_t a;
+    kortex_header_t h;
+    kortex_error_t e;
+    kortex_session_info_t si = { "admin", "admin", 1000, 5000 };
+    uint8_t pl[256];
+    (void)state;
+    raw_open(&a, kortex_server_port(g_arm.srv));
+    raw_request(&a, 0, 1, KORTEX_UID_CREATE_SESSION, pl, kortex_enc_session_info(&si, pl, sizeof pl));
+    assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
+    assert_int_equal(h.error_code, 0);
+    uint16_t session = h.session_id;
+    int n0 = g_arm.n_inactivity;
+    int64_t t0 = karm_now_us();
+    assert_int_equal(raw_next(&a, 1300, &h, &e), -1); /* nothing sent to a quiet client */
+    assert_int_equal(g_arm.n_inactivity, n0 + 1);
+    assert_true(g_arm.inactivity_us - t0 >= 950000 && g_arm.inactivity_us - t0 < 1250000);
+    raw_request(&a, session, 2, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+    assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
+    assert_int_equal(h.sub_error, KORTEX_SUB_INVALID_SESSION);
+    raw_close(&a);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -325,6 +351,7 @@ int main(void)
         cmocka_unit_test_setup_teardown(test_socket_without_session_times_out, setup, teardown),
         cmocka_unit_test_setup_teardown(test_every_readable_header_is_answered, setup, teardown),
         cmocka_unit_test_setup_teardown(test_dispatch_table_routes, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_session_timeout_closes_the_session, setup, teardown),
     };
     return cmocka_run_group_tests_name("kortex_server", tests, NULL, NULL);
 }
