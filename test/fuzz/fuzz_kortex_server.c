@@ -115,6 +115,20 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
             snprintf(name, sizeof name, "srv-%05x", (unsigned)uids[i]);
             write_seed(dir, name, buf, len);
         }
+        /* Frames the server answers although it refuses them: a PING (not a request)
+         * and a header of version 2 (frame_info's top nibble). */
+        {
+            kortex_header_t h = kortex_header_make(KORTEX_FRAME_PING, 1, 4, KORTEX_UID_STOP);
+            buf[0] = 1;
+            n = kortex_frame_encode(&h, (const uint8_t *)"\x08\x01", 2, buf + 1, sizeof buf - 1);
+            if (n > 0) write_seed(dir, "srv-ping", buf, (size_t)n + 1);
+            h.frame_type = KORTEX_FRAME_REQUEST;
+            n = kortex_frame_encode(&h, (const uint8_t *)"\x08\x01", 2, buf + 1, sizeof buf - 1);
+            if (n > 1 + 12 + 2 + 4 && buf[1 + 12 + 2 + 4] == 0x11) {
+                buf[1 + 12 + 2 + 4] = 0x21;
+                write_seed(dir, "srv-version2", buf, (size_t)n + 1);
+            }
+        }
     }
     return 0;
 }
