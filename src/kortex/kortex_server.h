@@ -71,7 +71,7 @@ typedef struct {
     /* What a CreateSession asks for is clamped to these (ms; defaults below). */
     uint32_t connection_timeout_min_ms, connection_timeout_max_ms;
     uint32_t session_timeout_min_ms, session_timeout_max_ms;
-    uint32_t login_timeout_ms;             /* a connection without a session is closed */
+    uint32_t login_timeout_ms;             /* a connection that never logged in is closed */
 } kortex_server_params_t;
 
 /* Bounds of the inactivity timeouts, ms. Kinova's public material documents none:
@@ -173,8 +173,9 @@ typedef struct {
  * Session CreateSession / CloseSession / KeepAlive are handled by the server. */
 
 /* Listens on params->bind_host:port. cb is copied. Returns NULL on failure with a
- * one-line reason in err (the one constructor here that returns a pointer) (e.g. "bind 127.0.0.1:10000: Address already in use").
- * The caller owns the result: kortex_server_destroy(). */
+ * one-line reason in err (e.g. "bind 127.0.0.1:10000: Address already in use"): the
+ * one function here that returns a pointer; every int-returning one returns 0 (or a
+ * count) or a negative KORTEX_E_*. The caller owns the result: kortex_server_destroy(). */
 kortex_server_t *kortex_server_create(const kortex_server_params_t *params,
                                       const kortex_server_callbacks_t *cb,
                                       char *err, int err_len);
