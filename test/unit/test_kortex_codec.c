@@ -106,6 +106,7 @@ static void test_header_bits(void **state)
     }
 }
 
+/* Commands: twist, gripper, joint angles and speeds. */
 static void test_message_round_trips(void **state)
 {
     uint8_t buf[KORTEX_MSG_MAX];
@@ -154,6 +155,14 @@ static void test_message_round_trips(void **state)
         assert_int_equal(kortex_dec_joint_speeds(buf, (size_t)n, &b), 0);
         assert_memory_equal(&a, &b, sizeof a);
     }
+}
+
+/* Readings and events: pose, actions, notifications, errors. */
+static void test_message_round_trips_readings(void **state)
+{
+    uint8_t buf[KORTEX_MSG_MAX];
+    int n;
+    (void)state;
     {
         kortex_pose_t a = { 0.4f, 0.2f, 0.45f, 90.5f, -0.9f, 150.f }, b;
         n = kortex_enc_pose(&a, buf, sizeof buf);
@@ -195,6 +204,14 @@ static void test_message_round_trips(void **state)
         assert_int_equal(kortex_dec_error(buf, (size_t)n, &b), 0);
         assert_memory_equal(&a, &b, sizeof a);
     }
+}
+
+/* Feedback (the largest message), one-u32 messages and Empty. */
+static void test_message_round_trips_feedback(void **state)
+{
+    uint8_t buf[KORTEX_MSG_MAX];
+    int n, i;
+    (void)state;
     {
         kortex_feedback_t *a = calloc(1, sizeof *a), *b = calloc(1, sizeof *b);
         a->frame_id = 42;
@@ -420,6 +437,8 @@ int main(void)
         cmocka_unit_test(test_golden_create_session),
         cmocka_unit_test(test_header_bits),
         cmocka_unit_test(test_message_round_trips),
+        cmocka_unit_test(test_message_round_trips_readings),
+        cmocka_unit_test(test_message_round_trips_feedback),
         cmocka_unit_test(test_malformed_payloads),
         cmocka_unit_test(test_truncated_fixed_fields),
         cmocka_unit_test(test_stream),
