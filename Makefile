@@ -34,11 +34,11 @@ LINKER      = $(CC)
 # build in a sub-make so that pkg-config sees the installed packages.
 .PHONY: all deps test check sim spy bench install clean help
 help:
-	@echo "make sim | test | bench | spy | deps | all | install | clean"
+	@echo "make sim | test | bench | spy | deps | all | install | clean | eval-camera"
 
 deps:
 	@tools/deps.sh
-	@$(MAKE) --no-print-directory venv
+	@$(MAKE) --no-print-directory venv camera-venv
 
 test: deps
 	@$(MAKE) --no-print-directory check

@@ -503,13 +503,27 @@ static int schema_knows(const char *path)
     return group;
 }
 
+/* Top-level groups that belong to a process outside this schema, which checks them as
+ * strictly itself: realsense, duet-camera's capture settings (src/camera/camconfig.py). */
+static const char *const k_foreign_groups[] = {"realsense"};
+
+static int foreign_group(const config_setting_t *e, const char *prefix)
+{
+    if (prefix[0] || config_setting_type(e) != CONFIG_TYPE_GROUP)
+        return 0;
+    for (size_t i = 0; i < sizeof k_foreign_groups / sizeof k_foreign_groups[0]; i++)
+        if (strcmp(config_setting_name(e), k_foreign_groups[i]) == 0)
+            return 1;
+    return 0;
+}
+
 static int check_unknown(const config_setting_t *s, const char *prefix, const char *file, char *err, int len)
 {
     int n = config_setting_length(s);
     for (int i = 0; i < n; i++) {
         const config_setting_t *e = config_setting_get_elem(s, (unsigned)i);
         const char *name = config_setting_name(e);
-        if (!name)
+        if (!name || foreign_group(e, prefix))
             continue;
         char path[256];
         snprintf(path, sizeof path, "%s%s%s", prefix, prefix[0] ? "." : "", name);
