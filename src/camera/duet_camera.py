@@ -136,7 +136,7 @@ class Source:
         d = profile.get_stream(rs.stream.depth).as_video_stream_profile()
         self.describe = "%s: colour %dx%d depth %dx%d at %d Hz, depth scale %.6g m, depth-to-colour %s mm" % (
             label, c.width(), c.height(), d.width(), d.height(), c.fps(), self.depth_scale,
-            "[%s]" % ", ".join("%.1f" % (1000 * v) for v in d.get_extrinsics_to(c).translation))
+            "[%s]" % ", ".join("%.1f" % (1000 * v + 0.0) for v in d.get_extrinsics_to(c).translation))
 
     def ended(self):
         import pyrealsense2 as rs

@@ -180,7 +180,8 @@ def score(depth_m, k, tol_m=0.01):
 class SoftwareCamera:
     """The software device; optionally recording (path ends in .db3) or added to ctx."""
 
-    def __init__(self, record=None, ctx=None, serial="000000000415", fps=30, baseline=BASELINE_M):
+    def __init__(self, record=None, ctx=None, serial="000000000415", fps=30, baseline=BASELINE_M,
+                 depth_k=DEPTH_K):
         self.dev = rs.software_device()
         self.dev.register_info(rs.camera_info.name, "Intel RealSense D415 (software device)")
         self.dev.register_info(rs.camera_info.serial_number, serial)
@@ -189,7 +190,7 @@ class SoftwareCamera:
         vs = rs.video_stream()
         vs.type, vs.index, vs.uid = rs.stream.depth, 0, 0
         vs.width, vs.height, vs.fps, vs.bpp, vs.fmt = W, H, fps, 2, rs.format.z16
-        vs.intrinsics = _intr(DEPTH_K)
+        vs.intrinsics = _intr(depth_k)
         self.dprof = self.depth_sensor.add_video_stream(vs)
         self.depth_sensor.add_read_only_option(rs.option.depth_units, DEPTH_UNITS)
         vc = rs.video_stream()
@@ -248,9 +249,9 @@ class SoftwareCamera:
         self.recorder = None  # the recording is complete once the recorder is released
 
 
-def record(path, frames, period_ms=1000.0 / 30, make=None, baseline=BASELINE_M):
+def record(path, frames, period_ms=1000.0 / 30, baseline=BASELINE_M, depth_k=DEPTH_K):
     """Records frames (a count, or a list of (depth, colour) image pairs) to path."""
-    cam = SoftwareCamera(record=path, baseline=baseline)
+    cam = SoftwareCamera(record=path, baseline=baseline, depth_k=depth_k)
     sync = cam.start()
     items = range(frames) if isinstance(frames, int) else range(len(frames))
     for k in items:
