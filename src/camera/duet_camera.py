@@ -295,6 +295,7 @@ class Camera:
         last_frame = time.monotonic()
         pace0 = None  # (recording stamp ms, monotonic s) of the first frameset of a bag
         bad_logged = 0
+        published = 0
         while not self.stopped:
             self.hb.poll()
             try:
@@ -324,12 +325,15 @@ class Camera:
                 msg = cap.process(frames, self.image_t, self.seq)
             except (FrameError, RuntimeError) as e:
                 self.hb.rejected += 1
-                if bad_logged < 3:
+                # The SDK's syncer may hand out a lone stream before the first pair:
+                # counted, not logged.
+                if published and bad_logged < 3:
                     bad_logged += 1
                     log("warn", "frameset rejected: %s (%d so far)", " ".join(str(e).split()), self.hb.rejected)
                 continue
             self.lc.publish("CAMERA", msg.encode())
             self.seq += 1
+            published += 1
             self.hb.rx += 1
             self._ready()
             if self.hb.state != OK:

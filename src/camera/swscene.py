@@ -262,3 +262,29 @@ def record(path, frames, period_ms=1000.0 / 30, baseline=BASELINE_M, depth_k=DEP
         sync.try_wait_for_frames(500)  # paces injection to the SDK's own pace
     cam.close()
     del cam
+
+
+class SoftwareSource:
+    """The software camera as duet_camera.Camera's source (what a device's pipeline is to
+    it): framesets through the SDK's syncer, closed like a pipeline. For tests of the
+    capture loop in-process (the software device does not enumerate in rs.context)."""
+
+    class _Pipe:
+        def __init__(self, sync):
+            self.sync = sync
+
+        def try_wait_for_frames(self, timeout_ms):
+            return self.sync.try_wait_for_frames(timeout_ms)
+
+    def __init__(self, **kw):
+        self.cam = SoftwareCamera(**kw)
+        self.pipe = self._Pipe(self.cam.start())
+        self.label = "software D415"
+        self.describe = "software D415 (test)"
+        self.depth_scale = DEPTH_UNITS
+
+    def ended(self):
+        return False
+
+    def close(self):
+        self.cam.close()
