@@ -28,6 +28,7 @@ DEPTH_K = (590.0, 590.0, 321.5, 239.0)
 COLOR_K = (602.063, 602.063, 317.316, 243.314)
 BASELINE_M = 0.015           # depth-to-colour translation along x (issue 11)
 DEPTH_UNITS = 0.001          # metres per Z16 unit: the D400 default
+STEREO_BASELINE_MM = 55.0    # D415 left-right imager baseline
 FLOOR_Z = 0.75               # m, the table 0.75 m below the camera (config cell.right_from_camera)
 FLOOR_SLOPE = 0.10           # dz/dx of the tilted floor
 BLOCK_Z = 0.70               # m: a 50 mm step
@@ -193,6 +194,10 @@ class SoftwareCamera:
         vs.intrinsics = _intr(depth_k)
         self.dprof = self.depth_sensor.add_video_stream(vs)
         self.depth_sensor.add_read_only_option(rs.option.depth_units, DEPTH_UNITS)
+        # The stereo baseline a D400 reports (mm): the SDK's disparity transform needs it
+        # to filter in the disparity domain; without it the spatial filter works on depth
+        # and biases a flat floor by +4 mm. 55 mm: the D415's (Intel D400 datasheet).
+        self.depth_sensor.add_read_only_option(rs.option.stereo_baseline, STEREO_BASELINE_MM)
         vc = rs.video_stream()
         vc.type, vc.index, vc.uid = rs.stream.color, 0, 1
         vc.width, vc.height, vc.fps, vc.bpp, vc.fmt = W, H, fps, 3, rs.format.rgb8
