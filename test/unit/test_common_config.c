@@ -72,6 +72,7 @@ static void test_shipped_files_load(void **state)
     /* Camera looks down: its z axis is -z of the right base. */
     assert_true(fabs(cfg.cell.right_from_camera.R.m[2][2] + 1.0) < 1e-12);
     assert_true(fabs(cfg.arm[1].drop.y - 0.15) < 1e-12);
+    /* cell.conf carries duet-camera's realsense group: the C processes accept it. */
     assert_int_equal(config_load("config/cell.conf", &cfg, err, sizeof err), 0);
     assert_string_equal(cfg.arm[0].host, "192.168.1.10");
 }
@@ -90,6 +91,10 @@ static const broken_case_t k_broken[] = {
     {"rate_hz = 30.0;", "rate_hz = 30.0 30;", "syntax error", 0},
     {"level = \"info\"", "level = \"loud\"", "log.level: \"loud\" is not allowed", 0},
     {"workspace_min = [-0.30, -0.45, 0.002];", "workspace_min = [-0.30, -0.45];", "limits.workspace_min: wrong type", 0},
+    /* realsense (duet-camera's, checked by src/camera/camconfig.py) is skipped only as a
+     * top-level group: nested, or not a group, it is an unknown key as any other. */
+    {"table_z = 0.0;", "table_z = 0.0; realsense = { serial = \"\"; };", "unknown key cell.realsense", 0},
+    {"lcm = {", "realsense = 1;\nlcm = {", "unknown key realsense", 0},
 };
 
 static int line_of(const char *text, const char *needle)
