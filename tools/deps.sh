@@ -22,7 +22,8 @@ PKGS=(
   xvfb                              # lcm-spy without a display
   iproute2 util-linux               # private network namespaces for tests (ip, unshare)
   systemd                           # systemd-analyze verify for the units
-  python3-venv python3-pip          # tools venv (plots, log analysis)
+  python3-venv python3-pip          # tools venv (plots, log analysis); duet-camera's venv
+  libusb-1.0-0 libudev1             # duet-camera: the pyrealsense2 wheel links them (USB, hotplug)
 )
 
 missing=()
