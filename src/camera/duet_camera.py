@@ -261,6 +261,7 @@ class Camera:
         from capture import Capture, FrameError
         self.hb.set(STARTING, "opening the camera")
         absent_why = None
+        code = 0
         while not self.stopped:
             try:
                 src = self.opener()
@@ -280,6 +281,11 @@ class Camera:
             src.close()
             if lost is None:  # stopped, bag ended, or max frames
                 break
+            if self.is_bag:
+                log("error", "%s stopped delivering frames: %s", src.label, lost)
+                self.hb.set(FAULT, "recording failed: " + lost)
+                code = 1
+                break
             log("warn", "camera lost: %s; reconnecting every %g s", lost, self.cfg["reconnect_s"])
             absent_why = "camera lost"
             self.hb.set(DEGRADED, "camera lost: " + lost)
@@ -287,7 +293,7 @@ class Camera:
         self.hb.set(STOPPING, "stopping")
         notify("STOPPING=1")
         log("info", "stopping: %d frames published, %d framesets rejected", self.hb.rx, self.hb.rejected)
-        return 0
+        return code
 
     def _stream(self, src, cap, rs, FrameError):
         """Publishes framesets until stopped (None) or the camera is lost (the reason)."""
@@ -296,8 +302,10 @@ class Camera:
         pace0 = None  # (recording stamp ms, monotonic s) of the first frameset of a bag
         bad_logged = 0
         published = 0
+        last_pub = time.monotonic()
         while not self.stopped:
             self.hb.poll()
+            self.wd.feed()  # the loop is alive; what it gets is in the heartbeat
             try:
                 ok, frames = src.pipe.try_wait_for_frames(100)
             except RuntimeError as e:  # the device went away under the pipeline
@@ -325,6 +333,9 @@ class Camera:
                 msg = cap.process(frames, self.image_t, self.seq)
             except (FrameError, RuntimeError) as e:
                 self.hb.rejected += 1
+                if time.monotonic() - last_pub > 1.0:  # nothing published for 1 s: say why
+                    self.hb.set(DEGRADED, "framesets rejected: " + " ".join(str(e).split()))
+                    self._ready()
                 # The SDK's syncer may hand out a lone stream before the first pair:
                 # counted, not logged.
                 if published and bad_logged < 3:
@@ -332,13 +343,13 @@ class Camera:
                     log("warn", "frameset rejected: %s (%d so far)", " ".join(str(e).split()), self.hb.rejected)
                 continue
             self.lc.publish("CAMERA", msg.encode())
+            last_pub = time.monotonic()
             self.seq += 1
             published += 1
             self.hb.rx += 1
             self._ready()
             if self.hb.state != OK:
                 self.hb.set(OK, "streaming " + src.label)
-            self.wd.feed()
             if self.max_frames and self.hb.rx >= self.max_frames:
                 return None
         return None

@@ -226,8 +226,9 @@ class SoftwareCamera:
         self.started = True
         return sink
 
-    def inject(self, k, period_ms=1000.0 / 30, depth=None, color=None):
-        """Frame k (depth first, then colour, same stamp and frame number)."""
+    def inject(self, k, period_ms=1000.0 / 30, depth=None, color=None, streams=("depth", "color")):
+        """Frame k (depth first, then colour, same stamp and frame number); streams
+        names which of the two sensors deliver it."""
         d = depth_image(k) if depth is None else depth
         c = color_image(k) if color is None else color
         ts = EPOCH_MS + k * period_ms
@@ -241,8 +242,10 @@ class SoftwareCamera:
         cf.timestamp, cf.domain, cf.frame_number = ts, rs.timestamp_domain.global_time, k
         cf.profile = self.cprof.as_video_stream_profile()
         self._keep = [d, c]  # the SDK reads the pixels after on_video_frame returns
-        self.depth_sensor.on_video_frame(df)
-        self.color_sensor.on_video_frame(cf)
+        if "depth" in streams:
+            self.depth_sensor.on_video_frame(df)
+        if "color" in streams:
+            self.color_sensor.on_video_frame(cf)
         return ts
 
     def close(self):
