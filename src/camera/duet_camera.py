@@ -164,7 +164,11 @@ def device_opener(cfg, record=None, ctx=None):
     state = {"n": 0}
 
     def open_device():
-        context = ctx if ctx is not None else rs.context()
+        # One context for the process: it follows devices coming and going (udev), and
+        # creating one per retry costs ~0.1 s.
+        if "ctx" not in state:
+            state["ctx"] = ctx if ctx is not None else rs.context()
+        context = state["ctx"]
         devs = list(context.query_devices())
         serials = []
         for d in devs:
@@ -252,7 +256,8 @@ class Camera:
         end = time.monotonic() + seconds
         while not self.stopped and time.monotonic() < end:
             self.hb.poll()
-            self.wd.feed()
+            if self.ready:
+                self.wd.feed()
             time.sleep(min(0.05, max(0.0, end - time.monotonic())))
 
     def run(self):
@@ -305,7 +310,8 @@ class Camera:
         last_pub = time.monotonic()
         while not self.stopped:
             self.hb.poll()
-            self.wd.feed()  # the loop is alive; what it gets is in the heartbeat
+            if self.ready:  # the loop is alive; what it gets is in the heartbeat
+                self.wd.feed()
             try:
                 ok, frames = src.pipe.try_wait_for_frames(100)
             except RuntimeError as e:  # the device went away under the pipeline
