@@ -83,6 +83,22 @@ class Watchdog:
                 notify("WATCHDOG=1")
 
 
+_publish_failed = [0]
+
+
+def publish(lc, channel, msg):
+    """lc.publish; a failure (the bus's socket refused the datagram) is counted and
+    logged every 100th time, never fatal: the next frame or heartbeat tries again."""
+    try:
+        lc.publish(channel, msg.encode())
+        return True
+    except (IOError, OSError) as e:
+        if _publish_failed[0] % 100 == 0:
+            log("warn", "%s publish failed: %s (%d so far)", channel, e, _publish_failed[0] + 1)
+        _publish_failed[0] += 1
+        return False
+
+
 class Heartbeat:
     def __init__(self, lc, heartbeat_t):
         self.lc = lc
@@ -113,7 +129,7 @@ class Heartbeat:
         m.uptime_us = int((time.monotonic() - self.t0) * 1e6)
         m.rx_messages = self.rx
         m.rx_rejected = self.rejected
-        self.lc.publish("HEARTBEAT", m.encode())
+        publish(self.lc, "HEARTBEAT", m)
         self.last = time.monotonic()
 
 
@@ -348,7 +364,8 @@ class Camera:
                     bad_logged += 1
                     log("warn", "frameset rejected: %s (%d so far)", " ".join(str(e).split()), self.hb.rejected)
                 continue
-            self.lc.publish("CAMERA", msg.encode())
+            if not publish(self.lc, "CAMERA", msg):
+                continue
             last_pub = time.monotonic()
             self.seq += 1
             published += 1

@@ -122,14 +122,15 @@ def oracle(k, us=None, vs=None):
     return cls, z
 
 
-def score(depth_m, k, tol_m=0.01):
+def score(depth_m, k, tol_m=0.01, max_wrong=3000):
     """Compares an aligned depth image (metres) with the geometry of frame k.
 
     Returns (err_px, err_mm, n_wrong, n_valid): err_px is the largest distance from a
     misclassified pixel (measured block top where the oracle says floor, or floor where
     it says top, or a hole on either) to the nearest position, along its row or column,
     where the oracle agrees with the measurement (the step edge, to 0.01 px); err_mm is
-    the largest depth error over the pixels classified right."""
+    the largest depth error over the pixels classified right. More than max_wrong
+    misclassified pixels (an edge holds ~2 per row) give err_px = inf without a search."""
     cls, z = oracle(k)
     zn = np.full_like(z, BLOCK_Z)
     zf = floor_z_along((np.arange(W)[None, :] - COLOR_K[2]) / COLOR_K[0], -BASELINE_M) + 0 * z
@@ -144,6 +145,8 @@ def score(depth_m, k, tol_m=0.01):
         return float("inf"), err_mm, int(wrong.sum()), int(valid.sum())
     err_px = 0.0
     vs_, us_ = np.nonzero(wrong)
+    if len(us_) > max_wrong:  # far more than edge pixels: not an edge shift (err_px inf)
+        return float("inf"), err_mm, int(wrong.sum()), int(valid.sum())
     if len(us_):
         m = meas[vs_, us_]
         e = cls[vs_, us_]
