@@ -17,7 +17,7 @@ class ConfigError(Exception):
 
 
 # The realsense group: name -> (type, default, lo, hi, unit or choices, meaning).
-# Defaults follow Intel's post-processing guide (librealsense doc/post-processing-filters.md:
+# Defaults follow Intel's post-processing guide for librealsense (the SDK's own defaults:
 # spatial alpha 0.5, delta 20, magnitude 2; temporal alpha 0.4, delta 20, persistence 3).
 REALSENSE = {
     "serial": ("str", "", None, None, "", "camera serial number; \"\" = the first one found"),

@@ -4,7 +4,7 @@
 SoftwareCamera is the SDK's software_device with a depth sensor (Z16) and a colour
 sensor (RGB8), each with known intrinsics, and a known depth-to-colour extrinsic: a
 15 mm baseline along x as on a D415 (its depth origin, the left imager, sits about 15 mm
-from the colour sensor: issue 11; docs/platform-notes.md). Frames are injected by hand;
+from the colour sensor, issue 11). Frames are injected by hand;
 rs.recorder turns them into a recording that duet-camera --bag plays.
 
 The scene, in the depth camera's frame (x right, y down, z forward, metres): a floor
