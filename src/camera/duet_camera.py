@@ -153,6 +153,11 @@ class Source:
         self.describe = "%s: colour %dx%d depth %dx%d at %d Hz, depth scale %.6g m, depth-to-colour %s mm" % (
             label, c.width(), c.height(), d.width(), d.height(), c.fps(), self.depth_scale,
             "[%s]" % ", ".join("%.1f" % (1000 * v + 0.0) for v in d.get_extrinsics_to(c).translation))
+        ci = c.get_intrinsics()
+        if any(abs(x) > 1e-6 for x in ci.coeffs):
+            # image_t carries a pinhole model only (lcmtypes/image_t.lcm).
+            self.describe += "; colour lens distortion %s %s is not in image_t (pinhole only)" % (
+                ci.model, ["%.4g" % x for x in ci.coeffs])
 
     def ended(self):
         import pyrealsense2 as rs
