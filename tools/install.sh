@@ -18,6 +18,11 @@ for b in build/bin/duet-*; do
 done
 [ -d models ] && find models -maxdepth 1 -type f -exec install -m 0644 {} "$DESTDIR$DATADIR/models/" \;
 install -m 0644 README.md "$DESTDIR$DOCDIR/"
+# duet-camera's Python side and its pinned venv (pip: PyPI or PIP_FIND_LINKS). A staging
+# that does not need the camera may skip it: DUET_INSTALL_CAMERA=0.
+if [ "${DUET_INSTALL_CAMERA:-1}" != 0 ]; then
+  src/camera/install.sh "$PREFIX"
+fi
 for c in config/common.conf config/cell.conf; do
   # Never overwrite the cell's own tuning.
   [ -e "$DESTDIR$CONFDIR/$(basename "$c")" ] || install -m 0644 "$c" "$DESTDIR$CONFDIR/"
