@@ -43,6 +43,8 @@ def write_config(d, realsense="", extra=""):
     a = text.index("realsense = {")
     b = text.index("};", a) + 2
     text = text[:a] + "realsense = {\n" + realsense + "\n};" + text[b:] + "\n" + extra + "\n"
+    # The checkout's bus key (make all creates it) stands in for the cell's /etc/duet one.
+    text = text.replace('"/etc/duet/bus.key"', '"%s"' % os.path.join(ROOT, "build", "run", "bus.key"))
     path = os.path.join(d, "cell.conf")
     with open(path, "w") as f:
         f.write(text)
