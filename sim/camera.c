@@ -1,6 +1,6 @@
 /* camera: see camera.h. */
 #include "camera.h"
-#include "codec.h"
+#include "render/codec.h"
 
 #include <math.h>
 #include <pthread.h>
@@ -265,9 +265,9 @@ int sim_camera_encode(sim_camera_t *c, int64_t utime, int64_t seq, duet_image_t 
 static int encode_buffers(sim_camera_t *c, const uint8_t *rgb, const uint16_t *depth, int64_t utime, int64_t seq,
                           duet_image_t *msg)
 {
-    if (sim_jpeg_encode(rgb, c->cam.width, c->cam.height, c->quality, &c->jpg, &c->jpg_cap, &c->jpg_len) != 0)
+    if (codec_jpeg_encode(rgb, c->cam.width, c->cam.height, c->quality, &c->jpg, &c->jpg_cap, &c->jpg_len) != 0)
         return -1;
-    if (sim_png16_encode(depth, c->cam.width, c->cam.height, 1, &c->png, &c->png_cap, &c->png_len) != 0)
+    if (codec_png16_encode(depth, c->cam.width, c->cam.height, 1, &c->png, &c->png_cap, &c->png_len) != 0)
         return -1;
     memset(msg, 0, sizeof *msg);
     msg->utime = utime;

@@ -1,8 +1,8 @@
 /* camera: the simulated overhead RGB-D camera of duet-sim. Builds the render list
- * from the world (table, bins, arms, grippers, parts), renders it with sim/render.h
+ * from the world (table, bins, arms, grippers, parts), renders it with render/render.h
  * and encodes a CAMERA frame (duet_image_t) that survives LCM at 30 Hz with default
  * socket buffers: colour as JPEG (COLOR_JPEG), depth as a 16-bit greyscale PNG
- * (DEPTH_Z16_PNG), with the codecs of sim/codec.h.
+ * (DEPTH_Z16_PNG), with the codecs of render/codec.h.
  *
  * Ownership: sim_camera_create() allocates every buffer once; the caller frees with
  * sim_camera_destroy(). The image message filled by sim_camera_encode() points into
@@ -15,9 +15,9 @@
 #include <stdint.h>
 
 #include "common/config.h"
-#include "render.h"
+#include "render/render.h"
 #include "world.h"
-#include "codec.h"
+#include "render/codec.h"
 #include "duet_image_t.h"
 
 typedef struct sim_camera sim_camera_t;

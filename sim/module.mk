@@ -1,10 +1,10 @@
 # Simulator: the ODE cell (world), the firmware-like arm model (arm_fw), the camera
-# encoder and the Kortex endpoints, in $(LIB_SIM); the duet-sim program; its tests
-# and benchmark. sim/render.* and sim/dataset.* belong to the vision area and are
-# archived into build/lib/libduet_render.a by vision/module.mk (named literally
-# here: that fragment is read after this one).
+# (render list from the world, encoder thread) and the Kortex endpoints, in $(LIB_SIM);
+# the duet-sim program; its tests and benchmark. The renderer, the dataset export and
+# the codecs are the render module's (src/render/): build/lib/libduet_render.a, named
+# literally here because src/render/module.mk is read after this fragment.
 
-SIM_LIB_SRCS := $(filter-out sim/render.c sim/dataset.c sim/sim_main.c,$(wildcard sim/*.c))
+SIM_LIB_SRCS := $(filter-out sim/sim_main.c,$(wildcard sim/*.c))
 LIB_SIM      := $(B)/lib/libduet_sim.a
 SIM_RENDER_LIB := $(B)/lib/libduet_render.a
 SIM_LDLIBS   := -lode -ljpeg -lpng -lz

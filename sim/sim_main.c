@@ -25,7 +25,7 @@
 #include "common/config.h"
 #include "common/log.h"
 #include "common/proc.h"
-#include "dataset.h"
+#include "render/dataset.h"
 #include "kortex/kortex_client.h"
 #include "scenario.h"
 #include "sim_kortex.h"

@@ -1,7 +1,8 @@
 # Cell-level tools: the iAPF versus classic APF benchmark (`make bench-cell`).
-# Reads CONTROL_OBJS, LIB_SIM and SIM_LDLIBS from the control and sim fragments.
+# Reads CONTROL_OBJS, LIB_SIM, SIM_LDLIBS and LIB_RENDER from the control, sim and
+# render fragments.
 BENCH_CELL := $(B)/bench/bench_cell
-$(BENCH_CELL): $(call objs_of,tools/bench/bench_cell.c) $(CONTROL_OBJS) $(LIB_SIM) $(B)/lib/libduet_render.a $(C_LIBS)
+$(BENCH_CELL): $(call objs_of,tools/bench/bench_cell.c) $(CONTROL_OBJS) $(LIB_SIM) $(LIB_RENDER) $(C_LIBS)
 	$(link)
 $(BENCH_CELL): EXTRA_LDLIBS += $(SIM_LDLIBS)
 

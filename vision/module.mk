@@ -1,11 +1,7 @@
-# Vision: the camera renderer and dataset export (sim/render.c, sim/dataset.c, kept
-# here as $(LIB_RENDER) for duet-sim to link), the detector (C++17 OpenCV DNN behind
-# vision/detector.h), duet-detector, training/eval/bench targets.
-
-LIB_RENDER := $(B)/lib/libduet_render.a
-$(LIB_RENDER): $(call objs_of,sim/render.c sim/dataset.c)
-# dataset.c writes PNGs.
-RENDER_LDLIBS := -lpng -lz
+# Vision: the detector (C++17 OpenCV DNN behind vision/detector.h), duet-detector,
+# duet-export-dataset, training/eval/bench targets. The renderer, the dataset export
+# and the CAMERA codecs come from the render module ($(LIB_RENDER), $(RENDER_LDLIBS):
+# src/render/module.mk, read before this fragment); nothing here builds sim/ files.
 
 BINS += $(B)/bin/duet-export-dataset
 $(B)/bin/duet-export-dataset: $(call objs_of,vision/tools/export_dataset_main.c) $(LIB_RENDER) $(C_LIBS)
@@ -28,10 +24,7 @@ $(B)/bin/duet-detector: LINKER = $(CXX)
 $(B)/bin/duet-detector: EXTRA_LDLIBS += $(VISION_LDLIBS)
 
 # ---------------------------------------------------------------------------
-# Tests. test_render_* link the renderer; test_vision_* the detector (C++, OpenCV).
-RENDER_TESTS := $(patsubst test/unit/%.c,$(B)/test/%,$(wildcard test/unit/test_render_*.c))
-$(RENDER_TESTS): $(LIB_RENDER)
-$(RENDER_TESTS): EXTRA_LDLIBS += $(RENDER_LDLIBS)
+# Tests. test_vision_* link the detector (C++, OpenCV) and the renderer.
 VISION_TESTS := $(patsubst test/unit/%.c,$(B)/test/%,$(wildcard test/unit/test_vision_*.c)) \
                 $(patsubst test/integration/%.c,$(B)/test/%,$(wildcard test/integration/test_vision_*.c))
 $(VISION_TESTS): $(LIB_VISION) $(LIB_RENDER)
@@ -41,10 +34,10 @@ $(VISION_TESTS): EXTRA_LDLIBS += $(VISION_LDLIBS) $(RENDER_LDLIBS)
 # ---------------------------------------------------------------------------
 # Accuracy on a held-out rendered set (seed 900000: training uses seeds from 1).
 BINS += $(B)/bin/duet-eval-vision
-$(B)/bin/duet-eval-vision: $(call objs_of,vision/tools/eval_vision.cpp) $(LIB_VISION) $(LIB_SIM) $(C_LIBS)
+$(B)/bin/duet-eval-vision: $(call objs_of,vision/tools/eval_vision.cpp) $(LIB_VISION) $(LIB_RENDER) $(C_LIBS)
 	$(link)
 $(B)/bin/duet-eval-vision: LINKER = $(CXX)
-$(B)/bin/duet-eval-vision: EXTRA_LDLIBS += $(VISION_LDLIBS) $(SIM_LDLIBS)
+$(B)/bin/duet-eval-vision: EXTRA_LDLIBS += $(VISION_LDLIBS) $(RENDER_LDLIBS)
 $(call objs_of,vision/tools/eval_vision.cpp): EXTRA_CXXFLAGS += $(OPENCV_CFLAGS)
 
 VISION_EVAL_DIR  ?= $(B)/vision/ds_eval_$(VISION_EVAL_SEED)_$(VISION_EVAL_N)
@@ -64,10 +57,10 @@ eval-vision: $(B)/bin/duet-eval-vision $(VISION_EVAL_DIR)/.stamp
 # ---------------------------------------------------------------------------
 # Benchmark: end-to-end FPS, ultralytics and onnxruntime baselines in the same run.
 BENCHES += $(B)/bench/bench_vision
-$(B)/bench/bench_vision: $(call objs_of,tools/bench/bench_vision.cpp) $(LIB_VISION) $(LIB_SIM) $(C_LIBS)
+$(B)/bench/bench_vision: $(call objs_of,tools/bench/bench_vision.cpp) $(LIB_VISION) $(LIB_RENDER) $(C_LIBS)
 	$(link)
 $(B)/bench/bench_vision: LINKER = $(CXX)
-$(B)/bench/bench_vision: EXTRA_LDLIBS += $(VISION_LDLIBS) $(SIM_LDLIBS)
+$(B)/bench/bench_vision: EXTRA_LDLIBS += $(VISION_LDLIBS) $(RENDER_LDLIBS)
 $(call objs_of,tools/bench/bench_vision.cpp): EXTRA_CXXFLAGS += $(OPENCV_CFLAGS)
 
 # ---------------------------------------------------------------------------

@@ -13,8 +13,8 @@
 #include <time.h>
 
 #include "common/config.h"
-#include "dataset.h"
-#include "render.h"
+#include "render/dataset.h"
+#include "render/render.h"
 
 #define W 640
 #define H 480

@@ -105,9 +105,9 @@ static void test_encodings(void **state)
     assert_true(total < 150000);
     static uint16_t dd[640 * 480];
     static uint8_t rgb[640 * 480 * 3];
-    assert_int_equal(sim_png16_decode(img.depth, (size_t)img.depth_size, 640, 480, dd), 0);
+    assert_int_equal(codec_png16_decode(img.depth, (size_t)img.depth_size, 640, 480, dd), 0);
     assert_memory_equal(dd, sim_camera_depth(c), sizeof dd);
-    assert_int_equal(sim_jpeg_decode(img.color, (size_t)img.color_size, 640, 480, rgb), 0);
+    assert_int_equal(codec_jpeg_decode(img.color, (size_t)img.color_size, 640, 480, rgb), 0);
     double se = 0;
     const uint8_t *ref = sim_camera_rgb(c);
     for (int i = 0; i < 640 * 480 * 3; i++)
@@ -116,8 +116,8 @@ static void test_encodings(void **state)
     fprintf(stderr, "jpeg PSNR %.1f dB\n", psnr);
     assert_true(psnr > 30);
     /* Corrupt input is refused, not crashed on. */
-    assert_int_equal(sim_png16_decode(img.depth, 20, 640, 480, dd), -1);
-    assert_int_equal(sim_jpeg_decode(img.color, 10, 640, 480, rgb), -1);
+    assert_int_equal(codec_png16_decode(img.depth, 20, 640, 480, dd), -1);
+    assert_int_equal(codec_jpeg_decode(img.color, 10, 640, 480, rgb), -1);
     world_destroy(w);
     sim_camera_destroy(c);
 }
@@ -248,8 +248,8 @@ static void test_jpeg_keeps_small_colours(void **state)
         }
     uint8_t *buf = NULL;
     size_t cap = 0, len = 0;
-    assert_int_equal(sim_jpeg_encode(img, N, N, 90, &buf, &cap, &len), 0);
-    assert_int_equal(sim_jpeg_decode(buf, len, N, N, back), 0);
+    assert_int_equal(codec_jpeg_encode(img, N, N, 90, &buf, &cap, &len), 0);
+    assert_int_equal(codec_jpeg_decode(buf, len, N, N, back), 0);
     free(buf);
     int worst_in = 255, worst_out = 0;
     for (int j = 13; j < 20; j++)

@@ -16,7 +16,7 @@
 
 #include "common/config.h"
 #include "detector.h"
-#include "render.h"
+#include "render/render.h"
 #include "vgeom.h"
 
 #define W 640

@@ -27,7 +27,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "codec.h"
+#include "render/codec.h"
 #include "detector.h"
 #include "imgcodec.h"
 #include "pipeline.h"
@@ -147,7 +147,7 @@ int main(int argc, char **argv)
         duet_image_t m;
         std::memset(&m, 0, sizeof m);
         if (!rgb.isContinuous() ||
-            sim_jpeg_encode(rgb.ptr<uint8_t>(), rgb.cols, rgb.rows, cfg.sim.jpeg_quality, &jpg, &jpg_cap, &jpg_len) != 0)
+            codec_jpeg_encode(rgb.ptr<uint8_t>(), rgb.cols, rgb.rows, cfg.sim.jpeg_quality, &jpg, &jpg_cap, &jpg_len) != 0)
             break;
         m.width = rgb.cols;
         m.height = rgb.rows;
@@ -156,7 +156,7 @@ int main(int argc, char **argv)
         m.color = jpg;
         m.depth_encoding = DUET_IMAGE_T_DEPTH_NONE;
         if (!depth.empty() && depth.isContinuous() &&
-            sim_png16_encode(depth.ptr<uint16_t>(), depth.cols, depth.rows, 1, &png, &png_cap, &png_len) == 0) {
+            codec_png16_encode(depth.ptr<uint16_t>(), depth.cols, depth.rows, 1, &png, &png_cap, &png_len) == 0) {
             m.depth_encoding = DUET_IMAGE_T_DEPTH_Z16_PNG;
             m.depth_size = (int32_t)png_len;
             m.depth = png;

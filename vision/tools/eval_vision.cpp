@@ -39,7 +39,7 @@
 extern "C" {
 #include "common/config.h"
 #include "common/log.h"
-#include "codec.h"
+#include "render/codec.h"
 #include "vgeom.h"
 }
 
@@ -184,7 +184,7 @@ int main(int argc, char **argv)
             cv::Mat rgb;
             cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
             if (!rgb.isContinuous() ||
-                sim_jpeg_encode(rgb.ptr<uint8_t>(), rgb.cols, rgb.rows, jpeg_q, &jpg, &jpg_cap, &jpg_len) != 0) {
+                codec_jpeg_encode(rgb.ptr<uint8_t>(), rgb.cols, rgb.rows, jpeg_q, &jpg, &jpg_cap, &jpg_len) != 0) {
                 log_error("%s: JPEG encoding failed", name);
                 return 1;
             }

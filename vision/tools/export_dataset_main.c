@@ -8,7 +8,7 @@
 
 #include "common/config.h"
 #include "common/log.h"
-#include "dataset.h"
+#include "render/dataset.h"
 
 int main(int argc, char **argv)
 {

@@ -40,7 +40,7 @@
 #include <stdint.h>
 
 #include "common/config.h"
-#include "render.h"
+#include "render/render.h"
 
 #define DATASET_MAX_OBJECTS 48
 

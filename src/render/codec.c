@@ -1,5 +1,5 @@
 /* codec: see codec.h. */
-#include "codec.h"
+#include "render/codec.h"
 
 #include <setjmp.h>
 #include <stdio.h>
@@ -27,7 +27,7 @@ static void jpeg_quiet(j_common_ptr ci, int level)
     (void)level;
 }
 
-int sim_jpeg_encode(const uint8_t *rgb, int w, int h, int quality, uint8_t **buf, size_t *cap,
+int codec_jpeg_encode(const uint8_t *rgb, int w, int h, int quality, uint8_t **buf, size_t *cap,
                     size_t *len)
 {
     struct jpeg_compress_struct ci;
@@ -79,7 +79,7 @@ int sim_jpeg_encode(const uint8_t *rgb, int w, int h, int quality, uint8_t **buf
     return 0;
 }
 
-int sim_jpeg_decode(const uint8_t *buf, size_t len, int w, int h, uint8_t *rgb)
+int codec_jpeg_decode(const uint8_t *buf, size_t len, int w, int h, uint8_t *rgb)
 {
     struct jpeg_decompress_struct ci;
     jerr_t err;
@@ -150,7 +150,7 @@ static void png_warn(png_structp png, png_const_charp msg)
     (void)msg;
 }
 
-int sim_png16_encode(const uint16_t *v, int w, int h, int level, uint8_t **buf, size_t *cap, size_t *len)
+int codec_png16_encode(const uint16_t *v, int w, int h, int level, uint8_t **buf, size_t *cap, size_t *len)
 {
     png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, NULL, png_err, png_warn);
     if (!png)
@@ -197,7 +197,7 @@ static void png_read_mem(png_structp png, png_bytep data, png_size_t n)
     r->off += n;
 }
 
-int sim_png16_decode(const uint8_t *buf, size_t len, int w, int h, uint16_t *v)
+int codec_png16_decode(const uint8_t *buf, size_t len, int w, int h, uint16_t *v)
 {
     png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, NULL, png_err, png_warn);
     if (!png)

@@ -5,7 +5,7 @@
  * functions over its screen bounding box. 1/z, and the texture coordinates divided
  * by z, are affine in screen space, so depth and textures are perspective-correct.
  */
-#include "render.h"
+#include "render/render.h"
 
 #include <math.h>
 #include <stddef.h>

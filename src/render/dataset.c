@@ -1,5 +1,5 @@
 /* dataset: see dataset.h. */
-#include "dataset.h"
+#include "render/dataset.h"
 
 #include <errno.h>
 #include <math.h>

@@ -1,0 +1,18 @@
+# Render: the CPU rasteriser of the overhead RGB-D camera (render.[ch]), the synthetic
+# dataset export (dataset.[ch]) and the CAMERA payload codecs (codec.[ch]: JPEG colour,
+# PNG16 depth), in $(LIB_RENDER). Used by duet-sim (sim/camera.c, --export-dataset)
+# and by vision/ (duet-export-dataset, eval-vision, bench_vision, the vision tests).
+# Depends on src/core and src/common only. Link with $(RENDER_LDLIBS).
+#
+# sim/module.mk is read before this fragment (the Makefile includes fragments in sorted
+# order), so it names build/lib/libduet_render.a literally; vision/ and tools/ use
+# $(LIB_RENDER).
+
+LIB_RENDER    := $(B)/lib/libduet_render.a
+$(LIB_RENDER): $(call objs_of,$(wildcard src/render/*.c))
+RENDER_LDLIBS := -ljpeg -lpng -lz
+
+# Unit tests of the renderer and the dataset: every test/unit/test_render_*.c.
+RENDER_TESTS := $(patsubst test/unit/%.c,$(B)/test/%,$(wildcard test/unit/test_render_*.c))
+$(RENDER_TESTS): $(LIB_RENDER)
+$(RENDER_TESTS): EXTRA_LDLIBS += $(RENDER_LDLIBS)
