@@ -3,7 +3,7 @@
  * measured joint state every physics tick and applies the joint velocities it returns
  * to the hinge motors; the Kortex endpoint calls the command functions.
  *
- * Behaviour emulated (../shared/docs/kortex-protocol.md, "Behaviour worth emulating";
+ * Behaviour emulated (docs/kortex-protocol.md, "Behaviour worth emulating";
  * gen3-lite.md, "Limits"):
  * - a twist (BASE frame) keeps executing until a new command, Stop, a fault, an
  *   e-stop or the connection inactivity stop (arm_fw_stop from the endpoint); new

@@ -15,7 +15,7 @@
 #define STEEL_DENSITY 7850.0 /* kg/m^3, carbon steel */
 
 /* Link masses, kg: approximately the Gen3 Lite URDF inertials (ros_kortex), rounded;
- * unverified here (not in shared/docs). Link 1 shoulder, 2 arm, 3 forearm, 4 lower
+ * unverified here (not in docs/gen3-lite.md). Link 1 shoulder, 2 arm, 3 forearm, 4 lower
  * wrist, 5 upper wrist, 6 upper wrist + 2-finger gripper; about 4.5 kg in all. Only
  * the motors move the links (gravity off on them), so the masses matter for contacts
  * with parts and with the other arm, not for tracking. */

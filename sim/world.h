@@ -4,7 +4,7 @@
  * Frames: "world" is the left-arm base frame (config.h); every pose in and out of this
  * module is in world unless a name says otherwise. Units: m, kg, s, rad.
  *
- * Model (../shared/docs/platform-notes.md, ODE section, for what was measured to work):
+ * Model (docs/platform-notes.md, ODE section, for what was measured to work):
  * - Each arm: 6 rigid links on hinge joints along the classic DH z axes (core/kin.h),
  *   driven by hinge velocity motors (dParamVel + dParamFMax). The links carry the
  *   gravity-compensated behaviour of the real arm (gravity is off on arm links: the

@@ -1,6 +1,6 @@
 /* kin: see kin.h. Classic DH forward kinematics of the Kinova Gen3 Lite.
  *
- * Table (../shared/docs/gen3-lite.md, from Kinova's Gen3 Lite user guide):
+ * Table (docs/gen3-lite.md, from Kinova's Gen3 Lite user guide):
  *   i  alpha   a      d       theta
  *   1  pi/2    0      0.2433  q1
  *   2  pi      0.280  0.030   q2 + pi/2

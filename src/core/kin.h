@@ -1,7 +1,7 @@
 /* kin: Kinova Gen3 Lite kinematics. Pure C99: no allocation, no I/O, no globals.
  *
  * Classic DH (A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha)), table from the Gen3 Lite user
- * guide (see ../shared/docs/gen3-lite.md). All results are in the arm's own base frame
+ * guide (see docs/gen3-lite.md). All results are in the arm's own base frame
  * unless a base transform is passed. Joint angles in rad, lengths in m.
  */
 #ifndef DUET_KIN_H

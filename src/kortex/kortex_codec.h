@@ -1,7 +1,7 @@
 /* kortex_codec: the Kortex wire protocol (TCP framing, Frame and Header bit fields)
  * and encode/decode helpers for the messages duet uses, on plain C structs.
  *
- * Facts from shared/docs/kortex-protocol.md. Every frame on TCP is
+ * Facts from docs/kortex-protocol.md. Every frame on TCP is
  *   8 magic bytes 07 78 45 74 52 6F 4B 07, a big-endian uint32 length, then that many
  *   bytes of a serialized protobuf Frame { Header header = 1; bytes payload = 2; }.
  * The protobuf messages are our own subset (src/kortex/proto/kortex.proto) compiled

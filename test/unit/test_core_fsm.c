@@ -1,8 +1,8 @@
-/* fsm: the upgrade_lock table against an independent oracle, symmetry, the scenarios of
- * the brief (both arms heading for the shared region, both reaching PLACE together, an
- * object vanishing mid-pick, gripper sequencing, a failed grasp), the transition point,
- * and a randomized 10^5-tick run: never two lock holders, never a state with no way
- * forward, and every arm keeps making progress. */
+/* fsm: the upgrade_lock table against an independent oracle, symmetry, the scenarios
+ * of docs/paper.md section 6 (both arms heading for the shared region, both reaching
+ * PLACE together, an object vanishing mid-pick, gripper sequencing, a failed grasp),
+ * the transition point, and a randomized 10^5-tick run: never two lock holders, never
+ * a state with no way forward, and every arm keeps making progress. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
