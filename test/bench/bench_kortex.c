@@ -1,6 +1,7 @@
 /* bench_kortex: latency from an ARM_TWIST_LEFT message published on LCM to its
  * SendTwistCommand frame arriving at a Kortex server (kortex_server + the minimal
- * arm of test/unit/test_kortex_arm.h), through a real duet-kortex process.
+ * arm of test/unit/test_kortex_arm.h), through a real duet-kortex process. It lives
+ * under test/ because it is built on test code (that fake arm and test/harness).
  *
  * Baselines measured in the same run, same machine:
  *   tcp: kortex_client -> kortex_server in this process (codec + loopback TCP only)
