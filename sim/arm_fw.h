@@ -4,7 +4,7 @@
  * to the hinge motors; the Kortex endpoint calls the command functions.
  *
  * Behaviour emulated (docs/kortex-protocol.md, "Behaviour worth emulating";
- * gen3-lite.md, "Limits"):
+ * docs/gen3-lite.md, "Limits"):
  * - a twist (BASE frame) keeps executing until a new command, Stop, a fault, an
  *   e-stop or the connection inactivity stop (arm_fw_stop from the endpoint); new
  *   twists take effect at the arm's ~40 Hz high-level command tick (cmd_period);

@@ -1,5 +1,5 @@
 # duet-kortex: the per-arm Kortex driver process (src/driver), and the Kortex latency
-# benchmark (test/bench/bench_kortex.c: ARM_TWIST published -> frame at the server).
+# benchmark (tools/bench/bench_kortex.c: ARM_TWIST published -> frame at the server).
 BINS += $(B)/bin/duet-kortex
 $(B)/bin/duet-kortex: $(call objs_of,$(wildcard src/driver/*.c)) $(C_LIBS)
 	$(link)
