@@ -1,5 +1,5 @@
 /* imgcodec: decoding CAMERA (image_t) payloads, callable from C (the encoder is
- * duet-sim's, sim/codec.h).
+ * duet-sim's, src/render/codec.h).
  *
  * Encodings (lcmtypes/image_t.lcm): colour COLOR_JPEG (what duet-sim sends; baseline
  * JPEG of RGB), COLOR_RGB8 / COLOR_BGR8 (raw, width*height*3 bytes, row-major);

@@ -4,7 +4,7 @@
 //   duet-eval-vision [--config PATH] [--model PATH] [--limit N] [--jpeg Q] DIR
 //
 // --jpeg Q first passes each colour frame through duet-sim's CAMERA encoder
-// (sim/codec.h) at quality Q and decodes it as duet-detector does: the accuracy the
+// (src/render/codec.h) at quality Q and decodes it as duet-detector does: the accuracy the
 // detector has in the simulated cell. The EVAL line says input=jpegQ then, else png or
 // jpg (the files as they are).
 //

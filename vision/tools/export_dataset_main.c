@@ -1,4 +1,4 @@
-/* duet-export-dataset: writes rendered training/evaluation scenes (sim/dataset.h).
+/* duet-export-dataset: writes rendered training/evaluation scenes (src/render/dataset.h).
  *   duet-export-dataset [--config PATH] [--seed S] N DIR
  * The same export is reachable as `duet-sim --export-dataset N DIR`. */
 #include <stdint.h>
