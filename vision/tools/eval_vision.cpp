@@ -4,7 +4,7 @@
 //   duet-eval-vision [--config PATH] [--model PATH] [--limit N] [--jpeg Q] DIR
 //
 // --jpeg Q first passes each colour frame through duet-sim's CAMERA encoder
-// (sim/codec.h) at quality Q and decodes it as duet-detector does: the accuracy the
+// (src/render/codec.h) at quality Q and decodes it as duet-detector does: the accuracy the
 // detector has in the simulated cell. The EVAL line says input=jpegQ then, else png or
 // jpg (the files as they are).
 //
@@ -39,7 +39,7 @@
 extern "C" {
 #include "common/config.h"
 #include "common/log.h"
-#include "codec.h"
+#include "render/codec.h"
 #include "vgeom.h"
 }
 
@@ -184,7 +184,7 @@ int main(int argc, char **argv)
             cv::Mat rgb;
             cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
             if (!rgb.isContinuous() ||
-                sim_jpeg_encode(rgb.ptr<uint8_t>(), rgb.cols, rgb.rows, jpeg_q, &jpg, &jpg_cap, &jpg_len) != 0) {
+                codec_jpeg_encode(rgb.ptr<uint8_t>(), rgb.cols, rgb.rows, jpeg_q, &jpg, &jpg_cap, &jpg_len) != 0) {
                 log_error("%s: JPEG encoding failed", name);
                 return 1;
             }
