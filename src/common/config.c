@@ -91,9 +91,12 @@ static const cfg_key_t k_schema[] = {
     K_DBL("kortex.connect_timeout_s", kortex.connect_timeout, 0.01, 30.0, "s"),
     K_DBL("kortex.rpc_timeout_s", kortex.rpc_timeout, 0.005, 30.0, "s"),
     K_DBL("kortex.keepalive_s", kortex.keepalive, 0.01, 10.0, "s"),
-    K_DBL("kortex.inactivity_timeout_s", kortex.inactivity_timeout, 0.05, 60.0, "s"),
+    /* Safety-critical (docs/kortex-protocol.md, Session): a frozen driver's arm stops
+     * itself after connection_inactivity_timeout, and the deadman bounds how long a
+     * twist runs without a fresh one: both at most 0.2 s. */
+    K_DBL("kortex.inactivity_timeout_s", kortex.inactivity_timeout, 0.05, 0.2, "s"),
     K_DBL("kortex.session_timeout_s", kortex.session_timeout, 0.1, 3600.0, "s"),
-    K_DBL("kortex.deadman_s", kortex.deadman, 0.01, 1.0, "s"),
+    K_DBL("kortex.deadman_s", kortex.deadman, 0.01, 0.2, "s"),
     K_DBL("kortex.feedback_hz", kortex.feedback_hz, 1.0, 1000.0, "Hz"),
     K_DBL("kortex.feedback_max_age_s", kortex.feedback_max_age, 0.005, 5.0, "s"),
     K_DBL("kortex.reconnect_min_s", kortex.reconnect_min, 0.001, 10.0, "s"),
@@ -562,6 +565,14 @@ int config_load(const char *path, duet_config_t *cfg, char *err, int err_len)
     if (cfg->kortex.reconnect_min > cfg->kortex.reconnect_max) {
         put_err(err, err_len, path, parent_line(&c, "kortex.reconnect_min_s"),
                 "kortex.reconnect_min_s must not exceed kortex.reconnect_max_s");
+        goto done;
+    }
+    /* A healthy driver must never hit the arm's inactivity stop: at least two
+     * KeepAlives fit in it (the loop's wake-up jitter on a loaded host). */
+    if (cfg->kortex.keepalive > cfg->kortex.inactivity_timeout / 2) {
+        put_err(err, err_len, path, parent_line(&c, "kortex.keepalive_s"),
+                "kortex.keepalive_s must be at most half of kortex.inactivity_timeout_s (%g s)",
+                cfg->kortex.inactivity_timeout);
         goto done;
     }
     for (int i = 0; i < 3; i++) {

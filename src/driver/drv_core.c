@@ -36,6 +36,8 @@ struct drv {
     double   fb_t;                   /* s, when the newest good feedback arrived */
     int      fb_in_flight;
     double   next_tick;
+    double   fb_req_t;               /* s, when the refresh in flight was asked for */
+    int      stale_told;             /* a state saying "not fresh" went out since fb_t */
     int64_t  seq;
     char     fb_err[DRV_TEXT_LEN];   /* why the last refresh failed; "" when it worked */
 
@@ -123,6 +125,7 @@ drv_t *drv_create(const drv_params_t *p, char *err, int err_len)
     d->link = KORTEX_LINK_DISCONNECTED;
     d->last_err_log_t = -1e300;
     d->next_tick = -1e300; /* the first step ticks */
+
     return d;
 }
 
@@ -238,7 +241,10 @@ static void publish(drv_t *d, double t, drv_out_t *out)
     s->fault_text = d->fault_text;
     out->publish_state = 1;
     d->st.states_published++;
-    if (!s->fresh) d->st.states_stale++;
+    if (!s->fresh) {
+        d->st.states_stale++;
+        d->stale_told = 1;
+    }
 }
 
 /* ---- Arm errors and the fault latch ------------------------------------------------- */
@@ -555,6 +561,7 @@ drv_reject_t drv_feed_feedback(drv_t *d, double t, const kortex_feedback_t *fb, 
     d->fb = si;
     d->have_fb = 1;
     d->fb_t = t;
+    d->stale_told = 0;
     d->fb_err[0] = '\0';
     d->st.feedback_ok++;
     latch_follow_feedback(d, out);
@@ -569,11 +576,15 @@ static void tick(drv_t *d, double t, drv_out_t *out)
     d->next_tick += d->period_s;
     if (d->next_tick <= t) d->next_tick = t + d->period_s; /* after a stall: no burst */
     /* The answer publishes; when none can come in time (link down, or the previous
-     * refresh still unanswered) publish now so that ARM_STATE keeps its rate. */
+     * refresh still unanswered) publish now so that ARM_STATE keeps its rate. An
+     * answer that is merely late (asked for less than 1.5 periods ago) is waited for:
+     * one state per period, not two. */
     if (connected(d) && !d->fb_in_flight && emit(out, DRV_CMD_FEEDBACK) != NULL) {
         d->fb_in_flight = 1;
+        d->fb_req_t = t;
         return;
     }
+    if (connected(d) && t - d->fb_req_t < 1.5 * d->period_s) return;
     publish(d, t, out);
 }
 
@@ -590,12 +601,18 @@ void drv_step(drv_t *d, double t, drv_out_t *out)
         home_end(d, "no notification of its end; allowing a new Home", DRV_LOG_WARN, out);
     }
     if (t >= d->next_tick) tick(d, t, out);
+    else if (!out->publish_state && d->have_fb && connected(d) && !d->stale_told && !fresh(d, t))
+        publish(d, t, out); /* the feedback just aged out: say so now, not at the next tick */
     finish(d, t, out);
 }
 
 double drv_next_due_s(const drv_t *d, double t)
 {
     double due = d->next_tick - t;
+    /* 1 us after the newest feedback ages out, unless that was told already. */
+    if (d->have_fb && d->link == KORTEX_LINK_CONNECTED && !d->stale_told &&
+        d->fb_t + d->p.feedback_max_age_s + 1e-6 - t < due)
+        due = d->fb_t + d->p.feedback_max_age_s + 1e-6 - t;
     if (d->twist_active && d->twist_deadline - t < due) due = d->twist_deadline - t;
     if (d->home_state != HOME_IDLE && d->home_since + d->p.home_timeout_s - t < due)
         due = d->home_since + d->p.home_timeout_s - t;
