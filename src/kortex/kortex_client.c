@@ -19,6 +19,11 @@
 #include "common/log.h"
 
 #define TX_CAP (64 * 1024)
+/* A session that lasted this long was healthy: the next loss retries after
+ * reconnect_min_s again. A shorter one keeps the backoff growing, so an arm that
+ * accepts logins and then drops every session is not hammered (login, loss, login...).
+ * 2 s: many feedback periods, and longer than reconnect_max_s's default 1 s. */
+#define HEALTHY_SESSION_US 2000000
 
 enum { ST_DOWN, ST_TCP, ST_LOGIN, ST_UP };
 
@@ -47,6 +52,7 @@ struct kortex_client {
     int64_t                   connect_deadline_us;
     int64_t                   last_tx_us;
     int64_t                   last_rx_us;
+    int64_t                   up_since_us;      /* when the current session opened */
     pending_t                 pend[KORTEX_CLIENT_MAX_PENDING];
     kortex_error_t            last_err;
     int                       auth_failed;
@@ -130,8 +136,12 @@ static void go_down(kortex_client_t *c, const char *reason)
     c->session = 0;
     kortex_stream_reset(c->rx);
     if (was_up) {
+        int healthy = now - c->up_since_us >= HEALTHY_SESSION_US;
         c->stats.disconnects++;
-        log_warn("kortex %s: connection lost (%s); reconnecting", c->p.name, reason);
+        if (healthy) c->backoff_us = s_to_us(c->p.reconnect_min_s);
+        if (healthy || strcmp(c->last_reason, reason) != 0) /* a loop of short sessions: once */
+            log_warn("kortex %s: connection lost (%s); reconnecting in %.2f s", c->p.name, reason,
+                     (double)c->backoff_us / 1e6);
         snprintf(c->last_reason, sizeof c->last_reason, "%s", reason);
     } else if (strcmp(c->last_reason, reason) != 0) {
         log_warn("kortex %s: cannot connect to %s:%d (%s); retrying up to every %.2f s",
@@ -226,8 +236,7 @@ static void login_done(void *user, uint32_t uid, int status, const kortex_frame_
         c->st = ST_UP;
         c->session = resp->h.session_id;
         c->auth_failed = 0;
-        c->backoff_us = s_to_us(c->p.reconnect_min_s);
-        c->last_reason[0] = '\0';
+        c->up_since_us = clock_mono_us(); /* the backoff resets once it proves healthy */
         c->stats.connects++;
         log_info("kortex %s: connected to %s:%d, session %u", c->p.name, c->p.host, c->p.port,
                  (unsigned)c->session);
@@ -337,6 +346,15 @@ static void handle_frame(kortex_client_t *c, const kortex_frame_t *f)
             c->last_err = e;
             c->stats.remote_errors++;
             if (pd.done) pd.done(pd.user, pd.uid, KORTEX_E_REMOTE, NULL, &e);
+            /* The arm no longer knows the session (it expired, or the arm restarted
+             * its services) though the TCP connection is open, or it refuses even
+             * KeepAlive: nothing on this session will work again. Start over: a new
+             * connection and a new CreateSession, after the backoff. */
+            if (c->st == ST_UP && (e.sub_code == KORTEX_SUB_INVALID_SESSION || pd.uid == KORTEX_UID_KEEP_ALIVE)) {
+                c->stats.session_losses++;
+                go_down(c, e.sub_code == KORTEX_SUB_INVALID_SESSION ? "session lost: INVALID_SESSION"
+                                                                     : "session lost: KeepAlive refused");
+            }
         } else {
             if (c->st == ST_UP && f->h.session_id != 0) c->session = f->h.session_id;
             if (pd.done) pd.done(pd.user, pd.uid, 0, f, NULL);

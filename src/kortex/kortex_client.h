@@ -4,10 +4,13 @@
  * caller, normally from kortex_credentials_load()), sends KeepAlive when it has sent
  * nothing for keepalive_s, matches responses to requests by message id, times out
  * RPCs, delivers notifications, and reconnects with exponential backoff
- * (reconnect_min_s doubling to reconnect_max_s, reset once a session is up).
+ * (reconnect_min_s doubling to reconnect_max_s, reset once a session has lasted
+ * 2 s: an arm that drops every session at once is retried ever more slowly).
  * The link is declared down when the socket closes, a KeepAlive goes unanswered
- * for rpc_timeout_s, or nothing arrives for 2 rpc_timeout_s + keepalive_s while
- * calls are in flight (a hung arm).
+ * for rpc_timeout_s, nothing arrives for 2 rpc_timeout_s + keepalive_s while
+ * calls are in flight (a hung arm), or the session is lost while the socket stays
+ * open: any answer INVALID_SESSION, or an error answer to KeepAlive. Then the
+ * socket is closed and a new connection logs in again (a new session).
  * It logs one line per link state change (never the password).
  *
  * Nothing blocks: all I/O is non-blocking and driven by kortex_client_poll(), so a
@@ -40,9 +43,13 @@ typedef struct {
     char   password[KORTEX_NAME_LEN]; /* copied; wiped by destroy */
     double connect_timeout_s;  /* TCP connect + login */
     double rpc_timeout_s;      /* default per-call timeout */
-    double keepalive_s;        /* KeepAlive after this long without sending (0.15) */
-    double inactivity_timeout_s; /* sent as connection_inactivity_timeout (ms) */
-    double session_timeout_s;  /* sent as session_inactivity_timeout (ms) */
+    double keepalive_s;        /* KeepAlive after this long without sending (0.15); keep
+                                * it well inside inactivity_timeout_s */
+    double inactivity_timeout_s; /* sent as connection_inactivity_timeout (ms): the arm
+                                * stops what this session started after that much
+                                * silence (docs/kortex-protocol.md, Session) */
+    double session_timeout_s;  /* sent as session_inactivity_timeout (ms): the arm closes
+                                * the session after that much silence */
     double reconnect_min_s;    /* first retry delay; doubles */
     double reconnect_max_s;
 } kortex_client_params_t;
@@ -108,6 +115,7 @@ typedef struct {
     int64_t disconnects;  /* sessions lost */
     int64_t attempts;     /* TCP connect attempts */
     int64_t calls, timeouts, remote_errors, keepalives, notifications, rejected;
+    int64_t session_losses; /* INVALID_SESSION or a refused KeepAlive on an open socket */
 } kortex_client_stats_t;
 void kortex_client_stats(const kortex_client_t *c, kortex_client_stats_t *out);
 

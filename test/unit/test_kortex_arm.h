@@ -7,11 +7,20 @@
  * Joint angles are reported wrapped to [0, 360) deg like the real actuators.
  * A twist keeps executing until Stop, a fault or inactivity, as on the arm.
  * fault = 1 makes motion commands answer DEVICE / ROBOT_IN_FAULT.
+ * Scripted misbehaviour, for the driver's recovery tests:
+ *   session_lost = 1: every Base/BaseCyclic request is answered PROTOCOL_CLIENT /
+ *     INVALID_SESSION while the TCP connection stays open (an arm that dropped the
+ *     session; CreateSession still works, so a client that logs in again loops);
+ *   feedback_error = 1: RefreshFeedback is answered INTERNAL / METHOD_FAILED;
+ *   home_delay_ms > 0: Home's ACTION_END comes that long after Execute, and another
+ *     action's ACTION_END (the "Retract" handle) comes at once, before it.
+ * Every CreateSession's timeouts are recorded (login_conn_timeout_ms, ...).
  */
 #ifndef TEST_KORTEX_ARM_H
 #define TEST_KORTEX_ARM_H
 
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 #include <time.h>
 
@@ -34,6 +43,14 @@ typedef struct {
     int64_t last_twist_us, last_stop_us, last_request_us, inactivity_us;
     int     home_due;         /* notify ACTION_END on the next step */
     kortex_action_handle_t home_handle;
+    /* scripted misbehaviour (see the top) */
+    int     session_lost, feedback_error, home_delay_ms;
+    int64_t home_at_us;       /* when the delayed ACTION_END goes */
+    int     n_session_errors, n_feedback_errors;
+    /* logins */
+    char    user[KORTEX_NAME_LEN], password[KORTEX_NAME_LEN];
+    int     n_logins;
+    uint32_t login_conn_timeout_ms, login_session_timeout_ms;
 } karm_t;
 
 static int64_t karm_now_us(void)
@@ -44,6 +61,17 @@ static int64_t karm_now_us(void)
 }
 
 static void karm_zero(karm_t *a) { memset(a->twist, 0, sizeof a->twist); }
+
+/* session_lost: the answer of an arm that no longer knows the session. */
+static int karm_session_error(karm_t *a, kortex_error_t *err)
+{
+    if (!a->session_lost) return 0;
+    a->n_session_errors++;
+    err->code = KORTEX_ERR_PROTOCOL_CLIENT;
+    err->sub_code = KORTEX_SUB_INVALID_SESSION;
+    strcpy(err->text, "INVALID_SESSION: session expired");
+    return -1;
+}
 
 static int karm_fault_error(karm_t *a, kortex_error_t *err)
 {
@@ -59,6 +87,7 @@ static int karm_twist(void *u, const kortex_server_req_t *r, const kortex_twist_
 {
     karm_t *a = u;
     int i;
+    if (karm_session_error(a, err)) return -1;
     a->n_twist++;
     a->last_twist = *in;
     a->last_twist_us = r->rx_mono_us;
@@ -79,7 +108,7 @@ static int karm_twist(void *u, const kortex_server_req_t *r, const kortex_twist_
 static int karm_stop(void *u, const kortex_server_req_t *r, kortex_error_t *err)
 {
     karm_t *a = u;
-    (void)err;
+    if (karm_session_error(a, err)) return -1;
     a->n_stop++;
     a->last_stop_us = r->rx_mono_us;
     karm_zero(a);
@@ -111,6 +140,7 @@ static int karm_gripper(void *u, const kortex_server_req_t *r, const kortex_grip
 {
     karm_t *a = u;
     (void)r;
+    if (karm_session_error(a, err)) return -1;
     a->n_gripper++;
     a->last_gripper = *in;
     if (karm_fault_error(a, err)) return -1;
@@ -125,6 +155,7 @@ static int karm_set_servo(void *u, const kortex_server_req_t *r, uint32_t mode, 
 {
     karm_t *a = u;
     (void)r;
+    if (karm_session_error(a, err)) return -1;
     if (mode != KORTEX_SERVOING_SINGLE_LEVEL && mode != KORTEX_SERVOING_LOW_LEVEL) {
         err->code = KORTEX_ERR_DEVICE;
         err->sub_code = KORTEX_SUB_INVALID_PARAM;
@@ -180,7 +211,14 @@ static int karm_feedback(void *u, const kortex_server_req_t *r, kortex_feedback_
     karm_t *a = u;
     int i;
     (void)r;
-    (void)err;
+    if (karm_session_error(a, err)) return -1;
+    if (a->feedback_error) {
+        a->n_feedback_errors++;
+        err->code = KORTEX_ERR_INTERNAL;
+        err->sub_code = KORTEX_SUB_METHOD_FAILED;
+        strcpy(err->text, "feedback unavailable");
+        return -1;
+    }
     out->base.active_state = a->fault || a->estop ? KORTEX_ARMSTATE_IN_FAULT : KORTEX_ARMSTATE_SERVOING_READY;
     for (i = 0; i < 6; i++) {
         out->base.tool_pose[i] = (float)a->pose[i];
@@ -219,6 +257,7 @@ static int karm_execute(void *u, const kortex_server_req_t *r, const kortex_acti
 {
     karm_t *a = u;
     (void)r;
+    if (karm_session_error(a, err)) return -1;
     if (karm_fault_error(a, err)) return -1;
     if (in->identifier != 2) {
         err->code = KORTEX_ERR_DEVICE;
@@ -229,7 +268,18 @@ static int karm_execute(void *u, const kortex_server_req_t *r, const kortex_acti
     a->n_home++;
     a->home_due = 1;
     a->home_handle = *in;
+    a->home_at_us = karm_now_us() + (int64_t)a->home_delay_ms * 1000;
     return 0;
+}
+
+static int karm_login(void *u, int conn, const kortex_session_info_t *info)
+{
+    karm_t *a = u;
+    (void)conn;
+    a->n_logins++;
+    a->login_conn_timeout_ms = info->connection_inactivity_timeout_ms;
+    a->login_session_timeout_ms = info->session_inactivity_timeout_ms;
+    return strcmp(info->username, a->user) == 0 && strcmp(info->password, a->password) == 0 ? 0 : -1;
 }
 
 static void karm_inactivity(void *u, int conn, uint16_t session)
@@ -271,8 +321,11 @@ static int karm_start_n(karm_t *a, int port, const char *user, const char *passw
     p.max_conn = max_conn;
     strcpy(p.username, user);
     strcpy(p.password, password);
+    snprintf(a->user, sizeof a->user, "%s", user);
+    snprintf(a->password, sizeof a->password, "%s", password);
     memset(&cb, 0, sizeof cb);
     cb.user = a;
+    cb.on_login = karm_login;
     cb.on_inactivity = karm_inactivity;
     cb.on_session = karm_session;
     cb.on_request = karm_request;
@@ -321,7 +374,13 @@ static void karm_step(karm_t *a, int timeout_ms)
     a->last_step_us = now;
     for (i = 0; i < 6; i++) a->pose[i] += a->twist[i] * dt;
     for (i = 0; i < 6; i++) a->q_deg[i] += (a->twist[3 + i % 3] + 57.3 * a->twist[i % 3]) * dt;
-    if (a->home_due && a->srv) {
+    if (a->home_due == 1 && a->srv && a->home_delay_ms > 0) {
+        kortex_action_handle_t other = a->home_handle;
+        other.identifier = 1; /* "Retract": someone else's action ending */
+        kortex_server_notify_action(a->srv, KORTEX_ACTION_END, &other);
+        a->home_due = 2;
+    }
+    if (a->home_due && a->srv && now >= a->home_at_us) {
         a->home_due = 0;
         a->pose[0] = 0.44; a->pose[1] = 0.19; a->pose[2] = 0.45;
         kortex_server_notify_action(a->srv, KORTEX_ACTION_END, &a->home_handle);

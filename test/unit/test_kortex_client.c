@@ -322,6 +322,136 @@ static void test_hung_arm(void **state)
     karm_stop_server(&a);
 }
 
+/* CreateSession carries the configured timeouts in ms (the arm's own stop of a
+ * frozen client, and the session's end). */
+static void test_session_timeouts_sent(void **state)
+{
+    karm_t a;
+    rec_t r;
+    kortex_client_params_t p;
+    kortex_client_callbacks_t cb;
+    kortex_client_t *c;
+    int port;
+    (void)state;
+    karm_init(&a);
+    memset(&r, 0, sizeof r);
+    port = karm_start(&a, 0, "admin", "admin");
+    kortex_client_params_default(&p);
+    strcpy(p.host, "127.0.0.1");
+    p.port = port;
+    strcpy(p.username, "admin");
+    strcpy(p.password, "admin");
+    p.inactivity_timeout_s = 0.15;
+    p.session_timeout_s = 1.0;
+    memset(&cb, 0, sizeof cb);
+    c = kortex_client_create(&p, &cb);
+    wait_link(&a, c, KORTEX_LINK_CONNECTED, 1000);
+    assert_int_equal(kortex_client_link(c), KORTEX_LINK_CONNECTED);
+    assert_int_equal(a.n_logins, 1);
+    assert_int_equal(a.login_conn_timeout_ms, 150);
+    assert_int_equal(a.login_session_timeout_ms, 1000);
+    kortex_client_destroy(c);
+    karm_stop_server(&a);
+}
+
+/* The session expires on the arm (session_inactivity_timeout) while the TCP connection
+ * stays open; the arm answers INVALID_SESSION; the client logs in again. */
+static void test_session_expiry_relogin(void **state)
+{
+    karm_t a;
+    rec_t r;
+    kortex_client_t *c;
+    kortex_client_stats_t cs;
+    kortex_client_params_t p;
+    kortex_client_callbacks_t cb;
+    uint16_t s1;
+    int port, i;
+    (void)state;
+    karm_init(&a);
+    memset(&r, 0, sizeof r);
+    port = karm_start(&a, 0, "admin", "admin");
+    kortex_client_params_default(&p);
+    strcpy(p.host, "127.0.0.1");
+    p.port = port;
+    strcpy(p.username, "admin");
+    strcpy(p.password, "admin");
+    p.session_timeout_s = 0.2;
+    p.inactivity_timeout_s = 0.1;
+    memset(&cb, 0, sizeof cb);
+    cb.user = &r;
+    cb.on_link = on_link;
+    c = kortex_client_create(&p, &cb);
+    wait_link(&a, c, KORTEX_LINK_CONNECTED, 1000);
+    s1 = kortex_client_session(c);
+    assert_true(s1 != 0);
+    pump(&a, NULL, 350, NULL); /* the client is stalled; the arm ends the session */
+    for (i = 0; i < 500 && !(kortex_client_link(c) == KORTEX_LINK_CONNECTED && kortex_client_session(c) != s1); i++) {
+        karm_step(&a, 1);
+        kortex_client_poll(c, 1);
+    }
+    assert_int_equal(kortex_client_link(c), KORTEX_LINK_CONNECTED);
+    assert_int_not_equal(kortex_client_session(c), s1);
+    kortex_client_stats(c, &cs);
+    assert_int_equal(cs.session_losses, 1);
+    assert_int_equal(cs.connects, 2);
+    assert_int_equal(a.n_logins, 2);
+    r.calls = 0;
+    kortex_client_call(c, KORTEX_UID_STOP, NULL, 0, 0, on_done, &r);
+    pump(&a, c, 500, &r.calls);
+    assert_int_equal(r.status, 0);
+    kortex_client_destroy(c);
+    karm_stop_server(&a);
+}
+
+/* An arm that answers INVALID_SESSION to everything but still accepts logins: the
+ * client logs in again with a growing backoff (not in a tight loop), and is back at
+ * once when the arm is. */
+static void test_session_lost_backoff(void **state)
+{
+    karm_t a;
+    rec_t r;
+    kortex_client_t *c;
+    kortex_client_stats_t cs;
+    int port, logins0;
+    int64_t t0;
+    (void)state;
+    karm_init(&a);
+    memset(&r, 0, sizeof r);
+    port = karm_start(&a, 0, "admin", "admin");
+    c = make_client(port, "admin", &r, 0.5); /* reconnect_max 0.2 s */
+    wait_link(&a, c, KORTEX_LINK_CONNECTED, 1000);
+    a.session_lost = 1;
+    logins0 = a.n_logins;
+    t0 = karm_now_us();
+    while (karm_now_us() - t0 < 1500000) {
+        if (kortex_client_link(c) == KORTEX_LINK_CONNECTED && kortex_client_pending(c) == 0)
+            kortex_client_call(c, KORTEX_UID_REFRESH_FEEDBACK, NULL, 0, 0, NULL, NULL);
+        karm_step(&a, 1);
+        kortex_client_poll(c, 1);
+    }
+    kortex_client_stats(c, &cs);
+    printf("session refused for 1.5 s: %d logins, %lld session losses\n", a.n_logins - logins0,
+           (long long)cs.session_losses);
+    /* 10, 20, 40, 80, 160, then 200 ms apart: about 11; a tight loop would be hundreds. */
+    assert_true(a.n_logins - logins0 >= 4 && a.n_logins - logins0 <= 14);
+    assert_true(cs.session_losses >= 4);
+    assert_true(a.n_session_errors >= 4);
+    a.session_lost = 0;
+    t0 = karm_now_us();
+    while (karm_now_us() - t0 < 1000000 && !(kortex_client_link(c) == KORTEX_LINK_CONNECTED &&
+                                            karm_now_us() - t0 > 300000)) {
+        karm_step(&a, 1);
+        kortex_client_poll(c, 1);
+    }
+    assert_int_equal(kortex_client_link(c), KORTEX_LINK_CONNECTED);
+    r.calls = 0;
+    kortex_client_call(c, KORTEX_UID_REFRESH_FEEDBACK, NULL, 0, 0, on_done, &r);
+    pump(&a, c, 500, &r.calls);
+    assert_int_equal(r.status, 0);
+    kortex_client_destroy(c);
+    karm_stop_server(&a);
+}
+
 /* A raw TCP peer for hostile input. */
 static int raw_connect(int port)
 {
@@ -486,6 +616,9 @@ int main(void)
         cmocka_unit_test(test_keepalive_and_inactivity),
         cmocka_unit_test(test_server_restart_reconnects),
         cmocka_unit_test(test_hung_arm),
+        cmocka_unit_test(test_session_timeouts_sent),
+        cmocka_unit_test(test_session_expiry_relogin),
+        cmocka_unit_test(test_session_lost_backoff),
         cmocka_unit_test(test_hostile_input),
         cmocka_unit_test(test_credentials_file),
     };
