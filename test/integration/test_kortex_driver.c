@@ -3,7 +3,13 @@
  * ARM_STATE rate, link and normalised joints; twist conversion and clamping; the
  * deadman stopping the arm within 150 ms of the last command; gripper; Home;
  * ROBOT_IN_FAULT reported in ARM_STATE; server restart -> reconnect and resume;
- * a wrong password and a world-readable credentials file refused clearly. */
+ * a frozen driver's arm stopping itself within 200 ms; a wrong password and a
+ * world-readable credentials file refused clearly. Recovery (test_recovery): the
+ * CreateSession timeouts, old and future-stamped twists moving nothing, RefreshFeedback
+ * errors (ARM_STATE keeps its rate, stale, heartbeat degraded), a session the arm
+ * drops while keeping the connection (a new login, with backoff), the fault latch
+ * following feedback, Home ending only on its own action's notification, and a
+ * driver frozen past the session timeout logging in again. */
 #define _DEFAULT_SOURCE
 #include <setjmp.h>
 #include <stdarg.h>
@@ -24,6 +30,7 @@
 #include "duet_arm_action_t.h"
 #include "duet_arm_state_t.h"
 #include "duet_gripper_cmd_t.h"
+#include "duet_heartbeat_t.h"
 #include "duet_twist_cmd_t.h"
 #include "harness/harness.h"
 #include "unit/test_kortex_arm.h"
@@ -305,8 +312,8 @@ static void test_driver(void **state)
     }
 
     /* The driver freezes (SIGSTOP) with a twist executing: the arm stops itself
-     * after connection_inactivity_timeout (0.5 s in common.conf), then the driver
-     * resumes on the same session. */
+     * after connection_inactivity_timeout (0.15 s in common.conf: within 200 ms),
+     * then the driver resumes on the same session. */
     {
         int n_inact0 = g_arm.n_inactivity, k;
         int64_t t_stop;
@@ -321,7 +328,7 @@ static void test_driver(void **state)
         assert_int_equal(g_arm.n_inactivity, n_inact0 + 1);
         printf("frozen driver: the arm stopped itself %.0f ms after the freeze\n",
                (double)(g_arm.inactivity_us - t_stop) / 1e3);
-        assert_true(g_arm.inactivity_us - t_stop <= 700000);
+        assert_true(g_arm.inactivity_us - t_stop <= 200000);
         assert_true(g_arm.twist[0] == 0.0);
         harness_signal(drv, SIGCONT);
         assert_true(serve(3000, left_connected_fresh));
@@ -398,11 +405,256 @@ static void test_bad_credentials(void **state)
     lcm_destroy(g_lcm);
 }
 
+/* ---- Recovery ----------------------------------------------------------------- */
+static duet_heartbeat_t g_hb;
+static char g_hb_msg[256];
+static int g_nhb;
+
+static void on_heartbeat(const lcm_recv_buf_t *rb, const char *ch, const duet_heartbeat_t *m, void *u)
+{
+    (void)rb;
+    (void)ch;
+    (void)u;
+    if (strcmp(m->process, "duet-kortex-left") != 0) return;
+    g_hb = *m;
+    snprintf(g_hb_msg, sizeof g_hb_msg, "%s", m->message);
+    g_hb.message = g_hb_msg;
+    g_hb.process = NULL;
+    g_nhb++;
+}
+
+static int hb_degraded(void) { return g_nhb > 0 && g_hb.state == DUET_HEARTBEAT_T_DEGRADED; }
+static int hb_ok(void) { return g_nhb > 0 && g_hb.state == DUET_HEARTBEAT_T_OK; }
+static int left_ok(void) { return left_connected_fresh() && !g_st[0].last.faulted && hb_ok(); }
+
+static void publish_action(int8_t what)
+{
+    duet_arm_action_t act;
+    memset(&act, 0, sizeof act);
+    act.utime = clock_wall_us();
+    act.arm = 0;
+    act.action = what;
+    duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &act);
+}
+
+/* A twist stamped offset_us from now (negative: old). */
+static void publish_twist_stamped(int64_t offset_us, double vx)
+{
+    duet_twist_cmd_t t;
+    memset(&t, 0, sizeof t);
+    t.utime = clock_wall_us() + offset_us;
+    t.arm = 0;
+    t.linear[0] = vx;
+    duet_twist_cmd_t_publish(g_lcm, "ARM_TWIST_LEFT", &t);
+}
+
+/* ARM_STATE messages in ms, and when the first not-fresh one came (us after start, or -1). */
+static int count_states(int ms, int64_t *stale_after_us)
+{
+    int64_t t0 = clock_mono_us();
+    int n0 = g_st[0].n, seen = g_st[0].n;
+    *stale_after_us = -1;
+    while (clock_mono_us() - t0 < (int64_t)ms * 1000) {
+        karm_step(&g_arm, 1);
+        lcm_handle_timeout(g_lcm, 1);
+        if (g_st[0].n != seen) {
+            seen = g_st[0].n;
+            if (*stale_after_us < 0 && !g_st[0].last.fresh) *stale_after_us = clock_mono_us() - t0;
+        }
+    }
+    return g_st[0].n - n0;
+}
+
+static void recovery_old_twists(void)
+{
+    int n0 = g_arm.n_twist;
+    /* Older than the deadman (0.1 s) by its own stamp, and far in the future: refused. */
+    publish_twist_stamped(-150000, 0.05);
+    publish_twist_stamped(+500000, 0.05);
+    serve(300, NULL);
+    assert_int_equal(g_arm.n_twist, n0);
+    assert_true(g_arm.twist[0] == 0.0);
+    /* A fresh one moves the arm, for at most the deadman after its stamp. */
+    {
+        int64_t t_moving;
+        publish_twist_stamped(-60000, 0.05);
+        wait_twist();
+        t_moving = g_arm.last_twist_us;
+        assert_true(g_arm.twist[0] > 0.0);
+        serve(200, NULL);
+        assert_true(g_arm.twist[0] == 0.0);
+        printf("old twist: 0 SendTwistCommand for one 150 ms old; one 60 ms old ran %.0f ms\n",
+               (double)(g_arm.last_stop_us - t_moving) / 1e3);
+        assert_true(g_arm.last_stop_us - t_moving <= 80000);
+    }
+}
+
+static void recovery_feedback_errors(void)
+{
+    int64_t stale_us;
+    int n;
+    g_arm.feedback_error = 1;
+    n = count_states(1000, &stale_us);
+    printf("RefreshFeedback failing: %d ARM_STATE in 1 s, stale after %.0f ms, heartbeat \"%s\"\n", n,
+           (double)stale_us / 1e3, g_hb_msg);
+    assert_true(n >= 45);
+    assert_true(stale_us >= 0 && stale_us <= 150000);
+    assert_false(g_st[0].last.fresh);
+    assert_true(g_arm.n_feedback_errors >= 40);
+    assert_true(hb_degraded());
+    assert_non_null(strstr(g_hb_msg, "RefreshFeedback"));
+    g_arm.feedback_error = 0;
+    assert_true(serve(1500, left_ok));
+}
+
+static void recovery_session_lost(harness_proc_t *drv)
+{
+    int64_t stale_us, t0;
+    int logins0 = g_arm.n_logins, n;
+    g_arm.session_lost = 1;
+    n = count_states(1500, &stale_us);
+    printf("session refused for 1.5 s: %d logins, %d ARM_STATE, heartbeat \"%s\"\n", g_arm.n_logins - logins0,
+           n, g_hb_msg);
+    assert_true(harness_saw_line(drv, "session lost: INVALID_SESSION"));
+    assert_true(g_arm.n_logins - logins0 >= 3);      /* it logs in again */
+    assert_true(g_arm.n_logins - logins0 <= 12);     /* with a growing backoff */
+    assert_true(n >= 60);                            /* ARM_STATE keeps its rate */
+    assert_true(stale_us >= 0 && stale_us <= 150000);
+    assert_true(hb_degraded());
+    g_arm.session_lost = 0;
+    t0 = clock_mono_us();
+    assert_true(serve(2500, left_ok));
+    printf("session accepted again: OK after %.0f ms\n", (double)(clock_mono_us() - t0) / 1e3);
+}
+
+static void recovery_fault_latch(void)
+{
+    int64_t t0;
+    g_arm.fault = 1;
+    publish_twist(0.01, 0.0, 0.0, 0.0, 0.0, 0.0);
+    assert_true(serve(1000, left_faulted));
+    assert_true(serve(1000, hb_degraded));
+    /* The fault goes away on the arm (no ClearFaults from the driver): feedback says
+     * ready, and the driver's latch follows it. */
+    g_arm.fault = 0;
+    t0 = clock_mono_us();
+    assert_true(serve(500, left_not_faulted));
+    printf("fault gone on the arm: ARM_STATE unfaulted after %.0f ms\n", (double)(clock_mono_us() - t0) / 1e3);
+    assert_true(clock_mono_us() - t0 <= 200000);
+    assert_true(serve(1000, left_ok));
+}
+
+static int g_home_target;
+static harness_proc_t *g_drv;
+static int home_done_seen(void) { return harness_saw_line(g_drv, "home: done"); }
+static int home_arrived(void) { return g_arm.n_home >= g_home_target; }
+
+static void recovery_home_own_notification(harness_proc_t *drv)
+{
+    int64_t t0;
+    g_arm.home_delay_ms = 400; /* Retract's end at once, Home's 400 ms later */
+    g_home_target = g_arm.n_home + 1;
+    publish_action(DUET_ARM_ACTION_T_HOME);
+    assert_true(serve(1000, home_arrived));
+    t0 = clock_mono_us();
+    serve(250, NULL);
+    assert_false(harness_saw_line(drv, "home: done"));
+    publish_action(DUET_ARM_ACTION_T_HOME); /* still under way: not executed twice */
+    g_drv = drv;
+    assert_true(serve(1500, home_done_seen));
+    printf("home: done %.0f ms after Execute (another action's end came first)\n",
+           (double)(clock_mono_us() - t0) / 1e3);
+    assert_true(clock_mono_us() - t0 >= 350000 - 250000);
+    assert_true(harness_saw_line(drv, "home: already under way"));
+    assert_int_equal(g_arm.n_home, g_home_target);
+    g_arm.home_delay_ms = 0;
+}
+
+static void recovery_frozen_past_session(harness_proc_t *drv)
+{
+    int n_inact0 = g_arm.n_inactivity, logins0 = g_arm.n_logins, k;
+    int64_t t_stop;
+    for (k = 0; k < 10; k++) {
+        publish_twist(0.02, 0.0, 0.0, 0.0, 0.0, 0.0);
+        serve(10, NULL);
+    }
+    assert_true(g_arm.twist[0] > 0.0);
+    int64_t t_first = 0, sessions_closed0 = 0;
+    harness_signal(drv, SIGSTOP);
+    t_stop = clock_mono_us();
+    {
+        kortex_server_stats_t st;
+        kortex_server_stats(g_arm.srv, &st);
+        sessions_closed0 = st.sessions;
+    }
+    while (clock_mono_us() - t_stop < 1300000) { /* past the 1 s session timeout */
+        karm_step(&g_arm, 5);
+        if (!t_first && g_arm.n_inactivity > n_inact0) {
+            t_first = g_arm.inactivity_us;
+            assert_true(g_arm.twist[0] == 0.0);
+        }
+    }
+    assert_true(t_first > 0);
+    printf("frozen 1.3 s: the arm stopped itself %.0f ms after the freeze\n", (double)(t_first - t_stop) / 1e3);
+    assert_true(t_first - t_stop <= 200000);
+    {
+        kortex_server_stats_t st;
+        kortex_server_stats(g_arm.srv, &st);
+        assert_true(st.sessions < sessions_closed0); /* the arm closed the quiet session */
+    }
+    harness_signal(drv, SIGCONT);
+    assert_true(serve(3000, left_ok));
+    assert_true(g_arm.n_logins > logins0); /* the expired session was replaced */
+}
+
+static void test_recovery(void **state)
+{
+    char conf[512], cred[512];
+    const char *dir = harness_tmpdir();
+    harness_proc_t *drv;
+    int port;
+    (void)state;
+    memset(&g_st[0], 0, sizeof g_st[0]);
+    karm_init(&g_arm);
+    port = karm_start(&g_arm, 0, "admin", "test-password");
+    assert_true(port > 0);
+    snprintf(cred, sizeof cred, "%s/cred-recovery", dir);
+    write_text(cred, "admin:test-password\n", 0600);
+    snprintf(conf, sizeof conf, "%s/recovery.conf", dir);
+    write_config(conf, cred, port, port);
+    g_lcm = bus_open(NULL);
+    assert_non_null(g_lcm);
+    duet_arm_state_t_subscribe(g_lcm, "ARM_STATE_LEFT", on_state, &g_st[0]);
+    duet_heartbeat_t_subscribe(g_lcm, "HEARTBEAT", on_heartbeat, NULL);
+    {
+        const char *argv[] = { harness_bin("duet-kortex"), "--arm", "left", "--config", conf, NULL };
+        drv = harness_spawn(argv, "ready duet-kortex-left", 5000000);
+    }
+    assert_non_null(drv);
+    assert_true(serve(3000, left_ok));
+    /* common.conf: the arm stops 150 ms after silence, the session ends after 1 s. */
+    assert_int_equal(g_arm.login_conn_timeout_ms, 150);
+    assert_int_equal(g_arm.login_session_timeout_ms, 1000);
+
+    recovery_old_twists();
+    recovery_feedback_errors();
+    recovery_session_lost(drv);
+    recovery_fault_latch();
+    recovery_home_own_notification(drv);
+    recovery_frozen_past_session(drv);
+
+    harness_signal(drv, 15);
+    assert_int_equal(harness_wait_exit(drv, 3000000), 0);
+    karm_stop_server(&g_arm);
+    lcm_destroy(g_lcm);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_driver),
         cmocka_unit_test(test_bad_credentials),
+        cmocka_unit_test(test_recovery),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
