@@ -11,6 +11,7 @@
 #include <cmocka.h>
 
 #include <limits.h>
+#include <signal.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -50,11 +51,15 @@ static void on_image(const lcm_recv_buf_t *rb, const char *ch, const duet_image_
     }
 }
 
+static duet_sim_truth_t g_truth; /* scalars of the latest (objects dropped) */
 static void on_truth(const lcm_recv_buf_t *rb, const char *ch, const duet_sim_truth_t *m, void *u)
 {
     (void)rb; (void)ch; (void)u;
     g_ntruth++;
     g_truth_objects = m->num_objects;
+    g_truth = *m;
+    g_truth.num_objects = 0;
+    g_truth.objects = NULL;
 }
 
 static void write_text(const char *path, const char *text, int mode)
@@ -102,12 +107,12 @@ static int serve(int ms, int (*cond)(void))
 
 static int connected(void) { return g_nst > 0 && g_st.link == DUET_ARM_STATE_T_LINK_CONNECTED && g_st.fresh; }
 
-static void publish_twist(double vx, double vy, double vz)
+static void publish_twist_stamped(int64_t offset_us, double vx, double vy, double vz)
 {
     static int64_t seq;
     duet_twist_cmd_t t;
     memset(&t, 0, sizeof t);
-    t.utime = clock_wall_us();
+    t.utime = clock_wall_us() + offset_us;
     t.seq = ++seq;
     t.arm = 0;
     t.linear[0] = vx;
@@ -115,6 +120,8 @@ static void publish_twist(double vx, double vy, double vz)
     t.linear[2] = vz;
     duet_twist_cmd_t_publish(g_lcm, "ARM_TWIST_LEFT", &t);
 }
+
+static void publish_twist(double vx, double vy, double vz) { publish_twist_stamped(0, vx, vy, vz); }
 
 static double g_grip_target;
 static int gripper_there(void) { return fabs(g_st.gripper - g_grip_target) < 0.02; }
@@ -199,6 +206,45 @@ static void test_sim_with_driver(void **state)
     duet_arm_action_t_publish(g_lcm, "ARM_ACTION_LEFT", &a);
     assert_true(serve(15000, at_home));
     assert_false(g_st.faulted);
+
+    /* Twists stamped 150 ms ago (older than the deadman by their own time) at 50 Hz
+     * for 0.5 s: the simulated arm does not move. */
+    {
+        double p0[3] = { g_st.tool_xyz[0], g_st.tool_xyz[1], g_st.tool_xyz[2] };
+        int64_t t_end = clock_mono_us() + 500000;
+        while (clock_mono_us() < t_end) {
+            publish_twist_stamped(-150000, 0, 0.05, 0);
+            serve(20, NULL);
+        }
+        serve(200, NULL);
+        printf("old twists for 0.5 s: tool moved %.5f m\n",
+               hypot(hypot(g_st.tool_xyz[0] - p0[0], g_st.tool_xyz[1] - p0[1]), g_st.tool_xyz[2] - p0[2]));
+        assert_true(hypot(hypot(g_st.tool_xyz[0] - p0[0], g_st.tool_xyz[1] - p0[1]), g_st.tool_xyz[2] - p0[2]) < 0.0005);
+    }
+
+    /* The driver freezes (SIGSTOP) with the arm moving: the simulated firmware stops
+     * it after the session's connection_inactivity_timeout (0.15 s, common.conf). */
+    {
+        int64_t t_end = clock_mono_us() + 300000, t_frozen;
+        while (clock_mono_us() < t_end) {
+            publish_twist(0, -0.03, 0);
+            serve(20, NULL);
+        }
+        assert_true(fabs(g_truth.tool_speed[0]) > 0.02);
+        harness_signal(drv, SIGSTOP);
+        t_frozen = clock_mono_us();
+        serve(600, NULL);
+        printf("frozen driver on duet-sim: halt %.0f ms after the last command, longest unattended run %.0f ms, "
+               "tool speed now %.4f m/s\n", (double)(g_truth.halt_sim_us[0] - g_truth.last_cmd_sim_us[0]) / 1e3,
+               (double)g_truth.max_cmd_gap_us[0] / 1e3, g_truth.tool_speed[0]);
+        assert_true(g_truth.halt_sim_us[0] > g_truth.last_cmd_sim_us[0]);
+        assert_true(g_truth.halt_sim_us[0] - g_truth.last_cmd_sim_us[0] <= 200000);
+        assert_true(g_truth.max_cmd_gap_us[0] <= 200000);
+        assert_true(fabs(g_truth.tool_speed[0]) < 1e-3);
+        harness_signal(drv, SIGCONT);
+        (void)t_frozen;
+        assert_true(serve(3000, connected));
+    }
 
     harness_signal(sim, 15);
     int rc = harness_wait_exit(sim, 5000000);
