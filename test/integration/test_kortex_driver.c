@@ -485,7 +485,7 @@ static void recovery_old_twists(void)
         assert_true(g_arm.twist[0] == 0.0);
         printf("old twist: 0 SendTwistCommand for one 150 ms old; one 60 ms old ran %.0f ms\n",
                (double)(g_arm.last_stop_us - t_moving) / 1e3);
-        assert_true(g_arm.last_stop_us - t_moving <= 80000);
+        assert_true(g_arm.last_stop_us - t_moving <= 90000); /* 40 ms left + loop latency; a fresh one runs 100 */
     }
 }
 
