@@ -557,10 +557,12 @@ drv_reject_t drv_feed_feedback(drv_t *d, double t, const kortex_feedback_t *fb, 
         finish(d, t, out);
         return reject(d, DRV_REJ_NONFINITE);
     }
+    /* Aged from the request: the arm measured it after that, and an answer that sat
+     * in a socket buffer (a driver frozen, then resumed) is as old as the request. */
+    d->fb_t = d->fb_in_flight && d->fb_req_t <= t ? d->fb_req_t : t;
     d->fb_in_flight = 0;
     d->fb = si;
     d->have_fb = 1;
-    d->fb_t = t;
     d->stale_told = 0;
     d->fb_err[0] = '\0';
     d->st.feedback_ok++;

@@ -47,6 +47,7 @@ typedef struct {
     drv_t               *core;
     kortex_action_list_t actions;      /* decode buffer for ReadAllActions (large) */
     int                  closing;      /* destroying the client: completions are ignored */
+    int64_t              last_fb_utime; /* feedback_utime last published, wall us */
 } shell_t;
 
 static double now_s(void) { return (double)clock_mono_us() * 1e-6; }
@@ -162,6 +163,10 @@ static void carry_out(shell_t *sh, const drv_out_t *out)
         duet_arm_state_t s = out->state;
         s.utime = clock_wall_us();
         s.feedback_utime = out->feedback_age_s < 0 ? 0 : s.utime - (int64_t)(out->feedback_age_s * 1e6);
+        /* The same feedback published twice must not read a microsecond older the second
+         * time (wall and monotonic clocks read apart): receivers reject time going back. */
+        if (s.feedback_utime != 0 && s.feedback_utime < sh->last_fb_utime) s.feedback_utime = sh->last_fb_utime;
+        sh->last_fb_utime = s.feedback_utime;
         duet_arm_state_t_publish(sh->lcm, bus_ch_arm_state(sh->arm), &s);
     }
     bus_heartbeat_set(&sh->hb, out->hb_state, "%s", out->hb_text);

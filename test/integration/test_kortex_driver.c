@@ -42,6 +42,7 @@ typedef struct {
     duet_arm_state_t last;     /* scalars only are kept (fault_text copied) */
     char fault_text[256];
     int64_t first_us, last_us;
+    int backwards;             /* seq or feedback_utime went back (receivers reject those) */
 } states_t;
 
 static states_t g_st[2];
@@ -53,6 +54,7 @@ static void on_state(const lcm_recv_buf_t *rb, const char *ch, const duet_arm_st
     states_t *s = u;
     (void)rb;
     (void)ch;
+    if (s->n > 0 && (m->seq <= s->last.seq || m->feedback_utime < s->last.feedback_utime)) s->backwards++;
     s->last = *m;
     snprintf(s->fault_text, sizeof s->fault_text, "%s", m->fault_text);
     s->last.fault_text = s->fault_text;
@@ -570,6 +572,9 @@ static void recovery_home_own_notification(harness_proc_t *drv)
     g_arm.home_delay_ms = 0;
 }
 
+static int g_logins0;
+static int relogged_ok(void) { return g_arm.n_logins > g_logins0 && left_ok(); }
+
 static void recovery_frozen_past_session(harness_proc_t *drv)
 {
     int n_inact0 = g_arm.n_inactivity, logins0 = g_arm.n_logins, k;
@@ -603,8 +608,8 @@ static void recovery_frozen_past_session(harness_proc_t *drv)
         assert_true(st.sessions < sessions_closed0); /* the arm closed the quiet session */
     }
     harness_signal(drv, SIGCONT);
-    assert_true(serve(3000, left_ok));
-    assert_true(g_arm.n_logins > logins0); /* the expired session was replaced */
+    g_logins0 = logins0;
+    assert_true(serve(3000, relogged_ok)); /* the expired session was replaced */
 }
 
 static void test_recovery(void **state)
@@ -642,6 +647,7 @@ static void test_recovery(void **state)
     recovery_fault_latch();
     recovery_home_own_notification(drv);
     recovery_frozen_past_session(drv);
+    assert_int_equal(g_st[0].backwards, 0); /* seq and feedback time only go forward */
 
     harness_signal(drv, 15);
     assert_int_equal(harness_wait_exit(drv, 3000000), 0);

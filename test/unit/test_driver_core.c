@@ -559,6 +559,26 @@ static void test_stale_told_promptly(void **state)
     drv_destroy(d);
 }
 
+/* Feedback is aged from its request: an answer read 0.5 s after it was asked for
+ * (the driver was frozen) is stale, not fresh. */
+static void test_feedback_aged_from_request(void **state)
+{
+    drv_t *d = make_up();
+    drv_out_t o, ask;
+    (void)state;
+    drv_step(d, 0.0, &ask);
+    answer_feedback(d, 0.5, &ask, 1, &o);
+    assert_true(o.publish_state);
+    assert_false(o.state.fresh);
+    assert_true(fabs(o.feedback_age_s - 0.5) < 1e-9);
+    assert_int_equal(o.hb_state, DRV_HB_DEGRADED);
+    drv_step(d, 0.52, &ask);
+    answer_feedback(d, 0.521, &ask, 1, &o);
+    assert_true(o.state.fresh);
+    assert_true(fabs(o.feedback_age_s - 0.001) < 1e-9);
+    drv_destroy(d);
+}
+
 static void test_stop_and_estop(void **state)
 {
     drv_t *d = make_up();
@@ -657,6 +677,7 @@ int main(void)
         cmocka_unit_test(test_home_failures),
         cmocka_unit_test(test_state_rate_when_feedback_fails),
         cmocka_unit_test(test_stale_told_promptly),
+        cmocka_unit_test(test_feedback_aged_from_request),
         cmocka_unit_test(test_stop_and_estop),
         cmocka_unit_test(test_config_bounds),
     };
