@@ -375,7 +375,8 @@ static void test_session_expiry_relogin(void **state)
     p.port = port;
     strcpy(p.username, "admin");
     strcpy(p.password, "admin");
-    p.session_timeout_s = 0.2;
+    /* The shortest session timeout the firmware honours (kortex_server.h clamps to 1 s). */
+    p.session_timeout_s = 1.0;
     p.inactivity_timeout_s = 0.1;
     memset(&cb, 0, sizeof cb);
     cb.user = &r;
@@ -384,7 +385,7 @@ static void test_session_expiry_relogin(void **state)
     wait_link(&a, c, KORTEX_LINK_CONNECTED, 1000);
     s1 = kortex_client_session(c);
     assert_true(s1 != 0);
-    pump(&a, NULL, 350, NULL); /* the client is stalled; the arm ends the session */
+    pump(&a, NULL, 1300, NULL); /* the client is stalled; the arm ends the session */
     for (i = 0; i < 500 && !(kortex_client_link(c) == KORTEX_LINK_CONNECTED && kortex_client_session(c) != s1); i++) {
         karm_step(&a, 1);
         kortex_client_poll(c, 1);
