@@ -90,9 +90,10 @@ LIB_CORE    := $(B)/lib/libduet_core.a
 LIB_COMMON  := $(B)/lib/libduet_common.a
 $(LIB_CORE):   $(call objs_of,$(wildcard src/core/*.c))
 LIB_KORTEX  := $(B)/lib/libduet_kortex.a
+LIB_PLAN    := $(B)/lib/libduet_plan.a
 $(LIB_COMMON): $(call objs_of,$(wildcard src/common/*.c))
 $(LIB_KORTEX): $(call objs_of,$(wildcard src/kortex/*.c))
-C_LIBS      := $(LIB_CORE) $(LIB_KORTEX) $(LIB_COMMON) $(LIB_LCMTYPES)
+C_LIBS      := $(LIB_CORE) $(LIB_PLAN) $(LIB_KORTEX) $(LIB_COMMON) $(LIB_LCMTYPES)
 
 # Link: objects, then every static library in one group (order-free), then system libs.
 define link

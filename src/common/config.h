@@ -138,7 +138,7 @@ typedef struct {
         double finger_clearance;   /* m, finger-neighbour distance that counts as clear */
     } control;
 
-    /* Safety layer of duet-control (src/core/safety.h). */
+    /* Safety layer of duet-control (src/plan/safety.h). */
     struct {
         double link_clearance;     /* m, C */
         double reaction_time;      /* s, T_r */

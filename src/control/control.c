@@ -8,13 +8,13 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "core/alloc.h"
+#include "plan/alloc.h"
 #include "core/armdist.h"
-#include "core/fsm.h"
-#include "core/iapf.h"
+#include "plan/fsm.h"
+#include "plan/iapf.h"
 #include "core/kin.h"
-#include "core/pd.h"
-#include "core/safety.h"
+#include "plan/pd.h"
+#include "plan/safety.h"
 
 typedef struct {
     int     have;            /* a state was accepted */

@@ -21,7 +21,7 @@
 #include "control/control.h"
 #include "core/armdist.h"
 #include "core/kin.h"
-#include "core/safety.h"
+#include "plan/safety.h"
 #ifdef CYCLE_USE_FW
 #include "arm_fw.h"
 #endif

@@ -15,7 +15,7 @@
 #include "control/control.h"
 #include "core/armdist.h"
 #include "core/kin.h"
-#include "core/safety.h"
+#include "plan/safety.h"
 
 #define NTICKS 100000
 

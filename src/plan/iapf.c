@@ -1,5 +1,5 @@
 /* iapf: see iapf.h. Force laws of paper.md section 3 (paper Eq. 12-17). */
-#include "core/iapf.h"
+#include "plan/iapf.h"
 
 #include <math.h>
 

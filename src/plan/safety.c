@@ -1,5 +1,5 @@
 /* safety: see safety.h. */
-#include "core/safety.h"
+#include "plan/safety.h"
 
 #include <math.h>
 

@@ -12,7 +12,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "core/fsm.h"
+#include "plan/fsm.h"
 
 static uint64_t rng = 0xD1B54A32D192ED03ull;
 static double urand(double lo, double hi)

@@ -18,7 +18,7 @@
 #ifndef DUET_FSM_H
 #define DUET_FSM_H
 
-#include "core/iapf.h"
+#include "plan/iapf.h"
 #include "core/math3d.h"
 
 typedef enum {

@@ -1,5 +1,5 @@
 /* pd: see pd.h. */
-#include "core/pd.h"
+#include "plan/pd.h"
 
 #include <math.h>
 

@@ -10,7 +10,7 @@
 
 #include "common/config.h"
 #include "core/kin.h"
-#include "core/safety.h"
+#include "plan/safety.h"
 
 static const double q_ok[6] = { 0.0, 0.2347, 2.1408, -1.5708, -1.2355, 0.3 };
 

@@ -1,5 +1,5 @@
 /* fsm: see fsm.h. */
-#include "core/fsm.h"
+#include "plan/fsm.h"
 
 #include <math.h>
 

@@ -1,5 +1,5 @@
 /* alloc: see alloc.h. */
-#include "core/alloc.h"
+#include "plan/alloc.h"
 
 #include <math.h>
 #include <stddef.h>

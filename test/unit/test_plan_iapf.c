@@ -12,7 +12,7 @@
 #include <string.h>
 
 #include "common/config.h"
-#include "core/iapf.h"
+#include "plan/iapf.h"
 
 static uint64_t rng = 0x9E3779B97F4A7C15ull;
 static double urand(double lo, double hi)

@@ -11,7 +11,7 @@
 #include <string.h>
 
 #include "common/config.h"
-#include "core/alloc.h"
+#include "plan/alloc.h"
 
 #define BOLT 0
 #define NUT 1

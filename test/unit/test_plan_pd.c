@@ -11,7 +11,7 @@
 
 #include "common/config.h"
 #include "core/kin.h"
-#include "core/pd.h"
+#include "plan/pd.h"
 
 static uint64_t rng = 0x243F6A8885A308D3ull;
 static double urand(double lo, double hi)
