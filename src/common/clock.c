@@ -27,9 +27,12 @@ int clock_sleep_until_us(int64_t t_us)
 
 void clock_rate_init(clock_rate_t *r, double hz)
 {
-    r->period_us = (hz > 0.0) ? (int64_t)(1e6 / hz + 0.5) : 1000000;
-    if (r->period_us < 1)
-        r->period_us = 1;
+    clock_rate_init_us(r, (hz > 0.0) ? (int64_t)(1e6 / hz + 0.5) : 1000000);
+}
+
+void clock_rate_init_us(clock_rate_t *r, int64_t period_us)
+{
+    r->period_us = period_us < 1 ? 1 : period_us;
     r->next_us = clock_mono_us() + r->period_us;
     r->overruns = 0;
 }

@@ -19,6 +19,8 @@ typedef struct {
 } clock_rate_t;
 
 void    clock_rate_init(clock_rate_t *r, double hz);
+/* The same with the period itself (us, >= 1), for a loop whose period is owned elsewhere. */
+void    clock_rate_init_us(clock_rate_t *r, int64_t period_us);
 /* Microseconds until the next deadline (<= 0: due now). */
 int64_t clock_rate_remaining_us(const clock_rate_t *r);
 /* Marks the tick done and advances the deadline. */

@@ -116,15 +116,15 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
     c->fp.grasp_tol = cfg->control.grasp_tol;
     c->fp.drop_tol = cfg->control.drop_tol;
     c->fp.yaw_tol = cfg->control.yaw_tol;
-    c->fp.dwell_ticks = ticks_of(cfg->control.dwell, rate);
+    c->fp.dwell = cfg->control.dwell;
     c->fp.approach_height = cfg->control.approach_height;
     c->fp.grasp_band = cfg->control.grasp_band;
     c->fp.lift_height = cfg->control.lift_height;
     c->fp.gripper_open_tol = cfg->control.gripper_open_tol;
     c->fp.gripper_empty = cfg->control.gripper_empty;
-    c->fp.gripper_settle_ticks = ticks_of(cfg->control.gripper_settle, rate);
-    c->fp.gripper_max_ticks = ticks_of(cfg->control.gripper_max, rate);
-    c->fp.pick_timeout_ticks = ticks_of(cfg->control.pick_timeout, rate);
+    c->fp.gripper_settle = cfg->control.gripper_settle;
+    c->fp.gripper_max = cfg->control.gripper_max;
+    c->fp.pick_timeout = cfg->control.pick_timeout;
     c->fp.transition_reach = cfg->control.transition_reach;
     c->fp.transition_clearance = cfg->control.transition_clearance;
 
@@ -434,7 +434,7 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
             f->pregrasp = pos < 0.0 ? 0.0 : (pos > 0.8 ? 0.8 : pos);
         }
     }
-    fsm_step(&c->fp, c->fsm, fin);
+    fsm_step(&c->fp, c->fsm, fin, dt);
     for (int i = 0; i < 2; i++) {
         fsm_arm_t *a = &c->fsm[i];
         switch (a->event) {

@@ -72,12 +72,17 @@ control_reject_t control_feed_arm_state(control_t *c, int arm, const duet_arm_st
 control_reject_t control_feed_detections(control_t *c, const duet_detection_list_t *m,
                                          int64_t t_us);
 
-/* One tick at monotonic time t_us; utime is the wall clock stamped on the outputs. */
+/* One tick at monotonic time t_us; utime is the wall clock stamped on the outputs. Each
+ * tick advances the planner's time by one period (control_period_us), whatever t_us
+ * says: the shell calls it once per period. */
 void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out);
 
 const control_stats_t *control_stats(const control_t *c);
 const char *control_reject_name(control_reject_t r);
-/* The loop period (us) from config. */
+/* The loop period (us): 1e6 / control.rate_hz, rounded. control.c owns it: the shell's
+ * fixed-rate loop (main.c), --replay of an lcm-logger log and the benchmarks all tick
+ * at this period, and every duration the planner times (FSM dwell, gripper and pick
+ * timeouts, the gripper refresh) is counted in ticks of exactly this length. */
 int64_t control_period_us(const control_t *c);
 
 #endif

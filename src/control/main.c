@@ -394,8 +394,10 @@ int main(int argc, char **argv)
              cfg.control.alloc_mode == CONFIG_ALLOC_NEAREST ? "nearest" : "class", cfg_path);
     proc_ready("duet-control");
 
+    /* The period is the planner's (control_period_us): live runs tick exactly as the
+     * planner counts time, and as --replay of an lcm-logger log paces itself. */
     clock_rate_t rate;
-    clock_rate_init(&rate, cfg.control.rate_hz);
+    clock_rate_init_us(&rate, control_period_us(ctl));
     static control_out_t out;
     int8_t prev_state[2] = { -1, -1 }, prev_safety[2] = { -1, -1 };
     int64_t overruns_logged = 0;

@@ -3,22 +3,28 @@
 
 #include <math.h>
 
+/* A gripper reading (0 open .. 1 closed) that changes by less than this in one tick:
+ * the fingers have stopped, on the part or fully closed. */
+#define FSM_GRIP_STILL 0.002
+/* m: in PICK_LOCK the tool travels at approach height, never more than this below it. */
+#define FSM_APPROACH_FLOOR 0.01
+
 void fsm_defaults(fsm_params_t *p)
 {
     p->reach_tol = 0.015;       /* the published code used 0.125 m with a fine approach below */
     p->grasp_tol = 0.003;
     p->drop_tol = 0.03;         /* a bin forgives more than a grasp */
     p->yaw_tol = 0.10;          /* rad, ~6 deg: a 20 mm bolt still fits the fingers */
-    p->dwell_ticks = 5;
+    p->dwell = 0.05;            /* s */
     p->approach_height = 0.095; /* paper.md section 3: 0.09-0.10 m above the pick */
     p->grasp_band = 0.002;
     p->lift_height = 0.15;      /* paper.md section 3: lift until clear, about 0.15 m */
     p->lift_tol = 0.01;
     p->gripper_open_tol = 0.1;
     p->gripper_empty = 0.95;
-    p->gripper_settle_ticks = 50;  /* 0.5 s at 100 Hz */
-    p->gripper_max_ticks = 200;    /* 2 s at 100 Hz */
-    p->pick_timeout_ticks = 3000;  /* 30 s at 100 Hz */
+    p->gripper_settle = 0.5;    /* s */
+    p->gripper_max = 2.0;       /* s */
+    p->pick_timeout = 30.0;     /* s */
     p->k_z = 2.0;
     p->v_lift = 0.05;
     p->transition_reach = 0.30;
@@ -31,7 +37,8 @@ void fsm_init(fsm_arm_t arms[2])
         fsm_arm_t *a = &arms[i];
         a->state = FSM_IDLE;
         a->phase = FSM_GRIP_OPEN;
-        a->dwell = a->timer = a->pick_ticks = a->grasped = 0;
+        a->dwell = a->timer = a->pick_time = 0.0;
+        a->grasped = 0;
         a->object_id = -1;
         a->target = a->goal = a->task_goal = v3(0.0, 0.0, 0.0);
         a->target_yaw = a->goal_yaw = 0.0;
@@ -99,15 +106,30 @@ v3_t fsm_transition_point(const fsm_params_t *p, v3_t home, v3_t goal, v3_t base
 static void set_state(fsm_arm_t *a, fsm_state_t s)
 {
     a->state = s;
-    a->timer = 0;
-    a->dwell = 0;
+    a->timer = 0.0;
+    a->dwell = 0.0;
     a->phase = FSM_GRIP_OPEN;
 }
 
-static int dwell(fsm_arm_t *a, int inside, int need)
+/* Time t (s, counted in ticks of dt) has reached duration d at the tick nearest to it
+ * (t is at least one tick wherever it is tested). */
+static int reached(double t, double d, double dt) { return t + 0.5 * dt > d; }
+
+/* t has gone on longer than d: at least one tick past reached(). */
+static int exceeded(double t, double d, double dt) { return t - 0.5 * dt > d; }
+
+/* Inside a tolerance for `need` seconds in a row (at least this tick). */
+static int dwell(fsm_arm_t *a, int inside, double need, double dt)
 {
-    a->dwell = inside ? a->dwell + 1 : 0;
-    return a->dwell >= (need > 0 ? need : 1);
+    a->dwell = inside ? a->dwell + dt : 0.0;
+    return inside && reached(a->dwell, need, dt);
+}
+
+/* Leaves the current grip phase for the next one: its timer starts again. */
+static void next_phase(fsm_arm_t *a, fsm_grip_phase_t ph)
+{
+    a->phase = ph;
+    a->timer = a->dwell = 0.0;
 }
 
 static v3_t approach_point(const fsm_params_t *p, v3_t target)
@@ -133,11 +155,84 @@ static v3_t task_goal_of(const fsm_params_t *p, const fsm_arm_t *a, const fsm_ar
     }
 }
 
+/* PICK and PICK_LOCK: follow the tracked object; with the lock, dwell at the approach
+ * point (aligned in yaw) to begin GRIP, or give up after pick_timeout. */
+static void progress_pick(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in, int target_ok,
+                          double dt)
+{
+    if (!target_ok) {
+        set_state(a, FSM_DONE);
+        a->event = FSM_EV_ABORTED;
+        return;
+    }
+    a->target = in->target;   /* follow the tracked object until GRIP */
+    a->target_yaw = in->target_yaw;
+    a->pregrasp = isfinite(in->pregrasp) && in->pregrasp > 0.0 && in->pregrasp < 1.0
+                      ? in->pregrasp : 0.0;
+    if (a->state != FSM_PICK_LOCK)
+        return;
+    a->pick_time += dt;
+    double e = v3_dist(in->tool, approach_point(p, a->target));
+    double ey = fabs(ang_wrap(in->tool_yaw - a->target_yaw));
+    if (dwell(a, e < p->reach_tol && ey < p->yaw_tol, p->dwell, dt)) {
+        set_state(a, FSM_GRIP);
+        a->event = FSM_EV_GRIP_BEGIN;
+    } else if (exceeded(a->pick_time, p->pick_timeout, dt)) {
+        set_state(a, FSM_DONE);
+        a->event = FSM_EV_ABORTED;
+    }
+}
+
+/* GRIP: open to the pre-grasp width, descend, close until the fingers stop, lift. */
+static void progress_grip(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in, double dt)
+{
+    switch (a->phase) {
+    case FSM_GRIP_OPEN:
+        /* Open to the pre-grasp width (not wider: neighbours), then descend. */
+        if ((reached(a->timer, p->gripper_settle, dt) &&
+             fabs(in->gripper - a->pregrasp) <= p->gripper_open_tol) ||
+            reached(a->timer, p->gripper_max, dt))
+            next_phase(a, FSM_GRIP_DESCEND);
+        break;
+    case FSM_GRIP_DESCEND:
+        a->pick_time += dt;
+        if (dwell(a, v3_dist(in->tool, a->target) < p->grasp_tol, p->dwell, dt)) {
+            next_phase(a, FSM_GRIP_CLOSE);
+            a->grip_prev = in->gripper;
+        } else if (exceeded(a->pick_time, p->pick_timeout, dt)) {
+            /* Could not get down to it: lift away empty. */
+            next_phase(a, FSM_GRIP_LIFT);
+            a->grasped = 0;
+            a->event = FSM_EV_GRASP_FAILED;
+        }
+        break;
+    case FSM_GRIP_CLOSE: {
+        /* Decide once the fingers have stopped (on the part or fully closed), or at
+         * the latest after gripper_max. */
+        int still = fabs(in->gripper - a->grip_prev) < FSM_GRIP_STILL;
+        a->grip_prev = in->gripper;
+        if (reached(a->timer, p->gripper_max, dt) ||
+            (reached(a->timer, p->gripper_settle, dt) && dwell(a, still, p->dwell, dt))) {
+            a->grasped = in->gripper < p->gripper_empty;
+            a->event = a->grasped ? FSM_EV_GRASPED : FSM_EV_GRASP_FAILED;
+            next_phase(a, FSM_GRIP_LIFT);
+        }
+        break;
+    }
+    case FSM_GRIP_LIFT:
+    default:
+        if (in->tool.z >= a->target.z + p->lift_height - p->lift_tol ||
+            reached(a->timer, p->pick_timeout, dt))
+            set_state(a, a->grasped ? FSM_PLACE : FSM_DONE);
+        break;
+    }
+}
+
 /* Progress of one arm (no lock decisions here). */
-static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in)
+static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in, double dt)
 {
     a->event = FSM_EV_NONE;
-    a->timer++;
+    a->timer += dt;
     int target_ok = in->target_valid && v3_isfinite(in->target) && in->object_id == a->object_id;
     switch (a->state) {
     case FSM_IDLE:
@@ -152,85 +247,20 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
         break;
     case FSM_PICK:
     case FSM_PICK_LOCK:
-        if (!target_ok) {
-            set_state(a, FSM_DONE);
-            a->event = FSM_EV_ABORTED;
-            break;
-        }
-        a->target = in->target;   /* follow the tracked object until GRIP */
-        a->target_yaw = in->target_yaw;
-        a->pregrasp = isfinite(in->pregrasp) && in->pregrasp > 0.0 && in->pregrasp < 1.0
-                          ? in->pregrasp : 0.0;
-        if (a->state == FSM_PICK_LOCK) {
-            a->pick_ticks++;
-            double e = v3_dist(in->tool, approach_point(p, a->target));
-            double ey = fabs(ang_wrap(in->tool_yaw - a->target_yaw));
-            if (dwell(a, e < p->reach_tol && ey < p->yaw_tol, p->dwell_ticks)) {
-                set_state(a, FSM_GRIP);
-                a->event = FSM_EV_GRIP_BEGIN;
-            } else if (a->pick_ticks > p->pick_timeout_ticks) {
-                set_state(a, FSM_DONE);
-                a->event = FSM_EV_ABORTED;
-            }
-        }
+        progress_pick(p, a, in, target_ok, dt);
         break;
     case FSM_GRIP:
-        switch (a->phase) {
-        case FSM_GRIP_OPEN:
-            /* Open to the pre-grasp width (not wider: neighbours), then descend. */
-            if ((a->timer >= p->gripper_settle_ticks &&
-                 fabs(in->gripper - a->pregrasp) <= p->gripper_open_tol) ||
-                a->timer >= p->gripper_max_ticks) {
-                a->phase = FSM_GRIP_DESCEND;
-                a->timer = a->dwell = 0;
-            }
-            break;
-        case FSM_GRIP_DESCEND:
-            a->pick_ticks++;
-            if (dwell(a, v3_dist(in->tool, a->target) < p->grasp_tol, p->dwell_ticks)) {
-                a->phase = FSM_GRIP_CLOSE;
-                a->timer = a->dwell = 0;
-                a->grip_prev = in->gripper;
-            } else if (a->pick_ticks > p->pick_timeout_ticks) {
-                /* Could not get down to it: lift away empty. */
-                a->phase = FSM_GRIP_LIFT;
-                a->timer = a->dwell = 0;
-                a->grasped = 0;
-                a->event = FSM_EV_GRASP_FAILED;
-            }
-            break;
-        case FSM_GRIP_CLOSE: {
-            /* Decide once the fingers have stopped (on the part or fully closed), or at
-             * the latest after gripper_max_ticks. */
-            int still = fabs(in->gripper - a->grip_prev) < 0.002;
-            a->grip_prev = in->gripper;
-            if (a->timer >= p->gripper_max_ticks ||
-                (a->timer >= p->gripper_settle_ticks && dwell(a, still, p->dwell_ticks))) {
-                a->grasped = in->gripper < p->gripper_empty;
-                a->event = a->grasped ? FSM_EV_GRASPED : FSM_EV_GRASP_FAILED;
-                a->phase = FSM_GRIP_LIFT;
-                a->timer = a->dwell = 0;
-            }
-            break;
-        }
-        case FSM_GRIP_LIFT:
-        default:
-            if (in->tool.z >= a->target.z + p->lift_height - p->lift_tol ||
-                a->timer >= p->pick_timeout_ticks) {
-                set_state(a, a->grasped ? FSM_PLACE : FSM_DONE);
-            }
-            break;
-        }
+        progress_grip(p, a, in, dt);
         break;
     case FSM_PLACE:
         break; /* waits for the lock */
     case FSM_PLACE_LOCK:
-        if (dwell(a, v3_dist(in->tool, in->drop) < p->drop_tol, p->dwell_ticks))
+        if (dwell(a, v3_dist(in->tool, in->drop) < p->drop_tol, p->dwell, dt))
             set_state(a, FSM_UNGRIP);
         break;
     case FSM_UNGRIP:
-        if ((a->timer >= p->gripper_settle_ticks && in->gripper <= p->gripper_open_tol) ||
-            a->timer >= p->gripper_max_ticks) {
+        if ((reached(a->timer, p->gripper_settle, dt) && in->gripper <= p->gripper_open_tol) ||
+            reached(a->timer, p->gripper_max, dt)) {
             a->event = FSM_EV_PLACED;
             a->grasped = 0;
             set_state(a, FSM_DONE);
@@ -244,7 +274,7 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
         break;
     }
     if (a->state == FSM_IDLE || a->state == FSM_DONE)
-        a->pick_ticks = 0;
+        a->pick_time = 0.0;
 }
 
 static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
@@ -276,7 +306,7 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
         a->uses_vision = 1;
         a->gripper_cmd = a->pregrasp;
         a->zcon.kind = IAPF_Z_FLOOR; /* travel at approach height, never below it */
-        a->zcon.z_lo = a->goal.z - 0.01;
+        a->zcon.z_lo = a->goal.z - FSM_APPROACH_FLOOR;
         break;
     case FSM_GRIP:
         switch (a->phase) {
@@ -316,10 +346,10 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
     }
 }
 
-void fsm_step(const fsm_params_t *p, fsm_arm_t arms[2], const fsm_arm_in_t in[2])
+void fsm_step(const fsm_params_t *p, fsm_arm_t arms[2], const fsm_arm_in_t in[2], double dt)
 {
     for (int i = 0; i < 2; i++)
-        progress(p, &arms[i], &in[i]);
+        progress(p, &arms[i], &in[i], dt);
     fsm_state_t st[2] = { arms[0].state, arms[1].state };
     double dist[2];
     for (int i = 0; i < 2; i++)
@@ -329,7 +359,7 @@ void fsm_step(const fsm_params_t *p, fsm_arm_t arms[2], const fsm_arm_in_t in[2]
         fsm_arm_t *a = &arms[up];
         set_state(a, a->state == FSM_PICK ? FSM_PICK_LOCK : FSM_PLACE_LOCK);
         if (a->state == FSM_PICK_LOCK)
-            a->pick_ticks = 0;
+            a->pick_time = 0.0;
     }
     /* Task goals first (the waiting arm's transition point needs the other's). */
     for (int i = 0; i < 2; i++)

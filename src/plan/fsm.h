@@ -1,5 +1,8 @@
 /* fsm: the priority state machine of paper.md section 6 (paper Fig. 7-8) for two arms.
- * Pure C99: no allocation, no I/O, no globals. One fsm_step per control tick.
+ * Pure C99: no allocation, no I/O, no globals. One fsm_step per control tick, given the
+ * tick's length dt in seconds: every duration is in seconds, so the same parameters
+ * mean the same times at any control rate. A duration counts as elapsed at the tick
+ * nearest to it (elapsed + dt/2 > duration), "longer than" one tick later.
  *
  * States (values equal arm_plan_t.STATE_*): IDLE, PICK, PICK_LOCK, GRIP, PLACE,
  * PLACE_LOCK, UNGRIP, DONE. PICK_LOCK, GRIP, PLACE_LOCK and UNGRIP are "critical": the
@@ -46,16 +49,16 @@ typedef struct {
     double grasp_tol;        /* m, descent done: tool this near the grasp point */
     double drop_tol;         /* m, PLACE_LOCK -> UNGRIP */
     double yaw_tol;          /* rad, yaw aligned before descending */
-    int    dwell_ticks;      /* consecutive ticks inside a tolerance (>= 1) */
+    double dwell;            /* s, inside a tolerance this long (at least one tick) */
     double approach_height;  /* m, approach point above the grasp point */
     double grasp_band;       /* m, half width of the z band held while closing */
     double lift_height;      /* m, lift above the grasp point before PLACE */
     double lift_tol;         /* m */
     double gripper_open_tol; /* reading <= this counts as open (0 open .. 1 closed) */
     double gripper_empty;    /* reading >= this after closing: nothing grasped */
-    int    gripper_settle_ticks; /* ticks the gripper gets after a command, at least */
-    int    gripper_max_ticks;    /* ticks after which a gripper phase ends regardless */
-    int    pick_timeout_ticks;   /* PICK_LOCK + GRIP (before closing) longer: abort */
+    double gripper_settle;   /* s the gripper gets after a command, at least */
+    double gripper_max;      /* s after which a gripper phase ends regardless */
+    double pick_timeout;     /* s, PICK_LOCK + GRIP (before closing) longer: abort */
     double k_z;              /* 1/s, z constraint gain (iapf_zcon_t) */
     double v_lift;           /* m/s, extra lift speed */
     double transition_reach;     /* m, horizontal distance from own base */
@@ -81,9 +84,9 @@ typedef struct {
 typedef struct {
     fsm_state_t state;
     int    phase;            /* fsm_grip_phase_t while in GRIP */
-    int    dwell;            /* consecutive ticks inside the current tolerance */
-    int    timer;            /* ticks in the current state/phase */
-    int    pick_ticks;       /* ticks since PICK_LOCK began */
+    double dwell;            /* s, time inside the current tolerance */
+    double timer;            /* s, time in the current state/phase */
+    double pick_time;        /* s, time since PICK_LOCK began */
     int    grasped;          /* 1 when holding an object */
     double grip_prev;        /* gripper reading of the previous tick (CLOSE) */
     double pregrasp;         /* latched pre-grasp opening (fsm_arm_in_t) */
@@ -107,8 +110,9 @@ void fsm_init(fsm_arm_t arms[2]);
 int  fsm_is_critical(fsm_state_t s);
 const char *fsm_state_name(fsm_state_t s);
 
-/* One tick: progress of each arm, then upgrade_lock, then goals and gripper commands. */
-void fsm_step(const fsm_params_t *p, fsm_arm_t arms[2], const fsm_arm_in_t in[2]);
+/* One tick of dt seconds (> 0, the control period): progress of each arm, then
+ * upgrade_lock, then goals and gripper commands. */
+void fsm_step(const fsm_params_t *p, fsm_arm_t arms[2], const fsm_arm_in_t in[2], double dt);
 
 /* The lock rule alone (exposed for tests): returns the arm (0/1) that upgrades this tick,
  * or -1. dist[i] = distance of arm i to its task goal. */

@@ -82,12 +82,15 @@ static void inputs(fsm_arm_in_t in[2])
     }
 }
 
+/* s: the control period of these tests (100 Hz, the configured rate). */
+#define DT 0.01
+
 static void setup_params(void)
 {
     fsm_defaults(&P);
-    P.gripper_settle_ticks = 3;
-    P.gripper_max_ticks = 10;
-    P.dwell_ticks = 2;
+    P.gripper_settle = 0.03;   /* 3 ticks */
+    P.gripper_max = 0.10;      /* 10 ticks */
+    P.dwell = 0.02;            /* 2 ticks */
 }
 
 /* Both arms get targets near the middle of the table in the same tick. */
@@ -105,7 +108,7 @@ static void test_shared_region(void **st)
     in[0].target = v3(0.36, 0.00, 0.01);   /* left's tool is nearer its target */
     in[1].target = v3(0.42, 0.02, 0.01);
     in[1].tool = v3(0.65, 0.1, 0.2);
-    fsm_step(&P, a, in);                    /* IDLE -> PICK, then the lock */
+    fsm_step(&P, a, in, DT);                    /* IDLE -> PICK, then the lock */
     assert_int_equal(a[0].event, FSM_EV_STARTED);
     assert_int_equal(a[0].state, FSM_PICK_LOCK);
     assert_int_equal(a[1].state, FSM_PICK);
@@ -116,7 +119,7 @@ static void test_shared_region(void **st)
     assert_true(a[0].zcon.kind == IAPF_Z_FLOOR);
     assert_true(fabs(a[0].goal.z - (0.01 + P.approach_height)) < 1e-12);
     /* Next tick nothing changes hands. */
-    fsm_step(&P, a, in);
+    fsm_step(&P, a, in, DT);
     assert_int_equal(a[0].state, FSM_PICK_LOCK);
     assert_int_equal(a[1].state, FSM_PICK);
 }
@@ -137,7 +140,7 @@ static void test_pick_sequence_and_gripper(void **st)
     in[0].tool_yaw = 0.4;
     int seen[FSM_NSTATES] = { 0 }, grasped = 0, placed = 0;
     for (int k = 0; k < 400 && !placed; k++) {
-        fsm_step(&P, a, in);
+        fsm_step(&P, a, in, DT);
         seen[a[0].state] = 1;
         /* Ideal arm: the tool is where the goal was; the gripper follows in 2 ticks,
          * and stops at 0.6 on the part. */
@@ -176,7 +179,7 @@ static void test_failed_grasp(void **st)
     in[0].target = v3(0.30, -0.10, 0.01);
     int failed = 0;
     for (int k = 0; k < 400; k++) {
-        fsm_step(&P, a, in);
+        fsm_step(&P, a, in, DT);
         in[0].tool = a[0].goal;
         in[0].gripper += (a[0].gripper_cmd - in[0].gripper) * 0.5;   /* closes fully */
         assert_true(a[0].state != FSM_PLACE && a[0].state != FSM_PLACE_LOCK);
@@ -207,24 +210,24 @@ static void test_vanish_mid_pick(void **st)
     in[0].target = v3(0.33, 0.0, 0.01);
     in[1].target = v3(0.43, 0.0, 0.01);
     in[1].tool = v3(0.7, 0.2, 0.2);
-    fsm_step(&P, a, in);
+    fsm_step(&P, a, in, DT);
     assert_int_equal(a[0].state, FSM_PICK_LOCK);
     assert_int_equal(a[1].state, FSM_PICK);
     in[0].target_valid = 0;                       /* gone (alloc released it) */
-    fsm_step(&P, a, in);
+    fsm_step(&P, a, in, DT);
     assert_int_equal(a[0].event, FSM_EV_ABORTED);
     assert_int_equal(a[0].state, FSM_DONE);
     assert_int_equal(a[1].state, FSM_PICK_LOCK);  /* the same tick */
-    fsm_step(&P, a, in);
+    fsm_step(&P, a, in, DT);
     assert_int_equal(a[0].state, FSM_IDLE);
     assert_true(v3_dist(a[0].goal, in[0].home) < 1e-12);
     /* A target that changes identity under an arm also aborts the pick. */
     in[0].target_valid = 1;
     in[0].object_id = 7;
-    fsm_step(&P, a, in);
+    fsm_step(&P, a, in, DT);
     assert_int_equal(a[0].state, FSM_PICK);       /* waits: the right arm holds the lock */
     in[0].object_id = 8;
-    fsm_step(&P, a, in);
+    fsm_step(&P, a, in, DT);
     assert_int_equal(a[0].event, FSM_EV_ABORTED);
 }
 
@@ -249,7 +252,7 @@ static void test_both_place_together(void **st)
         }
         /* Make `side` the nearer to its drop. */
         in[side].tool = v3(in[side].drop.x, in[side].drop.y + 0.05, 0.2);
-        fsm_step(&P, a, in);
+        fsm_step(&P, a, in, DT);
         assert_true(fsm_is_critical(a[side].state));
         assert_int_equal(a[side].state, FSM_PLACE_LOCK);
         assert_int_equal(a[1 - side].state, FSM_PLACE);
@@ -280,7 +283,7 @@ static void test_randomized(void **st)
 {
     (void)st;
     setup_params();
-    P.pick_timeout_ticks = 400;
+    P.pick_timeout = 4.0;      /* 400 ticks */
     fsm_arm_t a[2];
     fsm_init(a);
     fsm_arm_in_t in[2];
@@ -303,7 +306,7 @@ static void test_randomized(void **st)
             if (in[i].target_valid && urand(0, 1) < 0.3)
                 in[i].target = v3_add(in[i].target, v3(urand(-1e-3, 1e-3), urand(-1e-3, 1e-3), 0));
         }
-        fsm_step(&P, a, in);
+        fsm_step(&P, a, in, DT);
         /* Invariant 1: at most one lock holder. */
         assert_false(fsm_is_critical(a[0].state) && fsm_is_critical(a[1].state));
         /* Invariant 2: no state with no way forward: if nobody holds the lock, nobody
@@ -344,6 +347,62 @@ static void test_randomized(void **st)
     (void)aborted;
 }
 
+/* Ticks an arm spends in `state` (from its first tick there) until `ev`, at period dt,
+ * with the default parameters; the tool stays put and the gripper never moves. */
+static int ticks_until(fsm_state_t state, int phase, int ev, v3_t tool, double dt)
+{
+    fsm_params_t p;
+    fsm_defaults(&p);
+    fsm_arm_t a[2];
+    fsm_init(a);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    a[0].state = state;
+    a[0].phase = phase;
+    a[0].object_id = 5;
+    a[0].grasped = state == FSM_PLACE_LOCK || state == FSM_UNGRIP;
+    a[0].target = v3(0.30, -0.10, 0.01);
+    in[0].target_valid = 1;
+    in[0].object_id = 5;
+    in[0].target = a[0].target;
+    in[0].tool = tool;
+    in[0].gripper = 0.5;                      /* half closed: neither open nor empty */
+    for (int k = 1; k <= 100000; k++) {
+        fsm_step(&p, a, in, dt);
+        if (a[0].event == ev)
+            return k;
+    }
+    return -1;
+}
+
+/* Every duration is in seconds: the defaults mean the same times at 100 Hz, 1 kHz and
+ * 300 Hz, to the tick nearest to each (the gripper timeout 2 s, the dwell 0.05 s, the
+ * pick timeout 30 s: "longer than", so one tick later). */
+static void test_durations_in_seconds(void **st)
+{
+    (void)st;
+    fsm_params_t p;
+    fsm_defaults(&p);
+    const double rates[3] = { 100.0, 1000.0, 300.0 };
+    for (int r = 0; r < 3; r++) {
+        double dt = 1.0 / rates[r];
+        /* UNGRIP with fingers that never open: PLACED after gripper_max. */
+        v3_t far = v3(0.1, 0.3, 0.3);
+        int n = ticks_until(FSM_UNGRIP, 0, FSM_EV_PLACED, far, dt);
+        assert_int_equal(n, (int)lround(p.gripper_max / dt));
+        /* PICK_LOCK at the approach point, yaw aligned: GRIP after the dwell. */
+        v3_t at = v3(0.30, -0.10, 0.01 + p.approach_height);
+        n = ticks_until(FSM_PICK_LOCK, 0, FSM_EV_GRIP_BEGIN, at, dt);
+        assert_int_equal(n, (int)lround(p.dwell / dt));
+        /* PICK_LOCK never arriving: aborted one tick after pick_timeout. */
+        n = ticks_until(FSM_PICK_LOCK, 0, FSM_EV_ABORTED, far, dt);
+        assert_int_equal(n, (int)lround(p.pick_timeout / dt) + 1);
+    }
+    /* The default durations themselves (config/common.conf holds the same). */
+    assert_true(p.dwell == 0.05 && p.gripper_settle == 0.5 && p.gripper_max == 2.0 &&
+                p.pick_timeout == 30.0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -355,6 +414,7 @@ int main(void)
         cmocka_unit_test(test_both_place_together),
         cmocka_unit_test(test_transition_point),
         cmocka_unit_test(test_randomized),
+        cmocka_unit_test(test_durations_in_seconds),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
