@@ -11,6 +11,7 @@
 #include "plan/alloc.h"
 #include "core/armdist.h"
 #include "plan/fsm.h"
+#include "plan/grasp.h"
 #include "plan/iapf.h"
 #include "core/kin.h"
 #include "plan/pd.h"
@@ -71,87 +72,72 @@ const char *control_reject_name(control_reject_t r)
 int64_t control_period_us(const control_t *c) { return c->period_us; }
 const control_stats_t *control_stats(const control_t *c) { return &c->st; }
 
-static int ticks_of(double s, double rate_hz)
+/* The planning cores' parameters from the config (each key's unit and range: config.c). */
+static void iapf_from_config(const duet_config_t *cfg, iapf_params_t *ip)
 {
-    double t = s * rate_hz;
-    return t < 1.0 ? 1 : (t > 1e9 ? 1000000000 : (int)(t + 0.5));
+    iapf_defaults(ip);
+    ip->mode = cfg->control.mode == CONFIG_MODE_APF ? IAPF_MODE_APF : IAPF_MODE_IAPF;
+    ip->k_att = cfg->control.k_att;
+    ip->k_rep = cfg->control.k_rep;
+    ip->k_home = cfg->control.k_home;
+    ip->k_damp = cfg->control.k_damp;
+    ip->eta = cfg->control.eta;
+    ip->s = cfg->control.s;
+    ip->d_floor = cfg->control.d_floor;
+    ip->apf_d0 = cfg->control.apf_d0;
+    ip->vel_lpf = cfg->control.vel_lpf;
+    ip->v_max = cfg->limits.linear;
+    ip->a_max = cfg->limits.linear_accel;
 }
 
-control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
+static void pd_fsm_from_config(const duet_config_t *cfg, pd_params_t *pp, fsm_params_t *fp)
 {
-    control_t *c = calloc(1, sizeof *c);
-    if (!c) {
-        snprintf(err, (size_t)err_len, "out of memory");
-        return NULL;
-    }
-    c->cfg = *cfg;
-    const double rate = cfg->control.rate_hz;
+    pd_defaults(pp);
+    pp->kp = cfg->control.kp_rot;
+    pp->kd = cfg->control.kd_rot;
+    pp->w_max = cfg->limits.angular;
 
-    iapf_defaults(&c->ip);
-    c->ip.mode = cfg->control.mode == CONFIG_MODE_APF ? IAPF_MODE_APF : IAPF_MODE_IAPF;
-    c->ip.k_att = cfg->control.k_att;
-    c->ip.k_rep = cfg->control.k_rep;
-    c->ip.k_home = cfg->control.k_home;
-    c->ip.k_damp = cfg->control.k_damp;
-    c->ip.eta = cfg->control.eta;
-    c->ip.s = cfg->control.s;
-    c->ip.d_floor = cfg->control.d_floor;
-    c->ip.apf_d0 = cfg->control.apf_d0;
-    c->ip.vel_lpf = cfg->control.vel_lpf;
-    c->ip.v_max = cfg->limits.linear;
-    c->ip.a_max = cfg->limits.linear_accel;
-    if (iapf_params_check(&c->ip) != 0) {
-        snprintf(err, (size_t)err_len, "control: iapf parameters out of range (apf_d0 must exceed d_floor)");
-        free(c);
-        return NULL;
-    }
+    fsm_defaults(fp);
+    fp->reach_tol = cfg->control.reach_tol;
+    fp->grasp_tol = cfg->control.grasp_tol;
+    fp->drop_tol = cfg->control.drop_tol;
+    fp->yaw_tol = cfg->control.yaw_tol;
+    fp->dwell = cfg->control.dwell;
+    fp->approach_height = cfg->control.approach_height;
+    fp->grasp_band = cfg->control.grasp_band;
+    fp->lift_height = cfg->control.lift_height;
+    fp->gripper_open_tol = cfg->control.gripper_open_tol;
+    fp->gripper_empty = cfg->control.gripper_empty;
+    fp->gripper_settle = cfg->control.gripper_settle;
+    fp->gripper_max = cfg->control.gripper_max;
+    fp->pick_timeout = cfg->control.pick_timeout;
+    fp->transition_reach = cfg->control.transition_reach;
+    fp->transition_clearance = cfg->control.transition_clearance;
+}
 
-    pd_defaults(&c->pp);
-    c->pp.kp = cfg->control.kp_rot;
-    c->pp.kd = cfg->control.kd_rot;
-    c->pp.w_max = cfg->limits.angular;
+static void safety_from_config(const duet_config_t *cfg, safety_params_t *sp)
+{
+    safety_defaults(sp);
+    sp->link_clearance = cfg->safety.link_clearance;
+    sp->reaction_time = cfg->safety.reaction_time;
+    sp->stopping_time = cfg->safety.stopping_time;
+    sp->stopping_distance = cfg->safety.stopping_distance;
+    sp->position_uncertainty = cfg->safety.position_uncertainty;
+    sp->slow_margin = cfg->safety.slow_margin;
+    sp->retreat_speed = cfg->safety.retreat_speed;
+    sp->state_max_age = cfg->safety.state_max_age;
+    sp->det_max_age = cfg->safety.det_max_age;
+    sp->ws_min = cfg->limits.workspace_min;
+    sp->ws_max = cfg->limits.workspace_max;
+    sp->ws_horizon = cfg->safety.ws_horizon;
+    sp->joint_margin = cfg->safety.joint_margin;
+    sp->manip_slow = cfg->safety.manip_slow;
+    sp->manip_min_scale = cfg->safety.manip_min_scale;
+}
 
-    fsm_defaults(&c->fp);
-    c->fp.reach_tol = cfg->control.reach_tol;
-    c->fp.grasp_tol = cfg->control.grasp_tol;
-    c->fp.drop_tol = cfg->control.drop_tol;
-    c->fp.yaw_tol = cfg->control.yaw_tol;
-    c->fp.dwell = cfg->control.dwell;
-    c->fp.approach_height = cfg->control.approach_height;
-    c->fp.grasp_band = cfg->control.grasp_band;
-    c->fp.lift_height = cfg->control.lift_height;
-    c->fp.gripper_open_tol = cfg->control.gripper_open_tol;
-    c->fp.gripper_empty = cfg->control.gripper_empty;
-    c->fp.gripper_settle = cfg->control.gripper_settle;
-    c->fp.gripper_max = cfg->control.gripper_max;
-    c->fp.pick_timeout = cfg->control.pick_timeout;
-    c->fp.transition_reach = cfg->control.transition_reach;
-    c->fp.transition_clearance = cfg->control.transition_clearance;
-
-    safety_defaults(&c->sp);
-    c->sp.link_clearance = cfg->safety.link_clearance;
-    c->sp.reaction_time = cfg->safety.reaction_time;
-    c->sp.stopping_time = cfg->safety.stopping_time;
-    c->sp.stopping_distance = cfg->safety.stopping_distance;
-    c->sp.position_uncertainty = cfg->safety.position_uncertainty;
-    c->sp.slow_margin = cfg->safety.slow_margin;
-    c->sp.retreat_speed = cfg->safety.retreat_speed;
-    c->sp.state_max_age = cfg->safety.state_max_age;
-    c->sp.det_max_age = cfg->safety.det_max_age;
-    c->sp.ws_min = cfg->limits.workspace_min;
-    c->sp.ws_max = cfg->limits.workspace_max;
-    c->sp.ws_horizon = cfg->safety.ws_horizon;
-    c->sp.joint_margin = cfg->safety.joint_margin;
-    c->sp.manip_slow = cfg->safety.manip_slow;
-    c->sp.manip_min_scale = cfg->safety.manip_min_scale;
-
-    for (int i = 0; i < 2; i++) {
-        c->world_from_base[i] = config_world_from_base(cfg, i);
-        c->base_from_world_R[i] = m3_transpose(c->world_from_base[i].R);
-    }
-    m3_t Rl = cfg->cell.world_from_left.R;
-    c->world_yaw_of_left = atan2(Rl.m[1][0], Rl.m[0][0]);
-
+/* Needs c->world_from_base (the bases and bins in the world frame). */
+static void alloc_from_config(const duet_config_t *cfg, control_t *c)
+{
     alloc_params_t ap;
     alloc_defaults(&ap);
     ap.mode = cfg->control.alloc_mode == CONFIG_ALLOC_NEAREST ? ALLOC_NEAREST : ALLOC_BY_CLASS;
@@ -173,6 +159,32 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
     }
     ap.exclude_radius = cfg->control.bin_exclusion;
     alloc_init(&c->alloc, &ap);
+}
+
+control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
+{
+    control_t *c = calloc(1, sizeof *c);
+    if (!c) {
+        snprintf(err, (size_t)err_len, "out of memory");
+        return NULL;
+    }
+    c->cfg = *cfg;
+    const double rate = cfg->control.rate_hz;
+    iapf_from_config(cfg, &c->ip);
+    if (iapf_params_check(&c->ip) != 0) {
+        snprintf(err, (size_t)err_len, "control: iapf parameters out of range (apf_d0 must exceed d_floor)");
+        free(c);
+        return NULL;
+    }
+    pd_fsm_from_config(cfg, &c->pp, &c->fp);
+    safety_from_config(cfg, &c->sp);
+    for (int i = 0; i < 2; i++) {
+        c->world_from_base[i] = config_world_from_base(cfg, i);
+        c->base_from_world_R[i] = m3_transpose(c->world_from_base[i].R);
+    }
+    m3_t Rl = cfg->cell.world_from_left.R;
+    c->world_yaw_of_left = atan2(Rl.m[1][0], Rl.m[0][0]);
+    alloc_from_config(cfg, c);
 
     fsm_init(c->fsm);
     for (int i = 0; i < 2; i++) {
@@ -180,7 +192,7 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
         iapf_vel_reset(&c->in[i].vel);
         c->grip_sent[i] = -1.0;
         c->grasp_obj_id[i] = -1;
-        c->grip_sent_tick[i] = -1000000;
+        c->grip_sent_tick[i] = -1000000;   /* never sent: due at the first tick */
     }
     c->period_us = (int64_t)(1e6 / rate + 0.5);
     if (c->period_us < 1)
@@ -301,6 +313,45 @@ control_reject_t control_feed_detections(control_t *c, const duet_detection_list
 
 /* ------------------------------------------------------------------------------ tick */
 
+/* Fixed policy of the tick, by stage (the tunable gains, tolerances and limits are
+ * config keys, control.* and safety.*). */
+/* grasp: an object's grasp yaw is chosen once, and again only when its detected yaw
+ * moves by more than this (rad, about 11 deg): re-choosing every tick could flip
+ * between equivalent yaws as the arm moves. */
+static const double GRASP_RECHOOSE_YAW = 0.2;
+/* fsm: over its part the arm hides it from the overhead camera; from within this
+ * horizontal distance (m) in PICK_LOCK the part's track is latched, so the occlusion
+ * does not count as the part vanishing (a part really taken away then shows as a failed
+ * grasp). */
+static const double TRACK_LATCH_XY = 0.06;
+/* motion: tilt first: while the tool is more than this (rad, about 17 deg) off vertical
+ * only straighten it, holding the current yaw. A yaw turn about the world z axis with a
+ * tilted tool is not a joint-6 turn, and the arm's IK answers it by swinging joints 1-5
+ * (seen with the simulator's firmware model). */
+static const double TILT_FIRST = 0.3;
+/* emit: the gripper command goes out on change and at least this often (s), so that a
+ * restarted driver learns it. */
+static const double GRIPPER_REFRESH_S = 0.5;
+/* m: within this of the base's z axis an azimuth is undefined (no joint-1 turn). */
+static const double AZIMUTH_MIN_R = 1e-3;
+
+/* What one tick computes, stage by stage (world frame). */
+typedef struct {
+    double       dt;                 /* s, one control period */
+    int          have_both;          /* both arms have reported */
+    v3_t         pts[2][KIN_NPTS];   /* sense: chain points */
+    tf_t         tool[2];            /* sense: tool poses */
+    double       J[2][6][KIN_NJ];    /* sense: tool Jacobians (own base) */
+    armdist_t    ad;                 /* sense: the inter-arm distance matrix */
+    double       d_min;              /* m, sense: -1 without both arms */
+    fsm_arm_in_t fin[2];             /* grasp: the FSM's inputs */
+    v3_t         v[2], w[2];         /* motion: planner command (m/s, rad/s) */
+    iapf_forces_t F[2];              /* motion: the force field's terms */
+    double       goal_yaw[2];        /* rad, motion: the yaw the PD turns to */
+    double       d_stop, d_slow;     /* m, safety */
+    safety_out_t so[2];              /* safety: the commands that go out */
+} tick_t;
+
 static void v3_out(double d[3], v3_t v) { v3_to_array(v, d); }
 
 static double period_of_class(int cls)
@@ -315,64 +366,94 @@ static double azimuth_change(const control_t *c, int arm, v3_t to, v3_t from)
 {
     tf_t bw = tf_inverse(c->world_from_base[arm]);
     v3_t a = tf_apply(bw, from), b = tf_apply(bw, to);
-    if (hypot(a.x, a.y) < 1e-3 || hypot(b.x, b.y) < 1e-3)
+    if (hypot(a.x, a.y) < AZIMUTH_MIN_R || hypot(b.x, b.y) < AZIMUTH_MIN_R)
         return 0.0;
     return ang_wrap(atan2(b.y, b.x) - atan2(a.y, a.x));
 }
 
-void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
+/* Joint 6 per unit of tool yaw: -1 with the tool down, +1 up (pd.h). */
+static double q6_per_yaw(const tf_t *tool) { return tool->R.m[2][2] < 0.0 ? -1.0 : 1.0; }
+
+/* Joint 6 (rad) once the arm reaches `goal` with its current tool yaw. */
+static double q6_at(const control_t *c, int i, const tf_t *tool, v3_t goal)
 {
-    const duet_config_t *cfg = &c->cfg;
-    const double dt = (double)c->period_us * 1e-6;
-    v3_t pts[2][KIN_NPTS];
-    tf_t tool[2];
-    double J[2][6][KIN_NJ];
-    int have_both = c->in[0].have && c->in[1].have;
+    return c->in[i].q[5] - q6_per_yaw(tool) * azimuth_change(c, i, goal, tool->t);
+}
 
-    memset(out, 0, sizeof *out);
-    c->st.ticks++;
-
-    /* Kinematics of both arms, world frame. */
+/* sense: kinematics of both arms in the world frame and the inter-arm distances. */
+static void stage_sense(control_t *c, tick_t *k)
+{
     for (int i = 0; i < 2; i++) {
         arm_in_t *a = &c->in[i];
         if (a->have) {
-            kin_chain_points(a->q, KIN_TOOL_GRIPPER, c->world_from_base[i], pts[i]);
-            tool[i] = tf_mul(c->world_from_base[i], kin_fk(a->q, KIN_TOOL_GRIPPER, NULL));
-            kin_jacobian(a->q, KIN_TOOL_GRIPPER, J[i]);
+            kin_chain_points(a->q, KIN_TOOL_GRIPPER, c->world_from_base[i], k->pts[i]);
+            k->tool[i] = tf_mul(c->world_from_base[i], kin_fk(a->q, KIN_TOOL_GRIPPER, NULL));
+            kin_jacobian(a->q, KIN_TOOL_GRIPPER, k->J[i]);
         } else {
-            for (int k = 0; k < KIN_NPTS; k++)
-                pts[i][k] = c->world_from_base[i].t;
-            tool[i] = c->world_from_base[i];
-            memset(J[i], 0, sizeof J[i]);
+            for (int p = 0; p < KIN_NPTS; p++)
+                k->pts[i][p] = c->world_from_base[i].t;
+            k->tool[i] = c->world_from_base[i];
+            memset(k->J[i], 0, sizeof k->J[i]);
         }
         if (!c->hold_yaw_set[i] && a->have) {
-            c->hold_yaw[i] = pd_tool_yaw(tool[i].R);
+            c->hold_yaw[i] = pd_tool_yaw(k->tool[i].R);
             c->hold_yaw_set[i] = 1;
         }
     }
-    armdist_t ad;
-    armdist_compute(pts[0], pts[1], cfg->control.first_seg, &ad);
-    double d_min = have_both ? ad.d_min : -1.0;
-    if (have_both && d_min < c->st.d_min_seen)
-        c->st.d_min_seen = d_min;
+    armdist_compute(k->pts[0], k->pts[1], c->cfg.control.first_seg, &k->ad);
+    k->d_min = k->have_both ? k->ad.d_min : -1.0;
+    if (k->have_both && k->d_min < c->st.d_min_seen)
+        c->st.d_min_seen = k->d_min;
+}
 
-    /* Task allocation: timeouts, then claims for idle arms. */
-    int lost[2];
+/* allocate: track timeouts, then claims for the idle arms. */
+static void stage_allocate(control_t *c, int64_t t_us, const tick_t *k)
+{
+    int lost[2], free_arm[2], claimed[2];
     alloc_expire(&c->alloc, t_us, lost);
-    int free_arm[2];
-    v3_t tool_pos[2] = { tool[0].t, tool[1].t };
+    v3_t tool_pos[2] = { k->tool[0].t, k->tool[1].t };
     for (int i = 0; i < 2; i++)
         free_arm[i] = c->in[i].have && c->fsm[i].state == FSM_IDLE;
-    int claimed[2];
     alloc_assign(&c->alloc, free_arm, tool_pos, t_us, claimed);
+}
 
-    /* FSM. */
-    fsm_arm_in_t fin[2];
+/* grasp, for a claimed track t: the grasp point, the tool yaw and the pre-grasp opening. */
+static void grasp_target(control_t *c, int i, const tf_t *tool, const alloc_track_t *t, fsm_arm_in_t *f)
+{
+    const duet_config_t *cfg = &c->cfg;
+    f->target_valid = 1;
+    f->object_id = t->id;
+    f->target = grasp_point(t->xyz, cfg->control.grasp_z_offset, cfg->cell.table_z + cfg->control.grasp_z_min);
+    double period = period_of_class(t->cls);
+    double dyaw = t->yaw - c->grasp_obj_yaw[i];
+    dyaw = dyaw - period * floor(dyaw / period + 0.5);
+    if (c->grasp_obj_id[i] != t->id || fabs(dyaw) > GRASP_RECHOOSE_YAW) {
+        /* Joint 6 at the grasp, predicted from the azimuth change (grasp.h); the fingers
+         * close clear of the neighbours. */
+        double lo[KIN_NJ], hi[KIN_NJ], nb[ALLOC_MAX_TRACKS][2];
+        kin_joint_limits(lo, hi);
+        double off = cfg->control.grasp_yaw_offset[t->cls == DUET_DETECTION_T_CLASS_NUT ? 1 : 0];
+        int n_nb = grasp_neighbours(&c->alloc, t, nb);
+        double half_gap = 0.5 * (t->size + cfg->control.pregrasp_margin);
+        c->grasp_yaw[i] = pd_grasp_yaw_clear(
+            t->yaw, period, off, f->tool_yaw, q6_at(c, i, tool, f->target), lo[5], hi[5],
+            cfg->control.yaw_margin, q6_per_yaw(tool), (const double(*)[2])nb, n_nb, half_gap,
+            cfg->control.finger_close_offset, cfg->control.finger_clearance);
+        c->grasp_obj_id[i] = t->id;
+        c->grasp_obj_yaw[i] = t->yaw;
+    }
+    f->target_yaw = c->grasp_yaw[i];
+    f->pregrasp = grasp_pregrasp(t->size, cfg->control.pregrasp_margin, cfg->control.gripper_stroke);
+}
+
+/* grasp: the FSM's inputs of each arm, with its claimed object if it has one. */
+static void stage_grasp(control_t *c, tick_t *k)
+{
+    const duet_config_t *cfg = &c->cfg;
     for (int i = 0; i < 2; i++) {
-        fsm_arm_in_t *f = &fin[i];
-        double yaw_cur = pd_tool_yaw(tool[i].R);
-        f->tool = tool[i].t;
-        f->tool_yaw = yaw_cur;
+        fsm_arm_in_t *f = &k->fin[i];
+        f->tool = k->tool[i].t;
+        f->tool_yaw = pd_tool_yaw(k->tool[i].R);
         f->gripper = c->in[i].gripper;
         f->home = tf_apply(c->world_from_base[i], cfg->arm[i].home);
         f->drop = tf_apply(c->world_from_base[i], cfg->arm[i].drop);
@@ -382,123 +463,69 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
         f->target = f->home;
         f->target_yaw = c->hold_yaw[i];
         f->pregrasp = 0.0;
-        int id = alloc_claim_of(&c->alloc, i);
-        const alloc_track_t *t = alloc_get(&c->alloc, id);
-        if (t && c->in[i].have) {
-            double zmin = cfg->cell.table_z + cfg->control.grasp_z_min;
-            double z = t->xyz.z + cfg->control.grasp_z_offset;
-            f->target_valid = 1;
-            f->object_id = t->id;
-            f->target = v3(t->xyz.x, t->xyz.y, z > zmin ? z : zmin);
-            /* The grasp yaw is chosen once per object (and again only if its detected
-             * yaw moves by more than 0.2 rad): re-choosing every tick could flip between
-             * equivalent yaws as the arm moves. Tool down: joint 6 turns opposite to the
-             * tool yaw (pd.h), and with the yaw held it follows joint 1 (the arm swings
-             * about its base z axis), so joint 6 at the grasp is predicted from the
-             * azimuth change to the target. */
-            double period = period_of_class(t->cls);
-            double dyaw = t->yaw - c->grasp_obj_yaw[i];
-            dyaw = dyaw - period * floor(dyaw / period + 0.5);
-            if (c->grasp_obj_id[i] != t->id || fabs(dyaw) > 0.2) {
-                double q6_per_yaw = tool[i].R.m[2][2] < 0.0 ? -1.0 : 1.0;
-                double lo[KIN_NJ], hi[KIN_NJ];
-                kin_joint_limits(lo, hi);
-                double q6_at = c->in[i].q[5] - q6_per_yaw * azimuth_change(c, i, f->target, tool[i].t);
-                double off = cfg->control.grasp_yaw_offset[t->cls == DUET_DETECTION_T_CLASS_NUT ? 1 : 0];
-                /* Neighbours within 0.1 m: the fingers should close clear of them. */
-                double nb[ALLOC_MAX_TRACKS][2];
-                int n_nb = 0;
-                for (int k = 0; k < ALLOC_MAX_TRACKS; k++) {
-                    const alloc_track_t *o = &c->alloc.tracks[k];
-                    if (!o->used || o->id == t->id || o->held)
-                        continue;
-                    double dx = o->xyz.x - t->xyz.x, dy = o->xyz.y - t->xyz.y;
-                    if (dx * dx + dy * dy < 0.01) {
-                        nb[n_nb][0] = dx;
-                        nb[n_nb][1] = dy;
-                        n_nb++;
-                    }
-                }
-                double half_gap = 0.5 * (t->size + cfg->control.pregrasp_margin);
-                c->grasp_yaw[i] = pd_grasp_yaw_clear(
-                    t->yaw, period, off, yaw_cur, q6_at, lo[5], hi[5], cfg->control.yaw_margin,
-                    q6_per_yaw, (const double(*)[2])nb, n_nb, half_gap,
-                    cfg->control.finger_close_offset, cfg->control.finger_clearance);
-                c->grasp_obj_id[i] = t->id;
-                c->grasp_obj_yaw[i] = t->yaw;
-            }
-            f->target_yaw = c->grasp_yaw[i];
-            /* Open the fingers just wider than the part (stroke: gap at position 0). */
-            double gap = t->size + cfg->control.pregrasp_margin;
-            double pos = 1.0 - gap / cfg->control.gripper_stroke;
-            f->pregrasp = pos < 0.0 ? 0.0 : (pos > 0.8 ? 0.8 : pos);
-        }
+        const alloc_track_t *t = alloc_get(&c->alloc, alloc_claim_of(&c->alloc, i));
+        if (t && c->in[i].have)
+            grasp_target(c, i, &k->tool[i], t, f);
     }
-    fsm_step(&c->fp, c->fsm, fin, dt);
+}
+
+/* fsm: the task events of arm i to the allocation and the counters. */
+static void fsm_events(control_t *c, int i, int64_t t_us)
+{
+    fsm_arm_t *a = &c->fsm[i];
+    switch (a->event) {
+    case FSM_EV_GRIP_BEGIN: alloc_hold(&c->alloc, a->object_id, 1); break;
+    case FSM_EV_GRASP_FAILED:
+        alloc_fail(&c->alloc, a->object_id, t_us);
+        c->st.grasp_failures++;
+        break;
+    case FSM_EV_PLACED:
+        alloc_done(&c->alloc, a->object_id);
+        c->st.placed++;
+        break;
+    case FSM_EV_ABORTED:
+        if (alloc_get(&c->alloc, a->object_id) && alloc_claim_of(&c->alloc, i) == a->object_id)
+            alloc_fail(&c->alloc, a->object_id, t_us);
+        c->st.aborts++;
+        break;
+    default: break;
+    }
+}
+
+/* fsm: one FSM tick, its events, the occlusion latch and the yaw each arm holds. */
+static void stage_fsm(control_t *c, int64_t t_us, const tick_t *k)
+{
+    fsm_step(&c->fp, c->fsm, k->fin, k->dt);
     for (int i = 0; i < 2; i++) {
         fsm_arm_t *a = &c->fsm[i];
-        switch (a->event) {
-        case FSM_EV_GRIP_BEGIN: alloc_hold(&c->alloc, a->object_id, 1); break;
-        case FSM_EV_GRASP_FAILED:
-            alloc_fail(&c->alloc, a->object_id, t_us);
-            c->st.grasp_failures++;
-            break;
-        case FSM_EV_PLACED:
-            alloc_done(&c->alloc, a->object_id);
-            c->st.placed++;
-            break;
-        case FSM_EV_ABORTED:
-            if (alloc_get(&c->alloc, a->object_id) && alloc_claim_of(&c->alloc, i) == a->object_id)
-                alloc_fail(&c->alloc, a->object_id, t_us);
-            c->st.aborts++;
-            break;
-        default: break;
-        }
-        /* Over its part the arm hides it from the overhead camera: from within 6 cm
-         * (xy) in PICK_LOCK the track is latched, so the occlusion does not count as the
-         * part vanishing (a part really taken away then shows as a failed grasp). */
+        const tf_t *tool = &k->tool[i];
+        fsm_events(c, i, t_us);
         if (a->state == FSM_PICK_LOCK && a->event == FSM_EV_NONE &&
-            hypot(tool[i].t.x - a->target.x, tool[i].t.y - a->target.y) < 0.06)
+            hypot(tool->t.x - a->target.x, tool->t.y - a->target.y) < TRACK_LATCH_XY)
             alloc_hold(&c->alloc, a->object_id, 1);
         if (a->state == FSM_PICK || a->state == FSM_PICK_LOCK || a->state == FSM_GRIP) {
             c->hold_yaw[i] = a->target_yaw;
         } else if (c->in[i].have) {
-            /* No object to align with: keep the yaw unless joint 6 would end up within
-             * 1 rad of a limit at the goal; then turn to centre it there. */
-            double q6_per_yaw = tool[i].R.m[2][2] < 0.0 ? -1.0 : 1.0;
-            double yaw_cur = fin[i].tool_yaw;
-            double base = c->in[i].q[5] - q6_per_yaw * azimuth_change(c, i, a->task_goal, tool[i].t);
-            double q6_hold = base + q6_per_yaw * ang_wrap(c->hold_yaw[i] - yaw_cur);
-            /* Only near a limit (within 0.3 rad at the goal), and then only as far as
-             * needed to get 0.8 rad back: large wrist turns during a transfer make the
-             * arm's IK swing the other joints too. */
-            double lim = 2.60 - 0.3;
-            if (fabs(q6_hold) > lim) {
-                double want = q6_hold > 0.0 ? lim - 0.8 : -(lim - 0.8);
-                double turn = q6_per_yaw * (want - base);
-                if (turn > 3.0)
-                    turn = 3.0;
-                if (turn < -3.0)
-                    turn = -3.0;
-                c->hold_yaw[i] = ang_wrap(yaw_cur + turn);
-            }
+            /* No object to align with: keep the yaw unless the wrist would end near its
+             * limit at the goal (grasp_wrist_yaw). */
+            double lo[KIN_NJ], hi[KIN_NJ];
+            kin_joint_limits(lo, hi);
+            c->hold_yaw[i] = grasp_wrist_yaw(c->hold_yaw[i], k->fin[i].tool_yaw,
+                                             q6_at(c, i, tool, a->task_goal), q6_per_yaw(tool), hi[5]);
         }
     }
+}
 
-    /* Forces, orientation, safety, per arm. */
-    v3_t away[2] = { ad.away_from_right, v3_scale(ad.away_from_right, -1.0) };
-    double v_close = safety_closing_speed(c->in[0].vel.v, c->in[1].vel.v, ad.away_from_right);
-    double d_stop = safety_d_stop(&c->sp, v_close);
-    double d_slow = d_stop + c->sp.slow_margin;
-    double age[2];
-    for (int i = 0; i < 2; i++)
-        age[i] = c->in[i].have ? (double)(t_us - c->in[i].t_rx) * 1e-6 : INFINITY;
-    double state_age = age[0] > age[1] ? age[0] : age[1];
-    double det_age = c->have_det ? (double)(t_us - c->det_t_rx) * 1e-6 : INFINITY;
-
-    duet_planner_status_t *S = &out->status;
+/* motion: the force field's linear velocity and the PD's angular velocity, each within
+ * its limits and rate limits, per arm. */
+static void stage_motion(control_t *c, tick_t *k)
+{
+    const duet_config_t *cfg = &c->cfg;
+    const double dt = k->dt;
+    v3_t away[2] = { k->ad.away_from_right, v3_scale(k->ad.away_from_right, -1.0) };
     for (int i = 0; i < 2; i++) {
         fsm_arm_t *a = &c->fsm[i];
+        const tf_t *tool = &k->tool[i];
         int holder = fsm_is_critical(a->state);
         iapf_charges_t ch;
         ch.att = cfg->control.charge_goal;
@@ -506,118 +533,167 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
         ch.home = holder ? 0.0 : cfg->control.charge_obs;
         ch.damp = a->state == FSM_GRIP ? cfg->control.damp_grip : 1.0;
         iapf_input_t ii;
-        ii.r = tool[i].t;
+        ii.r = tool->t;
         ii.goal = a->goal;
-        ii.home = fin[i].home;
+        ii.home = k->fin[i].home;
         ii.v = c->in[i].vel.v;
-        ii.d_min = d_min;
+        ii.d_min = k->d_min;
         ii.away = away[i];
-        iapf_forces_t F;
         /* The planner's rate limit runs on its own previous command: run on the output
          * instead, a safety scale s would pin the speed near a_max dt s / (1 - s). */
-        v3_t v = iapf_command(&c->ip, &ch, &ii, &a->zcon, c->v_plan[i], dt, &F);
-        c->v_plan[i] = v;
+        k->v[i] = iapf_command(&c->ip, &ch, &ii, &a->zcon, c->v_plan[i], dt, &k->F[i]);
+        c->v_plan[i] = k->v[i];
 
-        /* Tilt first: while the tool is more than 0.3 rad off vertical, hold the
-         * current yaw and only straighten it. A yaw turn about the world z axis with a
-         * tilted tool is not a joint-6 turn, and the arm's IK answers it by swinging
-         * joints 1-5 (seen with the simulator's firmware model). */
-        double tilt = acos(fmax(-1.0, fmin(1.0, -tool[i].R.m[2][2])));
-        double goal_yaw = tilt > 0.3 ? fin[i].tool_yaw : c->hold_yaw[i];
+        double tilt = acos(fmax(-1.0, fmin(1.0, -tool->R.m[2][2])));
+        k->goal_yaw[i] = tilt > TILT_FIRST ? k->fin[i].tool_yaw : c->hold_yaw[i];
         v3_t yaw_err_v;
-        v3_t w = pd_omega(&c->pp, &c->pd[i], pd_tool_down(goal_yaw), tool[i].R, dt, &yaw_err_v);
+        v3_t w = pd_omega(&c->pp, &c->pd[i], pd_tool_down(k->goal_yaw[i]), tool->R, dt, &yaw_err_v);
         v3_t dw = v3_clamp_norm(v3_sub(w, c->w_plan[i]), cfg->limits.angular_accel * dt);
-        w = v3_clamp_norm(v3_add(c->w_plan[i], dw), cfg->limits.angular);
-        c->w_plan[i] = w;
+        k->w[i] = v3_clamp_norm(v3_add(c->w_plan[i], dw), cfg->limits.angular);
+        c->w_plan[i] = k->w[i];
+    }
+}
 
+/* safety: d_stop and d_slow for the closing speed, the safety layer per arm, and the
+ * acceleration limits on speeding up again after it held an arm back. */
+static void stage_safety(control_t *c, int64_t t_us, tick_t *k)
+{
+    const duet_config_t *cfg = &c->cfg;
+    const double dt = k->dt;
+    v3_t away[2] = { k->ad.away_from_right, v3_scale(k->ad.away_from_right, -1.0) };
+    double v_close = safety_closing_speed(c->in[0].vel.v, c->in[1].vel.v, k->ad.away_from_right);
+    k->d_stop = safety_d_stop(&c->sp, v_close);
+    k->d_slow = k->d_stop + c->sp.slow_margin;
+    double age[2];
+    for (int i = 0; i < 2; i++)
+        age[i] = c->in[i].have ? (double)(t_us - c->in[i].t_rx) * 1e-6 : INFINITY;
+    double state_age = age[0] > age[1] ? age[0] : age[1];
+    double det_age = c->have_det ? (double)(t_us - c->det_t_rx) * 1e-6 : INFINITY;
+    for (int i = 0; i < 2; i++) {
         safety_arm_in_t si;
-        si.v = v;
-        si.w = w;
-        si.r = tool[i].t;
+        si.v = k->v[i];
+        si.w = k->w[i];
+        si.r = k->tool[i].t;
         si.away = away[i];
         memcpy(si.q, c->in[i].q, sizeof si.q);
-        memcpy(si.J, J[i], sizeof si.J);
+        memcpy(si.J, k->J[i], sizeof si.J);
         si.R_base_from_world = c->base_from_world_R[i];
         si.state_age = state_age;
         si.det_age = det_age;
-        si.uses_vision = a->uses_vision;
-        si.may_retreat = !holder;
+        si.uses_vision = c->fsm[i].uses_vision;
+        si.may_retreat = !fsm_is_critical(c->fsm[i].state);
         si.arm_ok = c->in[i].have && c->in[i].ok;
-        safety_out_t so;
-        safety_apply(&c->sp, d_min, d_stop, d_slow, &si, &so);
-        if (so.level == SAFETY_STOP)
+        safety_out_t *so = &k->so[i];
+        safety_apply(&c->sp, k->d_min, k->d_stop, k->d_slow, &si, so);
+        if (so->level == SAFETY_STOP)
             c->st.safety_stops[i]++;
-        /* Speeding up again after the safety layer held an arm back is limited by the
-         * acceleration limits too; slowing down is never delayed. */
+        /* Slowing down is never delayed. */
         double vmax = v3_norm(c->v_prev[i]) + cfg->limits.linear_accel * dt;
         double wmax = v3_norm(c->w_prev[i]) + cfg->limits.angular_accel * dt;
-        so.v = v3_clamp_norm(so.v, vmax);
-        so.w = v3_clamp_norm(so.w, wmax);
-        c->v_prev[i] = so.v;
-        c->w_prev[i] = so.w;
+        so->v = v3_clamp_norm(so->v, vmax);
+        so->w = v3_clamp_norm(so->w, wmax);
+        c->v_prev[i] = so->v;
+        c->w_prev[i] = so->w;
+    }
+}
 
-        /* Commands in the arm's own base (Eq. 21). */
-        v3_t vb = m3_apply(c->base_from_world_R[i], so.v);
-        v3_t wb = m3_apply(c->base_from_world_R[i], so.w);
-        duet_twist_cmd_t *tw = &out->twist[i];
-        tw->utime = utime;
-        tw->seq = c->seq;
-        tw->arm = (int8_t)i;
-        v3_out(tw->linear, vb);
-        v3_out(tw->angular, wb);
-        duet_gripper_cmd_t *g = &out->gripper[i];
-        g->utime = utime;
-        g->seq = c->seq;
-        g->arm = (int8_t)i;
-        g->position = a->gripper_cmd;
-        /* Gripper: on change, and every 0.5 s so a restarted driver learns it. */
-        int64_t refresh = ticks_of(0.5, cfg->control.rate_hz);
-        if (a->gripper_cmd != c->grip_sent[i] || c->st.ticks - c->grip_sent_tick[i] >= refresh) {
-            out->send_gripper[i] = c->in[i].have;
-            if (c->in[i].have) {
-                c->grip_sent[i] = a->gripper_cmd;
-                c->grip_sent_tick[i] = c->st.ticks;
-            }
+/* emit: arm i's twist (in its own base, Eq. 21) and gripper command. */
+static void emit_commands(control_t *c, int i, const tick_t *k, int64_t utime, control_out_t *out)
+{
+    const fsm_arm_t *a = &c->fsm[i];
+    v3_t vb = m3_apply(c->base_from_world_R[i], k->so[i].v);
+    v3_t wb = m3_apply(c->base_from_world_R[i], k->so[i].w);
+    duet_twist_cmd_t *tw = &out->twist[i];
+    tw->utime = utime;
+    tw->seq = c->seq;
+    tw->arm = (int8_t)i;
+    v3_out(tw->linear, vb);
+    v3_out(tw->angular, wb);
+    duet_gripper_cmd_t *g = &out->gripper[i];
+    g->utime = utime;
+    g->seq = c->seq;
+    g->arm = (int8_t)i;
+    g->position = a->gripper_cmd;
+    /* On change, and every GRIPPER_REFRESH_S (to the nearest tick). */
+    double since = (double)(c->st.ticks - c->grip_sent_tick[i]) * k->dt;
+    if (a->gripper_cmd != c->grip_sent[i] || since + 0.5 * k->dt > GRIPPER_REFRESH_S) {
+        out->send_gripper[i] = c->in[i].have;
+        if (c->in[i].have) {
+            c->grip_sent[i] = a->gripper_cmd;
+            c->grip_sent_tick[i] = c->st.ticks;
         }
+    }
+}
 
-        duet_arm_plan_t *P = &S->arms[i];
-        P->state = (int8_t)a->state;
-        P->lock = (int8_t)holder;
-        P->object_id = a->object_id;
-        P->safety = (int8_t)so.level;
-        P->safety_reason = (char *)so.reason;
-        P->speed_scale = so.scale;
-        v3_out(P->tool_xyz, tool[i].t);
-        v3_out(P->goal_xyz, a->goal);
-        P->pos_err = v3_dist(a->goal, tool[i].t);
-        P->yaw_err = ang_wrap(goal_yaw - fin[i].tool_yaw);
-        v3_out(P->f_att, F.f_att);
-        v3_out(P->f_rep, F.f_rep);
-        v3_out(P->f_home, F.f_home);
-        v3_out(P->f_damp, F.f_damp);
-        v3_out(P->f_total, F.f_total);
-        v3_out(P->v_cmd, so.v);
-        v3_out(P->w_cmd, so.w);
-        P->gripper_cmd = a->gripper_cmd;
+/* emit: arm i's part of PLANNER_STATUS. */
+static void emit_arm_status(const control_t *c, int i, const tick_t *k, duet_arm_plan_t *P)
+{
+    const fsm_arm_t *a = &c->fsm[i];
+    const safety_out_t *so = &k->so[i];
+    const iapf_forces_t *F = &k->F[i];
+    P->state = (int8_t)a->state;
+    P->lock = (int8_t)fsm_is_critical(a->state);
+    P->object_id = a->object_id;
+    P->safety = (int8_t)so->level;
+    P->safety_reason = (char *)so->reason;
+    P->speed_scale = so->scale;
+    v3_out(P->tool_xyz, k->tool[i].t);
+    v3_out(P->goal_xyz, a->goal);
+    P->pos_err = v3_dist(a->goal, k->tool[i].t);
+    P->yaw_err = ang_wrap(k->goal_yaw[i] - k->fin[i].tool_yaw);
+    v3_out(P->f_att, F->f_att);
+    v3_out(P->f_rep, F->f_rep);
+    v3_out(P->f_home, F->f_home);
+    v3_out(P->f_damp, F->f_damp);
+    v3_out(P->f_total, F->f_total);
+    v3_out(P->v_cmd, so->v);
+    v3_out(P->w_cmd, so->w);
+    P->gripper_cmd = a->gripper_cmd;
+}
+
+/* emit: both arms' commands and the whole PLANNER_STATUS. */
+static void stage_emit(control_t *c, const tick_t *k, int64_t utime, control_out_t *out)
+{
+    duet_planner_status_t *S = &out->status;
+    for (int i = 0; i < 2; i++) {
+        emit_commands(c, i, k, utime, out);
+        emit_arm_status(c, i, k, &S->arms[i]);
     }
     c->seq++;
-
     S->utime = utime;
     S->tick = c->st.ticks;
     S->mode = (int8_t)(c->ip.mode == IAPF_MODE_APF ? DUET_PLANNER_STATUS_T_MODE_APF
                                                    : DUET_PLANNER_STATUS_T_MODE_IAPF);
-    S->d_min = d_min;
-    S->d_stop = d_stop;
-    S->d_slow = d_slow;
-    S->closest_left = (int8_t)ad.seg_left;
-    S->closest_right = (int8_t)ad.seg_right;
-    v3_out(S->closest_xyz_left, ad.cp_left);
-    v3_out(S->closest_xyz_right, ad.cp_right);
+    S->d_min = k->d_min;
+    S->d_stop = k->d_stop;
+    S->d_slow = k->d_slow;
+    S->closest_left = (int8_t)k->ad.seg_left;
+    S->closest_right = (int8_t)k->ad.seg_right;
+    v3_out(S->closest_xyz_left, k->ad.cp_left);
+    v3_out(S->closest_xyz_right, k->ad.cp_right);
     for (int r = 0; r < KIN_NSEG; r++)
-        for (int k = 0; k < KIN_NSEG; k++)
-            S->dist[r][k] = ad.dist[r][k];
+        for (int q = 0; q < KIN_NSEG; q++)
+            S->dist[r][q] = k->ad.dist[r][q];
     S->tick_us = 0.0f;
     S->objects_sorted = (int32_t)c->alloc.sorted;
     S->objects_known = alloc_known(&c->alloc);
     out->send_status = (c->st.ticks % c->status_every) == 0;
+}
+
+void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
+{
+    tick_t k;
+    memset(out, 0, sizeof *out);
+    memset(&k, 0, sizeof k);
+    c->st.ticks++;
+    k.dt = (double)c->period_us * 1e-6;
+    k.have_both = c->in[0].have && c->in[1].have;
+
+    stage_sense(c, &k);
+    stage_allocate(c, t_us, &k);
+    stage_grasp(c, &k);
+    stage_fsm(c, t_us, &k);
+    stage_motion(c, &k);
+    stage_safety(c, t_us, &k);
+    stage_emit(c, &k, utime, out);
 }

@@ -49,23 +49,11 @@ static int in_region(const alloc_params_t *p, v3_t x)
            x.y <= p->region_max.y && x.z >= p->region_min.z && x.z <= p->region_max.z;
 }
 
-void alloc_update(alloc_t *a, const alloc_det_t *dets, int n, int64_t t_us)
+/* Matches detections to the existing tracks, oldest track first (lowest id = oldest):
+ * claimed objects keep their detection even when a newcomer appears close by. Bounded:
+ * 32 x (32 + 64). used[j] marks the detections taken. */
+static void match_tracks(alloc_t *a, const alloc_det_t *dets, int n, int used[], int64_t t_us)
 {
-    if (n > ALLOC_MAX_DETS)
-        n = ALLOC_MAX_DETS;
-    if (n < 0 || !dets)
-        n = 0;
-    int used[ALLOC_MAX_DETS];
-    for (int j = 0; j < n; j++) {
-        used[j] = 0;
-        if (!v3_isfinite(dets[j].xyz) || !in_region(&a->p, dets[j].xyz) ||
-            (dets[j].cls != 0 && dets[j].cls != 1)) {
-            used[j] = 1;
-            a->ignored++;
-        }
-    }
-    /* Oldest tracks pick first (lowest id = oldest): claimed objects keep their
-     * detection even when a newcomer appears close by. Bounded: 32 x (32 + 64). */
     int visited[ALLOC_MAX_TRACKS];
     for (int i = 0; i < ALLOC_MAX_TRACKS; i++)
         visited[i] = !a->tracks[i].used || a->tracks[i].held;
@@ -99,8 +87,12 @@ void alloc_update(alloc_t *a, const alloc_det_t *dets, int n, int64_t t_us)
         if (t->hits < 1000000)
             t->hits++;
     }
-    /* New tracks for the rest. A detection right on a held track is the part in the
-     * gripper's shadow or the part itself being lifted: not a new object. */
+}
+
+/* New tracks for the detections left. A detection right on a held track is the part in
+ * the gripper's shadow or the part itself being lifted: not a new object. */
+static void new_tracks(alloc_t *a, const alloc_det_t *dets, int n, const int used[], int64_t t_us)
+{
     for (int j = 0; j < n; j++) {
         if (used[j])
             continue;
@@ -134,6 +126,25 @@ void alloc_update(alloc_t *a, const alloc_det_t *dets, int n, int64_t t_us)
         t->abandoned = 0;
         t->cooldown_until_us = t_us;
     }
+}
+
+void alloc_update(alloc_t *a, const alloc_det_t *dets, int n, int64_t t_us)
+{
+    if (n > ALLOC_MAX_DETS)
+        n = ALLOC_MAX_DETS;
+    if (n < 0 || !dets)
+        n = 0;
+    int used[ALLOC_MAX_DETS];
+    for (int j = 0; j < n; j++) {
+        used[j] = 0;
+        if (!v3_isfinite(dets[j].xyz) || !in_region(&a->p, dets[j].xyz) ||
+            (dets[j].cls != 0 && dets[j].cls != 1)) {
+            used[j] = 1;
+            a->ignored++;
+        }
+    }
+    match_tracks(a, dets, n, used, t_us);
+    new_tracks(a, dets, n, used, t_us);
 }
 
 static void release(alloc_t *a, alloc_track_t *t, int64_t t_us)
