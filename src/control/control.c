@@ -72,95 +72,6 @@ const char *control_reject_name(control_reject_t r)
 int64_t control_period_us(const control_t *c) { return c->period_us; }
 const control_stats_t *control_stats(const control_t *c) { return &c->st; }
 
-/* The planning cores' parameters from the config (each key's unit and range: config.c). */
-static void iapf_from_config(const duet_config_t *cfg, iapf_params_t *ip)
-{
-    iapf_defaults(ip);
-    ip->mode = cfg->control.mode == CONFIG_MODE_APF ? IAPF_MODE_APF : IAPF_MODE_IAPF;
-    ip->k_att = cfg->control.k_att;
-    ip->k_rep = cfg->control.k_rep;
-    ip->k_home = cfg->control.k_home;
-    ip->k_damp = cfg->control.k_damp;
-    ip->eta = cfg->control.eta;
-    ip->s = cfg->control.s;
-    ip->d_floor = cfg->control.d_floor;
-    ip->apf_d0 = cfg->control.apf_d0;
-    ip->vel_lpf = cfg->control.vel_lpf;
-    ip->v_max = cfg->limits.linear;
-    ip->a_max = cfg->limits.linear_accel;
-}
-
-static void pd_fsm_from_config(const duet_config_t *cfg, pd_params_t *pp, fsm_params_t *fp)
-{
-    pd_defaults(pp);
-    pp->kp = cfg->control.kp_rot;
-    pp->kd = cfg->control.kd_rot;
-    pp->w_max = cfg->limits.angular;
-
-    fsm_defaults(fp);
-    fp->reach_tol = cfg->control.reach_tol;
-    fp->grasp_tol = cfg->control.grasp_tol;
-    fp->drop_tol = cfg->control.drop_tol;
-    fp->yaw_tol = cfg->control.yaw_tol;
-    fp->dwell = cfg->control.dwell;
-    fp->approach_height = cfg->control.approach_height;
-    fp->grasp_band = cfg->control.grasp_band;
-    fp->lift_height = cfg->control.lift_height;
-    fp->gripper_open_tol = cfg->control.gripper_open_tol;
-    fp->gripper_empty = cfg->control.gripper_empty;
-    fp->gripper_settle = cfg->control.gripper_settle;
-    fp->gripper_max = cfg->control.gripper_max;
-    fp->pick_timeout = cfg->control.pick_timeout;
-    fp->transition_reach = cfg->control.transition_reach;
-    fp->transition_clearance = cfg->control.transition_clearance;
-}
-
-static void safety_from_config(const duet_config_t *cfg, safety_params_t *sp)
-{
-    safety_defaults(sp);
-    sp->link_clearance = cfg->safety.link_clearance;
-    sp->reaction_time = cfg->safety.reaction_time;
-    sp->stopping_time = cfg->safety.stopping_time;
-    sp->stopping_distance = cfg->safety.stopping_distance;
-    sp->position_uncertainty = cfg->safety.position_uncertainty;
-    sp->slow_margin = cfg->safety.slow_margin;
-    sp->retreat_speed = cfg->safety.retreat_speed;
-    sp->state_max_age = cfg->safety.state_max_age;
-    sp->det_max_age = cfg->safety.det_max_age;
-    sp->ws_min = cfg->limits.workspace_min;
-    sp->ws_max = cfg->limits.workspace_max;
-    sp->ws_horizon = cfg->safety.ws_horizon;
-    sp->joint_margin = cfg->safety.joint_margin;
-    sp->manip_slow = cfg->safety.manip_slow;
-    sp->manip_min_scale = cfg->safety.manip_min_scale;
-}
-
-/* Needs c->world_from_base (the bases and bins in the world frame). */
-static void alloc_from_config(const duet_config_t *cfg, control_t *c)
-{
-    alloc_params_t ap;
-    alloc_defaults(&ap);
-    ap.mode = cfg->control.alloc_mode == CONFIG_ALLOC_NEAREST ? ALLOC_NEAREST : ALLOC_BY_CLASS;
-    ap.arm_class[0] = cfg->control.arm_class[0];
-    ap.arm_class[1] = cfg->control.arm_class[1];
-    ap.assoc_radius = cfg->control.assoc_radius;
-    ap.confirm_hits = cfg->control.confirm_hits;
-    ap.vanish_timeout = cfg->control.vanish_timeout;
-    ap.forget_timeout = cfg->control.forget_timeout > cfg->control.vanish_timeout
-                            ? cfg->control.forget_timeout : cfg->control.vanish_timeout;
-    ap.retry_cooldown = cfg->control.retry_cooldown;
-    ap.max_retries = cfg->control.max_retries;
-    ap.region_min = cfg->control.pick_min;
-    ap.region_max = cfg->control.pick_max;
-    ap.reach_max = cfg->control.reach_max;
-    for (int i = 0; i < 2; i++) {
-        ap.arm_base[i] = c->world_from_base[i].t;
-        ap.exclude_xy[i] = tf_apply(c->world_from_base[i], cfg->arm[i].drop);
-    }
-    ap.exclude_radius = cfg->control.bin_exclusion;
-    alloc_init(&c->alloc, &ap);
-}
-
 control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
 {
     control_t *c = calloc(1, sizeof *c);
@@ -170,13 +81,15 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
     }
     c->cfg = *cfg;
     const double rate = cfg->control.rate_hz;
+    /* Each planning core takes its own config section. */
     iapf_from_config(cfg, &c->ip);
     if (iapf_params_check(&c->ip) != 0) {
         snprintf(err, (size_t)err_len, "control: iapf parameters out of range (apf_d0 must exceed d_floor)");
         free(c);
         return NULL;
     }
-    pd_fsm_from_config(cfg, &c->pp, &c->fp);
+    pd_from_config(cfg, &c->pp);
+    fsm_from_config(cfg, &c->fp);
     safety_from_config(cfg, &c->sp);
     for (int i = 0; i < 2; i++) {
         c->world_from_base[i] = config_world_from_base(cfg, i);
@@ -184,7 +97,9 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
     }
     m3_t Rl = cfg->cell.world_from_left.R;
     c->world_yaw_of_left = atan2(Rl.m[1][0], Rl.m[0][0]);
-    alloc_from_config(cfg, c);
+    alloc_params_t ap;
+    alloc_from_config(cfg, &ap);
+    alloc_init(&c->alloc, &ap);
 
     fsm_init(c->fsm);
     for (int i = 0; i < 2; i++) {

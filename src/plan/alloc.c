@@ -4,27 +4,28 @@
 #include <math.h>
 #include <stddef.h>
 
-void alloc_defaults(alloc_params_t *p)
+void alloc_from_config(const duet_config_t *cfg, alloc_params_t *p)
 {
-    p->mode = ALLOC_BY_CLASS;
-    p->arm_class[0] = 1;        /* nuts to the left arm (published code) */
-    p->arm_class[1] = 0;        /* bolts to the right arm */
-    p->assoc_radius = 0.03;     /* m: parts lie >= 4 cm apart; detections jitter ~ mm */
-    p->pos_alpha = 0.3;
-    p->confirm_hits = 3;
-    p->vanish_timeout = 2.0;
-    p->forget_timeout = 5.0;
-    p->retry_cooldown = 2.0;
-    p->max_retries = 3;
-    p->region_min = v3(0.05, -0.40, -0.05);
-    p->region_max = v3(0.71, 0.40, 0.08);
-    /* Bins (0.14 m square, sim/world.h) under the drop poses (config poses.*.drop). */
-    p->exclude_xy[0] = v3(0.218, -0.15, 0.0);
-    p->exclude_xy[1] = v3(0.761 - 0.218, -0.15, 0.0);
-    p->exclude_radius = 0.12;   /* the bin's half diagonal (0.10) plus 2 cm */
-    p->arm_base[0] = v3(0.0, 0.0, 0.0);
-    p->arm_base[1] = v3(0.761, 0.0, 0.0);
-    p->reach_max = 0.48;
+    p->mode = cfg->control.alloc_mode == CONFIG_ALLOC_NEAREST ? ALLOC_NEAREST : ALLOC_BY_CLASS;
+    p->arm_class[0] = cfg->control.arm_class[0];
+    p->arm_class[1] = cfg->control.arm_class[1];
+    p->assoc_radius = cfg->control.assoc_radius;
+    p->pos_alpha = 0.3;   /* not a config key: weight of a new sighting in the position filter */
+    p->confirm_hits = cfg->control.confirm_hits;
+    p->vanish_timeout = cfg->control.vanish_timeout;
+    p->forget_timeout = cfg->control.forget_timeout > cfg->control.vanish_timeout
+                            ? cfg->control.forget_timeout : cfg->control.vanish_timeout;
+    p->retry_cooldown = cfg->control.retry_cooldown;
+    p->max_retries = cfg->control.max_retries;
+    p->region_min = cfg->control.pick_min;
+    p->region_max = cfg->control.pick_max;
+    p->reach_max = cfg->control.reach_max;
+    for (int i = 0; i < 2; i++) {
+        tf_t wb = config_world_from_base(cfg, i);
+        p->arm_base[i] = wb.t;
+        p->exclude_xy[i] = tf_apply(wb, cfg->arm[i].drop);   /* the bins under the drop poses */
+    }
+    p->exclude_radius = cfg->control.bin_exclusion;
 }
 
 void alloc_init(alloc_t *a, const alloc_params_t *p)

@@ -21,6 +21,7 @@
 
 #include <stdint.h>
 
+#include "common/config.h"
 #include "core/math3d.h"
 
 #define ALLOC_MAX_TRACKS 32
@@ -77,7 +78,9 @@ typedef struct {
     int64_t        overflow;        /* detections dropped: no free track slot */
 } alloc_t;
 
-void alloc_defaults(alloc_params_t *p);
+/* The parameters from the config (section control, the arm placement cell.* and the
+ * drop poses poses.*.drop: values, units and reasons in config/common.conf). */
+void alloc_from_config(const duet_config_t *cfg, alloc_params_t *p);
 void alloc_init(alloc_t *a, const alloc_params_t *p);
 
 /* Feeds one frame of n detections (n is clamped to ALLOC_MAX_DETS) seen at t_us. */

@@ -9,26 +9,28 @@
 /* m: in PICK_LOCK the tool travels at approach height, never more than this below it. */
 #define FSM_APPROACH_FLOOR 0.01
 
-void fsm_defaults(fsm_params_t *p)
+void fsm_from_config(const duet_config_t *cfg, fsm_params_t *p)
 {
-    p->reach_tol = 0.015;       /* the published code used 0.125 m with a fine approach below */
-    p->grasp_tol = 0.003;
-    p->drop_tol = 0.03;         /* a bin forgives more than a grasp */
-    p->yaw_tol = 0.10;          /* rad, ~6 deg: a 20 mm bolt still fits the fingers */
-    p->dwell = 0.05;            /* s */
-    p->approach_height = 0.095; /* paper.md section 3: 0.09-0.10 m above the pick */
-    p->grasp_band = 0.002;
-    p->lift_height = 0.15;      /* paper.md section 3: lift until clear, about 0.15 m */
+    p->reach_tol = cfg->control.reach_tol;
+    p->grasp_tol = cfg->control.grasp_tol;
+    p->drop_tol = cfg->control.drop_tol;
+    p->yaw_tol = cfg->control.yaw_tol;
+    p->dwell = cfg->control.dwell;
+    p->approach_height = cfg->control.approach_height;
+    p->grasp_band = cfg->control.grasp_band;
+    p->lift_height = cfg->control.lift_height;
+    p->gripper_open_tol = cfg->control.gripper_open_tol;
+    p->gripper_empty = cfg->control.gripper_empty;
+    p->gripper_settle = cfg->control.gripper_settle;
+    p->gripper_max = cfg->control.gripper_max;
+    p->pick_timeout = cfg->control.pick_timeout;
+    p->transition_reach = cfg->control.transition_reach;
+    p->transition_clearance = cfg->control.transition_clearance;
+    /* Not config keys: the lift counts as done 1 cm short of lift_height; the z
+     * constraints pull at 2 /s with 5 cm/s extra lift speed (iapf_zcon_t). */
     p->lift_tol = 0.01;
-    p->gripper_open_tol = 0.1;
-    p->gripper_empty = 0.95;
-    p->gripper_settle = 0.5;    /* s */
-    p->gripper_max = 2.0;       /* s */
-    p->pick_timeout = 30.0;     /* s */
     p->k_z = 2.0;
     p->v_lift = 0.05;
-    p->transition_reach = 0.30;
-    p->transition_clearance = 0.30;
 }
 
 void fsm_init(fsm_arm_t arms[2])

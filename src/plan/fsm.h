@@ -21,8 +21,9 @@
 #ifndef DUET_FSM_H
 #define DUET_FSM_H
 
-#include "plan/iapf.h"
+#include "common/config.h"
 #include "core/math3d.h"
+#include "plan/iapf.h"
 
 typedef enum {
     FSM_IDLE = 0, FSM_PICK = 1, FSM_PICK_LOCK = 2, FSM_GRIP = 3,
@@ -104,7 +105,9 @@ typedef struct {
     int    event;            /* FSM_EV_* of this tick */
 } fsm_arm_t;
 
-void fsm_defaults(fsm_params_t *p);
+/* The parameters from the config (section control: values, units and reasons in
+ * config/common.conf). */
+void fsm_from_config(const duet_config_t *cfg, fsm_params_t *p);
 void fsm_init(fsm_arm_t arms[2]);
 /* 1 for PICK_LOCK, GRIP, PLACE_LOCK, UNGRIP. */
 int  fsm_is_critical(fsm_state_t s);

@@ -3,23 +3,22 @@
 
 #include <math.h>
 
-void iapf_defaults(iapf_params_t *p)
+void iapf_from_config(const duet_config_t *cfg, iapf_params_t *p)
 {
-    /* Gains of the authors' published Python (paper.md section 3). The per-state
-     * charges c_goal = 0.1, c_obs = 0.01 are applied by the caller. */
-    p->mode = IAPF_MODE_IAPF;
-    p->k_att = 5e4;
-    p->k_rep = 3000.0;
-    p->k_home = 6e5;
-    p->k_damp = 100.0;
-    p->eta = 2.3;
-    p->s = 4000.0;
-    p->d_floor = 0.02;     /* 2 cm: below this the safety layer has long stopped */
-    p->apf_d0 = 0.30;      /* Khatib rho_0: beyond 0.3 m the other arm is ignored */
-    p->exp_arg_max = 3.0;  /* m: larger than any reach of the cell */
-    p->v_max = 0.3;        /* Gen3 Lite simulation limit (gen3-lite.md) */
-    p->a_max = 0.4;        /* Kinova's simulation acceleration (config limits) */
-    p->vel_lpf = 0.3;      /* paper code */
+    /* The per-state charges (control.charge_*) are applied by the caller. */
+    p->mode = cfg->control.mode == CONFIG_MODE_APF ? IAPF_MODE_APF : IAPF_MODE_IAPF;
+    p->k_att = cfg->control.k_att;
+    p->k_rep = cfg->control.k_rep;
+    p->k_home = cfg->control.k_home;
+    p->k_damp = cfg->control.k_damp;
+    p->eta = cfg->control.eta;
+    p->s = cfg->control.s;
+    p->d_floor = cfg->control.d_floor;
+    p->apf_d0 = cfg->control.apf_d0;
+    p->exp_arg_max = 3.0;  /* m, not a config key: larger than any reach of the cell */
+    p->v_max = cfg->limits.linear;
+    p->a_max = cfg->limits.linear_accel;
+    p->vel_lpf = cfg->control.vel_lpf;
 }
 
 static int fin(double x) { return isfinite(x); }

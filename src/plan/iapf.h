@@ -26,6 +26,7 @@
 
 #include <stdint.h>
 
+#include "common/config.h"
 #include "core/math3d.h"
 
 typedef enum { IAPF_MODE_IAPF = 0, IAPF_MODE_APF = 1 } iapf_mode_t;
@@ -92,8 +93,10 @@ typedef struct {
     v3_t    v;         /* m/s, the current estimate */
 } iapf_vel_t;
 
-/* Fills the defaults (must match config/common.conf, section control). */
-void iapf_defaults(iapf_params_t *p);
+/* The parameters from the config (its control and limits sections; values, units and
+ * reasons live in config/common.conf, ranges in the schema, common/config.c). Check the
+ * result with iapf_params_check. */
+void iapf_from_config(const duet_config_t *cfg, iapf_params_t *p);
 /* 0 when every parameter is finite and in range, else -1. */
 int  iapf_params_check(const iapf_params_t *p);
 

@@ -3,15 +3,12 @@
 
 #include <math.h>
 
-void pd_defaults(pd_params_t *p)
+void pd_from_config(const duet_config_t *cfg, pd_params_t *p)
 {
-    /* The paper gives no numbers for K_p, K_d. kp = 1.5 /s turns a 0.5 rad yaw error
-     * into 0.75 rad/s, just under the 0.85 rad/s Gen3 Lite limit, and settles in ~2 s;
-     * a small kd damps the wrist without amplifying feedback noise. */
-    p->kp = 1.5;
-    p->kd = 0.05;
-    p->d_lpf = 0.3;
-    p->w_max = 0.85;
+    p->kp = cfg->control.kp_rot;
+    p->kd = cfg->control.kd_rot;
+    p->d_lpf = 0.3;   /* not a config key: weight of the newest derivative sample */
+    p->w_max = cfg->limits.angular;
 }
 
 void pd_reset(pd_state_t *s)

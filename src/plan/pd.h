@@ -10,6 +10,7 @@
 
 #include <stdint.h>
 
+#include "common/config.h"
 #include "core/math3d.h"
 
 /* Yaw symmetry periods (rad): a bolt looks the same after 180 deg, a hexagonal nut
@@ -32,8 +33,9 @@ typedef struct {
     v3_t de;       /* rad/s, filtered derivative */
 } pd_state_t;
 
-/* Defaults (must match config/common.conf, section control). */
-void   pd_defaults(pd_params_t *p);
+/* The parameters from the config (control.kp_rot, kd_rot, limits.angular: values and
+ * reasons in config/common.conf). */
+void   pd_from_config(const duet_config_t *cfg, pd_params_t *p);
 void   pd_reset(pd_state_t *s);
 
 /* omega = kp theta k + kd d/dt(theta k), |omega| <= w_max, where (theta, k) is the

@@ -3,30 +3,23 @@
 
 #include <math.h>
 
-void safety_defaults(safety_params_t *p)
+void safety_from_config(const duet_config_t *cfg, safety_params_t *p)
 {
-    /* C: Gen3 Lite link tubes are about 0.08-0.09 m across (user guide drawings), so two
-     * centre lines 0.10 m apart leave about a centimetre of air. */
-    p->link_clearance = 0.10;
-    /* T_r: one 100 Hz tick + bus + driver relay (~10 ms) + one arm feedback period. */
-    p->reaction_time = 0.03;
-    /* T_s, S_s: Kinova's simulated Cartesian deceleration (0.4 m/s^2) would take 0.75 s
-     * from 0.3 m/s; the firmware's twist stop is quicker (category 2 stop, about
-     * 0.15 s observed on Gen3-class arms). Tunable per cell. */
-    p->stopping_time = 0.15;
-    p->stopping_distance = 0.02;
-    /* Z: FK calibration (~5 mm) plus feedback latency at 0.3 m/s over 20 ms. */
-    p->position_uncertainty = 0.01;
-    p->slow_margin = 0.10;
-    p->retreat_speed = 0.05;
-    p->state_max_age = 0.1;   /* 5 feedback periods at 50 Hz */
-    p->det_max_age = 1.0;     /* 20 frames at 20 FPS */
-    p->ws_min = v3(-0.30, -0.45, 0.002);
-    p->ws_max = v3(1.06, 0.45, 0.60);
-    p->ws_horizon = 0.25;
-    p->joint_margin = 0.15;   /* rad, ~9 deg before the user-guide limits */
-    p->manip_slow = 0.004;    /* m^3; a stretched or folded Gen3 Lite drops below this */
-    p->manip_min_scale = 0.2;
+    p->link_clearance = cfg->safety.link_clearance;
+    p->reaction_time = cfg->safety.reaction_time;
+    p->stopping_time = cfg->safety.stopping_time;
+    p->stopping_distance = cfg->safety.stopping_distance;
+    p->position_uncertainty = cfg->safety.position_uncertainty;
+    p->slow_margin = cfg->safety.slow_margin;
+    p->retreat_speed = cfg->safety.retreat_speed;
+    p->state_max_age = cfg->safety.state_max_age;
+    p->det_max_age = cfg->safety.det_max_age;
+    p->ws_min = cfg->limits.workspace_min;
+    p->ws_max = cfg->limits.workspace_max;
+    p->ws_horizon = cfg->safety.ws_horizon;
+    p->joint_margin = cfg->safety.joint_margin;
+    p->manip_slow = cfg->safety.manip_slow;
+    p->manip_min_scale = cfg->safety.manip_min_scale;
 }
 
 static double clampd(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }

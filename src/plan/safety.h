@@ -24,6 +24,7 @@
 #ifndef DUET_SAFETY_H
 #define DUET_SAFETY_H
 
+#include "common/config.h"
 #include "core/kin.h"
 #include "core/math3d.h"
 
@@ -68,8 +69,9 @@ typedef struct {
     double manip;                /* m^3, manipulability seen */
 } safety_out_t;
 
-/* Defaults (must match config/common.conf, section safety). */
-void   safety_defaults(safety_params_t *p);
+/* The parameters from the config (section safety and limits.workspace_*: values, units
+ * and reasons in config/common.conf). */
+void   safety_from_config(const duet_config_t *cfg, safety_params_t *p);
 /* Protective separation d_stop (m) for a closing speed v_rel (m/s; negative counts as 0). */
 double safety_d_stop(const safety_params_t *p, double v_rel);
 /* Closing speed (m/s, >= 0) from the two tools' velocities (world) and the unit vector

@@ -13,6 +13,20 @@
 #include "common/config.h"
 #include "plan/alloc.h"
 
+/* The parameters as duet-control gets them: from config/sim.conf (which includes
+ * config/common.conf), the only place their values live. */
+static const duet_config_t *sim_cfg(void)
+{
+    static duet_config_t cfg;
+    static int loaded;
+    char err[512];
+    if (!loaded) {
+        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+        loaded = 1;
+    }
+    return &cfg;
+}
+
 #define BOLT 0
 #define NUT 1
 #define S 1000000LL /* us */
@@ -32,7 +46,7 @@ static alloc_t A;
 static void init(alloc_mode_t mode)
 {
     alloc_params_t p;
-    alloc_defaults(&p);
+    alloc_from_config(sim_cfg(), &p);
     p.mode = mode;
     alloc_init(&A, &p);
 }
@@ -215,7 +229,7 @@ static void test_region_reach_capacity(void **st)
     assert_int_equal(alloc_known(&A), 0);
     /* Capacity: 40 objects 4 cm apart fill the 32 slots, the rest are counted. */
     alloc_params_t cp;
-    alloc_defaults(&cp);
+    alloc_from_config(sim_cfg(), &cp);
     cp.exclude_radius = 0.0;
     alloc_init(&A, &cp);
     alloc_det_t many[40];
@@ -229,27 +243,44 @@ static void test_region_reach_capacity(void **st)
     alloc_update(&A, many, -3, 2);
 }
 
-static void test_defaults_match_config(void **st)
+/* Each parameter comes from its own key; forget_timeout is never below vanish_timeout;
+ * the bins are under the drop poses and the bases where the cell puts them. */
+static void test_from_config(void **st)
 {
     (void)st;
-    duet_config_t cfg;
-    char err[512];
-    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    duet_config_t cfg = *sim_cfg();
+    double *keys[] = { &cfg.control.assoc_radius, &cfg.control.vanish_timeout, &cfg.control.forget_timeout,
+                       &cfg.control.retry_cooldown, &cfg.control.reach_max, &cfg.control.bin_exclusion };
+    for (unsigned k = 0; k < sizeof keys / sizeof keys[0]; k++)
+        *keys[k] = 0.05 + 0.01 * k;
+    cfg.control.alloc_mode = CONFIG_ALLOC_NEAREST;
+    cfg.control.arm_class[0] = 0;
+    cfg.control.arm_class[1] = 1;
+    cfg.control.confirm_hits = 7;
+    cfg.control.max_retries = 9;
+    cfg.control.pick_min = v3(0.1, -0.3, -0.02);
+    cfg.control.pick_max = v3(0.6, 0.3, 0.05);
     alloc_params_t p;
-    alloc_defaults(&p);
-    assert_true((int)p.mode == (cfg.control.alloc_mode == CONFIG_ALLOC_NEAREST));
-    assert_int_equal(p.arm_class[0], cfg.control.arm_class[0]);
-    assert_int_equal(p.arm_class[1], cfg.control.arm_class[1]);
-    assert_true(p.assoc_radius == cfg.control.assoc_radius);
-    assert_int_equal(p.confirm_hits, cfg.control.confirm_hits);
-    assert_true(p.vanish_timeout == cfg.control.vanish_timeout);
-    assert_true(p.forget_timeout == cfg.control.forget_timeout);
-    assert_true(p.retry_cooldown == cfg.control.retry_cooldown);
-    assert_int_equal(p.max_retries, cfg.control.max_retries);
+    alloc_from_config(&cfg, &p);
+    const double got[] = { p.assoc_radius, p.vanish_timeout, p.forget_timeout, p.retry_cooldown,
+                           p.reach_max, p.exclude_radius };
+    for (unsigned k = 0; k < sizeof got / sizeof got[0]; k++)
+        assert_true(got[k] == 0.05 + 0.01 * k);
+    assert_true(p.mode == ALLOC_NEAREST && p.arm_class[0] == 0 && p.arm_class[1] == 1);
+    assert_true(p.confirm_hits == 7 && p.max_retries == 9);
     assert_true(v3_dist(p.region_min, cfg.control.pick_min) == 0.0);
     assert_true(v3_dist(p.region_max, cfg.control.pick_max) == 0.0);
-    assert_true(p.exclude_radius == cfg.control.bin_exclusion);
-    assert_true(p.reach_max == cfg.control.reach_max);
+    cfg.control.forget_timeout = cfg.control.vanish_timeout - 0.01;
+    alloc_from_config(&cfg, &p);
+    assert_true(p.forget_timeout == cfg.control.vanish_timeout);
+    /* The shipped cell: bases 0.761 m apart, bins under the drop poses (world xy). */
+    alloc_from_config(sim_cfg(), &p);
+    for (int i = 0; i < 2; i++) {
+        tf_t wb = config_world_from_base(sim_cfg(), i);
+        assert_true(v3_dist(p.arm_base[i], wb.t) == 0.0);
+        assert_true(v3_dist(p.exclude_xy[i], tf_apply(wb, sim_cfg()->arm[i].drop)) == 0.0);
+    }
+    assert_true(fabs(p.arm_base[1].x - p.arm_base[0].x - 0.761) < 1e-9);
 }
 
 int main(void)
@@ -261,7 +292,7 @@ int main(void)
         cmocka_unit_test(test_retries_bounded),
         cmocka_unit_test(test_hold_and_done),
         cmocka_unit_test(test_region_reach_capacity),
-        cmocka_unit_test(test_defaults_match_config),
+        cmocka_unit_test(test_from_config),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -13,6 +13,21 @@
 #include <string.h>
 
 #include "plan/fsm.h"
+#include "common/config.h"
+
+/* The parameters as duet-control gets them: from config/sim.conf (which includes
+ * config/common.conf), the only place their values live. */
+static const duet_config_t *sim_cfg(void)
+{
+    static duet_config_t cfg;
+    static int loaded;
+    char err[512];
+    if (!loaded) {
+        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+        loaded = 1;
+    }
+    return &cfg;
+}
 
 static uint64_t rng = 0xD1B54A32D192ED03ull;
 static double urand(double lo, double hi)
@@ -87,7 +102,7 @@ static void inputs(fsm_arm_in_t in[2])
 
 static void setup_params(void)
 {
-    fsm_defaults(&P);
+    fsm_from_config(sim_cfg(), &P);
     P.gripper_settle = 0.03;   /* 3 ticks */
     P.gripper_max = 0.10;      /* 10 ticks */
     P.dwell = 0.02;            /* 2 ticks */
@@ -348,11 +363,11 @@ static void test_randomized(void **st)
 }
 
 /* Ticks an arm spends in `state` (from its first tick there) until `ev`, at period dt,
- * with the default parameters; the tool stays put and the gripper never moves. */
+ * with the configured parameters; the tool stays put and the gripper never moves. */
 static int ticks_until(fsm_state_t state, int phase, int ev, v3_t tool, double dt)
 {
     fsm_params_t p;
-    fsm_defaults(&p);
+    fsm_from_config(sim_cfg(), &p);
     fsm_arm_t a[2];
     fsm_init(a);
     fsm_arm_in_t in[2];
@@ -375,14 +390,14 @@ static int ticks_until(fsm_state_t state, int phase, int ev, v3_t tool, double d
     return -1;
 }
 
-/* Every duration is in seconds: the defaults mean the same times at 100 Hz, 1 kHz and
- * 300 Hz, to the tick nearest to each (the gripper timeout 2 s, the dwell 0.05 s, the
+/* Every duration is in seconds: the configured ones mean the same times at 100 Hz, 1 kHz
+ * and 300 Hz, to the tick nearest to each (the gripper timeout 2 s, the dwell 0.05 s, the
  * pick timeout 30 s: "longer than", so one tick later). */
 static void test_durations_in_seconds(void **st)
 {
     (void)st;
     fsm_params_t p;
-    fsm_defaults(&p);
+    fsm_from_config(sim_cfg(), &p);
     const double rates[3] = { 100.0, 1000.0, 300.0 };
     for (int r = 0; r < 3; r++) {
         double dt = 1.0 / rates[r];
@@ -398,9 +413,10 @@ static void test_durations_in_seconds(void **st)
         n = ticks_until(FSM_PICK_LOCK, 0, FSM_EV_ABORTED, far, dt);
         assert_int_equal(n, (int)lround(p.pick_timeout / dt) + 1);
     }
-    /* The default durations themselves (config/common.conf holds the same). */
-    assert_true(p.dwell == 0.05 && p.gripper_settle == 0.5 && p.gripper_max == 2.0 &&
-                p.pick_timeout == 30.0);
+    /* The durations come from their keys (seconds in config/common.conf). */
+    assert_true(p.dwell == sim_cfg()->control.dwell && p.gripper_settle == sim_cfg()->control.gripper_settle &&
+                p.gripper_max == sim_cfg()->control.gripper_max &&
+                p.pick_timeout == sim_cfg()->control.pick_timeout);
 }
 
 int main(void)

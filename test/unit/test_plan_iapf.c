@@ -1,6 +1,6 @@
 /* iapf: each force term against its formula (paper Eq. 12-17), charges, the APF
- * baseline, saturation and rate limit, z constraints, the velocity estimator, defaults
- * against config/common.conf, and the Lyapunov property of the lock holder's
+ * baseline, saturation and rate limit, z constraints, the velocity estimator, each
+ * parameter from its own config key (values only in config/common.conf), and the Lyapunov property of the lock holder's
  * closed loop (paper.md section 7). */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -13,6 +13,20 @@
 
 #include "common/config.h"
 #include "plan/iapf.h"
+
+/* The parameters as duet-control gets them: from config/sim.conf (which includes
+ * config/common.conf), the only place their values live. */
+static const duet_config_t *sim_cfg(void)
+{
+    static duet_config_t cfg;
+    static int loaded;
+    char err[512];
+    if (!loaded) {
+        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+        loaded = 1;
+    }
+    return &cfg;
+}
 
 static uint64_t rng = 0x9E3779B97F4A7C15ull;
 static double urand(double lo, double hi)
@@ -48,7 +62,7 @@ static void test_terms_exact(void **st)
 {
     (void)st;
     iapf_params_t p;
-    iapf_defaults(&p);
+    iapf_from_config(sim_cfg(), &p);
     iapf_input_t in = input();
     iapf_forces_t f;
     iapf_forces(&p, &all_on, &in, &f);
@@ -69,7 +83,7 @@ static void test_charges_and_holder(void **st)
 {
     (void)st;
     iapf_params_t p;
-    iapf_defaults(&p);
+    iapf_from_config(sim_cfg(), &p);
     iapf_input_t in = input();
     iapf_forces_t f;
     iapf_forces(&p, &holder, &in, &f);
@@ -98,7 +112,7 @@ static void test_apf_mode(void **st)
 {
     (void)st;
     iapf_params_t p;
-    iapf_defaults(&p);
+    iapf_from_config(sim_cfg(), &p);
     p.mode = IAPF_MODE_APF;
     iapf_input_t in = input();
     in.d_min = 0.1;
@@ -119,7 +133,7 @@ static void test_potentials(void **st)
 {
     (void)st;
     iapf_params_t p;
-    iapf_defaults(&p);
+    iapf_from_config(sim_cfg(), &p);
     iapf_input_t in = input();
     iapf_potential_t V = iapf_potential(&p, &all_on, &in);
     assert_true(fabs(V.att - 5000 * (exp(0.4) - 1)) < 1e-9);
@@ -135,7 +149,7 @@ static void test_nonfinite_inputs(void **st)
 {
     (void)st;
     iapf_params_t p;
-    iapf_defaults(&p);
+    iapf_from_config(sim_cfg(), &p);
     double bad[] = { NAN, INFINITY, -INFINITY };
     for (int k = 0; k < 3; k++)
         for (int field = 0; field < 6; field++) {
@@ -164,7 +178,7 @@ static void test_saturation_rate(void **st)
 {
     (void)st;
     iapf_params_t p;
-    iapf_defaults(&p);
+    iapf_from_config(sim_cfg(), &p);
     v3_t v = iapf_saturate(&p, v3(3, 4, 0), v3(0, 0, 0), 0.0);
     near3(v, v3(0.18, 0.24, 0), 1e-12);                  /* |v| = 0.3, same direction */
     v = iapf_saturate(&p, v3(0.3, 0, 0), v3(0, 0, 0), 0.01);
@@ -213,7 +227,7 @@ static void test_velocity_estimator(void **st)
 {
     (void)st;
     iapf_params_t p;
-    iapf_defaults(&p);
+    iapf_from_config(sim_cfg(), &p);
     iapf_vel_t e;
     iapf_vel_reset(&e);
     /* Constant 0.1 m/s along x sampled at 50 Hz: the filter converges to it. */
@@ -237,22 +251,29 @@ static void test_velocity_estimator(void **st)
     near3(w, tw, 0);
 }
 
-static void test_defaults_match_config(void **st)
+/* Each parameter comes from its own key: every key set to a distinct value shows in
+ * its own field. */
+static void test_from_config(void **st)
 {
     (void)st;
-    duet_config_t cfg;
-    char err[512];
-    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    duet_config_t cfg = *sim_cfg();
+    double *keys[] = { &cfg.control.k_att, &cfg.control.k_rep, &cfg.control.k_home, &cfg.control.k_damp,
+                       &cfg.control.eta, &cfg.control.s, &cfg.control.d_floor, &cfg.control.apf_d0,
+                       &cfg.control.vel_lpf, &cfg.limits.linear, &cfg.limits.linear_accel };
+    for (unsigned k = 0; k < sizeof keys / sizeof keys[0]; k++)
+        *keys[k] = 0.5 + 0.01 * k;
+    cfg.control.mode = CONFIG_MODE_APF;
     iapf_params_t p;
-    iapf_defaults(&p);
+    iapf_from_config(&cfg, &p);
+    const double got[] = { p.k_att, p.k_rep, p.k_home, p.k_damp, p.eta, p.s, p.d_floor, p.apf_d0,
+                           p.vel_lpf, p.v_max, p.a_max };
+    for (unsigned k = 0; k < sizeof got / sizeof got[0]; k++)
+        assert_true(got[k] == 0.5 + 0.01 * k);
+    assert_true(p.mode == IAPF_MODE_APF);
+    /* The shipped configuration is usable; a broken one is refused. */
+    iapf_from_config(sim_cfg(), &p);
     assert_int_equal(iapf_params_check(&p), 0);
-    assert_true(cfg.control.mode == CONFIG_MODE_IAPF && p.mode == IAPF_MODE_IAPF);
-    assert_true(p.k_att == cfg.control.k_att && p.k_rep == cfg.control.k_rep);
-    assert_true(p.k_home == cfg.control.k_home && p.k_damp == cfg.control.k_damp);
-    assert_true(p.eta == cfg.control.eta && p.s == cfg.control.s);
-    assert_true(p.d_floor == cfg.control.d_floor && p.apf_d0 == cfg.control.apf_d0);
-    assert_true(p.vel_lpf == cfg.control.vel_lpf);
-    assert_true(p.v_max == cfg.limits.linear && p.a_max == cfg.limits.linear_accel);
+    assert_true(p.mode == IAPF_MODE_IAPF);
     iapf_params_t bad = p;
     bad.s = 0.0;
     assert_int_equal(iapf_params_check(&bad), -1);
@@ -268,7 +289,7 @@ static void test_defaults_match_config(void **st)
 static void lyapunov_mode(iapf_mode_t mode)
 {
     iapf_params_t p;
-    iapf_defaults(&p);
+    iapf_from_config(sim_cfg(), &p);
     p.mode = mode;
     const double dt = 0.01;
     for (int trial = 0; trial < 200; trial++) {
@@ -312,7 +333,7 @@ static void test_three_way_equilibrium(void **st)
 {
     (void)st;
     iapf_params_t p;
-    iapf_defaults(&p);
+    iapf_from_config(sim_cfg(), &p);
     iapf_charges_t c = { 0.1, 0.0, 0.01, 1.0 };
     iapf_input_t in;
     in.r = v3(0.0, 0.0, 0.2);
@@ -344,7 +365,7 @@ int main(void)
         cmocka_unit_test(test_saturation_rate),
         cmocka_unit_test(test_zconstraints),
         cmocka_unit_test(test_velocity_estimator),
-        cmocka_unit_test(test_defaults_match_config),
+        cmocka_unit_test(test_from_config),
         cmocka_unit_test(test_lyapunov_iapf),
         cmocka_unit_test(test_lyapunov_apf),
         cmocka_unit_test(test_three_way_equilibrium),

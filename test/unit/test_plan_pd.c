@@ -13,6 +13,20 @@
 #include "core/kin.h"
 #include "plan/pd.h"
 
+/* The parameters as duet-control gets them: from config/sim.conf (which includes
+ * config/common.conf), the only place their values live. */
+static const duet_config_t *sim_cfg(void)
+{
+    static duet_config_t cfg;
+    static int loaded;
+    char err[512];
+    if (!loaded) {
+        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+        loaded = 1;
+    }
+    return &cfg;
+}
+
 static uint64_t rng = 0x243F6A8885A308D3ull;
 static double urand(double lo, double hi)
 {
@@ -26,7 +40,7 @@ static void test_proportional_exact(void **st)
 {
     (void)st;
     pd_params_t p;
-    pd_defaults(&p);
+    pd_from_config(sim_cfg(), &p);
     p.kd = 0.0;
     pd_state_t s;
     pd_reset(&s);
@@ -49,7 +63,7 @@ static void test_derivative(void **st)
 {
     (void)st;
     pd_params_t p;
-    pd_defaults(&p);
+    pd_from_config(sim_cfg(), &p);
     p.kp = 0.0;
     p.kd = 1.0;
     p.d_lpf = 1.0;
@@ -71,7 +85,7 @@ static void test_closed_loop_converges(void **st)
 {
     (void)st;
     pd_params_t p;
-    pd_defaults(&p);
+    pd_from_config(sim_cfg(), &p);
     for (int trial = 0; trial < 100; trial++) {
         pd_state_t s;
         pd_reset(&s);
@@ -188,16 +202,18 @@ static void test_grasp_yaw_clear(void **st)
                                         -1.0, far, 1, 0.015, M3D_PI / 2, 0.03) - y0) < 1e-12);
 }
 
-static void test_defaults_match_config(void **st)
+/* Each parameter comes from its own key. */
+static void test_from_config(void **st)
 {
     (void)st;
-    duet_config_t cfg;
-    char err[512];
-    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    duet_config_t cfg = *sim_cfg();
+    cfg.control.kp_rot = 1.25;
+    cfg.control.kd_rot = 0.07;
+    cfg.limits.angular = 0.6;
     pd_params_t p;
-    pd_defaults(&p);
-    assert_true(p.kp == cfg.control.kp_rot && p.kd == cfg.control.kd_rot);
-    assert_true(p.w_max == cfg.limits.angular);
+    pd_from_config(&cfg, &p);
+    assert_true(p.kp == 1.25 && p.kd == 0.07 && p.w_max == 0.6);
+    assert_true(p.d_lpf > 0.0 && p.d_lpf <= 1.0);
 }
 
 int main(void)
@@ -211,7 +227,7 @@ int main(void)
         cmocka_unit_test(test_grasp_yaw_symmetry),
         cmocka_unit_test(test_grasp_yaw_joint_limits),
         cmocka_unit_test(test_grasp_yaw_clear),
-        cmocka_unit_test(test_defaults_match_config),
+        cmocka_unit_test(test_from_config),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -12,6 +12,20 @@
 #include "core/kin.h"
 #include "plan/safety.h"
 
+/* The parameters as duet-control gets them: from config/sim.conf (which includes
+ * config/common.conf), the only place their values live. */
+static const duet_config_t *sim_cfg(void)
+{
+    static duet_config_t cfg;
+    static int loaded;
+    char err[512];
+    if (!loaded) {
+        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+        loaded = 1;
+    }
+    return &cfg;
+}
+
 static const double q_ok[6] = { 0.0, 0.2347, 2.1408, -1.5708, -1.2355, 0.3 };
 
 static void make_in(safety_arm_in_t *in, const double q[6])
@@ -36,7 +50,7 @@ static void make_in(safety_arm_in_t *in, const double q[6])
 static safety_params_t params(void)
 {
     safety_params_t p;
-    safety_defaults(&p);
+    safety_from_config(sim_cfg(), &p);
     p.manip_slow = 1e-12;   /* isolate each condition; tested on its own below */
     return p;
 }
@@ -50,7 +64,7 @@ static void test_protective_separation(void **st)
 {
     (void)st;
     safety_params_t p;
-    safety_defaults(&p);
+    safety_from_config(sim_cfg(), &p);
     /* C + v (T_r + T_s) + S_s + Z = 0.10 + 0.5 * 0.18 + 0.02 + 0.01 */
     assert_true(fabs(safety_d_stop(&p, 0.5) - 0.22) < 1e-12);
     assert_true(fabs(safety_d_stop(&p, 0.0) - 0.13) < 1e-12);
@@ -228,7 +242,7 @@ static void test_singularity(void **st)
 {
     (void)st;
     safety_params_t p;
-    safety_defaults(&p);
+    safety_from_config(sim_cfg(), &p);
     safety_arm_in_t in;
     /* Stretched straight up: q2 = q3 = 0 is a boundary singularity of the Gen3 Lite. */
     double q[6] = { 0.0, 0.0, 0.0, 0.0, 0.0, 0.0 };
@@ -246,29 +260,30 @@ static void test_singularity(void **st)
     assert_int_equal(o.level, SAFETY_OK);
 }
 
-static void test_defaults_match_config(void **st)
+/* Each parameter comes from its own key: every key set to a distinct value shows in
+ * its own field. */
+static void test_from_config(void **st)
 {
     (void)st;
-    duet_config_t cfg;
-    char err[512];
-    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    duet_config_t cfg = *sim_cfg();
+    double *keys[] = { &cfg.safety.link_clearance, &cfg.safety.reaction_time, &cfg.safety.stopping_time,
+                       &cfg.safety.stopping_distance, &cfg.safety.position_uncertainty,
+                       &cfg.safety.slow_margin, &cfg.safety.retreat_speed, &cfg.safety.state_max_age,
+                       &cfg.safety.det_max_age, &cfg.safety.ws_horizon, &cfg.safety.joint_margin,
+                       &cfg.safety.manip_slow, &cfg.safety.manip_min_scale };
+    for (unsigned k = 0; k < sizeof keys / sizeof keys[0]; k++)
+        *keys[k] = 0.05 + 0.01 * k;
+    cfg.limits.workspace_min = v3(-0.1, -0.2, 0.003);
+    cfg.limits.workspace_max = v3(0.9, 0.3, 0.5);
     safety_params_t p;
-    safety_defaults(&p);
-    assert_true(p.link_clearance == cfg.safety.link_clearance);
-    assert_true(p.reaction_time == cfg.safety.reaction_time);
-    assert_true(p.stopping_time == cfg.safety.stopping_time);
-    assert_true(p.stopping_distance == cfg.safety.stopping_distance);
-    assert_true(p.position_uncertainty == cfg.safety.position_uncertainty);
-    assert_true(p.slow_margin == cfg.safety.slow_margin);
-    assert_true(p.retreat_speed == cfg.safety.retreat_speed);
-    assert_true(p.state_max_age == cfg.safety.state_max_age);
-    assert_true(p.det_max_age == cfg.safety.det_max_age);
-    assert_true(p.ws_horizon == cfg.safety.ws_horizon);
-    assert_true(p.joint_margin == cfg.safety.joint_margin);
-    assert_true(p.manip_slow == cfg.safety.manip_slow);
-    assert_true(p.manip_min_scale == cfg.safety.manip_min_scale);
-    assert_true(v3_dist(p.ws_min, cfg.limits.workspace_min) == 0.0);
-    assert_true(v3_dist(p.ws_max, cfg.limits.workspace_max) == 0.0);
+    safety_from_config(&cfg, &p);
+    const double got[] = { p.link_clearance, p.reaction_time, p.stopping_time, p.stopping_distance,
+                           p.position_uncertainty, p.slow_margin, p.retreat_speed, p.state_max_age,
+                           p.det_max_age, p.ws_horizon, p.joint_margin, p.manip_slow, p.manip_min_scale };
+    for (unsigned k = 0; k < sizeof got / sizeof got[0]; k++)
+        assert_true(got[k] == 0.05 + 0.01 * k);
+    assert_true(v3_dist(p.ws_min, v3(-0.1, -0.2, 0.003)) == 0.0);
+    assert_true(v3_dist(p.ws_max, v3(0.9, 0.3, 0.5)) == 0.0);
 }
 
 int main(void)
@@ -281,7 +296,7 @@ int main(void)
         cmocka_unit_test(test_workspace),
         cmocka_unit_test(test_joint_limit),
         cmocka_unit_test(test_singularity),
-        cmocka_unit_test(test_defaults_match_config),
+        cmocka_unit_test(test_from_config),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
