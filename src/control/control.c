@@ -1,6 +1,9 @@
-/* control: see control.h. One tick: FK of both arms, the full inter-arm distance matrix,
- * task allocation, the priority FSM, iAPF linear and PD angular velocity, the safety
- * layer, then the frame change to each arm's base. */
+/* control: see control.h. One tick (control_step) runs seven named stages in order on
+ * one tick_t: sense (FK of both arms, the full inter-arm distance matrix), allocate
+ * (task allocation), grasp (the FSM's inputs), fsm (the priority FSM and its task
+ * events), motion (iAPF linear and PD angular velocity), safety (the safety layer),
+ * emit (the frame change to each arm's base, gripper commands, PLANNER_STATUS). The
+ * planning cores themselves are in src/plan, each built from its own config section. */
 #include "control/control.h"
 
 #include <math.h>
