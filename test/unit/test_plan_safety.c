@@ -192,6 +192,18 @@ static void test_workspace(void **st)
     in.v = v3(0.0, 0.0, 0.1);
     safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
     near3(o.v, v3(0, 0, 0.1), 1e-12);
+    /* Every axis on its own: 1 cm inside the +x face at 0.2 m/s leaves 0.04 m/s in x (y
+     * untouched); 5 mm inside the -y face at -0.1 m/s leaves -0.02 m/s in y (z untouched). */
+    in.r = v3(p.ws_max.x - 0.01, 0.0, 0.2);
+    in.v = v3(0.2, 0.05, 0.0);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    near3(o.v, v3(0.04, 0.05, 0.0), 1e-12);
+    assert_string_equal(o.reason, "workspace boundary");
+    in.r = v3(0.2, p.ws_min.y + 0.005, 0.2);
+    in.v = v3(0.0, -0.1, 0.03);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    near3(o.v, v3(0.0, -0.02, 0.03), 1e-12);
+    assert_string_equal(o.reason, "workspace boundary");
 }
 
 static void test_joint_limit(void **st)
