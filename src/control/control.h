@@ -5,7 +5,7 @@
  * control_step() at the loop rate and publishes what it returns. Replaying the same
  * sequence of (time, message) events therefore reproduces every command exactly.
  *
- * Frames (paper.md section 5): "world" is the left base frame. Detections carry
+ * Frames (docs/paper.md section 5): "world" is the left base frame. Detections carry
  * xyz_base_left (mapped to world by cell.world_from_left). Arm states are in each arm's
  * own base; commands go out in each arm's own base (the right arm's twist rotated by
  * R_rl, Eq. 21). PLANNER_STATUS vectors are world frame.

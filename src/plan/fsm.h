@@ -1,4 +1,4 @@
-/* fsm: the priority state machine of paper.md section 6 (paper Fig. 7-8) for two arms.
+/* fsm: the priority state machine of docs/paper.md section 6 (paper Fig. 7-8) for two arms.
  * Pure C99: no allocation, no I/O, no globals. One fsm_step per control tick, given the
  * tick's length dt in seconds: every duration is in seconds, so the same parameters
  * mean the same times at any control rate. A duration counts as elapsed at the tick

@@ -1,4 +1,4 @@
-/* iapf: see iapf.h. Force laws of paper.md section 3 (paper Eq. 12-17). */
+/* iapf: see iapf.h. Force laws of docs/paper.md section 3 (paper Eq. 12-17). */
 #include "plan/iapf.h"
 
 #include <math.h>

@@ -1,4 +1,4 @@
-/* iapf: the improved artificial potential field of paper.md section 3 (paper Eq. 12-17)
+/* iapf: the improved artificial potential field of docs/paper.md section 3 (paper Eq. 12-17)
  * and the classic APF baseline (Khatib 1986). Pure C99: no allocation, no I/O, no globals.
  *
  * Everything is in one common frame (the world = left base frame in duet): positions in
@@ -19,7 +19,7 @@
  * shape, as in the paper's Fig. 10 / 11 comparison.
  *
  * Charges (c_*) are chosen per FSM state by the caller (the lock holder drops repulsion
- * and home: c_rep = c_home = 0, paper.md section 3).
+ * and home: c_rep = c_home = 0, docs/paper.md section 3).
  */
 #ifndef DUET_IAPF_H
 #define DUET_IAPF_H
@@ -65,7 +65,7 @@ typedef struct {
     v3_t v_raw;        /* m/s, f_total / s before saturation */
 } iapf_forces_t;
 
-/* Potentials (paper.md section 3 and 7), same charges as the forces. */
+/* Potentials (docs/paper.md section 3 and 7), same charges as the forces. */
 typedef struct { double att, rep, home, total; } iapf_potential_t;
 
 /* State-conditional z constraint applied after the force law. */

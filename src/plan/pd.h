@@ -1,5 +1,5 @@
 /* pd: orientation PD controller on the axis-angle error (paper Eq. 18) and grasp yaw
- * selection (paper Eq. 20 and paper.md section 4). Pure C99: no allocation, no I/O.
+ * selection (paper Eq. 20 and docs/paper.md section 4). Pure C99: no allocation, no I/O.
  *
  * Rotations are base-to-tool rotation matrices in one common frame; angular velocities
  * are in that frame, rad/s. "Tool down" is Kortex Euler (0, -180 deg, yaw):
@@ -14,7 +14,7 @@
 #include "core/math3d.h"
 
 /* Yaw symmetry periods (rad): a bolt looks the same after 180 deg, a hexagonal nut
- * after 60 deg (paper.md section 4); anything else only after a full turn. */
+ * after 60 deg (docs/paper.md section 4); anything else only after a full turn. */
 #define PD_PERIOD_BOLT (M3D_PI)
 #define PD_PERIOD_NUT  (M3D_PI / 3.0)
 #define PD_PERIOD_NONE (2.0 * M3D_PI)

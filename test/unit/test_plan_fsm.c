@@ -38,7 +38,7 @@ static double urand(double lo, double hi)
     return lo + (hi - lo) * ((double)((rng * 0x2545F4914F6CDD1Dull) >> 11) * (1.0 / 9007199254740992.0));
 }
 
-/* Oracle written from paper.md section 6, independently of fsm.c. */
+/* Oracle written from docs/paper.md section 6, independently of fsm.c. */
 static int oracle(int s0, int s1, double d0, double d1)
 {
     int crit0 = s0 == 2 || s0 == 3 || s0 == 5 || s0 == 6;

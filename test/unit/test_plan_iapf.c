@@ -1,7 +1,7 @@
 /* iapf: each force term against its formula (paper Eq. 12-17), charges, the APF
  * baseline, saturation and rate limit, z constraints, the velocity estimator, each
  * parameter from its own config key (values only in config/common.conf), and the Lyapunov property of the lock holder's
- * closed loop (paper.md section 7). */
+ * closed loop (docs/paper.md section 7). */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -282,7 +282,7 @@ static void test_from_config(void **st)
     assert_int_equal(iapf_params_check(&bad), -1);
 }
 
-/* Lyapunov (paper.md section 7): the lock holder moves under attraction + damping only;
+/* Lyapunov (docs/paper.md section 7): the lock holder moves under attraction + damping only;
  * along its closed-loop point-mass trajectory V = V_att must strictly decrease every
  * tick until the goal is reached, for random starts and goals, from rest, with the
  * 0.3 m/s saturation and the 0.4 m/s^2 rate limit in the loop, in both modes. */
