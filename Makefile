@@ -24,8 +24,8 @@ GEN_CFLAGS  := -std=gnu99 $(OPT) -w
 CPPFLAGS    := -Isrc -Ivision -Isim -Itest -I$(B)/lcmtypes/c -I$(B)/gen -MMD -MP
 
 # pkg-config is evaluated lazily (=) so that `make deps` can install it first.
-PKG_C       = $(shell pkg-config --cflags lcm libconfig libsystemd libprotobuf-c 2>/dev/null)
-PKG_LIBS    = $(shell pkg-config --libs lcm libconfig libsystemd libprotobuf-c 2>/dev/null) -lm -lpthread
+PKG_C       = $(shell pkg-config --cflags lcm libconfig libsystemd libprotobuf-c libsodium 2>/dev/null)
+PKG_LIBS    = $(shell pkg-config --libs lcm libconfig libsystemd libprotobuf-c libsodium 2>/dev/null) -lm -lpthread
 CMOCKA_LIBS = -lcmocka
 LINKER      = $(CC)
 
@@ -34,11 +34,11 @@ LINKER      = $(CC)
 # build in a sub-make so that pkg-config sees the installed packages.
 .PHONY: all deps test check sim spy bench install clean help
 help:
-	@echo "make sim | test | bench | spy | deps | all | install | clean"
+	@echo "make sim | test | bench | spy | deps | all | install | clean | eval-camera"
 
 deps:
 	@tools/deps.sh
-	@$(MAKE) --no-print-directory venv
+	@$(MAKE) --no-print-directory venv camera-venv
 
 test: deps
 	@$(MAKE) --no-print-directory check
@@ -139,7 +139,13 @@ $(B)/test/%: $(B)/obj/test/integration/%.o $(HARNESS_OBJS) $(C_LIBS)
 	$(link) $(CMOCKA_LIBS)
 
 
-all: $(BINS) $(UNIT_TESTS) $(INTEG_TESTS) $(B)/lcmtypes/duet_types.jar
+all: $(BINS) $(UNIT_TESTS) $(INTEG_TESTS) $(B)/lcmtypes/duet_types.jar $(B)/run/bus.key
+
+# The simulated cell's bus key (config/sim.conf bus.key_file; src/common/auth.h): made
+# once per checkout, never committed. The real cell's is made by `make install`.
+$(B)/run/bus.key:
+	@mkdir -p $(@D)
+	@umask 077 && head -c 32 /dev/urandom > $@
 
 check: all $(TEST_EXTRA)
 	@test/run $(UNIT_TESTS) -- $(INTEG_TESTS) $(SCRIPT_TESTS)

@@ -18,6 +18,11 @@ for b in build/bin/duet-*; do
 done
 [ -d models ] && find models -maxdepth 1 -type f -exec install -m 0644 {} "$DESTDIR$DATADIR/models/" \;
 install -m 0644 README.md "$DESTDIR$DOCDIR/"
+# duet-camera's Python side and its pinned venv (pip: PyPI or PIP_FIND_LINKS). A staging
+# that does not need the camera may skip it: DUET_INSTALL_CAMERA=0.
+if [ "${DUET_INSTALL_CAMERA:-1}" != 0 ]; then
+  src/camera/install.sh "$PREFIX"
+fi
 for c in config/common.conf config/cell.conf; do
   # Never overwrite the cell's own tuning.
   [ -e "$DESTDIR$CONFDIR/$(basename "$c")" ] || install -m 0644 "$c" "$DESTDIR$CONFDIR/"
@@ -36,6 +41,14 @@ if [ -z "$DESTDIR" ]; then
     echo "install: write 'user:password' for the arms into $cred (mode 0600, owner duet)"
   fi
   chown duet:duet "$cred"; chmod 0600 "$cred"
+  # The cell's bus key (src/common/auth.h): made once on this computer, never shipped.
+  key="$CONFDIR/bus.key"
+  if [ ! -e "$key" ]; then
+    install -m 0600 -o duet -g duet /dev/null "$key"
+    head -c 32 /dev/urandom > "$key"
+    echo "install: created the bus key $key"
+  fi
+  chown duet:duet "$key"; chmod 0600 "$key"
   systemctl daemon-reload 2>/dev/null || true
   echo "install: done. Edit $CONFDIR/cell.conf, then: systemctl enable --now duet.target"
 fi

@@ -13,6 +13,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "common/log.h"
 
@@ -59,6 +60,7 @@ typedef struct {
 static const cfg_key_t k_schema[] = {
     /* bus and logging */
     K_STR("lcm.url", lcm.url),
+    K_STR("bus.key_file", bus.key_file),
     K_ENUM("log.level", log.level, "debug|info|warn|error"),
 
     /* cell geometry (paper.md section 5) */
@@ -177,6 +179,7 @@ static const cfg_key_t k_schema[] = {
     K_VEC3("control.pick_min", control.pick_min, -2.0, 2.0, "m"),
     K_VEC3("control.pick_max", control.pick_max, -2.0, 2.0, "m"),
     K_DBL("control.reach_max_m", control.reach_max, 0.05, 1.5, "m"),
+    K_DBL("control.reach_min_m", control.reach_min, 0.0, 0.5, "m"),
     K_DBL("control.bin_exclusion_m", control.bin_exclusion, 0.0, 0.5, "m"),
     K_DBL("control.gripper_stroke_m", control.gripper_stroke, 0.01, 0.3, "m"),
     K_DBL("control.pregrasp_margin_m", control.pregrasp_margin, 0.0, 0.2, "m"),
@@ -195,6 +198,7 @@ static const cfg_key_t k_schema[] = {
      * too old to trust (0.5 s is 25 arm-state periods at 50 Hz, 5 s about 100 frames). */
     K_DBL("safety.state_max_age_s", safety.state_max_age, 0.001, 0.5, "s"),
     K_DBL("safety.det_max_age_s", safety.det_max_age, 0.01, 5.0, "s"),
+    K_DBL("safety.clock_skew_s", safety.clock_skew, 0.0, 0.5, "s"),
     K_DBL("safety.workspace_horizon_s", safety.ws_horizon, 0.001, 10.0, "s"),
     K_DBL("safety.joint_margin_rad", safety.joint_margin, 0.001, 1.0, "rad"),
     K_DBL("safety.manip_slow", safety.manip_slow, 1e-9, 1.0, "m^3"),
@@ -220,6 +224,8 @@ static const cfg_key_t k_schema[] = {
     O_STR("detector.depth_path", detector.depth_path, ""),
     O_DBL("detector.file_rate_hz", detector.file_rate_hz, 0.0, 1000.0, "Hz", 10.0),
     O_BOOL("detector.loop", detector.loop, 0),
+    /* Optional, and absent means disabled: a cell never starts moving by omission. */
+    O_BOOL("operator.start_enabled", control.start_enabled, 0),
     O_BOOL("detector.refine", detector.refine, 1),
 };
 
@@ -555,13 +561,27 @@ static int schema_knows(const char *path)
     return group;
 }
 
+/* Top-level groups that belong to a process outside this schema, which checks them as
+ * strictly itself: realsense, duet-camera's capture settings (src/camera/camconfig.py). */
+static const char *const k_foreign_groups[] = {"realsense"};
+
+static int foreign_group(const config_setting_t *e, const char *prefix)
+{
+    if (prefix[0] || config_setting_type(e) != CONFIG_TYPE_GROUP)
+        return 0;
+    for (size_t i = 0; i < sizeof k_foreign_groups / sizeof k_foreign_groups[0]; i++)
+        if (strcmp(config_setting_name(e), k_foreign_groups[i]) == 0)
+            return 1;
+    return 0;
+}
+
 static int check_unknown(const config_setting_t *s, const char *prefix, const char *file, char *err, int len)
 {
     int n = config_setting_length(s);
     for (int i = 0; i < n; i++) {
         const config_setting_t *e = config_setting_get_elem(s, (unsigned)i);
         const char *name = config_setting_name(e);
-        if (!name)
+        if (!name || foreign_group(e, prefix))
             continue;
         char path[256];
         snprintf(path, sizeof path, "%s%s%s", prefix, prefix[0] ? "." : "", name);
@@ -578,6 +598,45 @@ static int check_unknown(const config_setting_t *s, const char *prefix, const ch
     return 0;
 }
 
+/* A relative file name from the config, as a path that exists when one does: relative
+ * to the working directory (a checkout), to the config file's folder, or to the data
+ * folder installed beside the binary (<bindir>/../share/duet, as `make install` lays it
+ * out, also under DESTDIR): a service started from / finds its model. Left as written
+ * when none exists, so that the error names the path the user wrote. */
+static void resolve_path(char *name, size_t size, const char *config_dir)
+{
+    if (!name[0] || name[0] == '/' || access(name, F_OK) == 0)
+        return;
+    char cand[2 * CONFIG_STR + 64];
+    if (config_dir[0]) {
+        snprintf(cand, sizeof cand, "%s/%s", config_dir, name);
+        if (access(cand, F_OK) == 0 && strlen(cand) < size) {
+            snprintf(name, size, "%s", cand);
+            return;
+        }
+    }
+    char exe[CONFIG_STR];
+    ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+    if (n <= 0)
+        return;
+    exe[n] = '\0';
+    char *slash = strrchr(exe, '/');
+    if (!slash)
+        return;
+    *slash = '\0';
+    snprintf(cand, sizeof cand, "%s/../share/duet/%s", exe, name);
+    if (access(cand, F_OK) == 0 && strlen(cand) < size)
+        snprintf(name, size, "%s", cand);
+}
+
+static void resolve_paths(duet_config_t *cfg, const char *config_dir)
+{
+    char *paths[] = { cfg->detector.model, cfg->kortex.credentials_file, cfg->sim.scenario,
+                      cfg->detector.source_path, cfg->detector.depth_path, cfg->bus.key_file };
+    for (size_t i = 0; i < sizeof paths / sizeof paths[0]; i++)
+        resolve_path(paths[i], CONFIG_STR, config_dir);
+}
+
 int config_load(const char *path, duet_config_t *cfg, char *err, int err_len)
 {
     memset(cfg, 0, sizeof *cfg);
@@ -591,6 +650,8 @@ int config_load(const char *path, duet_config_t *cfg, char *err, int err_len)
     if (slash) {
         *slash = '\0';
         config_set_include_dir(&c, dir);
+    } else {
+        dir[0] = '\0';
     }
     int rc = -1;
     if (!config_read_file(&c, path)) {
@@ -624,6 +685,7 @@ int config_load(const char *path, duet_config_t *cfg, char *err, int err_len)
             goto done;
         }
     }
+    resolve_paths(cfg, dir);
     rc = 0;
 done:
     config_destroy(&c);
@@ -643,8 +705,14 @@ void config_load_or_exit(const char *path, duet_config_t *cfg)
 
 const char *config_default_path(void)
 {
+    /* A checkout's simulated cell, else an installed cell (make install), else the
+     * checkout's name again so that the error says which file is missing. */
     const char *env = getenv("DUET_CONFIG");
-    return (env && env[0]) ? env : "config/sim.conf";
+    if (env && env[0])
+        return env;
+    if (access("config/sim.conf", F_OK) != 0 && access("/etc/duet/cell.conf", F_OK) == 0)
+        return "/etc/duet/cell.conf";
+    return "config/sim.conf";
 }
 
 tf_t config_world_from_base(const duet_config_t *cfg, int arm)

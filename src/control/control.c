@@ -19,6 +19,7 @@
 #include "core/kin.h"
 #include "plan/pd.h"
 #include "plan/safety.h"
+#include "control/operator.h"
 
 typedef struct {
     int     have;            /* a state was accepted */
@@ -61,6 +62,10 @@ struct control {
     double        grip_sent[2];
     int64_t       grip_sent_tick[2];
     int64_t       seq;
+    op_gate_t     op;                 /* what the operator allows */
+    op_verdict_t  op_verdict;         /* of the latest operator command */
+    int64_t       op_seq;             /* its seq, -1 none */
+    char          op_sender[OP_SENDER_MAX];
     control_stats_t st;
 };
 
@@ -118,6 +123,11 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
     double se = rate / (cfg->control.status_hz > 0.0 ? cfg->control.status_hz : rate);
     c->status_every = se < 1.0 ? 1 : (int)(se + 0.5);
     c->st.d_min_seen = 1e9;
+    /* Operator commands older than this by their own stamp are refused (s): a person
+     * waits about a second for an answer; a backlog replayed later must not act. */
+    const op_params_t opp = { .max_age_s = 1.0, .clock_skew_s = cfg->safety.clock_skew, .speed_min = 0.1 };
+    op_init(&c->op, &opp, cfg->control.start_enabled);
+    c->op_seq = -1;
     return c;
 }
 
@@ -197,6 +207,26 @@ control_reject_t control_feed_arm_state(control_t *c, int arm, const duet_arm_st
     return CONTROL_OK;
 }
 
+/* Smallest part width a detection may report (m): under an M6 thread's 6 mm by a margin. */
+#define DET_SIZE_MIN_M 0.002
+
+/* A part the cell could hold: in the pick region (world), not nearer either base than
+ * reach_min (a phantom there drives the arm into its joint limits), and no wider than
+ * the gripper opens. */
+static int detection_plausible(const control_t *c, v3_t xyz, double size)
+{
+    const duet_config_t *cfg = &c->cfg;
+    v3_t lo = cfg->control.pick_min, hi = cfg->control.pick_max;
+    if (xyz.x < lo.x || xyz.x > hi.x || xyz.y < lo.y || xyz.y > hi.y || xyz.z < lo.z || xyz.z > hi.z)
+        return 0;
+    for (int i = 0; i < 2; i++) {
+        v3_t b = c->world_from_base[i].t;
+        if (hypot(xyz.x - b.x, xyz.y - b.y) < cfg->control.reach_min)
+            return 0;
+    }
+    return size >= DET_SIZE_MIN_M && size <= cfg->control.gripper_stroke;
+}
+
 control_reject_t control_feed_detections(control_t *c, const duet_detection_list_t *m,
                                          int64_t t_us)
 {
@@ -216,8 +246,14 @@ control_reject_t control_feed_detections(control_t *c, const duet_detection_list
         }
         if (d->cls == DUET_DETECTION_T_CLASS_REFERENCE)
             continue; /* the background class trained as negatives: never picked */
+        v3_t xyz = tf_apply(c->cfg.cell.world_from_left, v3_from_array(d->xyz_base_left));
+        if (!detection_plausible(c, xyz, d->size)) {
+            c->st.rejected_detections++;
+            c->st.implausible_detections++;
+            continue;
+        }
         alloc_det_t *o = &dets[n++];
-        o->xyz = tf_apply(c->cfg.cell.world_from_left, v3_from_array(d->xyz_base_left));
+        o->xyz = xyz;
         o->yaw = d->yaw + c->world_yaw_of_left;
         o->size = d->size;
         o->cls = d->cls;
@@ -228,6 +264,18 @@ control_reject_t control_feed_detections(control_t *c, const duet_detection_list
     c->st.rx_detections++;
     return CONTROL_OK;
 }
+
+op_verdict_t control_feed_operator(control_t *c, const duet_operator_cmd_t *m, double age_s)
+{
+    const char *sender = m && m->sender ? m->sender : "";
+    op_verdict_t v = m ? op_command(&c->op, sender, m->seq, m->command, m->speed, age_s) : OP_REJ_INVALID;
+    c->op_verdict = v;
+    c->op_seq = m ? m->seq : -1;
+    snprintf(c->op_sender, sizeof c->op_sender, "%s", sender);
+    return v;
+}
+
+const op_gate_t *control_operator(const control_t *c) { return &c->op; }
 
 /* ------------------------------------------------------------------------------ tick */
 
@@ -257,6 +305,8 @@ static const double AZIMUTH_MIN_R = 1e-3;
 typedef struct {
     double       dt;                 /* s, one control period */
     int          have_both;          /* both arms have reported */
+    int          moves;              /* the operator's gate: 0 = no new task, no FSM step
+                                        (the gripper keeps what it holds), no motion */
     v3_t         pts[2][KIN_NPTS];   /* sense: chain points */
     tf_t         tool[2];            /* sense: tool poses */
     double       J[2][6][KIN_NJ];    /* sense: tool Jacobians (own base) */
@@ -324,14 +374,15 @@ static void stage_sense(control_t *c, tick_t *k)
         c->st.d_min_seen = k->d_min;
 }
 
-/* allocate: track timeouts, then claims for the idle arms. */
+/* allocate: track timeouts, then claims for the idle arms (none while the operator
+ * holds the cell). */
 static void stage_allocate(control_t *c, int64_t t_us, const tick_t *k)
 {
     int lost[2], free_arm[2], claimed[2];
     alloc_expire(&c->alloc, t_us, lost);
     v3_t tool_pos[2] = { k->tool[0].t, k->tool[1].t };
     for (int i = 0; i < 2; i++)
-        free_arm[i] = c->in[i].have && c->fsm[i].state == FSM_IDLE;
+        free_arm[i] = k->moves && c->in[i].have && c->fsm[i].state == FSM_IDLE;
     alloc_assign(&c->alloc, free_arm, tool_pos, t_us, claimed);
 }
 
@@ -413,7 +464,10 @@ static void fsm_events(control_t *c, int i, int64_t t_us)
 /* fsm: one FSM tick, its events, the occlusion latch and the yaw each arm holds. */
 static void stage_fsm(control_t *c, int64_t t_us, const tick_t *k)
 {
-    fsm_step(&c->fp, c->fsm, k->fin, k->dt);
+    if (k->moves)
+        fsm_step(&c->fp, c->fsm, k->fin, k->dt);
+    else
+        c->fsm[0].event = c->fsm[1].event = FSM_EV_NONE;   /* each event counts once */
     for (int i = 0; i < 2; i++) {
         fsm_arm_t *a = &c->fsm[i];
         const tf_t *tool = &k->tool[i];
@@ -510,6 +564,14 @@ static void stage_safety(control_t *c, int64_t t_us, tick_t *k)
         double wmax = v3_norm(c->w_prev[i]) + cfg->limits.angular_accel * dt;
         so->v = v3_clamp_norm(so->v, vmax);
         so->w = v3_clamp_norm(so->w, wmax);
+        /* The operator's speed (commissioning at 10 %, say) caps the limits; not
+         * enabled, the arm stops at once and the planner ramps from zero after. */
+        so->v = v3_clamp_norm(so->v, c->op.speed_scale * cfg->limits.linear);
+        so->w = v3_clamp_norm(so->w, c->op.speed_scale * cfg->limits.angular);
+        if (!k->moves) {
+            so->v = so->w = c->v_plan[i] = c->w_plan[i] = v3(0, 0, 0);
+            pd_reset(&c->pd[i]);
+        }
         c->v_prev[i] = so->v;
         c->w_prev[i] = so->w;
     }
@@ -595,7 +657,20 @@ static void stage_emit(control_t *c, const tick_t *k, int64_t utime, control_out
     S->tick_us = 0.0f;
     S->objects_sorted = (int32_t)c->alloc.sorted;
     S->objects_known = alloc_known(&c->alloc);
+    S->operator_mode = (int8_t)c->op.mode;
+    S->speed_scale = c->op.speed_scale;
+    S->operator_seq = c->op_seq;
+    S->operator_sender = c->op_sender;
+    S->operator_verdict = (int8_t)c->op_verdict;
     out->send_status = (c->st.ticks % c->status_every) == 0;
+    out->send_twist = c->op.mode != OP_HOMING;   /* a twist would cancel the Home action */
+    int action = op_take_action(&c->op);
+    for (int i = 0; i < 2; i++) {
+        out->send_action[i] = action != 0;
+        out->action[i].utime = utime;
+        out->action[i].arm = (int8_t)i;
+        out->action[i].action = (int8_t)action;
+    }
 }
 
 void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
@@ -606,6 +681,7 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
     c->st.ticks++;
     k.dt = (double)c->period_us * 1e-6;
     k.have_both = c->in[0].have && c->in[1].have;
+    k.moves = op_moves(&c->op);
 
     stage_sense(c, &k);
     stage_allocate(c, t_us, &k);

@@ -27,6 +27,7 @@
 #include <lcm/eventlog.h>
 #include <lcm/lcm.h>
 
+#include "common/auth.h"
 #include "common/bus.h"
 #include "common/clock.h"
 #include "common/config.h"
@@ -52,6 +53,10 @@ typedef struct {
     log_limit_t lim_restart;
     int64_t last_seq[2];       /* of the latest decoded arm state, for the restart line */
     int64_t journal_flushed_us;
+    double state_max_age, det_max_age, clock_skew;   /* s, from safety.* */
+    int64_t stale_dropped;     /* messages older than their limit by their own stamp */
+    log_limit_t lim_stale[2];  /* arm states, detections */
+    int64_t tick_utime, tick_mono;   /* the latest tick's wall and monotonic time, us */
 } app_t;
 
 static void note_reject(app_t *app, control_reject_t r, const char *what)
@@ -63,8 +68,43 @@ static void note_reject(app_t *app, control_reject_t r, const char *what)
                  control_reject_name(r), app->lim[r].suppressed);
 }
 
+static const char *const k_op_names[] = { "?", "enable", "pause", "resume", "stop", "home",
+                                           "clear-faults", "speed" };
+
+/* An operator command: aged on the planner's own tick clock (the latest tick's wall time
+ * plus the monotonic time since), which a replay has too, so a replay judges it alike.
+ * Every command is logged with its sender and what became of it. */
+static void feed_operator(app_t *app, const void *data, int len, int64_t t_us)
+{
+    duet_operator_cmd_t m;
+    if (duet_operator_cmd_t_decode(data, 0, len, &m) < 0) {
+        if (log_every(&app->lim_decode, 5000000))
+            log_warn("undecodable %s message", BUS_CH_OPERATOR);
+        if (app->hb)
+            app->hb->rx_rejected++;
+        return;
+    }
+    double age = app->tick_utime ? (double)(app->tick_utime + (t_us - app->tick_mono) - m.utime) * 1e-6 : NAN;
+    op_verdict_t v = control_feed_operator(app->ctl, &m, age);
+    const op_gate_t *g = control_operator(app->ctl);
+    const char *name = m.command >= 1 && m.command <= 7 ? k_op_names[m.command] : "unknown command";
+    if (v == OP_TAKEN)
+        log_info("operator: %s from %s (seq %" PRId64 "): taken; now %s, speed %.0f %%", name, m.sender, m.seq,
+                 op_mode_name(g->mode), 100.0 * g->speed_scale);
+    else
+        log_warn("operator: %s from %s (seq %" PRId64 ", %.3f s old): refused (%s); still %s", name, m.sender,
+                 m.seq, age, op_verdict_name(v), op_mode_name(g->mode));
+    if (app->hb)
+        v == OP_TAKEN ? app->hb->rx_messages++ : app->hb->rx_rejected++;
+    duet_operator_cmd_t_decode_cleanup(&m);
+}
+
 static void feed_raw(app_t *app, const char *channel, const void *data, int len, int64_t t_us)
 {
+    if (strcmp(channel, BUS_CH_OPERATOR) == 0) {
+        feed_operator(app, data, len, t_us);
+        return;
+    }
     if (strcmp(channel, BUS_CH_DETECTIONS) == 0) {
         duet_detection_list_t m;
         if (duet_detection_list_t_decode(data, 0, len, &m) < 0) {
@@ -137,13 +177,6 @@ static void journal_flush(app_t *app, int64_t t_us)
     }
 }
 
-static void on_msg(const lcm_recv_buf_t *rbuf, const char *channel, void *user)
-{
-    int64_t t = clock_mono_us();
-    journal_write((app_t *)user, t, channel, rbuf->data, (int)rbuf->data_size);
-    feed_raw((app_t *)user, channel, rbuf->data, (int)rbuf->data_size, t);
-}
-
 static void put_be64(uint8_t b[8], int64_t v)
 {
     for (int i = 0; i < 8; i++)
@@ -158,21 +191,78 @@ static int64_t get_be64(const uint8_t b[8])
     return (int64_t)v;
 }
 
+/* A message's own stamp: arm states and detection lists begin, after the 8-byte LCM
+ * fingerprint, with their utime (wall clock, us, when published). Not a detection
+ * list's frame_utime: that is the camera's clock (sim time in duet-sim, the device's
+ * in duet-camera), which need not be ours. 0 when the message is too short to say. */
+static int64_t message_stamp(const uint8_t *d, int len)
+{
+    return len >= 16 ? get_be64(d + 8) : 0;
+}
+
+/* Messages are aged by their own stamp, not by when they are dispatched: after a
+ * stall of this process the socket still holds seconds-old states, and a detection
+ * list stamped an hour ago is not a picture of the table. Dropped before the journal,
+ * so that a replay sees exactly what the planner was fed. */
+static int too_old(app_t *app, const char *channel, const void *data, int len)
+{
+    if (strcmp(channel, BUS_CH_OPERATOR) == 0)
+        return 0;  /* judged by the operator gate, and logged, in feed_operator */
+    int64_t stamp = message_stamp(data, len);
+    if (stamp == 0)
+        return 0;  /* undecodable: feed_raw says so */
+    int det = strcmp(channel, BUS_CH_DETECTIONS) == 0;
+    double age = (double)(clock_wall_us() - stamp) * 1e-6;
+    double max_age = det ? app->det_max_age : app->state_max_age;
+    if (age <= max_age + app->clock_skew && age >= -app->clock_skew)
+        return 0;
+    app->stale_dropped++;
+    if (app->hb)
+        app->hb->rx_rejected++;
+    if (log_every(&app->lim_stale[det], 5000000))
+        log_warn("dropped %s stamped %.3f s %s (limit %.3f s): %" PRId64 " so far; check the sender's clock",
+                 channel, fabs(age), age >= 0 ? "ago" : "in the future", age >= 0 ? max_age : app->clock_skew,
+                 app->stale_dropped);
+    return 1;
+}
+
+static void on_msg(const lcm_recv_buf_t *rbuf, const char *channel, void *user)
+{
+    app_t *app = user;
+    int64_t t = clock_mono_us();
+    /* Every input is sealed by its channel's publisher (common/auth.h): anything else
+     * is refused, counted and logged before it is looked at. */
+    int len = (int)rbuf->data_size;
+    if (bus_auth_check(channel, rbuf->data, &len, app->hb) != 0 || too_old(app, channel, rbuf->data, len))
+        return;
+    journal_write(app, t, channel, rbuf->data, len);
+    feed_raw(app, channel, rbuf->data, len, t);
+}
+
+
+/* One command out: the journal keeps its encoding (what a replay recomputes; t_us < 0:
+ * not a tick's command, not journaled), the bus gets it sealed as ours. */
+static void send_command(lcm_t *lcm, app_t *app, int64_t t_us, const char *channel, int n)
+{
+    if (n <= 0)
+        return;
+    if (t_us >= 0)
+        journal_write(app, t_us, channel, g_buf_small, n);
+    bus_publish_sealed(lcm, channel, g_buf_small, n);
+}
+
 static void publish_out(lcm_t *lcm, app_t *app, int64_t t_us, const control_out_t *out)
 {
     for (int i = 0; i < 2; i++) {
-        int n = duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]);
-        if (n > 0) {
-            lcm_publish(lcm, bus_ch_arm_twist(i), g_buf_small, (unsigned)n);
-            journal_write(app, t_us, bus_ch_arm_twist(i), g_buf_small, n);
-        }
-        if (out->send_gripper[i]) {
-            n = duet_gripper_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->gripper[i]);
-            if (n > 0) {
-                lcm_publish(lcm, bus_ch_arm_gripper(i), g_buf_small, (unsigned)n);
-                journal_write(app, t_us, bus_ch_arm_gripper(i), g_buf_small, n);
-            }
-        }
+        if (out->send_action[i])
+            send_command(lcm, app, t_us, bus_ch_arm_action(i),
+                         duet_arm_action_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->action[i]));
+        if (out->send_twist)
+            send_command(lcm, app, t_us, bus_ch_arm_twist(i),
+                         duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]));
+        if (out->send_gripper[i])
+            send_command(lcm, app, t_us, bus_ch_arm_gripper(i),
+                         duet_gripper_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->gripper[i]));
     }
     if (out->send_status) {
         int n = duet_planner_status_t_encode(g_buf_status, 0, sizeof g_buf_status, &out->status);
@@ -241,7 +331,9 @@ static int same_command(const lcm_eventlog_event_t *ev, const control_out_t *out
     for (int i = 0; i < 2; i++) {
         int n = -1;
         if (strcmp(ev->channel, bus_ch_arm_twist(i)) == 0)
-            n = duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]);
+            n = out->send_twist ? duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]) : 0;
+        else if (strcmp(ev->channel, bus_ch_arm_action(i)) == 0)
+            n = out->send_action[i] ? duet_arm_action_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->action[i]) : 0;
         else if (strcmp(ev->channel, bus_ch_arm_gripper(i)) == 0)
             n = out->send_gripper[i] ? duet_gripper_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->gripper[i]) : 0;
         else
@@ -278,6 +370,8 @@ static int run_replay(control_t *ctl, const char *path)
                 ended = 1;
             } else if (strcmp(ev->channel, CH_TICK) == 0 && ev->datalen == 8) {
                 control_step(ctl, ts, get_be64(ev->data), &out);
+                app.tick_utime = get_be64(ev->data);
+                app.tick_mono = ts;
                 h = hash_out(h, &out);
                 ticks++;
                 have_out = 1;
@@ -293,6 +387,7 @@ static int run_replay(control_t *ctl, const char *path)
                 next = ts;
             while (next <= ts) {
                 control_step(ctl, next, next, &out);
+                app.tick_utime = app.tick_mono = next;
                 h = hash_out(h, &out);
                 next += period;
                 ticks++;
@@ -372,6 +467,15 @@ int main(int argc, char **argv)
     static app_t app;
     app.ctl = ctl;
     app.hb = &hb;
+    if (bus_auth_init(cfg.bus.key_file, AUTH_SENDER_CONTROL, err, sizeof err) != 0) {
+        log_error("%s", err);
+        lcm_destroy(lcm);
+        control_destroy(ctl);
+        return 2;
+    }
+    app.state_max_age = cfg.safety.state_max_age;
+    app.det_max_age = cfg.safety.det_max_age;
+    app.clock_skew = cfg.safety.clock_skew;
     if (journal) {
         app.journal = lcm_eventlog_create(journal, "w");
         if (!app.journal) {
@@ -382,16 +486,21 @@ int main(int argc, char **argv)
         }
         log_info("journal: recording inputs, ticks and commands to %s", journal);
     }
-    lcm_subscription_t *subs[3];
+    lcm_subscription_t *subs[4];
     subs[0] = lcm_subscribe(lcm, bus_ch_arm_state(0), on_msg, &app);
     subs[1] = lcm_subscribe(lcm, bus_ch_arm_state(1), on_msg, &app);
     subs[2] = lcm_subscribe(lcm, BUS_CH_DETECTIONS, on_msg, &app);
-    for (int i = 0; i < 3; i++)
+    subs[3] = lcm_subscribe(lcm, BUS_CH_OPERATOR, on_msg, &app);
+    for (int i = 0; i < 4; i++)
         if (subs[i])
             lcm_subscription_set_queue_capacity(subs[i], 64);
     log_info("mode %s, %.0f Hz, allocation %s, config %s",
              cfg.control.mode == CONFIG_MODE_APF ? "apf" : "iapf", cfg.control.rate_hz,
              cfg.control.alloc_mode == CONFIG_ALLOC_NEAREST ? "nearest" : "class", cfg_path);
+    if (cfg.control.start_enabled)
+        log_info("operator: motion enabled at start (operator.start_enabled)");
+    else
+        log_info("operator: motion disabled until 'duet-ctl enable'");
     proc_ready("duet-control");
 
     /* The period is the planner's (control_period_us): live runs tick exactly as the
@@ -412,6 +521,8 @@ int main(int argc, char **argv)
         int64_t t0 = clock_mono_us();
         int64_t utime = clock_wall_us();
         control_step(ctl, t0, utime, &out);
+        app.tick_utime = utime;
+        app.tick_mono = t0;
         int64_t t1 = clock_mono_us();
         out.status.tick_us = (float)(t1 - t0);
         if (app.journal) {
@@ -459,13 +570,12 @@ int main(int argc, char **argv)
         memset(out.twist[i].linear, 0, sizeof out.twist[i].linear);
         memset(out.twist[i].angular, 0, sizeof out.twist[i].angular);
         out.twist[i].utime = clock_wall_us();
-        int n = duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out.twist[i]);
-        if (n > 0)
-            lcm_publish(lcm, bus_ch_arm_twist(i), g_buf_small, (unsigned)n);
+        send_command(lcm, &app, -1, bus_ch_arm_twist(i),
+                     duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out.twist[i]));
     }
     proc_stopping();
     bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_STOPPING, "stopping");
-    for (int i = 0; i < 3; i++)
+    for (int i = 0; i < 4; i++)
         if (subs[i])
             lcm_unsubscribe(lcm, subs[i]);
     lcm_destroy(lcm);
