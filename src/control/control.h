@@ -5,7 +5,7 @@
  * control_step() at the loop rate and publishes what it returns. Replaying the same
  * sequence of (time, message) events therefore reproduces every command exactly.
  *
- * Frames (paper.md section 5): "world" is the left base frame. Detections carry
+ * Frames (docs/paper.md section 5): "world" is the left base frame. Detections carry
  * xyz_base_left (mapped to world by cell.world_from_left). Arm states are in each arm's
  * own base; commands go out in each arm's own base (the right arm's twist rotated by
  * R_rl, Eq. 21). PLANNER_STATUS vectors are world frame.
@@ -80,7 +80,9 @@ control_reject_t control_feed_arm_state(control_t *c, int arm, const duet_arm_st
 control_reject_t control_feed_detections(control_t *c, const duet_detection_list_t *m,
                                          int64_t t_us);
 
-/* One tick at monotonic time t_us; utime is the wall clock stamped on the outputs. */
+/* One tick at monotonic time t_us; utime is the wall clock stamped on the outputs. Each
+ * tick advances the planner's time by one period (control_period_us), whatever t_us
+ * says: the shell calls it once per period. */
 void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out);
 
 const control_stats_t *control_stats(const control_t *c);
@@ -89,7 +91,10 @@ const char *control_reject_name(control_reject_t r);
  * and the resulting mode go out in PLANNER_STATUS. */
 op_verdict_t control_feed_operator(control_t *c, const duet_operator_cmd_t *m, double age_s);
 const op_gate_t *control_operator(const control_t *c);
-/* The loop period (us) from config. */
+/* The loop period (us): 1e6 / control.rate_hz, rounded. control.c owns it: the shell's
+ * fixed-rate loop (main.c), --replay of an lcm-logger log and the benchmarks all tick
+ * at this period, and every duration the planner times (FSM dwell, gripper and pick
+ * timeouts, the gripper refresh) is counted in ticks of exactly this length. */
 int64_t control_period_us(const control_t *c);
 
 #endif

@@ -1,4 +1,4 @@
-/* iapf: the improved artificial potential field of paper.md section 3 (paper Eq. 12-17)
+/* iapf: the improved artificial potential field of docs/paper.md section 3 (paper Eq. 12-17)
  * and the classic APF baseline (Khatib 1986). Pure C99: no allocation, no I/O, no globals.
  *
  * Everything is in one common frame (the world = left base frame in duet): positions in
@@ -19,13 +19,14 @@
  * shape, as in the paper's Fig. 10 / 11 comparison.
  *
  * Charges (c_*) are chosen per FSM state by the caller (the lock holder drops repulsion
- * and home: c_rep = c_home = 0, paper.md section 3).
+ * and home: c_rep = c_home = 0, docs/paper.md section 3).
  */
 #ifndef DUET_IAPF_H
 #define DUET_IAPF_H
 
 #include <stdint.h>
 
+#include "common/config.h"
 #include "core/math3d.h"
 
 typedef enum { IAPF_MODE_IAPF = 0, IAPF_MODE_APF = 1 } iapf_mode_t;
@@ -64,7 +65,7 @@ typedef struct {
     v3_t v_raw;        /* m/s, f_total / s before saturation */
 } iapf_forces_t;
 
-/* Potentials (paper.md section 3 and 7), same charges as the forces. */
+/* Potentials (docs/paper.md section 3 and 7), same charges as the forces. */
 typedef struct { double att, rep, home, total; } iapf_potential_t;
 
 /* State-conditional z constraint applied after the force law. */
@@ -92,8 +93,10 @@ typedef struct {
     v3_t    v;         /* m/s, the current estimate */
 } iapf_vel_t;
 
-/* Fills the defaults (must match config/common.conf, section control). */
-void iapf_defaults(iapf_params_t *p);
+/* The parameters from the config (its control and limits sections; values, units and
+ * reasons live in config/common.conf, ranges in the schema, common/config.c). Check the
+ * result with iapf_params_check. */
+void iapf_from_config(const duet_config_t *cfg, iapf_params_t *p);
 /* 0 when every parameter is finite and in range, else -1. */
 int  iapf_params_check(const iapf_params_t *p);
 

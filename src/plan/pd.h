@@ -1,5 +1,5 @@
 /* pd: orientation PD controller on the axis-angle error (paper Eq. 18) and grasp yaw
- * selection (paper Eq. 20 and paper.md section 4). Pure C99: no allocation, no I/O.
+ * selection (paper Eq. 20 and docs/paper.md section 4). Pure C99: no allocation, no I/O.
  *
  * Rotations are base-to-tool rotation matrices in one common frame; angular velocities
  * are in that frame, rad/s. "Tool down" is Kortex Euler (0, -180 deg, yaw):
@@ -10,10 +10,11 @@
 
 #include <stdint.h>
 
+#include "common/config.h"
 #include "core/math3d.h"
 
 /* Yaw symmetry periods (rad): a bolt looks the same after 180 deg, a hexagonal nut
- * after 60 deg (paper.md section 4); anything else only after a full turn. */
+ * after 60 deg (docs/paper.md section 4); anything else only after a full turn. */
 #define PD_PERIOD_BOLT (M3D_PI)
 #define PD_PERIOD_NUT  (M3D_PI / 3.0)
 #define PD_PERIOD_NONE (2.0 * M3D_PI)
@@ -32,8 +33,9 @@ typedef struct {
     v3_t de;       /* rad/s, filtered derivative */
 } pd_state_t;
 
-/* Defaults (must match config/common.conf, section control). */
-void   pd_defaults(pd_params_t *p);
+/* The parameters from the config (control.kp_rot, kd_rot, limits.angular: values and
+ * reasons in config/common.conf). */
+void   pd_from_config(const duet_config_t *cfg, pd_params_t *p);
 void   pd_reset(pd_state_t *s);
 
 /* omega = kp theta k + kd d/dt(theta k), |omega| <= w_max, where (theta, k) is the
