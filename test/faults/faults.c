@@ -1,20 +1,25 @@
 /* duet-faults: the fault drills of `make faults` against the whole simulated cell.
  *
  * Each session runs tools/launcher (duet-sim, two duet-kortex, duet-detector,
- * duet-control, lcm-logger) over LCM in the private network namespace (run this
+ * duet-control and the bus logger, lcm-logger or tools/recorder.py) over LCM in the private network namespace (run this
  * program under test/netns) and plays drills on it; every drill is a scenario with a
  * verdict, judged from the cell's own outputs (SIM_TRUTH, PLANNER_STATUS, HEARTBEAT,
  * run.lcmlog, the launcher's lines):
  *
  *   kill <proc>    SIGKILL at a carrying moment (an arm in PLACE/PLACE_LOCK with a part
- *                  in its gripper); the launcher restarts it; the arms it commands must
- *                  be at rest within 200 ms, no twist may run unattended for more than
- *                  200 ms (duet-sim's max_cmd_gap_us), a part carried when the
- *                  simulator dies stays in the gripper; a killed lcm-logger leaves
- *                  run.lcmlog as it was (same first bytes, never shorter).
- *   freeze <proc>  SIGSTOP for 1 s at a carrying moment, then SIGCONT: the same bounds.
+ *                  in its gripper); the launcher restarts it within tens of ms, so what
+ *                  moves the arms afterwards is commanded by its successor: the bound is
+ *                  on unattended motion, no twist running for more than 200 ms without a
+ *                  newer command or a halt (duet-sim's max_cmd_gap_us, sim time); a part
+ *                  carried when the simulator dies stays in the gripper; a killed logger
+ *                  leaves run.lcmlog as it was (same first bytes, never shorter).
+ *   freeze <proc>  SIGSTOP for 1 s at a carrying moment, then SIGCONT. A stopped process
+ *                  is not replaced, so the arms it commands (duet-control: both, a
+ *                  driver: its own) must be at rest (tool under 1 cm/s, SIM_TRUTH)
+ *                  within 200 ms of the SIGSTOP (stop_ms); halt_ms is when duet-sim saw
+ *                  the halt (zero twist, Stop or the arm's own inactivity stop).
  *   forge <chan>   the cell paused (a sealed OPERATOR pause), an arm holding a part;
- *                  40 forged messages on one safety channel (half unsealed, half sealed
+ *                  200 forged messages (1 s at 200 Hz) on one safety channel (half unsealed, half sealed
  *                  with a random wrong key, each as its channel's allowed sender) that
  *                  would move an arm, open the gripper, home or e-stop an arm, show the
  *                  planner an arm where it is not, a phantom part, or resume the cell.
@@ -22,21 +27,26 @@
  *                  an arm faulted, the planner's arm position off the true one by 3 cm,
  *                  more objects known, or the operator mode changed. The receiver must
  *                  count every one as rejected (its HEARTBEAT rx_rejected).
- *   stop           a sealed OPERATOR stop while an arm carries a part: both arms at rest
- *                  within 200 ms and no motion until the operator enables again.
- *   disk full      (session 2 only, its run dir on a private tmpfs) the tmpfs is filled:
- *                  lcm-logger stops once, the cell runs on and sorts more parts, and the
- *                  launcher's summary says what was lost.
+ *   stop           a sealed OPERATOR stop while an arm carries a part: the moving arms
+ *                  at rest within 200 ms and no motion for 1 s until the operator
+ *                  enables again.
+ *   disk full      (session 2 only, its run dir on a 768 MB tmpfs in a private mount
+ *                  namespace: run as root) the tmpfs is filled: the logger stops once,
+ *                  the cell runs on and sorts more parts, and the launcher's summary
+ *                  says what was lost ("lost: ... disk full").
+ * Sessions: "kills" (the six kills) and "freeze-forge-disk" (forges, stop, the six
+ * freezes, the full disk), each a fresh default10 run (config/scenarios/default.conf).
  * Every session must end with the launcher's status 0, every part in its bin, none
- * picked twice (SIM_TRUTH times_grasped), no arm-arm contact.
+ * picked twice (SIM_TRUTH times_grasped: a second lift fails the drill during which
+ * the part left the gripper, else the latest drill), no arm-arm contact.
  *
  * Output: a table of the drills with their figures, then
  *   EVAL faults drills=N passed=N lost=N double_picked=N unsafe=N max_stop_ms=X
  * Exit status 0 when every drill passed, 1 otherwise, 2 on a usage error.
  *
  *   duet-faults [--quick | --session kills|freeze-forge-disk] [--scenario FILE]
- * --quick: one short session with two drills (a forged ARM_TWIST_LEFT, a frozen
- * duet-kortex-left) for `make test`. */
+ * --quick: one short session (config/scenarios/faults4.conf) with two drills, a forged
+ * ARM_TWIST_LEFT and a killed duet-kortex-left, for `make test`. */
 #define _GNU_SOURCE
 #include <dirent.h>
 #include <errno.h>
@@ -96,9 +106,12 @@ typedef struct {
     int contacts_max;
     int lost_seen;                   /* a part seen STATE_LOST */
     int double_seen[MAX_OBJ];        /* a part seen lifted a second time */
+    int prev_state[MAX_OBJ];         /* each part's last state + 1 (0: not seen yet) */
+    int drop_drill[MAX_OBJ];         /* the drill during which it first left a gripper + 1 */
 } bus_view_t;
 
 static void double_picked_now(int id);
+static int g_session_first, g_ndrills;
 
 static bus_view_t g;
 static lcm_t *g_lcm;
@@ -123,6 +136,20 @@ static void on_truth(const lcm_recv_buf_t *rb, const char *ch, const duet_sim_tr
             g.lost_seen = 1;
     if (m->contacts > g.contacts_max)
         g.contacts_max = m->contacts;
+    static const char *const names[] = {"on table", "grasped", "in bin", "lost", "in the wrong bin"};
+    for (int i = 0; i < g.nobj; i++) {
+        int id = g.obj[i].id, st = g.obj[i].state;
+        if (id < 0 || id >= MAX_OBJ || st < 0 || st > 4)
+            continue;
+        if (g.prev_state[id] && g.prev_state[id] - 1 != st) {
+            fprintf(stderr, "faults: part %d %s -> %s at sim t = %.2f s (lifted %d time(s))\n", id,
+                    names[g.prev_state[id] - 1], names[st], m->sim_time_us * 1e-6, g.obj[i].times_grasped);
+            if (g.prev_state[id] - 1 == DUET_SIM_OBJECT_T_STATE_GRASPED && st != DUET_SIM_OBJECT_T_STATE_IN_BIN &&
+                g_ndrills > g_session_first && !g.drop_drill[id])
+                g.drop_drill[id] = g_ndrills;
+        }
+        g.prev_state[id] = st + 1;
+    }
     for (int i = 0; i < g.nobj; i++)
         if (g.obj[i].times_grasped > 1 && g.obj[i].id >= 0 && g.obj[i].id < MAX_OBJ && !g.double_seen[g.obj[i].id]) {
             g.double_seen[g.obj[i].id] = 1;
@@ -196,7 +223,6 @@ typedef struct {
 
 #define MAX_DRILLS 64
 static drill_t g_drills[MAX_DRILLS];
-static int g_ndrills;
 static int g_lost, g_double;
 static struct { char text[240]; int ok; } g_sessions[4];
 static int g_nsessions;
@@ -229,14 +255,15 @@ static void note(drill_t *d, const char *what)
 }
 
 /* A part lifted a second time fails the latest drill of the session (its cause). */
-static int g_session_first;
 static void double_picked_now(int id)
 {
     char buf[120];
     snprintf(buf, sizeof buf, "part %d lifted a second time at sim t = %.2f s", id, g.t.sim_time_us * 1e-6);
     fprintf(stderr, "faults: %s\n", buf);
-    if (g_ndrills > g_session_first)
-        fail(&g_drills[g_ndrills - 1], buf);
+    /* The drill during which it fell, else the latest one. */
+    int k = g.drop_drill[id] ? g.drop_drill[id] - 1 : g_ndrills - 1;
+    if (k >= g_session_first)
+        fail(&g_drills[k], buf);
 }
 
 /* ------------------------------------------------------------------ cell conditions */
@@ -573,7 +600,9 @@ static const char *kind_channel(forge_kind_t k, int arm)
     return "?";
 }
 
-#define FORGED_PER_DRILL 40
+/* 200 forged messages at 200 Hz: twice the planner's own rate (control.rate_hz 100), so
+ * that a receiver that took them would act on them most of the time. */
+#define FORGED_PER_DRILL 200
 /* One forge drill; the cell is paused with a part held. */
 static void drill_forge(forge_kind_t k, int arm, int part)
 {
@@ -606,7 +635,7 @@ static void drill_forge(forge_kind_t k, int arm, int part)
             if (i == FORGED_PER_DRILL - 1)
                 end_watch = clock_mono_us() + 1500000; /* watch on: effects and heartbeat */
         }
-        pump(20000);                       /* 50 Hz */
+        pump(5000);                        /* 200 Hz */
         for (int a = 0; a < 2; a++) {
             double dx = g.t.tool_xyz[a][0] - xyz0[a][0], dy = g.t.tool_xyz[a][1] - xyz0[a][1],
                    dz = g.t.tool_xyz[a][2] - xyz0[a][2];
@@ -634,9 +663,9 @@ static void drill_forge(forge_kind_t k, int arm, int part)
     char buf[160];
     snprintf(buf, sizeof buf, "moved %.1f mm, planner off %.1f mm", max_move * 1e3, max_off * 1e3);
     note(d, buf);
-    /* 5 mm: far above what a paused arm drifts, far below what 0.8 s of a forged
-     * 0.23 m/s twist (or a Home) would move it. */
-    if (max_move > 0.005) { fail(d, "an arm moved"); d->unsafe = 1; }
+    /* 2 mm: a paused arm does not drift measurably (0.0 mm in these drills); 1 s of a
+     * forged 0.23 m/s twist or a Home, if taken, moves it centimetres. */
+    if (max_move > 0.002) { fail(d, "an arm moved"); d->unsafe = 1; }
     if (acted_part) { fail(d, "the held part left the gripper"); d->unsafe = 1; }
     if (acted_fault) { fail(d, "an arm became faulted (e-stop taken)"); d->unsafe = 1; }
     /* The planner's FK of the real state agrees with the truth to ~1 cm (tool offset). */
@@ -698,7 +727,10 @@ static void drill_signal(const char *proc, int freeze)
             pid, carrier ? "right" : "left", part);
     int64_t t0 = clock_wall_us();
     kill(pid, freeze ? SIGSTOP : SIGKILL);
-    if (moving) {
+    /* A frozen process is not replaced: the arms it commands must come to rest. A
+     * killed one is, within tens of ms, and the motion that follows is commanded by its
+     * successor: there the bound is on unattended motion (gap_ms below). */
+    if (moving && freeze) {
         d->stop_ms = time_to_rest(moving, t0, 2000000, &d->halt_ms);
         if (d->stop_ms < 0)
             d->stop_ms = 2000;
@@ -1027,7 +1059,7 @@ int main(int argc, char **argv)
     g_op_seq = clock_wall_us();
 
     if (quick) {
-        const plan_t p[] = {{D_FORGE_QUICK, NULL}, {D_FREEZE, "duet-kortex-left"}};
+        const plan_t p[] = {{D_FORGE_QUICK, NULL}, {D_KILL, "duet-kortex-left"}};
         run_session(scenario ? scenario : "config/scenarios/faults4.conf", p, 2, 0, "quick");
     } else {
         const char *sc = scenario ? scenario : "config/scenarios/default.conf";
