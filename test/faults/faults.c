@@ -92,19 +92,16 @@ typedef struct {
     duet_sim_truth_t t;              /* latest, objects copied below */
     duet_sim_object_t obj[MAX_OBJ];
     int nobj;
-    int64_t truth_rx_wall;
     duet_planner_status_t st;        /* latest (strings not kept) */
     int64_t op_seq;
     char op_sender[128];
     int pid[NPROC];
     int64_t rejected[NPROC];
-    int64_t hb_wall[NPROC];
     duet_arm_state_t state[2];       /* latest real ARM_STATE per arm */
     int have_state[2];
     duet_detection_t det;            /* one real detection, the phantom's model */
     int have_det;
     int contacts_max;
-    int lost_seen;                   /* a part seen STATE_LOST */
     int double_seen[MAX_OBJ];        /* a part seen lifted a second time */
     int prev_state[MAX_OBJ];         /* each part's last state + 1 (0: not seen yet) */
     int drop_drill[MAX_OBJ];         /* the drill during which it first left a gripper + 1 */
@@ -131,9 +128,6 @@ static void on_truth(const lcm_recv_buf_t *rb, const char *ch, const duet_sim_tr
     g.t.objects = NULL;
     g.nobj = m->num_objects < MAX_OBJ ? m->num_objects : MAX_OBJ;
     memcpy(g.obj, m->objects, sizeof(duet_sim_object_t) * (size_t)g.nobj);
-    for (int i = 0; i < g.nobj; i++)
-        if (g.obj[i].state == DUET_SIM_OBJECT_T_STATE_LOST)
-            g.lost_seen = 1;
     if (m->contacts > g.contacts_max)
         g.contacts_max = m->contacts;
     static const char *const names[] = {"on table", "grasped", "in bin", "lost", "in the wrong bin"};
@@ -156,7 +150,6 @@ static void on_truth(const lcm_recv_buf_t *rb, const char *ch, const duet_sim_tr
             double_picked_now(g.obj[i].id);
         }
     g.have_truth = 1;
-    g.truth_rx_wall = clock_wall_us();
 }
 
 static void on_status(const lcm_recv_buf_t *rb, const char *ch, const duet_planner_status_t *m, void *u)
@@ -178,7 +171,6 @@ static void on_heartbeat(const lcm_recv_buf_t *rb, const char *ch, const duet_he
     if (i >= 0) {
         g.pid[i] = m->pid;
         g.rejected[i] = m->rx_rejected;
-        g.hb_wall[i] = clock_wall_us();
     }
 }
 
@@ -874,7 +866,6 @@ static void drills_forge_all(int quick)
 }
 
 /* ------------------------------------------------------------------ full disk */
-static char g_tmpfs[512];
 static int g_tmpfs_ok;
 static char g_tmpfs_why[800];
 
@@ -949,7 +940,6 @@ static int run_session(const char *scenario, const plan_t *plan, int nplan, int 
     mkdir(run_dir, 0755);
     g_tmpfs_ok = 0;
     if (use_tmpfs) {
-        snprintf(g_tmpfs, sizeof g_tmpfs, "%s", run_dir);
         /* 768 MB: more than a default10 run logs (~2 MB/s with lcm-logger's every camera frame); memory is
          * used only as far as it is written, and the fill drill writes the rest. */
         g_tmpfs_ok = private_tmpfs(run_dir, "768m") == 0;
