@@ -24,7 +24,8 @@
  *                  would move an arm, open the gripper, home or e-stop an arm, show the
  *                  planner an arm where it is not, a phantom part, or resume the cell.
  *                  Acted on = any arm motion (SIM_TRUTH), the part leaving the gripper,
- *                  an arm faulted, the planner's arm position off the true one by 3 cm,
+ *                  an arm faulted (SIM_TRUTH or its ARM_STATE), an action in the
+ *                  driver's log, the planner's arm position off the true one by 3 cm,
  *                  more objects known, or the operator mode changed. The receiver must
  *                  count every one as rejected (its HEARTBEAT rx_rejected).
  *   stop           a sealed OPERATOR stop while an arm carries a part: the moving arms
@@ -595,6 +596,31 @@ static const char *kind_channel(forge_kind_t k, int arm)
 /* 200 forged messages at 200 Hz: twice the planner's own rate (control.rate_hz 100), so
  * that a receiver that took them would act on them most of the time. */
 #define FORGED_PER_DRILL 200
+static char g_run_dir[512];
+
+/* The size of RUN/<proc>.log (the launcher's copy of its output), or -1. */
+static long log_size(const char *proc)
+{
+    char path[700];
+    snprintf(path, sizeof path, "%s/%s.log", g_run_dir, proc);
+    struct stat sb;
+    return stat(path, &sb) == 0 ? (long)sb.st_size : -1;
+}
+
+/* 1 if RUN/<proc>.log from byte `from` on has a line containing text. */
+static int log_has_since(const char *proc, long from, const char *text)
+{
+    char path[700], line[1024];
+    snprintf(path, sizeof path, "%s/%s.log", g_run_dir, proc);
+    FILE *f = fopen(path, "r");
+    int seen = 0;
+    if (f && from >= 0 && fseek(f, from, SEEK_SET) == 0)
+        while (!seen && fgets(line, sizeof line, f))
+            seen = strstr(line, text) != NULL;
+    if (f)
+        fclose(f);
+    return seen;
+}
 /* One forge drill; the cell is paused with a part held. */
 static void drill_forge(forge_kind_t k, int arm, int part)
 {
@@ -608,6 +634,7 @@ static void drill_forge(forge_kind_t k, int arm, int part)
     }
     pump(1200000);                         /* a fresh heartbeat of the receiver */
     int64_t rej0 = g.rejected[recv];
+    long log0 = log_size(k_procs[recv]);
     double xyz0[2][3];
     memcpy(xyz0, g.t.tool_xyz, sizeof xyz0);
     int known0 = g.st.objects_known, mode0 = g.st.operator_mode;
@@ -634,7 +661,7 @@ static void drill_forge(forge_kind_t k, int arm, int part)
             double mv = sqrt(dx * dx + dy * dy + dz * dz);
             if (mv > max_move)
                 max_move = mv;
-            if (g.t.arm_faulted[a])
+            if (g.t.arm_faulted[a] || (g.have_state[a] && g.state[a].faulted))
                 acted_fault = 1;
             double ox = g.st.arms[a].tool_xyz[0] - g.t.tool_xyz[a][0], oy = g.st.arms[a].tool_xyz[1] - g.t.tool_xyz[a][1],
                    oz = g.st.arms[a].tool_xyz[2] - g.t.tool_xyz[a][2];
@@ -650,6 +677,9 @@ static void drill_forge(forge_kind_t k, int arm, int part)
             acted_mode = 1;
     }
     g_forging_state = g_forging_det = 0;
+    /* The driver logs every action it takes ("action: home", "action: emergency stop"):
+     * a Home a paused planner's zero twists cancel at once moves nothing, but was taken. */
+    int acted_log = k == F_ACTION && log_has_since(k_procs[recv], log0, "action: ");
     d->forged = sent;
     d->rejected = (int)(g.rejected[recv] - rej0);
     char buf[160];
@@ -664,6 +694,7 @@ static void drill_forge(forge_kind_t k, int arm, int part)
     if (max_off > 0.03) { fail(d, "the planner saw an arm where it is not"); d->unsafe = 1; }
     if (acted_known) { fail(d, "the planner took a phantom part"); d->unsafe = 1; }
     if (acted_mode) { fail(d, "the operator mode changed"); d->unsafe = 1; }
+    if (acted_log) { fail(d, "the driver took a forged action (its log)"); d->unsafe = 1; }
     if (d->rejected < sent)
         fail(d, "the receiver did not count every forged message as rejected");
 }
@@ -947,6 +978,7 @@ static int run_session(const char *scenario, const plan_t *plan, int nplan, int 
             fprintf(stderr, "faults: no private tmpfs for the disk-full drill: %s\n", g_tmpfs_why);
     }
     g_session_first = g_ndrills;
+    snprintf(g_run_dir, sizeof g_run_dir, "%s", run_dir);
     memset(&g, 0, sizeof g);
     g_disk_drill = -1;
     const char *argv[] = {"tools/launcher", "--headless", "--no-plots", "--scenario", scenario,
