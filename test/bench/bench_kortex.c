@@ -10,7 +10,8 @@
  * Runs itself inside test/netns (private namespace, LCM on lo) unless already there.
  * This process and the driver run SCHED_FIFO 20 when permitted (config
  * kortex.rt_priority); BENCH_KORTEX_NO_RT=1 measures with normal scheduling.
- * Last line: BENCH kortex p50_us=... p99_us=... (goal p99 <= 1000 us).
+ * Last line: BENCH kortex p50_us=... p99_us=... lcm_p99_us=... duet_p99_us=... (goals: p99 <= 1000 us,
+ * p99 - lcm_p99 <= 300 us).
  */
 #define _DEFAULT_SOURCE
 #include <limits.h>
@@ -297,7 +298,10 @@ int main(int argc, char **argv)
     printf("ratio vs tcp+lcm baselines: p50 %.2f  p99 %.2f; goal p99 <= 1000 us: %s\n",
            p50 / (t50 + l50 > 0 ? t50 + l50 : 1), p99 / (t99 + l99 > 0 ? t99 + l99 : 1),
            p99 <= 1000 ? "met" : "NOT met");
-    printf("BENCH kortex p50_us=%.1f p99_us=%.1f max_us=%.1f tcp_p50_us=%.1f lcm_p50_us=%.1f samples=%d\n",
-           p50, p99, pmax, t50, l50, n);
+    /* duet's own share (#12: p99 - lcm_p99 <= 300 us): LCM alone, measured in this run. */
+    printf("duet's share of p99 (p99 - lcm p99): %.1f us; goal <= 300 us: %s\n", p99 - l99,
+           p99 - l99 <= 300 ? "met" : "NOT met");
+    printf("BENCH kortex p50_us=%.1f p99_us=%.1f max_us=%.1f tcp_p50_us=%.1f lcm_p50_us=%.1f lcm_p99_us=%.1f "
+           "duet_p99_us=%.1f samples=%d\n", p50, p99, pmax, t50, l50, l99, p99 - l99, n);
     return n > N_SAMPLES * 9 / 10 ? 0 : 1;
 }
