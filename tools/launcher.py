@@ -1,11 +1,13 @@
 """duet launcher: runs the simulated cell (or any subset of its processes) end to end.
 
 Starts duet-sim, two duet-kortex, duet-detector and duet-control (each only if built),
-plus lcm-logger, inside a private network namespace by default, waits for each one's
+plus the recorder (tools/recorder.py: every channel into run.lcmlog, CAMERA decimated to
+--camera-hz), inside a private network namespace by default, waits for each one's
 "ready" line, restarts a crashed process with backoff (10 ms doubling to 1 s, reset
 after 10 s of healthy running), shows live progress from SIM_TRUTH and PLANNER_STATUS,
 and stops everything cleanly on completion or Ctrl-C. Every run writes a directory
-with the LCM log, each process's output and the plots (tools/plot).
+with the LCM log, each process's output, the plots (tools/plot.py) and cell.mp4
+(tools/video.py); the launcher keeps the newest --keep-runs run directories.
 
 Exit status: duet-sim's (0 = all objects sorted), 130 after Ctrl-C, 1 on a failure to
 start.
@@ -14,7 +16,8 @@ start.
 import argparse
 import ctypes
 import os
-import select
+import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -26,6 +29,14 @@ sys.path.insert(0, os.path.join(ROOT, "build", "lcmtypes", "python"))
 
 STATE_NAMES = ["IDLE", "PICK", "PICK_LOCK", "GRIP", "PLACE", "PLACE_LOCK", "UNGRIP", "DONE"]
 BACKOFF_MIN_S, BACKOFF_MAX_S, HEALTHY_RESET_S = 0.010, 1.0, 10.0
+# Camera frames kept in run.lcmlog per second of camera time: a frame is ~83 kB (README,
+# "Images on the bus"), so 2 Hz is ~17 MB per 100 s instead of ~250 MB at 30 Hz.
+CAMERA_HZ_DEFAULT = 2.0
+KEEP_RUNS_DEFAULT = 20
+RECORDER = "recorder"
+RECORDER_DISK_FULL = 3  # tools/recorder.py EXIT_DISK_FULL
+# The launcher's own run directory names (runs/<date-time>[-N]); only these are pruned.
+RUN_NAME = re.compile(r"^\d{8}-\d{6}(-\d+)?$")
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
@@ -124,6 +135,18 @@ class Proc:
                 pass
 
 
+def have_python_lcm():
+    try:
+        import lcm  # noqa: F401  (the tools venv from make deps)
+        return True
+    except ImportError:
+        return False
+
+
+def is_logger(p):
+    return p.name in (RECORDER, "lcm-logger")
+
+
 def in_netns():
     return os.environ.get("DUET_NETNS") == "1"
 
@@ -133,11 +156,20 @@ def build_procs(args, run_dir):
     cfg = ["--config", args.config]
     exists = lambda n: os.access(os.path.join(bin_dir, n), os.X_OK)
     procs = []
+    log_file = os.path.join(run_dir, "run.lcmlog")
+    camera_hz = getattr(args, "camera_hz", CAMERA_HZ_DEFAULT)
     logger = "/usr/bin/lcm-logger"
-    if os.access(logger, os.X_OK):
-        # -a: a restarted logger appends (LCM's reader resynchronises after a record
-        # cut by a kill); -f would truncate what the last logger recorded.
-        procs.append(Proc("lcm-logger", [logger, "-a", os.path.join(run_dir, "run.lcmlog")],
+    if have_python_lcm():
+        # One file, every channel, CAMERA decimated; appends on restart (never truncates).
+        procs.append(Proc(RECORDER, [sys.executable, os.path.join(ROOT, "tools", "recorder.py"), log_file,
+                                     "--rate", "CAMERA=%g" % camera_hz],
+                          "ready " + RECORDER, run_dir))
+    elif os.access(logger, os.X_OK):
+        # Without the tools venv: lcm-logger, which cannot decimate, so no camera frames
+        # at all (-v -c CAMERA: every channel but CAMERA). -a: a restarted logger appends
+        # (LCM's reader resynchronises after a record cut by a kill); -f would truncate.
+        log("the Python tools (make deps) are missing: lcm-logger records every channel but CAMERA")
+        procs.append(Proc("lcm-logger", [logger, "-a", "-v", "-c", "CAMERA", log_file],
                           "Opening log file", run_dir))
     if exists("duet-sim"):
         # The checkpoint lets a crashed simulator resume the run where it was.
@@ -257,11 +289,11 @@ def supervise(args, procs, run_dir):
                 break
             if p.gave_up:
                 continue
-            if p.name == "lcm-logger" and disk_full(run_dir):
+            if is_logger(p) and ((p.name == RECORDER and code == RECORDER_DISK_FULL) or disk_full(run_dir)):
                 # Restarting would only crash-loop: the cell runs on without its log.
                 p.gave_up = "disk full after %.1f s: run.lcmlog holds only what came before" % (now - t0)
-                log("lcm-logger exited with status %d and the disk is full; logging stopped, "
-                    "the cell runs on (free space in %s)" % (code, run_dir))
+                log("%s exited with status %d and the disk is full; logging stopped, "
+                    "the cell runs on (free space in %s)" % (p.name, code, run_dir))
                 continue
             if now - p.started_at > HEALTHY_RESET_S:
                 p.backoff = BACKOFF_MIN_S
@@ -306,7 +338,7 @@ def supervise(args, procs, run_dir):
 
 def shutdown(procs, rc):
     for p in reversed(procs):
-        p.stop(signal.SIGINT if p.name == "lcm-logger" else signal.SIGTERM)
+        p.stop(signal.SIGINT if is_logger(p) else signal.SIGTERM)
     end = time.monotonic() + 3.0
     for p in procs:
         if p.popen:
@@ -325,6 +357,56 @@ def disk_full(path, reserve=16 << 20):
     except OSError:
         return False
     return st.f_bavail * st.f_frsize < reserve
+
+
+def new_run_dir(parent):
+    """parent/<date-time>, with -2, -3 ... when a run of the same second exists: a new
+    run never writes into an old one's directory."""
+    base = os.path.join(parent, time.strftime("%Y%m%d-%H%M%S"))
+    path, n = base, 1
+    while True:
+        try:
+            os.makedirs(path)
+            return path
+        except FileExistsError:
+            n += 1
+            path = "%s-%d" % (base, n)
+
+
+def prune_runs(current, keep):
+    """Keeps the newest `keep` run directories beside `current` (the current one
+    included, and never removed); older ones go, oldest first. Only directories named
+    like the launcher's own (<date-time>[-N]) are counted or removed. keep = 0 keeps
+    all. Returns the removed paths."""
+    if keep <= 0:
+        return []
+    parent = os.path.dirname(os.path.abspath(current))
+    cur = os.path.realpath(current)
+
+    def order(name):  # 20261217-130052-10 after 20261217-130052-9
+        stamp, _, n = name.partition("-")[2].partition("-")
+        return (name[:8], stamp, int(n) if n else 1)
+    try:
+        names = sorted((n for n in os.listdir(parent) if RUN_NAME.match(n)
+                        and os.path.isdir(os.path.join(parent, n))
+                        and not os.path.islink(os.path.join(parent, n))), key=order)
+    except OSError:
+        return []
+    others = [n for n in names if os.path.realpath(os.path.join(parent, n)) != cur]
+    excess = len(others) + 1 - keep
+    removed = []
+    for name in others[:max(0, excess)]:
+        path = os.path.join(parent, name)
+        try:
+            shutil.rmtree(path)
+            removed.append(path)
+        except OSError as e:
+            log("cannot remove the old run %s (%s); it stays" % (path, e.strerror or e))
+    if removed:
+        log("kept the newest %d runs in %s: removed %d older (%s%s)" %
+            (keep, parent, len(removed), ", ".join(os.path.basename(r) for r in removed[:3]),
+             ", ..." if len(removed) > 3 else ""))
+    return removed
 
 
 def config_string(config_path, key):
@@ -397,8 +479,19 @@ def main():
     ap.add_argument("--ready-timeout", type=float, default=30.0)
     ap.add_argument("--no-netns", action="store_true",
                     help="use the host network (on the real cell: LCM must stay host-local)")
-    ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--no-plots", action="store_true", help="neither the plots nor cell.mp4")
+    ap.add_argument("--camera-hz", type=float, default=CAMERA_HZ_DEFAULT,
+                    help="camera frames kept in run.lcmlog per second of camera time "
+                         "(default %(default)g; 0 keeps none)")
+    ap.add_argument("--keep-runs", type=int, default=KEEP_RUNS_DEFAULT,
+                    help="run directories kept beside this one, this one included; the oldest "
+                         "are removed (default %(default)d; 0 keeps all)")
     args = ap.parse_args()
+    if not 0 <= args.camera_hz <= 1000:
+        ap.error("--camera-hz %g is out of range (expected 0 .. 1000 frames a second; 0 keeps none)"
+                 % args.camera_hz)
+    if args.keep_runs < 0:
+        ap.error("--keep-runs %d is out of range (expected 0 = keep all, or at least 1)" % args.keep_runs)
 
     if not args.no_netns and not in_netns():
         netns = os.path.join(ROOT, "test", "netns")
@@ -407,8 +500,13 @@ def main():
         default = os.path.join("config", "scenarios", "default.conf")
         if os.path.exists(os.path.join(ROOT, default)):
             args.scenario = default
-    run_dir = args.run_dir or os.path.join(ROOT, "runs", time.strftime("%Y%m%d-%H%M%S"))
-    os.makedirs(run_dir, exist_ok=True)
+    if args.run_dir:
+        run_dir = args.run_dir
+        os.makedirs(run_dir, exist_ok=True)
+    else:
+        os.makedirs(os.path.join(ROOT, "runs"), exist_ok=True)
+        run_dir = new_run_dir(os.path.join(ROOT, "runs"))
+    prune_runs(run_dir, args.keep_runs)
     write_credentials(args.config)
     write_bus_key(args.config)
     procs = build_procs(args, run_dir)
@@ -421,7 +519,9 @@ def main():
     if not args.no_plots and os.path.exists(log_file) and os.path.getsize(log_file) > 0:
         subprocess.call([sys.executable, os.path.join(ROOT, "tools", "plot.py"), log_file,
                          "--out", run_dir])
-    log("done (status %d); logs, plots and run.lcmlog in %s" % (rc, run_dir))
+        subprocess.call([sys.executable, os.path.join(ROOT, "tools", "video.py"), log_file,
+                         "--out", os.path.join(run_dir, "cell.mp4")])
+    log("done (status %d); logs, plots, cell.mp4 and run.lcmlog in %s" % (rc, run_dir))
     return rc
 
 

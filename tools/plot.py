@@ -6,7 +6,12 @@ Reads PLANNER_STATUS (and SIM_TRUTH when present) and writes:
   trajectories_3d.png  end-effector paths of both arms, left base frame (Figs 10-11)
   forces.png           |f_att| and |f_rep| per arm over time (Figs 12-13)
   errors.png           position and yaw error per arm over time (Fig 14)
-  dmin.png             inter-arm d_min with d_stop and d_slow (Fig 15)
+  dmin.png             inter-arm d_min with d_stop and d_slow (Fig 15), each curve named
+                       by what it measures: the planner's link centre lines
+                       (PLANNER_STATUS.d_min) and, in simulation, the simulator's link
+                       surfaces (SIM_TRUTH.d_min) and centre lines (SIM_TRUTH.d_min_axes);
+                       centre lines minus surfaces is the two closest links' radii
+                       (~70 mm), measured on the log and written on the plot
 Prints one line with what it read. Exit 1 if the log has no PLANNER_STATUS.
 """
 
@@ -28,6 +33,11 @@ from duet import planner_status_t, sim_truth_t  # noqa: E402
 
 ARMS = ("left", "right")
 COLORS = ("tab:blue", "tab:orange")
+DMIN_PLANNER = "planner: link centre lines (PLANNER_STATUS.d_min)"
+DMIN_SIM_SURFACES = "simulator: link surfaces (SIM_TRUTH.d_min)"
+DMIN_SIM_AXES = "simulator: link centre lines (SIM_TRUTH.d_min_axes)"
+DSTOP = "d_stop (applies to the planner's centre lines)"
+DSLOW = "d_slow (applies to the planner's centre lines)"
 
 
 def norm(v):
@@ -51,7 +61,47 @@ def read(path):
     return status, truth
 
 
+def median(xs):
+    xs = sorted(xs)
+    n = len(xs)
+    return None if n == 0 else (xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2]))
+
+
+def dmin_offset(status, truth):
+    """Median of planner centre-line d_min minus the simulator's surface d_min at the
+    nearest earlier SIM_TRUTH, m (None without truth): the two closest links' radii."""
+    if not truth:
+        return None
+    diffs, j = [], 0
+    for t, s in status:
+        while j + 1 < len(truth) and truth[j + 1][0] <= t:
+            j += 1
+        if truth[j][0] <= t:
+            diffs.append(s.d_min - truth[j][1].d_min)
+    return median(diffs)
+
+
+def dmin_figure(status, truth):
+    """The d_min curves and the note under the plot: [(times, values, label, style)], note."""
+    ts = [t for t, _ in status]
+    curves = [(ts, [s.d_min for _, s in status], DMIN_PLANNER, {})]
+    note = ("Centre lines: distance between the links' axis segments (the paper's model, what the planner "
+            "uses).\nSurfaces: between the links' capsules in the simulator, smaller by the two links' radii.")
+    if truth:
+        tt = [t for t, _ in truth]
+        curves.append((tt, [m.d_min for _, m in truth], DMIN_SIM_SURFACES, {"alpha": 0.8}))
+        if any(m.d_min_axes != 0.0 for _, m in truth):
+            curves.append((tt, [m.d_min_axes for _, m in truth], DMIN_SIM_AXES, {"alpha": 0.6, "ls": ":"}))
+        off = dmin_offset(status, truth)
+        if off is not None:
+            note += "\nHere planner centre lines - simulator surfaces = %.0f mm (median): the link radii." % (off * 1e3)
+    curves.append((ts, [s.d_stop for _, s in status], DSTOP, {"color": "r", "ls": "--"}))
+    curves.append((ts, [s.d_slow for _, s in status], DSLOW, {"color": "y", "ls": "--"}))
+    return curves, note
+
+
 def plot(status, truth, out):
+    """Writes the four PNGs into `out`; returns {figure: (legend labels, note)}."""
     os.makedirs(out, exist_ok=True)
     ts = [t for t, _ in status]
 
@@ -93,17 +143,19 @@ def plot(status, truth, out):
     fig.savefig(os.path.join(out, "errors.png"), dpi=110)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(9, 4))
-    ax.plot(ts, [s.d_min for _, s in status], label="d_min (planner)")
-    if truth:
-        ax.plot([t for t, _ in truth], [m.d_min for _, m in truth], label="d_min (sim truth)", alpha=0.7)
-    ax.plot(ts, [s.d_stop for _, s in status], "r--", label="d_stop")
-    ax.plot(ts, [s.d_slow for _, s in status], "y--", label="d_slow")
+    fig, ax = plt.subplots(figsize=(10, 6.5))
+    curves, note = dmin_figure(status, truth)
+    for xs, ys, label, style in curves:
+        ax.plot(xs, ys, label=label, **style)
     ax.set_xlabel("time (s)"); ax.set_ylabel("distance (m)")
     ax.set_title("Inter-arm minimum distance")
-    ax.legend()
+    # Legend and note below the axes, where they hide no curve.
+    legend = ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=2)
+    fig.text(0.01, 0.01, note, fontsize=8, va="bottom")
+    fig.subplots_adjust(bottom=0.34)
     fig.savefig(os.path.join(out, "dmin.png"), dpi=110)
     plt.close(fig)
+    return {"dmin": ([t.get_text() for t in legend.get_texts()], note)}
 
 
 def main():
@@ -118,8 +170,10 @@ def main():
         return 1
     plot(status, truth, out)
     dmin = min(s.d_min for _, s in status)
-    print("plot: %d planner ticks, %d truth messages, %.1f s, min d_min %.3f m -> %s" %
-          (len(status), len(truth), status[-1][0] - status[0][0], dmin, out))
+    off = dmin_offset(status, truth)
+    print("plot: %d planner ticks, %d truth messages, %.1f s, min d_min %.3f m (centre lines)%s -> %s" %
+          (len(status), len(truth), status[-1][0] - status[0][0], dmin,
+           "; centre lines - surfaces %.0f mm (median)" % (off * 1e3) if off is not None else "", out))
     return 0
 
 
