@@ -7,8 +7,9 @@ time, --camera-hz) becomes one video frame, drawn with:
   - the detections of that frame (DETECTIONS whose frame_seq is the frame's seq; the
     oriented pixel boxes of detection_t, class and score),
   - each arm's planner state, `*` on the lock holder, and the lock holder by name,
-  - d_min: the planner's (link centre lines) and, in simulation, SIM_TRUTH's (link
-    surfaces), red under d_stop, yellow under d_slow,
+  - d_min: the planner's (link centre lines; red under d_stop, yellow under d_slow,
+    the limits it applies to) and, in simulation, SIM_TRUTH's (link surfaces, ~70 mm
+    less: the two links' radii),
   - time since the start of the log, parts sorted and remaining.
 The state shown is the newest PLANNER_STATUS / SIM_TRUTH received before the frame.
 The video runs at the frames' own rate (one second of video per second of camera time)
@@ -100,10 +101,9 @@ def line(frame, y, pieces, scale=0.45):
         x += cv2.getTextSize(s + "   ", FONT, scale, 1)[0][0]
 
 
-def draw_status(frame, t_s, status, truth, ndet):
-    """The banner: time, each arm's state, the lock holder, d_min, sorting progress."""
-    band = frame[0:64, :]
-    band[:] = (band * 0.35).astype(np.uint8)
+def banner_rows(t_s, status, truth, ndet):
+    """The banner's three rows of (text, colour): time, each arm's state (`*` on the
+    lock holder) and the lock holder; d_min; sorting progress and detections."""
     row1 = [("t %.1f s" % t_s, WHITE)]
     row2 = []
     if status is None:
@@ -118,7 +118,8 @@ def draw_status(frame, t_s, status, truth, ndet):
         row1.append(("lock: %s" % holder, WHITE))
         row2.append(("d_min %.3f m centre lines" % status.d_min, dist_color(status.d_min, status)))
     if truth is not None:
-        row2.append(("%.3f m surfaces (sim)" % truth.d_min, dist_color(truth.d_min, status)))
+        # White: d_stop and d_slow are limits on the centre-line distance, not on this one.
+        row2.append(("%.3f m surfaces (sim)" % truth.d_min, WHITE))
     if status is not None:
         row2.append(("d_stop %.3f d_slow %.3f" % (status.d_stop, status.d_slow), WHITE))
     if truth is not None:
@@ -128,7 +129,13 @@ def draw_status(frame, t_s, status, truth, ndet):
     else:
         row3 = []
     row3.append(("detections %d" % ndet, WHITE))
-    for y, row in ((18, row1), (38, row2), (58, row3)):
+    return row1, row2, row3
+
+
+def draw_status(frame, t_s, status, truth, ndet):
+    band = frame[0:64, :]
+    band[:] = (band * 0.35).astype(np.uint8)
+    for y, row in zip((18, 38, 58), banner_rows(t_s, status, truth, ndet)):
         line(frame, y, row)
 
 
