@@ -29,9 +29,11 @@ sys.path.insert(0, os.path.join(ROOT, "build", "lcmtypes", "python"))
 
 STATE_NAMES = ["IDLE", "PICK", "PICK_LOCK", "GRIP", "PLACE", "PLACE_LOCK", "UNGRIP", "DONE"]
 BACKOFF_MIN_S, BACKOFF_MAX_S, HEALTHY_RESET_S = 0.010, 1.0, 10.0
-# Camera frames kept in run.lcmlog per second of camera time: a frame is ~83 kB (README,
-# "Images on the bus"), so 2 Hz is ~17 MB per 100 s instead of ~250 MB at 30 Hz.
-CAMERA_HZ_DEFAULT = 2.0
+# Camera frames kept in run.lcmlog per second of camera time. A frame is ~83 kB (README,
+# "Images on the bus"); measured on the default 100 s `make sim`: the other channels are
+# 16 MB, the camera 246 MB at 30 Hz, 16.8 MB at 2 Hz (run.lcmlog 32.8 MB), so 1.5 Hz
+# keeps the run under 30 MB (about 29 MB).
+CAMERA_HZ_DEFAULT = 1.5
 KEEP_RUNS_DEFAULT = 20
 RECORDER = "recorder"
 RECORDER_DISK_FULL = 3  # tools/recorder.py EXIT_DISK_FULL

@@ -1,9 +1,10 @@
 """duet recorder: writes every LCM channel into one log file, some channels decimated.
 
-    build/venv/bin/python tools/recorder.py RUN/run.lcmlog [--rate CAMERA=2] ...
+    build/venv/bin/python tools/recorder.py RUN/run.lcmlog [--rate CAMERA=1.5] ...
 
 What lcm-logger does, plus a rate limit per channel: camera frames (~83 kB each at 30 Hz)
-made a 100 s simulated run 265 MB; at 2 Hz it stays near 30 MB. Everything else is
+made a 100 s simulated run 265 MB; the launcher keeps 1.5 a second (--camera-hz), under
+30 MB. Everything else is
 written whole, in the order received, into the same file, so lcm-logplayer-gui,
 tools/plot.py and tools/video.py read one log.
 

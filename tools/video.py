@@ -2,7 +2,7 @@
 
     build/venv/bin/python tools/video.py RUN/run.lcmlog [--out RUN/cell.mp4] [--fps N]
 
-Every CAMERA frame in the log (the launcher's recorder keeps about 2 a second of camera
+Every CAMERA frame in the log (the launcher's recorder keeps 1.5 a second of camera
 time, --camera-hz) becomes one video frame, drawn with:
   - the detections of that frame (DETECTIONS whose frame_seq is the frame's seq; the
     oriented pixel boxes of detection_t, class and score),
