@@ -152,7 +152,7 @@ def plot(status, truth, out):
     # Legend and note below the axes, where they hide no curve.
     legend = ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=2)
     fig.text(0.01, 0.01, note, fontsize=8, va="bottom")
-    fig.subplots_adjust(bottom=0.34)
+    fig.subplots_adjust(bottom=0.31)
     fig.savefig(os.path.join(out, "dmin.png"), dpi=110)
     plt.close(fig)
     return {"dmin": ([t.get_text() for t in legend.get_texts()], note)}
