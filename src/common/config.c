@@ -183,6 +183,7 @@ static const cfg_key_t k_schema[] = {
     K_VEC3("control.pick_max", control.pick_max, -2.0, 2.0, "m"),
     K_DBL("control.reach_max_m", control.reach_max, 0.05, 1.5, "m"),
     K_DBL("control.reach_min_m", control.reach_min, 0.0, 0.5, "m"),
+    K_DBL("control.journal_max_mb", control.journal_max_mb, 0.0, 100000.0, "MB"),
     K_DBL("control.bin_exclusion_m", control.bin_exclusion, 0.0, 0.5, "m"),
     K_DBL("control.gripper_stroke_m", control.gripper_stroke, 0.01, 0.3, "m"),
     K_DBL("control.pregrasp_margin_m", control.pregrasp_margin, 0.0, 0.2, "m"),

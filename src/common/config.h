@@ -134,6 +134,7 @@ typedef struct {
         double reach_max;          /* m, horizontal reach from a base */
         double reach_min;          /* m, nearer a base a detection is implausible */
         int    start_enabled;      /* operator.start_enabled: move without duet-ctl enable */
+        double journal_max_mb;     /* MB, one journal segment (two are kept); 0 = unbounded */
         double bin_exclusion;      /* m, detections this near (xy) a drop pose are ignored */
         double gripper_stroke;     /* m, finger gap at gripper position 0 (fully open) */
         double pregrasp_margin;    /* m, pre-grasp gap = part size + this */

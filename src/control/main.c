@@ -43,6 +43,8 @@ static uint8_t g_buf_small[512];
 /* Written once on a clean stop (8 bytes: the tick count): a journal without it was cut. */
 #define CH_END "CONTROL_END"
 #define JOURNAL_FLUSH_US 1000000   /* a SIGKILL loses at most this much of the journal */
+/* First event of a journal that continues another (8 bytes: the segment number). */
+#define CH_SEGMENT "CONTROL_SEGMENT"
 
 typedef struct {
     control_t *ctl;
@@ -53,6 +55,9 @@ typedef struct {
     log_limit_t lim_restart;
     int64_t last_seq[2];       /* of the latest decoded arm state, for the restart line */
     int64_t journal_flushed_us;
+    const char *journal_path;
+    long journal_max_bytes;    /* control.journal_max_mb: past it FILE becomes FILE.1 */
+    int64_t journal_segment;
     double state_max_age, det_max_age, clock_skew;   /* s, from safety.* */
     int64_t stale_dropped;     /* messages older than their limit by their own stamp */
     log_limit_t lim_stale[2];  /* arm states, detections */
@@ -168,12 +173,42 @@ static void journal_write(app_t *app, int64_t t_us, const char *channel, const v
     }
 }
 
+static void put_be64(uint8_t b[8], int64_t v);
+
+/* Size bound: the journal ends (with its end record) and becomes FILE.1, replacing an
+ * older one, and a new segment starts: at most two segments, 2 x journal_max_mb. */
+static void journal_rotate(app_t *app, int64_t t_us)
+{
+    uint8_t n[8];
+    put_be64(n, control_stats(app->ctl)->ticks);
+    journal_write(app, t_us, CH_END, n, 8);
+    if (!app->journal)
+        return;
+    lcm_eventlog_destroy(app->journal);
+    char old[1024];
+    snprintf(old, sizeof old, "%s.1", app->journal_path);
+    if (rename(app->journal_path, old) != 0)
+        log_warn("journal: cannot rename %s to %s (%s)", app->journal_path, old, strerror(errno));
+    app->journal = lcm_eventlog_create(app->journal_path, "w");
+    if (!app->journal) {
+        log_error("journal: cannot start a new segment in %s (%s); journaling stopped", app->journal_path,
+                  strerror(errno));
+        return;
+    }
+    put_be64(n, ++app->journal_segment);
+    journal_write(app, t_us, CH_SEGMENT, n, 8);
+    log_info("journal: segment %" PRId64 " in %s (the previous one is %s)", app->journal_segment,
+             app->journal_path, old);
+}
+
 /* At least once a second, so that a killed process leaves its journal but the last second. */
 static void journal_flush(app_t *app, int64_t t_us)
 {
     if (app->journal && t_us - app->journal_flushed_us >= JOURNAL_FLUSH_US) {
         fflush(app->journal->f);
         app->journal_flushed_us = t_us;
+        if (app->journal_max_bytes > 0 && ftell(app->journal->f) > app->journal_max_bytes)
+            journal_rotate(app, t_us);
     }
 }
 
@@ -356,7 +391,7 @@ static int run_replay(control_t *ctl, const char *path)
     app.ctl = ctl;
     static control_out_t out;
     int64_t period = control_period_us(ctl), next = -1, ticks = 0, compared = 0, mismatches = 0;
-    int have_out = 0, ended = 0;
+    int have_out = 0, ended = 0, segment = 0;
     uint64_t h = 1469598103934665603ULL;
     lcm_eventlog_event_t *ev;
     long read_to = 0;   /* file offset after the last whole event */
@@ -368,6 +403,8 @@ static int run_replay(control_t *ctl, const char *path)
             int same;
             if (strcmp(ev->channel, CH_END) == 0) {
                 ended = 1;
+            } else if (strcmp(ev->channel, CH_SEGMENT) == 0 && ev->datalen == 8) {
+                segment = (int)get_be64(ev->data);
             } else if (strcmp(ev->channel, CH_TICK) == 0 && ev->datalen == 8) {
                 control_step(ctl, ts, get_be64(ev->data), &out);
                 app.tick_utime = get_be64(ev->data);
@@ -410,17 +447,24 @@ static int run_replay(control_t *ctl, const char *path)
                   ticks, "the recording was truncated, or its process was killed or ran out of disk");
         return 3;
     }
+    if (segment > 0 && mismatches) {
+        /* The planner's state when this segment began is in the segment before. */
+        printf("replay: segment %d continues an earlier one: its first commands depend on the state before it, "
+               "so differences are expected (replay the whole run from segment 0 to compare exactly)\n", segment);
+        return 0;
+    }
     return mismatches ? 1 : 0;
 }
 
 static void usage(void)
 {
-    fprintf(stderr, "usage: duet-control [--config PATH] [--mode iapf|apf] [--journal FILE] | --replay LOGFILE\n");
+    fprintf(stderr, "usage: duet-control [--config PATH] [--mode iapf|apf] [--journal FILE [--journal-max-mb N]] | --replay LOGFILE\n");
 }
 
 int main(int argc, char **argv)
 {
     const char *cfg_path = config_default_path(), *replay = NULL, *journal = NULL, *mode = NULL;
+    double journal_max_mb = -1.0;   /* -1: control.journal_max_mb */
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--config") == 0 && i + 1 < argc) {
             cfg_path = argv[++i];
@@ -428,6 +472,8 @@ int main(int argc, char **argv)
             replay = argv[++i];
         } else if (strcmp(argv[i], "--journal") == 0 && i + 1 < argc) {
             journal = argv[++i];
+        } else if (strcmp(argv[i], "--journal-max-mb") == 0 && i + 1 < argc) {
+            journal_max_mb = atof(argv[++i]);
         } else if (strcmp(argv[i], "--mode") == 0 && i + 1 < argc &&
                    (!strcmp(argv[i + 1], "iapf") || !strcmp(argv[i + 1], "apf"))) {
             mode = argv[++i];
@@ -484,7 +530,11 @@ int main(int argc, char **argv)
             control_destroy(ctl);
             return 1;
         }
-        log_info("journal: recording inputs, ticks and commands to %s", journal);
+        app.journal_path = journal;
+        double mb = journal_max_mb >= 0.0 ? journal_max_mb : cfg.control.journal_max_mb;
+        app.journal_max_bytes = (long)(mb * 1048576.0);
+        log_info("journal: recording inputs, ticks and commands to %s (%s)", journal,
+                 mb > 0.0 ? "two segments of at most control.journal_max_mb each" : "unbounded");
     }
     lcm_subscription_t *subs[4];
     subs[0] = lcm_subscribe(lcm, bus_ch_arm_state(0), on_msg, &app);

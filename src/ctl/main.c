@@ -1,6 +1,6 @@
 /* duet-ctl: the operator's commands to duet-control, over LCM.
  *
- *   duet-ctl [--config PATH] [--timeout S] status|enable|pause|resume|stop|home|clear-faults
+ *   duet-ctl [--config PATH] [--timeout S] status|enable|pause|resume|stop|estop|home|clear-faults
  *   duet-ctl [--config PATH] speed PERCENT          (10 .. 100)
  *
  * A command goes out on OPERATOR (operator_cmd_t) stamped with the wall clock, a
@@ -22,13 +22,17 @@
 #include "common/clock.h"
 #include "common/config.h"
 #include "common/log.h"
+#include "duet_arm_action_t.h"
 #include "duet_heartbeat_t.h"
 #include "duet_operator_cmd_t.h"
 #include "duet_planner_status_t.h"
 
 #define RESEND_US 100000   /* a lost datagram costs at most this much */
 
-static const char *const k_cmds[] = { NULL, "enable", "pause", "resume", "stop", "home", "clear-faults", "speed" };
+static const char *const k_cmds[] = { NULL, "enable", "pause", "resume", "stop", "home", "clear-faults", "speed",
+                                      "estop" };
+#define CMD_ESTOP 8   /* not a planner command: each arm's own emergency stop, then stop */
+#define ESTOP_SENDS 3 /* ARM_ACTION is one datagram: sent three times, 10 ms apart */
 static const char *const k_modes[] = { "disabled", "enabled", "paused", "stopped", "homing" };
 static const char *const k_verdicts[] = { "taken", "refused: too old (check the clocks)", "refused: a repeat",
                                           "refused: invalid", "refused: not now" };
@@ -116,14 +120,14 @@ static int wait_verdict(lcm_t *lcm, seen_t *s, const duet_operator_cmd_t *cmd, i
 static int usage(int rc)
 {
     fprintf(rc ? stderr : stdout,
-            "usage: duet-ctl [--config PATH] [--timeout S] status|enable|pause|resume|stop|home|clear-faults\n"
+            "usage: duet-ctl [--config PATH] [--timeout S] status|enable|pause|resume|stop|estop|home|clear-faults\n"
             "       duet-ctl [--config PATH] [--timeout S] speed PERCENT   (10 .. 100)\n");
     return rc;
 }
 
 static int command_of(const char *word)
 {
-    for (int i = 1; i <= 7; i++)
+    for (int i = 1; i <= CMD_ESTOP; i++)
         if (strcmp(word, k_cmds[i]) == 0)
             return i;
     return strcmp(word, "status") == 0 ? 0 : -1;
@@ -145,6 +149,23 @@ static int run(lcm_t *lcm, int cmd, double speed, double timeout_s)
         }
         print_status(&seen);
         return 0;
+    }
+    if (cmd == CMD_ESTOP) {
+        /* The arms first (each driver sends the arm's own ApplyEmergencyStop), sealed as the
+         * operator; then the planner's latched stop, so nothing resumes before enable. */
+        for (int k = 0; k < ESTOP_SENDS; k++) {
+            for (int a = 0; a < 2; a++) {
+                duet_arm_action_t act = { .utime = clock_wall_us(), .arm = (int8_t)a,
+                                          .action = DUET_ARM_ACTION_T_ESTOP };
+                uint8_t buf[128];
+                int n = duet_arm_action_t_encode(buf, 0, (int)sizeof buf, &act);
+                if (n > 0)
+                    bus_publish_sealed(lcm, bus_ch_arm_action(a), buf, n);
+            }
+            bus_handle_for(lcm, 10000);
+        }
+        printf("estop: sent to both drivers (clear it with 'duet-ctl clear-faults', then 'duet-ctl enable')\n");
+        cmd = 4; /* stop */
     }
     char host[64] = "?", sender[128];
     gethostname(host, sizeof host - 1);

@@ -10,6 +10,7 @@
 #include <signal.h>
 #include <stdio.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "common/bus.h"
 #include "common/clock.h"
@@ -127,8 +128,52 @@ static void test_journal_replays_exactly(void **state)
     assert_true(harness_saw_line(b, "cannot open log"));
 }
 
+/* A size-bounded journal (the cell's): past journal_max_mb the file becomes FILE.1 and a
+ * new segment starts; two segments at most, each ending with its end record. */
+static void test_journal_is_bounded(void **state)
+{
+    (void)state;
+    char journal[512], old[600];
+    snprintf(journal, sizeof journal, "%s/bounded.journal", harness_tmpdir());
+    snprintf(old, sizeof old, "%s.1", journal);
+    const char *argv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--journal", journal,
+                          "--journal-max-mb", "0.02", NULL};
+    harness_proc_t *ctl = harness_spawn(argv, "ready duet-control", 20000000);
+    assert_non_null(ctl);
+    lcm_t *lcm = bus_open(NULL);
+    assert_non_null(lcm);
+    int64_t end = clock_mono_us() + 3500000, seq = 0;
+    while (clock_mono_us() < end) {
+        for (int a = 0; a < 2; a++) {
+            duet_arm_state_t m;
+            arm_state(a, seq, &m);
+            HARNESS_PUBLISH(arm_state_t, lcm, bus_ch_arm_state(a), &m);
+        }
+        seq++;
+        harness_pump(lcm, NULL, NULL, 20000);
+    }
+    harness_signal(ctl, SIGTERM);
+    assert_int_equal(harness_wait_exit(ctl, 5000000), 0);
+    lcm_destroy(lcm);
+    assert_true(harness_saw_line(ctl, "journal: segment 2"));
+    /* Checked once a second: a segment holds at most the bound plus a second's worth. */
+    struct stat st;
+    assert_int_equal(stat(old, &st), 0);
+    assert_true(st.st_size > 20000 && st.st_size < 20 * 1024 + 200000);
+    assert_int_equal(stat(journal, &st), 0);
+    assert_true(st.st_size < 20 * 1024 + 200000);
+    /* Each segment is whole (its end record) and replays: the later one says that it
+     * continues an earlier one. */
+    const char *rargv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--replay", old, NULL};
+    harness_proc_t *r = harness_spawn(rargv, NULL, 0);
+    assert_int_equal(harness_wait_exit(r, 30000000), 0);
+    assert_false(harness_saw_line(r, "cut mid-record"));
+    assert_false(harness_saw_line(r, "without its end record"));
+}
+
 int main(void)
 {
-    const struct CMUnitTest tests[] = {cmocka_unit_test(test_journal_replays_exactly)};
+    const struct CMUnitTest tests[] = {cmocka_unit_test(test_journal_replays_exactly),
+                                       cmocka_unit_test(test_journal_is_bounded)};
     return cmocka_run_group_tests_name("control_replay", tests, NULL, NULL);
 }

@@ -257,6 +257,14 @@ static void test_operator_gate(void **st)
     assert_int_equal(ctl("clear-faults", NULL, "clear-faults: taken"), 0);
     assert_int_equal(RX.actions[1][DUET_ARM_ACTION_T_CLEAR_FAULTS], 1);
 
+    /* 7b. E-stop: each arm's own emergency stop through both drivers, and the planner's
+     * stop latched: nothing resumes before clear-faults and enable. */
+    assert_int_equal(ctl("enable", NULL, "enable: taken"), 0);
+    assert_int_equal(ctl("estop", NULL, "stop: taken; cell stopped"), 0);
+    assert_true(RX.actions[0][DUET_ARM_ACTION_T_ESTOP] >= 1 && RX.actions[1][DUET_ARM_ACTION_T_ESTOP] >= 1);
+    assert_int_equal(RX.mode, DUET_PLANNER_STATUS_T_OP_STOPPED);
+    assert_int_equal(ctl("resume", NULL, "refused: not now"), 1);
+
     /* 8. A restarted duet-control comes back disabled, whatever it was. */
     assert_int_equal(ctl("enable", NULL, "enable: taken"), 0);
     harness_signal(p, SIGKILL);
