@@ -29,6 +29,7 @@ sys.path.insert(0, os.path.join(ROOT, "build", "lcmtypes", "python"))
 
 STATE_NAMES = ["IDLE", "PICK", "PICK_LOCK", "GRIP", "PLACE", "PLACE_LOCK", "UNGRIP", "DONE"]
 BACKOFF_MIN_S, BACKOFF_MAX_S, HEALTHY_RESET_S = 0.010, 1.0, 10.0
+CONFIG_ERROR = 2  # exit status of a duet process whose config or credentials are wrong
 # Camera frames kept in run.lcmlog per second of camera time. A frame is ~83 kB (README,
 # "Images on the bus"); measured on the default 100 s `make sim`: the other channels are
 # 16 MB, the camera 246 MB at 30 Hz, 16.8 MB at 2 Hz (run.lcmlog 32.8 MB), so 1.5 Hz
@@ -291,6 +292,16 @@ def supervise(args, procs, run_dir):
                 break
             if p.gave_up:
                 continue
+            if code == CONFIG_ERROR and not is_logger(p):
+                # A bad config or a refused password: a restart cannot fix it (as systemd's
+                # RestartPreventExitStatus=2). The run ends, saying what the process said.
+                tail = open(p.log_path, errors="replace").read().strip().splitlines()[-1:] or [""]
+                log("%s exited with status 2, a configuration error: %s (fix it and run again)" %
+                    (p.name, tail[0].strip()))
+                p.gave_up = "configuration error (status 2)"
+                rc = 1
+                stopping["flag"] = True
+                break
             if is_logger(p) and ((p.name == RECORDER and code == RECORDER_DISK_FULL) or disk_full(run_dir)):
                 # Restarting would only crash-loop: the cell runs on without its log.
                 p.gave_up = "disk full after %.1f s: run.lcmlog holds only what came before" % (now - t0)

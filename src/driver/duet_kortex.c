@@ -274,8 +274,13 @@ static int poll_timeout_ms(const shell_t *sh)
     return t > 100 ? 100 : t < 0 ? 0 : t;
 }
 
+/* s the arm may go on refusing the password before the driver gives up (exit 2): long
+ * enough that ARM_STATE and the heartbeat carry the FAULT out first. */
+#define AUTH_FAILED_EXIT_S 1.0
+
 static int run(shell_t *sh)
 {
+    double auth_failed_since = -1.0;
     while (!proc_should_stop()) {
         struct pollfd pfd[2];
         int n = 0, lcm_i = -1, k;
@@ -300,6 +305,18 @@ static int run(shell_t *sh)
         carry_out(sh, &out);
         bus_heartbeat_poll(&sh->hb);
         proc_watchdog();
+        /* A refused password is a configuration error, not a fault to wait out: after
+         * the FAULT has gone out for a while (ARM_STATE and heartbeat say why), exit 2,
+         * which systemd does not restart (RestartPreventExitStatus=2) nor the launcher. */
+        if (!kortex_client_auth_failed(sh->kc))
+            auth_failed_since = -1.0;
+        else if (auth_failed_since < 0.0)
+            auth_failed_since = now_s();
+        else if (now_s() - auth_failed_since >= AUTH_FAILED_EXIT_S) {
+            log_error("the arm refuses the login (INVALID_PASSWORD): fix the user:password in the credentials "
+                      "file (arms.credentials_file), then restart duet-kortex");
+            return 2;
+        }
     }
     return 0;
 }

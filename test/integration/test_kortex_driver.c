@@ -392,8 +392,11 @@ static void test_bad_credentials(void **state)
     assert_true(g_st[1].last.link != DUET_ARM_STATE_T_LINK_CONNECTED);
     assert_false(g_st[1].last.fresh);
     assert_non_null(strstr(g_st[1].last.fault_text, "INVALID_PASSWORD"));
-    harness_signal(drv, 15);
-    assert_int_equal(harness_wait_exit(drv, 3000000), 0);
+    /* Then it gives up with status 2 (a configuration error: systemd and the launcher
+     * do not restart it), saying what to fix. */
+    serve(1200, NULL);
+    assert_int_equal(harness_wait_exit(drv, 3000000), 2);
+    assert_true(harness_saw_line(drv, "fix the user:password in the credentials file"));
 
     /* A credentials file others can read: refused at start, with the fix named. */
     chmod(cred, 0644);
