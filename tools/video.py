@@ -4,8 +4,9 @@
 
 Every CAMERA frame in the log (the launcher's recorder keeps 1.5 a second of camera
 time, --camera-hz) becomes one video frame, drawn with:
-  - the detections of that frame (DETECTIONS whose frame_seq is the frame's seq; the
-    oriented pixel boxes of detection_t, class and score),
+  - the detections of that frame (DETECTIONS whose frame_seq is the frame's seq, else
+    of the newest frame at most 15 frames earlier; the oriented pixel boxes of
+    detection_t, class and score),
   - each arm's planner state, `*` on the lock holder, and the lock holder by name,
   - d_min: the planner's (link centre lines; red under d_stop, yellow under d_slow,
     the limits it applies to) and, in simulation, SIM_TRUTH's (link surfaces, ~70 mm
@@ -19,6 +20,7 @@ line (exit 0); an unreadable log or a video that cannot be written exits 1.
 """
 
 import argparse
+import bisect
 import math
 import os
 import struct
@@ -139,9 +141,24 @@ def draw_status(frame, t_s, status, truth, ndet):
         line(frame, y, row)
 
 
+# The detector works on the newest frame it has (about 8 to 30 a second), so a kept
+# frame often has no list of its own: it is drawn with the newest list of a frame at
+# most this many frames before it (0.5 s at 30 Hz), the parts barely move in between.
+MAX_FRAMES_BACK = 15
+
+
+def detections_for(dets, det_seqs, seq):
+    """The detections of frame `seq`, else of the newest frame up to MAX_FRAMES_BACK before it."""
+    i = bisect.bisect_right(det_seqs, seq) - 1
+    if i >= 0 and seq - det_seqs[i] <= MAX_FRAMES_BACK:
+        return dets[det_seqs[i]]
+    return None
+
+
 def render(path, out, fps=None):
     """Writes `out`; returns (frames written, frames in the log), or (0, 0) for none."""
     dets, stamps = first_pass(path)
+    det_seqs = sorted(dets)
     writer, written, total = None, 0, 0
     t0 = status = truth = None
     tmp = out[:-4] + ".part.mp4" if out.endswith(".mp4") else out + ".part.mp4"
@@ -178,7 +195,7 @@ def render(path, out, fps=None):
                 raise OSError("OpenCV cannot write %s" % tmp)
         elif (frame.shape[1], frame.shape[0]) != size:
             frame = cv2.resize(frame, size)
-        d = dets.get(img.seq)
+        d = detections_for(dets, det_seqs, img.seq)
         draw_detections(frame, d)
         draw_status(frame, (ev.timestamp - t0) * 1e-6, status, truth, d.num if d is not None else 0)
         writer.write(frame)
