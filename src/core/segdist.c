@@ -312,7 +312,9 @@ void segdist_batch(const v3_t *pts, int n, double *dist)
  * below 2^30 (shifts kn, km) before any product, so n'.n' and m'.n' are < 3*2^60;
  * w = R + s D1 < 2^26, so tnum = w.D2 < 3*2^51; b - c < 3*2^51; the quotients are
  * taken with the denominator reduced below 2^33 so num << 30 < 2^63; the parallel
- * test uses (a >> 20)(e >> 20) < 9*2^60; the squared distance < 3*2^52 (closest points
+ * test needs a e < 9*2^100, beyond int64 (for long near-parallel diagonals a and e are
+ * both near 3*2^50), so it takes the exact 128-bit product's high word from 32-bit
+ * halves (mul_hi_u64); the squared distance < 3*2^52 (closest points
  * lie on the segments, so |cp - cq| components < 2^25). int64 never overflows, and
  * coordinates within +-8 m (the contract; 2^23 U) are far inside this.
  *
@@ -400,6 +402,18 @@ static uint64_t isqrt_round(uint64_t x)
     return v > r ? r + 1 : r;
 }
 
+/* High 64 bits of the 128-bit product x y, from 32-bit halves (C99 has no 128-bit type):
+ * x y = p11 2^64 + (p01 + p10) 2^32 + p00, each partial product below 2^64; mid collects
+ * the carries into bit 64 (three terms below 2^32 each: no overflow). */
+static inline uint64_t mul_hi_u64(uint64_t x, uint64_t y)
+{
+    const uint64_t lo32 = UINT64_C(0xffffffff);
+    const uint64_t x0 = x & lo32, x1 = x >> 32, y0 = y & lo32, y1 = y >> 32;
+    const uint64_t p00 = x0 * y0, p01 = x0 * y1, p10 = x1 * y0, p11 = x1 * y1;
+    const uint64_t mid = (p00 >> 32) + (p01 & lo32) + (p10 & lo32);
+    return p11 + (p01 >> 32) + (p10 >> 32) + (mid >> 32);
+}
+
 typedef struct { int64_t x, y, z; } v3i_t;
 
 static inline int64_t dot_i(v3i_t a, v3i_t b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
@@ -481,12 +495,13 @@ segdist_fx_t segdist_fx(v3fx_t p0, v3fx_t p1, v3fx_t q0, v3fx_t q1)
         dw = shr_v(dw, k0);
     out.dist = (int64_t)isqrt_round((uint64_t)dot_i(dw, dw)) << k0;
 
-    /* Label, as segdist(): parallel when nn <= 2^-66 a e. */
+    /* Label, as segdist(): parallel when nn <= 2^-66 a e, compared exactly: nn is an
+     * integer, so nn <= a e / 2^66 iff nn <= floor(a e / 2^66) = (high word of a e) >> 2. */
     int parallel;
     if (or_mag(n) >= (UINT64_C(1) << 24))
         parallel = 0; /* nn >= 2^48 > 2^-66 * 9 * 2^100 */
     else
-        parallel = dot_i(n, n) <= (((a >> 20) * (e >> 20)) >> 26);
+        parallel = (uint64_t)dot_i(n, n) <= (mul_hi_u64((uint64_t)a, (uint64_t)e) >> 2);
     out.kind = parallel ? SEGDIST_PARALLEL : out.dist == 0 ? SEGDIST_INTERSECTING : SEGDIST_SKEW;
     return out;
 }

@@ -554,6 +554,99 @@ static void test_fx_edges_and_extremes(void **state)
     assert_true(c.x == -INT32_MAX && c.y == 0 && c.z == -INT32_MAX);
 }
 
+/* Near-parallel and parallel long segments at the ends of the int32 range (and just inside
+ * +-16 m, where no pre-shift happens): the parallel label's a e product is then ~9*2^60,
+ * beyond int64 (it overflowed before the split product; UBSan aborts on it in core-ubsan,
+ * and in the -O2 build the wrapped product mislabelled exactly parallel pairs as SKEW).
+ * Oracle: the long-double closed form on the same grid points. Bound: inputs beyond
+ * 2^25 U are shifted right by k0 bits (segdist.c), which perturbs R, D1, D2 by < sqrt(3)
+ * units of 2^k0 U each, so the distance moves by < 3 sqrt(3) units twice (the parameters
+ * found on the perturbed pair, the distance taken on the true one), plus the 4 U bound
+ * and the final shift and rounding: < 17 units of 2^k0 U; asserted as 20. */
+static int fx_k0(v3fx_t p0, v3fx_t p1, v3fx_t q0, v3fx_t q1)
+{
+    int64_t d[9] = { (int64_t)p1.x - p0.x, (int64_t)p1.y - p0.y, (int64_t)p1.z - p0.z,
+                     (int64_t)q1.x - q0.x, (int64_t)q1.y - q0.y, (int64_t)q1.z - q0.z,
+                     (int64_t)p0.x - q0.x, (int64_t)p0.y - q0.y, (int64_t)p0.z - q0.z };
+    int k0 = 0;
+    for (int i = 0; i < 9; i++) {
+        uint64_t v = (uint64_t)llabs(d[i]);
+        int bits = 0;
+        while (v) { v >>= 1; bits++; }
+        if (bits - 25 > k0) k0 = bits - 25;
+    }
+    return k0;
+}
+
+static void test_fx_near_parallel_extremes(void **state)
+{
+    (void)state;
+    const double U = 1.0 / (1 << SEGDIST_FX_SHIFT);
+    const int32_t M = INT32_MAX, m = INT32_MIN, H = (1 << 24) - 1; /* H: 16 m - 1 U */
+    /* Exactly parallel along (1, 1, 1) (offset K), and anti-parallel: the label must be
+     * PARALLEL and the distance the oracle's. */
+    const int32_t lims[2][2] = { { m, M }, { -H, H } };
+    const int32_t offs[5] = { 0, 1, 1000, 1 << 20, 1 << 28 };
+    int exact_cases = 0;
+    for (int l = 0; l < 2; l++) {
+        const int32_t lo = lims[l][0], hi = lims[l][1];
+        for (int o = 0; o < 5; o++) {
+            const int32_t K = l == 1 && offs[o] > (1 << 20) ? 1 << 12 : offs[o];
+            for (int rev = 0; rev < 2; rev++) {
+                v3fx_t p0 = { lo, lo, lo }, p1 = { hi, hi, hi };
+                v3fx_t q0 = { lo + K, lo, lo }, q1 = { hi, hi - K, hi - K };
+                if (rev) { v3fx_t t = q0; q0 = q1; q1 = t; }
+                segdist_fx_t f = segdist_fx(p0, p1, q0, q1);
+                double want = (double)oracle(v3fx_to_m(p0), v3fx_to_m(p1), v3fx_to_m(q0), v3fx_to_m(q1));
+                double tol = 20.0 * (double)(1 << fx_k0(p0, p1, q0, q1)) * U;
+                if (f.kind != SEGDIST_PARALLEL || fabs((double)f.dist * U - want) > tol)
+                    print_error("fx parallel [%d, %d] K %d rev %d: kind %d dist %lld U, oracle %.9g m\n", lo, hi, K,
+                                rev, f.kind, (long long)f.dist, want);
+                assert_int_equal(f.kind, SEGDIST_PARALLEL);
+                assert_true(fabs((double)f.dist * U - want) <= tol);
+                exact_cases++;
+            }
+        }
+    }
+    /* Random near-parallel long diagonals (each axis's sign random), Q offset and its far
+     * end perturbed by 2^0 .. 2^20 U, within [-lim, lim] for lim = INT32_MAX or 16 m. */
+    double worst = 0;
+    const int N = 20000;
+    for (int i = 0; i < N; i++) {
+        const int64_t lim = (i & 1) ? M : H;
+        const int64_t pert = INT64_C(1) << (rnext() % 21);
+        const int64_t c = lim - 2 * pert - 2;
+        v3fx_t p0, p1, q0, q1;
+        int32_t a0[3], a1[3], b0[3], b1[3];
+        for (int k = 0; k < 3; k++) {
+            const int64_t sg = (rnext() & 1) ? 1 : -1;
+            const int64_t off = (int64_t)(rnext() % (uint64_t)(2 * pert + 1)) - pert;
+            const int64_t dq = (int64_t)(rnext() % (uint64_t)(2 * pert + 1)) - pert;
+            a0[k] = (int32_t)(-sg * c);
+            a1[k] = (int32_t)(sg * c);
+            b0[k] = (int32_t)(-sg * c + off);
+            b1[k] = (int32_t)(sg * c + off + dq);
+        }
+        p0.x = a0[0]; p0.y = a0[1]; p0.z = a0[2];
+        p1.x = a1[0]; p1.y = a1[1]; p1.z = a1[2];
+        q0.x = b0[0]; q0.y = b0[1]; q0.z = b0[2];
+        q1.x = b1[0]; q1.y = b1[1]; q1.z = b1[2];
+        if (rnext() & 1) { v3fx_t t = q0; q0 = q1; q1 = t; }
+        segdist_fx_t f = segdist_fx(p0, p1, q0, q1);
+        double want = (double)oracle(v3fx_to_m(p0), v3fx_to_m(p1), v3fx_to_m(q0), v3fx_to_m(q1));
+        const double unit = (double)(1 << fx_k0(p0, p1, q0, q1)) * U;
+        const double err = fabs((double)f.dist * U - want) / unit;
+        if (err > worst) worst = err;
+        assert_true(f.dist >= 0 && f.s >= 0 && f.s <= (1 << 30) && f.t >= 0 && f.t <= (1 << 30));
+        if (err > 20.0)
+            print_error("fx near-parallel %d: dist %lld U, oracle %.9g m, err %.2f units of %.3g m\n", i,
+                        (long long)f.dist, want, err, unit);
+        assert_true(err <= 20.0);
+    }
+    print_message("fx near-parallel extremes: %d exactly parallel, %d near-parallel pairs up to INT32 and 16 m: "
+                  "max |fx - oracle| = %.2f units of 2^k0 U (bound 20)\n", exact_cases, N, worst);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -565,6 +658,7 @@ int main(void)
         cmocka_unit_test(test_polylines),
         cmocka_unit_test(test_fx_vs_double),
         cmocka_unit_test(test_fx_edges_and_extremes),
+        cmocka_unit_test(test_fx_near_parallel_extremes),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
