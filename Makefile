@@ -139,6 +139,37 @@ $(B)/test/%: $(B)/obj/test/integration/%.o $(HARNESS_OBJS) $(C_LIBS)
 	$(link) $(CMOCKA_LIBS)
 
 
+# Asserts. Debug builds check the invariants that the headers of src/core and src/plan
+# state (non-NULL pointers, ranges, units; never untrusted input, which is validated).
+# Release builds (OPT = -O2 -g) keep them too, as they always have (NDEBUG is never
+# defined): they are a few compares per call, and a violated invariant is a programming
+# error in a process that steers arms; aborting it is the safe failure (the driver's
+# deadman zeroes the twist and sends Stop within 100 ms, and the launcher or systemd
+# restarts the planner), where going on would compute a twist from garbage. Building
+# with OPT='-O2 -DNDEBUG' drops them; check-debug below still runs the core and plan unit
+# tests with them on (-UNDEBUG) and under UBSan, whatever OPT says. test_core_segdist is
+# left to core-ubsan (src/core/module.mk), which builds it the same way.
+DEBUG_CFLAGS := -std=c99 -D_POSIX_C_SOURCE=200809L $(WARN) -O1 -g -UNDEBUG -fno-strict-aliasing \
+                -fsanitize=undefined -fno-sanitize-recover=all
+DEBUG_SRCS   := $(wildcard src/core/*.c src/plan/*.c)
+DEBUG_OBJS   := $(patsubst %.c,$(B)/debug/obj/%.o,$(DEBUG_SRCS))
+DEBUG_TESTS  := $(patsubst test/unit/%.c,$(B)/debug/test/%,$(filter-out test/unit/test_core_segdist.c,\
+                $(wildcard test/unit/test_core_*.c test/unit/test_plan_*.c test/unit/test_math3d.c)))
+$(B)/debug/obj/%.o: %.c | $(GEN_STAMPS)
+	@mkdir -p $(@D)
+	$(CC) $(CPPFLAGS) $(DEBUG_CFLAGS) $(PKG_C) -c $< -o $@
+# The debug core and plan objects come first, so the linker takes no member of
+# libduet_core.a or libduet_plan.a; the other libraries are the release ones.
+$(B)/debug/test/%: $(B)/debug/obj/test/unit/%.o $(DEBUG_OBJS) $(C_LIBS)
+	@mkdir -p $(@D)
+	$(CC) -fsanitize=undefined -o $@ $(filter %.o,$^) -Wl,--start-group $(filter %.a,$^) -Wl,--end-group \
+		$(PKG_LIBS) $(CMOCKA_LIBS)
+.PHONY: check-debug
+check-debug: $(DEBUG_TESTS)
+	@set -e; for t in $^; do $$t >$$t.log 2>&1 || { cat $$t.log; echo "check-debug: $$t failed"; exit 1; }; done
+	@echo "check-debug: $(words $^) core and plan unit tests passed with asserts on, under -fsanitize=undefined"
+TEST_EXTRA += check-debug
+
 all: $(BINS) $(UNIT_TESTS) $(INTEG_TESTS) $(B)/lcmtypes/duet_types.jar $(B)/run/bus.key
 
 # The simulated cell's bus key (config/sim.conf bus.key_file; src/common/auth.h): made

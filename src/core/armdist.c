@@ -2,6 +2,9 @@
  * kernel of segdist_polylines(); the closest pair is then solved once more for its points. */
 #include "core/armdist.h"
 
+#include <assert.h>
+#include <stddef.h>
+
 /* Below this distance (m) the direction between the closest points is not used for
  * repulsion: at contact it is undefined, and just above it it is dominated by rounding. */
 #define ARMDIST_TOUCH_M 1e-12
@@ -9,6 +12,7 @@
 void armdist_compute(const v3_t left[KIN_NPTS], const v3_t right[KIN_NPTS], int first_seg,
                      armdist_t *out)
 {
+    assert(left != NULL && right != NULL && out != NULL);
     if (first_seg < 0)
         first_seg = 0;
     if (first_seg > KIN_NSEG - 1)

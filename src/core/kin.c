@@ -11,6 +11,8 @@
  */
 #include "core/kin.h"
 
+#include <assert.h>
+#include <stddef.h>
 #include <math.h>
 
 #define KIN_D6_FLANGE  0.105 /* m, wrist flange (user guide) */
@@ -86,6 +88,8 @@ static tf_t tool_from_frame6(tf_t base_from_6)
 
 tf_t kin_fk(const double q[KIN_NJ], kin_tool_t tool, tf_t frames[KIN_NJ])
 {
+    assert(q != NULL);
+    assert(tool == KIN_TOOL_GRIPPER || tool == KIN_TOOL_FLANGE);
     tf_t f[KIN_NJ];
     fk_frames(q, kin_d6(tool), f);
     if (frames)
@@ -97,6 +101,8 @@ tf_t kin_fk(const double q[KIN_NJ], kin_tool_t tool, tf_t frames[KIN_NJ])
 void kin_chain_points(const double q[KIN_NJ], kin_tool_t tool, tf_t common_from_base,
                       v3_t pts[KIN_NPTS])
 {
+    assert(q != NULL && pts != NULL);
+    assert(tool == KIN_TOOL_GRIPPER || tool == KIN_TOOL_FLANGE);
     tf_t f[KIN_NJ];
     fk_frames(q, kin_d6(tool), f);
     pts[0] = common_from_base.t;
@@ -113,6 +119,8 @@ void kin_chain_points(const double q[KIN_NJ], kin_tool_t tool, tf_t common_from_
 
 void kin_jacobian(const double q[KIN_NJ], kin_tool_t tool, double J[6][KIN_NJ])
 {
+    assert(q != NULL && J != NULL);
+    assert(tool == KIN_TOOL_GRIPPER || tool == KIN_TOOL_FLANGE);
     tf_t f[KIN_NJ];
     fk_frames(q, kin_d6(tool), f);
     v3_t p = f[KIN_NJ - 1].t;
@@ -128,6 +136,7 @@ void kin_jacobian(const double q[KIN_NJ], kin_tool_t tool, double J[6][KIN_NJ])
 
 double kin_manipulability(double J[6][KIN_NJ])
 {
+    assert(J != NULL);
     m3_t M;
     for (int r = 0; r < 3; r++)
         for (int c = 0; c < 3; c++) {
@@ -143,6 +152,7 @@ double kin_manipulability(double J[6][KIN_NJ])
 
 int kin_within_limits(const double q[KIN_NJ])
 {
+    assert(q != NULL);
     for (int i = 0; i < KIN_NJ; i++)
         if (!(q[i] >= -lim_hi[i] && q[i] <= lim_hi[i]))
             return 0;
@@ -151,6 +161,7 @@ int kin_within_limits(const double q[KIN_NJ])
 
 void kin_clamp_to_limits(double q[KIN_NJ])
 {
+    assert(q != NULL);
     for (int i = 0; i < KIN_NJ; i++) {
         if (isnan(q[i]))
             q[i] = 0.0;          /* mid-range: inside every joint's limits */

@@ -1,6 +1,7 @@
 /* math3d: see math3d.h. */
 #include "core/math3d.h"
 
+#include <assert.h>
 #include <math.h>
 
 v3_t v3(double x, double y, double z) { v3_t v; v.x = x; v.y = y; v.z = z; return v; }
@@ -30,6 +31,7 @@ v3_t v3_unit_or(v3_t a, v3_t fallback)
 
 v3_t v3_clamp_norm(v3_t a, double max_norm)
 {
+    assert(!(max_norm < 0.0)); /* math3d.h: max_norm >= 0 */
     double n = v3_norm(a);
     if (!(n > max_norm))
         return a;

@@ -40,6 +40,8 @@
  */
 #include "core/segdist.h"
 
+#include <assert.h>
+#include <stddef.h>
 #include <float.h>
 #include <math.h>
 
@@ -239,6 +241,7 @@ static inline int lane_ok(double hi) { return hi <= 0x1p500 && hi >= 0x1p-800; }
 double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first, double *dist, int ld,
                          int *best_i, int *best_j)
 {
+    assert(a != NULL && b != NULL); /* segdist.h: a holds na + 1 points, b nb + 1 */
     double best = -1.0;
     int bi = -1, bj = -1;
     if (first < 0)
@@ -281,6 +284,7 @@ double segdist_polylines(const v3_t *a, int na, const v3_t *b, int nb, int first
 
 void segdist_batch(const v3_t *pts, int n, double *dist)
 {
+    assert(n <= 0 || (pts != NULL && dist != NULL));
     for (int k0 = 0; k0 < n; k0 += SEGDIST_LANES) {
         seg_lanes_t P, Q;
         const int nl = n - k0 < SEGDIST_LANES ? n - k0 : SEGDIST_LANES;

@@ -1,6 +1,7 @@
 /* alloc: see alloc.h. */
 #include "plan/alloc.h"
 
+#include <assert.h>
 #include <math.h>
 #include <stddef.h>
 
@@ -30,6 +31,11 @@ void alloc_from_config(const duet_config_t *cfg, alloc_params_t *p)
 
 void alloc_init(alloc_t *a, const alloc_params_t *p)
 {
+    assert(a != NULL && p != NULL);
+    /* alloc.h ranges (config-validated): confirm_hits >= 1, forget >= vanish, alpha 0..1 */
+    assert(p->confirm_hits >= 1 && p->max_retries >= 0);
+    assert(!(p->forget_timeout < p->vanish_timeout));
+    assert(p->pos_alpha >= 0.0 && p->pos_alpha <= 1.0);
     a->p = *p;
     for (int i = 0; i < ALLOC_MAX_TRACKS; i++) {
         a->tracks[i].used = 0;
@@ -131,6 +137,7 @@ static void new_tracks(alloc_t *a, const alloc_det_t *dets, int n, const int use
 
 void alloc_update(alloc_t *a, const alloc_det_t *dets, int n, int64_t t_us)
 {
+    assert(a != NULL); /* dets NULL or n < 0 is handled: an empty frame */
     if (n > ALLOC_MAX_DETS)
         n = ALLOC_MAX_DETS;
     if (n < 0 || !dets)
@@ -160,6 +167,7 @@ static void release(alloc_t *a, alloc_track_t *t, int64_t t_us)
 
 void alloc_expire(alloc_t *a, int64_t t_us, int lost[2])
 {
+    assert(a != NULL);
     if (lost)
         lost[0] = lost[1] = 0;
     int64_t vanish = (int64_t)(a->p.vanish_timeout * 1e6);
@@ -193,6 +201,7 @@ static int claimable(const alloc_t *a, const alloc_track_t *t, int arm, int64_t 
 void alloc_assign(alloc_t *a, const int free_arm[2], const v3_t tool[2], int64_t t_us,
                   int out_id[2])
 {
+    assert(a != NULL && free_arm != NULL && tool != NULL && out_id != NULL);
     out_id[0] = out_id[1] = -1;
     int want[2];
     for (int k = 0; k < 2; k++)
@@ -229,6 +238,7 @@ void alloc_assign(alloc_t *a, const int free_arm[2], const v3_t tool[2], int64_t
 
 const alloc_track_t *alloc_get(const alloc_t *a, int id)
 {
+    assert(a != NULL);
     if (id < 0)
         return NULL;
     for (int i = 0; i < ALLOC_MAX_TRACKS; i++)
@@ -239,6 +249,7 @@ const alloc_track_t *alloc_get(const alloc_t *a, int id)
 
 int alloc_claim_of(const alloc_t *a, int arm)
 {
+    assert(a != NULL);
     for (int i = 0; i < ALLOC_MAX_TRACKS; i++)
         if (a->tracks[i].used && a->tracks[i].owner == arm)
             return a->tracks[i].id;
@@ -279,6 +290,7 @@ void alloc_done(alloc_t *a, int id)
 
 int alloc_known(const alloc_t *a)
 {
+    assert(a != NULL);
     int n = 0;
     for (int i = 0; i < ALLOC_MAX_TRACKS; i++)
         if (a->tracks[i].used && !a->tracks[i].abandoned)

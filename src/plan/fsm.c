@@ -1,6 +1,8 @@
 /* fsm: see fsm.h. */
 #include "plan/fsm.h"
 
+#include <assert.h>
+#include <stddef.h>
 #include <math.h>
 
 /* A gripper reading (0 open .. 1 closed) that changes by less than this in one tick:
@@ -70,6 +72,7 @@ static int wants_lock(fsm_state_t s) { return s == FSM_PICK || s == FSM_PLACE; }
 
 int fsm_upgrade_lock(const fsm_state_t st[2], const double dist[2])
 {
+    assert(st != NULL && dist != NULL);
     if (fsm_is_critical(st[0]) || fsm_is_critical(st[1]))
         return -1; /* the holder keeps the lock until its own progress releases it */
     int w0 = wants_lock(st[0]), w1 = wants_lock(st[1]);
@@ -92,6 +95,7 @@ static double hdist(v3_t a, v3_t b) { return hypot(a.x - b.x, a.y - b.y); }
 v3_t fsm_transition_point(const fsm_params_t *p, v3_t home, v3_t goal, v3_t base,
                           v3_t other_goal, v3_t other_tool)
 {
+    assert(p != NULL);
     /* Ten steps along home -> goal, furthest first: bounded and deterministic. */
     for (int k = 10; k >= 1; k--) {
         double lam = k / 10.0;
@@ -350,6 +354,8 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
 
 void fsm_step(const fsm_params_t *p, fsm_arm_t arms[2], const fsm_arm_in_t in[2], double dt)
 {
+    assert(p != NULL && arms != NULL && in != NULL);
+    assert(dt > 0.0 && isfinite(dt)); /* fsm.h: dt > 0, the control period (s) */
     for (int i = 0; i < 2; i++)
         progress(p, &arms[i], &in[i], dt);
     fsm_state_t st[2] = { arms[0].state, arms[1].state };

@@ -1,6 +1,8 @@
 /* grasp: see grasp.h. */
 #include "plan/grasp.h"
 
+#include <assert.h>
+#include <stddef.h>
 #include <math.h>
 
 v3_t grasp_point(v3_t part, double z_offset, double z_floor)
@@ -11,12 +13,14 @@ v3_t grasp_point(v3_t part, double z_offset, double z_floor)
 
 double grasp_pregrasp(double size, double margin, double stroke)
 {
+    assert(stroke > 0.0); /* grasp.h: stroke (m) > 0 */
     double pos = 1.0 - (size + margin) / stroke;
     return pos < 0.0 ? 0.0 : (pos > GRASP_PREGRASP_MAX ? GRASP_PREGRASP_MAX : pos);
 }
 
 int grasp_neighbours(const alloc_t *a, const alloc_track_t *t, double nb[ALLOC_MAX_TRACKS][2])
 {
+    assert(a != NULL && t != NULL && nb != NULL);
     int n = 0;
     for (int k = 0; k < ALLOC_MAX_TRACKS; k++) {
         const alloc_track_t *o = &a->tracks[k];
@@ -35,6 +39,7 @@ int grasp_neighbours(const alloc_t *a, const alloc_track_t *t, double nb[ALLOC_M
 double grasp_wrist_yaw(double hold_yaw, double yaw_cur, double q6_at_goal, double q6_per_yaw,
                        double q6_max)
 {
+    assert(q6_per_yaw == 1.0 || q6_per_yaw == -1.0); /* grasp.h: +-1 */
     double q6_hold = q6_at_goal + q6_per_yaw * ang_wrap(hold_yaw - yaw_cur);
     double lim = q6_max - GRASP_WRIST_MARGIN;
     if (!(fabs(q6_hold) > lim))

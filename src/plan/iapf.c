@@ -1,6 +1,8 @@
 /* iapf: see iapf.h. Force laws of docs/paper.md section 3 (paper Eq. 12-17). */
 #include "plan/iapf.h"
 
+#include <assert.h>
+#include <stddef.h>
 #include <math.h>
 
 void iapf_from_config(const duet_config_t *cfg, iapf_params_t *p)
@@ -73,6 +75,9 @@ static double rep_magnitude(const iapf_params_t *p, double d)
 void iapf_forces(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
                  iapf_forces_t *out)
 {
+    assert(p != NULL && c != NULL && in != NULL && out != NULL);
+    /* iapf.h: charges >= 0 (the caller's per-state constants) */
+    assert(!(c->att < 0.0) && !(c->rep < 0.0) && !(c->home < 0.0) && !(c->damp < 0.0));
     out->f_att = out->f_rep = out->f_home = out->f_damp = out->f_total = out->v_raw = zero3;
     if (!input_ok(in))
         return;
@@ -95,6 +100,7 @@ void iapf_forces(const iapf_params_t *p, const iapf_charges_t *c, const iapf_inp
 iapf_potential_t iapf_potential(const iapf_params_t *p, const iapf_charges_t *c,
                                 const iapf_input_t *in)
 {
+    assert(p != NULL && c != NULL && in != NULL);
     iapf_potential_t V = { 0.0, 0.0, 0.0, 0.0 };
     if (!input_ok(in))
         return V;
@@ -123,6 +129,7 @@ static double clampd(double x, double lo, double hi) { return x < lo ? lo : (x >
 
 v3_t iapf_zconstrain(const iapf_zcon_t *zc, double z, v3_t v)
 {
+    assert(zc != NULL);
     if (!zc || !fin(z) || !v3_isfinite(v))
         return v3_isfinite(v) ? v : zero3;
     switch (zc->kind) {
@@ -164,6 +171,7 @@ v3_t iapf_zconstrain(const iapf_zcon_t *zc, double z, v3_t v)
 
 v3_t iapf_saturate(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt)
 {
+    assert(p != NULL);
     if (!v3_isfinite(v))
         return zero3;
     v = v3_clamp_norm(v, p->v_max);
@@ -177,6 +185,7 @@ v3_t iapf_saturate(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt)
 v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
                   const iapf_zcon_t *zc, v3_t v_prev, double dt, iapf_forces_t *out)
 {
+    assert(p != NULL && c != NULL && in != NULL);
     iapf_forces_t f;
     iapf_forces(p, c, in, &f);
     if (out)
@@ -197,6 +206,7 @@ void iapf_vel_reset(iapf_vel_t *e)
 v3_t iapf_vel_update(iapf_vel_t *e, const iapf_params_t *p, v3_t r, int64_t t_us,
                      const v3_t *twist)
 {
+    assert(e != NULL && p != NULL);
     if (!v3_isfinite(r))
         return e->v;
     if (twist && v3_isfinite(*twist)) {

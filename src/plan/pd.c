@@ -1,6 +1,8 @@
 /* pd: see pd.h. */
 #include "plan/pd.h"
 
+#include <assert.h>
+#include <stddef.h>
 #include <math.h>
 
 void pd_from_config(const duet_config_t *cfg, pd_params_t *p)
@@ -28,6 +30,7 @@ static int m3_finite(m3_t R)
 
 v3_t pd_omega(const pd_params_t *p, pd_state_t *s, m3_t R_d, m3_t R_c, double dt, v3_t *err)
 {
+    assert(p != NULL && s != NULL);
     v3_t zero = v3(0.0, 0.0, 0.0);
     if (err)
         *err = zero;
@@ -75,6 +78,8 @@ double pd_grasp_yaw_clear(double obj_yaw, double period, double offset, double y
                           double q6_per_yaw, const double nb[][2], int n_nb,
                           double half_gap, double close_offset, double clear_enough)
 {
+    assert(period > 0.0); /* pd.h: period (rad) > 0 */
+    assert(n_nb >= 0 && (n_nb == 0 || nb != NULL));
     double nearest = pd_grasp_yaw(obj_yaw, period, offset, yaw_cur, q6_cur, q6_lo, q6_hi,
                                   margin, q6_per_yaw);
     if (!nb || n_nb <= 0 || !isfinite(nearest) || !isfinite(half_gap))
@@ -111,6 +116,7 @@ double pd_grasp_yaw(double obj_yaw, double period, double offset, double yaw_cur
                     double q6_cur, double q6_lo, double q6_hi, double margin,
                     double q6_per_yaw)
 {
+    assert(period > 0.0); /* pd.h: period (rad) > 0 */
     if (!isfinite(obj_yaw) || !isfinite(offset))
         return isfinite(yaw_cur) ? yaw_cur : 0.0;
     if (!(period > 0.0) || !isfinite(period))

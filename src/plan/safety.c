@@ -1,6 +1,8 @@
 /* safety: see safety.h. */
 #include "plan/safety.h"
 
+#include <assert.h>
+#include <stddef.h>
 #include <math.h>
 
 void safety_from_config(const duet_config_t *cfg, safety_params_t *p)
@@ -26,6 +28,7 @@ static double clampd(double x, double lo, double hi) { return x < lo ? lo : (x >
 
 double safety_d_stop(const safety_params_t *p, double v_rel)
 {
+    assert(p != NULL);
     if (!(v_rel > 0.0) || !isfinite(v_rel))
         v_rel = isfinite(v_rel) ? 0.0 : 1.0; /* non-finite speed: assume the worst sane one */
     return p->link_clearance + v_rel * (p->reaction_time + p->stopping_time) +
@@ -102,6 +105,7 @@ static void joint_rates(const double J[6][KIN_NJ], v3_t v_base, v3_t w_base, dou
 
 void safety_joint_rates(double J[6][KIN_NJ], v3_t v_base, v3_t w_base, double qd[KIN_NJ])
 {
+    assert(J != NULL && qd != NULL);
     joint_rates((const double(*)[KIN_NJ])J, v_base, w_base, qd);
 }
 
@@ -262,6 +266,9 @@ static void workspace(const safety_params_t *p, const safety_arm_in_t *in, v3_t 
 void safety_apply(const safety_params_t *p, double d_min, double d_stop, double d_slow,
                   const safety_arm_in_t *in, safety_out_t *out)
 {
+    assert(p != NULL && in != NULL && out != NULL);
+    /* safety.h ranges (config-validated): ws_horizon, joint_margin, manip_slow > 0 */
+    assert(p->ws_horizon > 0.0 && p->joint_margin > 0.0 && p->manip_slow > 0.0);
     v3_t zero = v3(0.0, 0.0, 0.0);
     out->level = SAFETY_OK;
     out->reason = "";

@@ -12,6 +12,9 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "core/segdist.h"
 
@@ -647,6 +650,31 @@ static void test_fx_near_parallel_extremes(void **state)
                   "max |fx - oracle| = %.2f units of 2^k0 U (bound 20)\n", exact_cases, N, worst);
 }
 
+/* The asserts on the headers' invariants are compiled in (Makefile: NDEBUG is never
+ * defined): segdist_polylines() with NULL point arrays, which segdist.h rules out, must
+ * abort on its assert (SIGABRT) in a child, not fault on the NULL (SIGSEGV) or return. */
+static void test_asserts_active(void **state)
+{
+    (void)state;
+#ifdef NDEBUG
+    skip();
+#else
+    pid_t pid = fork();
+    assert_true(pid >= 0);
+    if (pid == 0) {
+        if (!freopen("/dev/null", "w", stderr)) /* the assert's message */
+            _exit(3);
+        int bi, bj;
+        segdist_polylines(NULL, 1, NULL, 1, 0, NULL, 1, &bi, &bj);
+        _exit(0);
+    }
+    int st = 0;
+    assert_true(waitpid(pid, &st, 0) == pid);
+    assert_true(WIFSIGNALED(st));
+    assert_int_equal(WTERMSIG(st), SIGABRT);
+#endif
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -659,6 +687,7 @@ int main(void)
         cmocka_unit_test(test_fx_vs_double),
         cmocka_unit_test(test_fx_edges_and_extremes),
         cmocka_unit_test(test_fx_near_parallel_extremes),
+        cmocka_unit_test(test_asserts_active),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
