@@ -27,6 +27,9 @@ for c in config/common.conf config/cell.conf; do
   # Never overwrite the cell's own tuning.
   [ -e "$DESTDIR$CONFDIR/$(basename "$c")" ] || install -m 0644 "$c" "$DESTDIR$CONFDIR/"
 done
+# The units are generated from the process table (tools/processes.py, which the launcher
+# reads too): stale ones are never installed (one line per stale file names the fix).
+python3 tools/processes.py --check || { echo "install: the units in tools/systemd are stale (above)" >&2; exit 2; }
 for u in tools/systemd/*.service tools/systemd/*.target; do
   sed -e "s|@BINDIR@|$BINDIR|g" -e "s|@CONFDIR@|$CONFDIR|g" -e "s|@DATADIR@|$DATADIR|g" \
       -e "s|@DOCDIR@|$DOCDIR|g" "$u" > "$DESTDIR$UNITDIR/$(basename "$u")"

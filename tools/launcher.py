@@ -25,6 +25,8 @@ import threading
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+import processes  # noqa: E402  (tools/processes.py: the process table)
 sys.path.insert(0, os.path.join(ROOT, "build", "lcmtypes", "python"))
 
 STATE_NAMES = ["IDLE", "PICK", "PICK_LOCK", "GRIP", "PLACE", "PLACE_LOCK", "UNGRIP", "DONE"]
@@ -154,53 +156,45 @@ def in_netns():
 
 
 def build_procs(args, run_dir):
+    """The run's processes from the process table (tools/processes.py, which the cell's
+    systemd units come from too), each only if built, plus the options of this run."""
     bin_dir = os.path.join(ROOT, "build", "bin")
-    cfg = ["--config", args.config]
-    exists = lambda n: os.access(os.path.join(bin_dir, n), os.X_OK)
+    values = {"bin": bin_dir, "config": args.config, "run": run_dir, "root": ROOT,
+              "python": sys.executable, "speed": str(args.speed),
+              "camera_hz": "%g" % getattr(args, "camera_hz", CAMERA_HZ_DEFAULT),
+              "journal": os.path.join(run_dir, "duet-control.journal")}
+    exists = lambda path: os.access(path, os.X_OK)
     procs = []
-    log_file = os.path.join(run_dir, "run.lcmlog")
-    camera_hz = getattr(args, "camera_hz", CAMERA_HZ_DEFAULT)
-    logger = "/usr/bin/lcm-logger"
-    if have_python_lcm():
-        # One file, every channel, CAMERA decimated; appends on restart (never truncates).
-        procs.append(Proc(RECORDER, [sys.executable, os.path.join(ROOT, "tools", "recorder.py"), log_file,
-                                     "--rate", "CAMERA=%g" % camera_hz],
-                          "ready " + RECORDER, run_dir))
-    elif os.access(logger, os.X_OK):
-        # Without the tools venv: lcm-logger, which cannot decimate, so no camera frames
-        # at all (-v -c CAMERA: every channel but CAMERA). -a: a restarted logger appends
-        # (LCM's reader resynchronises after a record cut by a kill); -f would truncate.
-        log("the Python tools (make deps) are missing: lcm-logger records every channel but CAMERA")
-        procs.append(Proc("lcm-logger", [logger, "-a", "-v", "-c", "CAMERA", log_file],
-                          "Opening log file", run_dir))
-    if exists("duet-sim"):
-        # The checkpoint lets a crashed simulator resume the run where it was.
-        sim = [os.path.join(bin_dir, "duet-sim")] + cfg + ["--speed", str(args.speed),
-               "--checkpoint", os.path.join(run_dir, "sim-checkpoint.conf")]
-        if args.headless:
-            sim.append("--headless")
-        if args.scenario:
-            sim += ["--scenario", args.scenario]
-        elif args.random is not None:
-            sim += ["--random", str(args.random), "--objects", str(args.objects)]
-        if args.time_limit:
-            sim += ["--time-limit", str(args.time_limit)]
-        procs.append(Proc("duet-sim", sim, "ready duet-sim", run_dir, final=True))
-    for arm in ("left", "right"):
-        if exists("duet-kortex"):
-            procs.append(Proc("duet-kortex-" + arm,
-                              [os.path.join(bin_dir, "duet-kortex"), "--arm", arm] + cfg,
-                              "ready duet-kortex-" + arm, run_dir))
-    if exists("duet-detector"):
-        procs.append(Proc("duet-detector", [os.path.join(bin_dir, "duet-detector")] + cfg,
-                          "ready duet-detector", run_dir))
-    if exists("duet-control"):
-        journal = os.path.join(run_dir, "duet-control.journal")
-        ctl = [os.path.join(bin_dir, "duet-control")] + cfg + ["--journal", journal]
-        if args.mode:
-            ctl += ["--mode", args.mode]
-        p = Proc("duet-control", ctl, "ready duet-control", run_dir)
-        p.keep = journal  # replay with: build/bin/duet-control --replay RUN/duet-control.journal
+    for e in processes.launcher_entries(values):
+        argv = list(e["argv"])
+        if e["name"] == RECORDER and not have_python_lcm():
+            logger = "/usr/bin/lcm-logger"
+            if not exists(logger):
+                continue
+            # Without the tools venv: lcm-logger, which cannot decimate, so no camera frames
+            # at all (-v -c CAMERA: every channel but CAMERA). -a: a restarted logger appends
+            # (LCM's reader resynchronises after a record cut by a kill); -f would truncate.
+            log("the Python tools (make deps) are missing: lcm-logger records every channel but CAMERA")
+            procs.append(Proc("lcm-logger", [logger, "-a", "-v", "-c", "CAMERA",
+                                             os.path.join(run_dir, "run.lcmlog")],
+                              "Opening log file", run_dir))
+            continue
+        if argv[0].startswith(bin_dir + os.sep) and not exists(argv[0]):
+            continue
+        # This run's options, beyond the table's arguments.
+        if e["name"] == "duet-sim":
+            if args.headless:
+                argv.append("--headless")
+            if args.scenario:
+                argv += ["--scenario", args.scenario]
+            elif args.random is not None:
+                argv += ["--random", str(args.random), "--objects", str(args.objects)]
+            if args.time_limit:
+                argv += ["--time-limit", str(args.time_limit)]
+        if e["name"] == "duet-control" and args.mode:
+            argv += ["--mode", args.mode]
+        p = Proc(e["name"], argv, e["ready"], run_dir, final=e["final"], restart=e["restart"])
+        p.keep = e["keep"]  # duet-control's journal: a restart keeps the last one's
         procs.append(p)
     return procs
 
