@@ -65,7 +65,8 @@ typedef struct {
 
 /* Stated bound, for points within +-8 m: |dist_fx * 2^-20 - segdist().dist| <=
  * SEGDIST_FX_ERR_BOUND_U units of 2^-20 m on the same (grid) points. No int64 overflow for
- * any int32 input; beyond +-16 m precision degrades to 2^k units (see segdist.c).
+ * any int32 input (tested under UBSan with parallel and near-parallel segments out to
+ * INT32_MIN .. INT32_MAX); beyond +-16 m precision degrades to 2^k units (see segdist.c).
  * kind: PARALLEL by the same angle test as segdist(), INTERSECTING when dist rounds to 0. */
 #define SEGDIST_FX_ERR_BOUND_U 4
 segdist_fx_t segdist_fx(v3fx_t p0, v3fx_t p1, v3fx_t q0, v3fx_t q1);
