@@ -205,4 +205,4 @@ clean:
 
 .SECONDARY:
 
--include $(shell find $(B)/obj -name '*.d' 2>/dev/null)
+-include $(shell find $(B)/obj $(B)/debug/obj -name '*.d' 2>/dev/null)
