@@ -76,7 +76,7 @@ PROCESSES = [
         "ready": "ready duet-sim", "restart": "on-failure", "final": True,
     },
     {
-        "name": "duet-kortex", "where": BOTH, "instances": ("left", "right"),
+        "name": "duet-kortex", "config_error_exit": True, "where": BOTH, "instances": ("left", "right"),
         "argv": ["{bin}/duet-kortex", "--arm", "{arm}", "--config", "{config}"],
         "ready": "ready duet-kortex-{arm}", "restart": "on-failure", "restart_sec": "200ms",
         "notify": True,
@@ -112,7 +112,7 @@ PROCESSES = [
         ],
     },
     {
-        "name": "duet-detector", "where": BOTH,
+        "name": "duet-detector", "config_error_exit": True, "where": BOTH,
         "argv": ["{bin}/duet-detector", "--config", "{config}"],
         "ready": "ready duet-detector", "restart": "on-failure", "restart_sec": "500ms",
         "notify": True,
@@ -138,7 +138,7 @@ PROCESSES = [
         ],
     },
     {
-        "name": "duet-control", "where": BOTH,
+        "name": "duet-control", "config_error_exit": True, "where": BOTH,
         # The journal replays with: build/bin/duet-control --replay RUN/duet-control.journal
         "argv": ["{bin}/duet-control", "--config", "{config}", "--journal", "{journal}"],
         "keep": "{journal}",
@@ -171,7 +171,7 @@ PROCESSES = [
     },
     {
         # The real camera; in simulation duet-sim publishes CAMERA itself.
-        "name": "duet-camera", "where": UNIT,
+        "name": "duet-camera", "config_error_exit": True, "where": UNIT,
         "argv": ["{bin}/duet-camera", "--config", "{config}"],
         "ready": "ready duet-camera", "restart": "on-failure", "restart_sec": "1s",
         "notify": True,
@@ -285,7 +285,12 @@ def unit_names(p):
 def unit_text(p):
     lines = ["# " + h for h in p["header"]]
     exec_line = "ExecStart=" + " ".join(fill(a, UNIT_VARS) for a in p["argv"])
-    restart = ["Restart=" + p["restart"]] + (["RestartSec=" + p["restart_sec"]] if p.get("restart_sec") else [])
+    restart = ["Restart=" + p["restart"]]
+    if p.get("config_error_exit"):
+        # duet's processes exit 2 on a configuration error (the launcher stops the same way).
+        restart += ["# Status 2 is a configuration error (bad config, refused password): restarting cannot fix it.",
+                    "RestartPreventExitStatus=2"]
+    restart += ["RestartSec=" + p["restart_sec"]] if p.get("restart_sec") else []
     typ = "Type=notify" if p.get("notify") else "Type=simple"
     lines += ["[Unit]"] + p["unit"] + ["", "[Service]"]
     for s in p["service"]:
