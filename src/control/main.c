@@ -2,7 +2,7 @@
  * runs control_step() at control.rate_hz and publishes ARM_TWIST_*, ARM_GRIPPER_* and
  * PLANNER_STATUS. Every decision is in control.c; this file only moves bytes.
  *
- *   duet-control [--config PATH] [--mode iapf|apf] [--journal FILE]
+ *   duet-control [--config PATH] [--mode iapf|apf] [--journal FILE [--journal-max-mb N]]
  *   duet-control [--config PATH] --replay LOGFILE
  *
  * --journal FILE records, as an LCM log, every input message with its monotonic
@@ -27,6 +27,7 @@
 #include <lcm/eventlog.h>
 #include <lcm/lcm.h>
 
+#include "common/args.h"
 #include "common/auth.h"
 #include "common/bus.h"
 #include "common/clock.h"
@@ -456,108 +457,129 @@ static int run_replay(control_t *ctl, const char *path)
     return mismatches ? 1 : 0;
 }
 
-static void usage(void)
+/* The command line (common/args.h). */
+typedef struct {
+    const char *cfg_path, *replay, *journal, *mode;
+    double journal_max_mb;   /* < 0: control.journal_max_mb */
+} opts_t;
+
+static const args_spec_t *control_args(opts_t *o)
 {
-    fprintf(stderr, "usage: duet-control [--config PATH] [--mode iapf|apf] [--journal FILE [--journal-max-mb N]] | --replay LOGFILE\n");
+    static args_opt_t opts[] = {
+        { "--config", ARGS_STRING, NULL, "PATH", "configuration file", 0, 0, NULL, NULL },
+        { "--mode", ARGS_CHOICE, NULL, "iapf|apf", "planner mode (overrides control.mode)", 0, 0, "iapf|apf", NULL },
+        { "--journal", ARGS_STRING, NULL, "FILE", "record inputs, ticks and commands to FILE", 0, 0, NULL, NULL },
+        { "--journal-max-mb", ARGS_DOUBLE, NULL, "N", "journal segment size (overrides control.journal_max_mb)",
+          0, 1e9, NULL, NULL },
+        { "--replay", ARGS_STRING, NULL, "LOGFILE", "replay a journal or an lcm-logger log, publish nothing", 0, 0,
+          NULL, NULL },
+        ARGS_END
+    };
+    static const args_spec_t spec = {
+        "duet-control",
+        "usage: duet-control [--config PATH] [--mode iapf|apf] [--journal FILE [--journal-max-mb N]] | --replay LOGFILE\n",
+        opts, 0, NULL, NULL, 0
+    };
+    opts[0].ptr = &o->cfg_path;
+    opts[1].ptr = &o->mode;
+    opts[2].ptr = &o->journal;
+    opts[3].ptr = &o->journal_max_mb;
+    opts[4].ptr = &o->replay;
+    return &spec;
 }
 
-int main(int argc, char **argv)
+/* --journal: opened before ready, so that an unwritable path is one line and status 1. */
+static int open_journal(app_t *app, const opts_t *o, const duet_config_t *cfg)
 {
-    const char *cfg_path = config_default_path(), *replay = NULL, *journal = NULL, *mode = NULL;
-    double journal_max_mb = -1.0;   /* -1: control.journal_max_mb */
-    for (int i = 1; i < argc; i++) {
-        if (strcmp(argv[i], "--config") == 0 && i + 1 < argc) {
-            cfg_path = argv[++i];
-        } else if (strcmp(argv[i], "--replay") == 0 && i + 1 < argc) {
-            replay = argv[++i];
-        } else if (strcmp(argv[i], "--journal") == 0 && i + 1 < argc) {
-            journal = argv[++i];
-        } else if (strcmp(argv[i], "--journal-max-mb") == 0 && i + 1 < argc) {
-            journal_max_mb = atof(argv[++i]);
-        } else if (strcmp(argv[i], "--mode") == 0 && i + 1 < argc &&
-                   (!strcmp(argv[i + 1], "iapf") || !strcmp(argv[i + 1], "apf"))) {
-            mode = argv[++i];
-        } else if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0) {
-            usage();
-            return 0;
-        } else {
-            usage();
-            return 2;
-        }
-    }
-    log_init("duet-control", LOG_INFO);
-    static duet_config_t cfg;
-    config_load_or_exit(cfg_path, &cfg);
-    if (mode) /* the launcher's and bench's comparison switch; config stays the default */
-        cfg.control.mode = strcmp(mode, "apf") == 0 ? CONFIG_MODE_APF : CONFIG_MODE_IAPF;
-    char err[256];
-    control_t *ctl = control_create(&cfg, err, sizeof err);
-    if (!ctl) {
-        log_error("%s", err);
-        return 2;
-    }
-    if (replay) {
-        int rc = run_replay(ctl, replay);
-        control_destroy(ctl);
-        return rc;
-    }
-
-    proc_install_signals();
-    lcm_t *lcm = bus_open(cfg.lcm.url);
-    if (!lcm) {
-        control_destroy(ctl);
+    app->journal = lcm_eventlog_create(o->journal, "w");
+    if (!app->journal) {
+        log_error("cannot write the journal %s (check the directory exists and is writable)", o->journal);
         return 1;
     }
-    static bus_heartbeat_t hb;
-    bus_heartbeat_init(&hb, lcm, "duet-control");
-    static app_t app;
-    app.ctl = ctl;
-    app.hb = &hb;
-    if (bus_auth_init(cfg.bus.key_file, AUTH_SENDER_CONTROL, err, sizeof err) != 0) {
-        log_error("%s", err);
-        lcm_destroy(lcm);
-        control_destroy(ctl);
-        return 2;
-    }
-    app.state_max_age = cfg.safety.state_max_age;
-    app.det_max_age = cfg.safety.det_max_age;
-    app.clock_skew = cfg.safety.clock_skew;
-    if (journal) {
-        app.journal = lcm_eventlog_create(journal, "w");
-        if (!app.journal) {
-            log_error("cannot write the journal %s (check the directory exists and is writable)", journal);
-            lcm_destroy(lcm);
-            control_destroy(ctl);
-            return 1;
-        }
-        app.journal_path = journal;
-        double mb = journal_max_mb >= 0.0 ? journal_max_mb : cfg.control.journal_max_mb;
-        app.journal_max_bytes = (long)(mb * 1048576.0);
-        log_info("journal: recording inputs, ticks and commands to %s (%s)", journal,
-                 mb > 0.0 ? "two segments of at most control.journal_max_mb each" : "unbounded");
-    }
-    lcm_subscription_t *subs[4];
-    subs[0] = lcm_subscribe(lcm, bus_ch_arm_state(0), on_msg, &app);
-    subs[1] = lcm_subscribe(lcm, bus_ch_arm_state(1), on_msg, &app);
-    subs[2] = lcm_subscribe(lcm, BUS_CH_DETECTIONS, on_msg, &app);
-    subs[3] = lcm_subscribe(lcm, BUS_CH_OPERATOR, on_msg, &app);
+    app->journal_path = o->journal;
+    double mb = o->journal_max_mb >= 0.0 ? o->journal_max_mb : cfg->control.journal_max_mb;
+    app->journal_max_bytes = (long)(mb * 1048576.0);
+    log_info("journal: recording inputs, ticks and commands to %s (%s)", o->journal,
+             mb > 0.0 ? "two segments of at most control.journal_max_mb each" : "unbounded");
+    return 0;
+}
+
+static void subscribe_all(lcm_t *lcm, app_t *app, lcm_subscription_t *subs[4])
+{
+    subs[0] = lcm_subscribe(lcm, bus_ch_arm_state(0), on_msg, app);
+    subs[1] = lcm_subscribe(lcm, bus_ch_arm_state(1), on_msg, app);
+    subs[2] = lcm_subscribe(lcm, BUS_CH_DETECTIONS, on_msg, app);
+    subs[3] = lcm_subscribe(lcm, BUS_CH_OPERATOR, on_msg, app);
     for (int i = 0; i < 4; i++)
         if (subs[i])
             lcm_subscription_set_queue_capacity(subs[i], 64);
+}
+
+static void log_start(const duet_config_t *cfg, const char *cfg_path)
+{
     log_info("mode %s, %.0f Hz, allocation %s, config %s",
-             cfg.control.mode == CONFIG_MODE_APF ? "apf" : "iapf", cfg.control.rate_hz,
-             cfg.control.alloc_mode == CONFIG_ALLOC_NEAREST ? "nearest" : "class", cfg_path);
-    if (cfg.control.start_enabled)
+             cfg->control.mode == CONFIG_MODE_APF ? "apf" : "iapf", cfg->control.rate_hz,
+             cfg->control.alloc_mode == CONFIG_ALLOC_NEAREST ? "nearest" : "class", cfg_path);
+    if (cfg->control.start_enabled)
         log_info("operator: motion enabled at start (operator.start_enabled)");
     else
         log_info("operator: motion disabled until 'duet-ctl enable'");
-    proc_ready("duet-control");
+}
 
+/* Task events, one line each (counters from the planner). */
+static void log_task_events(const control_t *ctl)
+{
+    static int64_t seen_placed, seen_failed, seen_aborts;
+    const control_stats_t *cs = control_stats(ctl);
+    if (cs->placed != seen_placed)
+        log_info("placed an object (%" PRId64 " in total)", cs->placed);
+    if (cs->grasp_failures != seen_failed)
+        log_warn("grasp failed: the fingers closed on nothing (%" PRId64 " so far)", cs->grasp_failures);
+    if (cs->aborts != seen_aborts)
+        log_warn("pick aborted: target lost or timed out (%" PRId64 " so far)", cs->aborts);
+    seen_placed = cs->placed;
+    seen_failed = cs->grasp_failures;
+    seen_aborts = cs->aborts;
+}
+
+static void report_health(bus_heartbeat_t *hb, const control_out_t *out)
+{
+    int ok = out->status.arms[0].safety != 2 && out->status.arms[1].safety != 2;
+    if (ok)
+        bus_heartbeat_set(hb, DUET_HEARTBEAT_T_OK, "running");
+    else
+        bus_heartbeat_set(hb, DUET_HEARTBEAT_T_DEGRADED, "left %s, right %s",
+                          out->status.arms[0].safety_reason[0] ? out->status.arms[0].safety_reason : "ok",
+                          out->status.arms[1].safety_reason[0] ? out->status.arms[1].safety_reason : "ok");
+    bus_heartbeat_poll(hb);
+}
+
+/* One tick: step the planner, journal the tick, publish, log what changed. */
+static void tick(lcm_t *lcm, app_t *app, control_out_t *out)
+{
+    int64_t t0 = clock_mono_us();
+    int64_t utime = clock_wall_us();
+    control_step(app->ctl, t0, utime, out);
+    app->tick_utime = utime;
+    app->tick_mono = t0;
+    int64_t t1 = clock_mono_us();
+    out->status.tick_us = (float)(t1 - t0);
+    if (app->journal) {
+        uint8_t tk[8];
+        put_be64(tk, utime);
+        journal_write(app, t0, CH_TICK, tk, 8);
+    }
+    publish_out(lcm, app, t0, out);
+    journal_flush(app, t0);
+}
+
+/* The live loop until SIGINT/SIGTERM; leaves the last outputs in *out. */
+static void run_live(lcm_t *lcm, app_t *app, control_out_t *out)
+{
     /* The period is the planner's (control_period_us): live runs tick exactly as the
      * planner counts time, and as --replay of an lcm-logger log paces itself. */
     clock_rate_t rate;
-    clock_rate_init_us(&rate, control_period_us(ctl));
-    static control_out_t out;
+    clock_rate_init_us(&rate, control_period_us(app->ctl));
     int8_t prev_state[2] = { -1, -1 }, prev_safety[2] = { -1, -1 };
     int64_t overruns_logged = 0;
     while (!proc_should_stop()) {
@@ -568,45 +590,11 @@ int main(int argc, char **argv)
                 break;
         if (proc_should_stop())
             break;
-        int64_t t0 = clock_mono_us();
-        int64_t utime = clock_wall_us();
-        control_step(ctl, t0, utime, &out);
-        app.tick_utime = utime;
-        app.tick_mono = t0;
-        int64_t t1 = clock_mono_us();
-        out.status.tick_us = (float)(t1 - t0);
-        if (app.journal) {
-            uint8_t tick[8];
-            put_be64(tick, utime);
-            journal_write(&app, t0, CH_TICK, tick, 8);
-        }
-        publish_out(lcm, &app, t0, &out);
-        journal_flush(&app, t0);
+        tick(lcm, app, out);
         clock_rate_advance(&rate);
-        log_changes(&out, prev_state, prev_safety);
-        {
-            /* Task events, one line each (counters from the planner). */
-            static int64_t seen_placed, seen_failed, seen_aborts;
-            const control_stats_t *cs = control_stats(ctl);
-            if (cs->placed != seen_placed)
-                log_info("placed an object (%" PRId64 " in total)", cs->placed);
-            if (cs->grasp_failures != seen_failed)
-                log_warn("grasp failed: the fingers closed on nothing (%" PRId64 " so far)", cs->grasp_failures);
-            if (cs->aborts != seen_aborts)
-                log_warn("pick aborted: target lost or timed out (%" PRId64 " so far)", cs->aborts);
-            seen_placed = cs->placed;
-            seen_failed = cs->grasp_failures;
-            seen_aborts = cs->aborts;
-        }
-
-        int ok = out.status.arms[0].safety != 2 && out.status.arms[1].safety != 2;
-        if (ok)
-            bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_OK, "running");
-        else
-            bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_DEGRADED, "left %s, right %s",
-                              out.status.arms[0].safety_reason[0] ? out.status.arms[0].safety_reason : "ok",
-                              out.status.arms[1].safety_reason[0] ? out.status.arms[1].safety_reason : "ok");
-        bus_heartbeat_poll(&hb);
+        log_changes(out, prev_state, prev_safety);
+        log_task_events(app->ctl);
+        report_health(app->hb, out);
         /* The loop itself is healthy even while the arms are stopped for safety. */
         proc_watchdog();
         if (rate.overruns > overruns_logged && rate.overruns % 100 == 1) {
@@ -614,29 +602,88 @@ int main(int argc, char **argv)
             overruns_logged = rate.overruns;
         }
     }
+}
 
-    /* Leave the arms still: one last zero twist each. */
+/* Leave the arms still (one last zero twist each), close the bus, end the journal. */
+static void shut_down(lcm_t *lcm, app_t *app, control_out_t *out, lcm_subscription_t *subs[4])
+{
     for (int i = 0; i < 2; i++) {
-        memset(out.twist[i].linear, 0, sizeof out.twist[i].linear);
-        memset(out.twist[i].angular, 0, sizeof out.twist[i].angular);
-        out.twist[i].utime = clock_wall_us();
-        send_command(lcm, &app, -1, bus_ch_arm_twist(i),
-                     duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out.twist[i]));
+        memset(out->twist[i].linear, 0, sizeof out->twist[i].linear);
+        memset(out->twist[i].angular, 0, sizeof out->twist[i].angular);
+        out->twist[i].utime = clock_wall_us();
+        send_command(lcm, app, -1, bus_ch_arm_twist(i),
+                     duet_twist_cmd_t_encode(g_buf_small, 0, sizeof g_buf_small, &out->twist[i]));
     }
     proc_stopping();
-    bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_STOPPING, "stopping");
+    bus_heartbeat_set(app->hb, DUET_HEARTBEAT_T_STOPPING, "stopping");
     for (int i = 0; i < 4; i++)
         if (subs[i])
             lcm_unsubscribe(lcm, subs[i]);
     lcm_destroy(lcm);
-    if (app.journal) {
+    if (app->journal) {
         uint8_t n[8];
-        put_be64(n, control_stats(ctl)->ticks);
-        journal_write(&app, clock_mono_us(), CH_END, n, 8);
+        put_be64(n, control_stats(app->ctl)->ticks);
+        journal_write(app, clock_mono_us(), CH_END, n, 8);
+        lcm_eventlog_destroy(app->journal);
+        app->journal = NULL;
     }
-    control_destroy(ctl);
-    if (app.journal)
-        lcm_eventlog_destroy(app.journal);
-    log_info("stopped");
+}
+
+/* Live: bus, key, journal, then the loop. Exit status 0, 1 (bus, journal) or 2 (key). */
+static int live(control_t *ctl, const duet_config_t *cfg, const opts_t *o)
+{
+    char err[256];
+    proc_install_signals();
+    lcm_t *lcm = bus_open(cfg->lcm.url);
+    if (!lcm)
+        return 1;
+    static bus_heartbeat_t hb;
+    bus_heartbeat_init(&hb, lcm, "duet-control");
+    static app_t app;
+    app.ctl = ctl;
+    app.hb = &hb;
+    if (bus_auth_init(cfg->bus.key_file, AUTH_SENDER_CONTROL, err, sizeof err) != 0) {
+        log_error("%s", err);
+        lcm_destroy(lcm);
+        return 2;
+    }
+    app.state_max_age = cfg->safety.state_max_age;
+    app.det_max_age = cfg->safety.det_max_age;
+    app.clock_skew = cfg->safety.clock_skew;
+    if (o->journal && open_journal(&app, o, cfg) != 0) {
+        lcm_destroy(lcm);
+        return 1;
+    }
+    lcm_subscription_t *subs[4];
+    subscribe_all(lcm, &app, subs);
+    log_start(cfg, o->cfg_path);
+    proc_ready("duet-control");
+    static control_out_t out;
+    run_live(lcm, &app, &out);
+    shut_down(lcm, &app, &out, subs);
     return 0;
+}
+
+int main(int argc, char **argv)
+{
+    opts_t o = { config_default_path(), NULL, NULL, NULL, -1.0 };
+    int status;
+    if (args_parse(control_args(&o), argc, argv, &status))
+        return status;
+    log_init("duet-control", LOG_INFO);
+    static duet_config_t cfg;
+    config_load_or_exit(o.cfg_path, &cfg);
+    if (o.mode) /* the launcher's and bench's comparison switch; config stays the default */
+        cfg.control.mode = strcmp(o.mode, "apf") == 0 ? CONFIG_MODE_APF : CONFIG_MODE_IAPF;
+    char err[256];
+    control_t *ctl = control_create(&cfg, err, sizeof err);
+    if (!ctl) {
+        log_error("%s", err);
+        return 2;
+    }
+    int rc = o.replay ? run_replay(ctl, o.replay) : live(ctl, &cfg, &o);
+    control_destroy(ctl);
+    if (rc == 0 && !o.replay)
+        log_info("stopped");
+    return rc;
 }
