@@ -17,6 +17,7 @@
 
 #include <lcm/lcm.h>
 
+#include "common/args.h"
 #include "common/auth.h"
 #include "common/bus.h"
 #include "common/clock.h"
@@ -117,13 +118,9 @@ static int wait_verdict(lcm_t *lcm, seen_t *s, const duet_operator_cmd_t *cmd, i
     return 0;
 }
 
-static int usage(int rc)
-{
-    fprintf(rc ? stderr : stdout,
-            "usage: duet-ctl [--config PATH] [--timeout S] status|enable|pause|resume|stop|estop|home|clear-faults\n"
-            "       duet-ctl [--config PATH] [--timeout S] speed PERCENT   (10 .. 100)\n");
-    return rc;
-}
+static const char k_usage[] =
+    "usage: duet-ctl [--config PATH] [--timeout S] status|enable|pause|resume|stop|estop|home|clear-faults\n"
+    "       duet-ctl [--config PATH] [--timeout S] speed PERCENT   (10 .. 100)\n";
 
 static int command_of(const char *word)
 {
@@ -185,29 +182,32 @@ static int run(lcm_t *lcm, int cmd, double speed, double timeout_s)
 
 int main(int argc, char **argv)
 {
-    const char *cfg_path = config_default_path();
+    const char *cfg_path = config_default_path(), *pos[2] = { NULL, NULL };
     double timeout_s = 1.5, speed = 0.0;
-    int i = 1;
-    for (; i < argc && argv[i][0] == '-'; i++) {
-        if (strcmp(argv[i], "--config") == 0 && i + 1 < argc)
-            cfg_path = argv[++i];
-        else if (strcmp(argv[i], "--timeout") == 0 && i + 1 < argc)
-            timeout_s = atof(argv[++i]);
-        else
-            return usage(strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0 ? 0 : 2);
-    }
-    int cmd = i < argc ? command_of(argv[i]) : -1;
-    if (cmd < 0 || !(timeout_s > 0.0 && timeout_s <= 60.0))
-        return usage(2);
+    int npos = 0, status;
+    const args_opt_t opts[] = {
+        { "--config", ARGS_STRING, &cfg_path, "PATH", "configuration file", 0, 0, NULL, NULL },
+        { "--timeout", ARGS_DOUBLE, &timeout_s, "S", "wait this long for duet-control's verdict (up to 60)", 0, 0,
+          NULL, NULL },
+        ARGS_END
+    };
+    const args_spec_t spec = { "duet-ctl", k_usage, opts, 2, pos, &npos, 1 };
+    if (args_parse(&spec, argc, argv, &status))
+        return status;
+    int cmd = npos > 0 ? command_of(pos[0]) : -1;
+    if (cmd < 0)
+        return args_error(&spec, npos ? "unknown command '%s'" : "no command given%s", npos ? pos[0] : "");
+    if (!(timeout_s > 0.0 && timeout_s <= 60.0))
+        return args_error(&spec, "--timeout %g is out of range (more than 0, up to 60 s)", timeout_s);
     if (cmd == 7) {
         char *end = NULL;
-        double pct = i + 1 < argc ? strtod(argv[i + 1], &end) : -1.0;
+        double pct = npos > 1 ? strtod(pos[1], &end) : -1.0;
         if (!end || *end || !(pct >= 10.0 && pct <= 100.0)) {
             fprintf(stderr, "duet-ctl: speed takes a percentage from 10 to 100 (e.g. 'duet-ctl speed 25')\n");
             return 2;
         }
         speed = pct / 100.0;
-    }
+    } /* other commands ignore a word after them, as before: 'duet-ctl stop now' stops */
     log_init("duet-ctl", LOG_WARN);
     static duet_config_t cfg;
     config_load_or_exit(cfg_path, &cfg);

@@ -25,6 +25,7 @@
 #include <string.h>
 
 #include "common/auth.h"
+#include "common/args.h"
 #include "common/bus.h"
 #include "common/clock.h"
 #include "common/config.h"
@@ -211,12 +212,6 @@ static void on_action(const char *ch, const void *msg, void *user)
 }
 
 /* ---- Start-up ----------------------------------------------------------------------- */
-static int usage(void)
-{
-    fprintf(stderr, "usage: duet-kortex --arm left|right [--config PATH] [--credentials FILE]\n");
-    return 2;
-}
-
 static void set_rt_priority(int prio)
 {
     struct sched_param sp;
@@ -304,18 +299,29 @@ static int run(shell_t *sh)
     return 0;
 }
 
-static int parse_args(int argc, char **argv, shell_t *sh, const char **cfg_path, const char **cred_path)
+/* The command line (common/args.h). Returns 1 with *status set when main should exit. */
+static int parse_args(int argc, char **argv, shell_t *sh, const char **cfg_path, const char **cred_path,
+                      int *status)
 {
     const char *arm_name = NULL;
-    int i;
-    for (i = 1; i < argc; i++) {
-        if (strcmp(argv[i], "--arm") == 0 && i + 1 < argc) arm_name = argv[++i];
-        else if (strcmp(argv[i], "--config") == 0 && i + 1 < argc) *cfg_path = argv[++i];
-        else if (strcmp(argv[i], "--credentials") == 0 && i + 1 < argc) *cred_path = argv[++i];
-        else return -1;
-    }
+    const args_opt_t opts[] = {
+        { "--arm", ARGS_CHOICE, &arm_name, "left|right", "which arm this driver drives", 0, 0, "left|right", NULL },
+        { "--config", ARGS_STRING, cfg_path, "PATH", "configuration file", 0, 0, NULL, NULL },
+        { "--credentials", ARGS_STRING, cred_path, "FILE", "the arm's credentials (overrides arms.credentials_file)",
+          0, 0, NULL, NULL },
+        ARGS_END
+    };
+    const args_spec_t spec = { "duet-kortex",
+                               "usage: duet-kortex --arm left|right [--config PATH] [--credentials FILE]\n", opts,
+                               0, NULL, NULL, 0 };
+    if (args_parse(&spec, argc, argv, status))
+        return 1;
     sh->arm = arm_name ? bus_arm_parse(arm_name) : -1;
-    return sh->arm < 0 ? -1 : 0;
+    if (sh->arm < 0) {
+        *status = args_error(&spec, "--arm left|right is required");
+        return 1;
+    }
+    return 0;
 }
 
 int main(int argc, char **argv)
@@ -328,7 +334,7 @@ int main(int argc, char **argv)
     bus_sub_t *sub[3];
     int rc, i;
 
-    if (parse_args(argc, argv, &sh, &cfg_path, &cred_path) < 0) return usage();
+    if (parse_args(argc, argv, &sh, &cfg_path, &cred_path, &rc)) return rc;
     snprintf(sh.name, sizeof sh.name, "duet-kortex-%s", bus_arm_name(sh.arm));
     log_init(sh.name, LOG_INFO);
     config_load_or_exit(cfg_path ? cfg_path : config_default_path(), &sh.cfg);

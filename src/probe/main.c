@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "common/args.h"
 #include "common/bus.h"
 #include "common/clock.h"
 #include "common/config.h"
@@ -57,33 +58,29 @@ ECHO(sim_truth_t)
 
 #define SUB(T) duet_##T##_subscribe(lcm, "PROBE_" #T, echo_##T, lcm)
 
-static int usage(void)
-{
-    fprintf(stderr, "usage: duet-probe --check-config FILE | --echo [--config FILE]\n");
-    return 2;
-}
-
 int main(int argc, char **argv)
 {
     log_init("duet-probe", LOG_INFO);
-    const char *cfg_path = NULL;
-    int echo = 0;
-    for (int i = 1; i < argc; i++) {
-        if (strcmp(argv[i], "--check-config") == 0 && i + 1 < argc) {
-            duet_config_t cfg;
-            config_load_or_exit(argv[++i], &cfg);
-            printf("%s: ok\n", argv[i]);
-            return 0;
-        } else if (strcmp(argv[i], "--config") == 0 && i + 1 < argc) {
-            cfg_path = argv[++i];
-        } else if (strcmp(argv[i], "--echo") == 0) {
-            echo = 1;
-        } else {
-            return usage();
-        }
+    const char *cfg_path = NULL, *check = NULL;
+    int echo = 0, status;
+    const args_opt_t opts[] = {
+        { "--check-config", ARGS_STRING, &check, "FILE", "validate a configuration file and exit", 0, 0, NULL, NULL },
+        { "--echo", ARGS_FLAG, &echo, NULL, "print every duet message on the bus", 0, 0, NULL, NULL },
+        { "--config", ARGS_STRING, &cfg_path, "FILE", "configuration file (for --echo)", 0, 0, NULL, NULL },
+        ARGS_END
+    };
+    const args_spec_t spec = { "duet-probe", "usage: duet-probe --check-config FILE | --echo [--config FILE]\n",
+                               opts, 0, NULL, NULL, 0 };
+    if (args_parse(&spec, argc, argv, &status))
+        return status;
+    if (check) {
+        duet_config_t cfg;
+        config_load_or_exit(check, &cfg);
+        printf("%s: ok\n", check);
+        return 0;
     }
     if (!echo)
-        return usage();
+        return args_error(&spec, "nothing to do: give --check-config FILE or --echo");
     static duet_config_t cfg;
     config_load_or_exit(cfg_path ? cfg_path : config_default_path(), &cfg);
     proc_install_signals();

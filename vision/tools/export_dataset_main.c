@@ -6,33 +6,32 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "common/args.h"
 #include "common/config.h"
 #include "common/log.h"
 #include "render/dataset.h"
 
 int main(int argc, char **argv)
 {
-    const char *cfg_path = config_default_path();
-    uint64_t seed = 1;
-    const char *pos[2] = {NULL, NULL};
-    int np = 0;
+    const char *cfg_path = config_default_path(), *seed_arg = NULL;
+    const char *pos[2] = { NULL, NULL };
+    int np = 0, status;
     log_init("duet-export-dataset", LOG_INFO);
-    for (int i = 1; i < argc; i++) {
-        if (!strcmp(argv[i], "--config") && i + 1 < argc)
-            cfg_path = argv[++i];
-        else if (!strcmp(argv[i], "--seed") && i + 1 < argc)
-            seed = strtoull(argv[++i], NULL, 10);
-        else if (argv[i][0] != '-' && np < 2)
-            pos[np++] = argv[i];
-        else {
-            fprintf(stderr, "usage: %s [--config PATH] [--seed S] N DIR\n", argv[0]);
-            return 2;
-        }
-    }
-    if (np != 2 || atoi(pos[0]) <= 0) {
-        fprintf(stderr, "usage: %s [--config PATH] [--seed S] N DIR\n", argv[0]);
-        return 2;
-    }
+    const args_opt_t opts[] = {
+        { "--config", ARGS_STRING, &cfg_path, "PATH", "configuration file", 0, 0, NULL, NULL },
+        { "--seed", ARGS_STRING, &seed_arg, "S", "first scene's seed (1)", 0, 0, NULL, NULL },
+        ARGS_END
+    };
+    const args_spec_t spec = { "duet-export-dataset", "usage: duet-export-dataset [--config PATH] [--seed S] N DIR\n",
+                               opts, 2, pos, &np, 0 };
+    if (args_parse(&spec, argc, argv, &status))
+        return status;
+    char *end = NULL;
+    uint64_t seed = seed_arg ? strtoull(seed_arg, &end, 10) : 1;
+    if (seed_arg && (end == seed_arg || *end))
+        return args_error(&spec, "--seed %s is not a whole number", seed_arg);
+    if (np != 2 || atoi(pos[0]) <= 0)
+        return args_error(&spec, "expected N (a count above 0) and DIR");
     duet_config_t cfg;
     config_load_or_exit(cfg_path, &cfg);
     int n = atoi(pos[0]);
