@@ -37,6 +37,7 @@
 #include "detector.h"
 
 extern "C" {
+#include "common/args.h"
 #include "common/config.h"
 #include "common/log.h"
 #include "render/codec.h"
@@ -114,41 +115,321 @@ struct Stat {
     double max() const { return v.empty() ? std::nan("") : *std::max_element(v.begin(), v.end()); }
 };
 
+// The whole evaluation: what every frame adds.
+struct Eval {
+    std::vector<Scored> scored[3];
+    int npos[3] = { 0, 0, 0 };
+    Stat centroid, yaw_bolt, yaw_nut, size_bolt, size_nut, size_all, infer;
+    int images = 0, ignored = 0;
+    float op_thr[DETECTOR_MAX_CLASSES];
+    bool debug = std::getenv("EVAL_DEBUG") != nullptr;
+};
+
+// One frame of the set: its pixels, depth, labels, truth and difficult parts.
+struct Sample {
+    char name[32];
+    cv::Mat bgr, depth;
+    std::vector<Truth> truth;
+    std::vector<cv::Vec3d> difficult;   // u, v, radius px
+};
+
+struct Options {
+    const char *cfg_path = nullptr, *model = nullptr, *dir = nullptr;
+    int limit = 0, jpeg_q = 0;   // --jpeg Q: each frame through duet-sim's CAMERA encoder first
+};
+
+// The command line (common/args.h). Returns true with status set when main should exit.
+bool parse_options(int argc, char **argv, Options &o, int &status)
+{
+    int npos = 0;
+    const args_opt_t opts[] = {
+        { "--config", ARGS_STRING, &o.cfg_path, "PATH", "configuration file", 0, 0, nullptr, nullptr },
+        { "--model", ARGS_STRING, &o.model, "PATH", "ONNX model (detector.model)", 0, 0, nullptr, nullptr },
+        { "--limit", ARGS_INT, &o.limit, "N", "only the first N images (0: all)", 0, 2147483647.0, nullptr, nullptr },
+        { "--jpeg", ARGS_INT, &o.jpeg_q, "Q", "pass each frame through CAMERA's JPEG at quality Q first", 0, 100,
+          nullptr, nullptr },
+        ARGS_END
+    };
+    const args_spec_t spec = { "duet-eval-vision",
+                               "usage: duet-eval-vision [--config PATH] [--model PATH] [--limit N] [--jpeg Q] DIR\n",
+                               opts, 1, &o.dir, &npos, 0 };
+    if (args_parse(&spec, argc, argv, &status))
+        return true;
+    if (!o.dir) {
+        status = args_error(&spec, "no DIR given (a duet-export-dataset folder)");
+        return true;
+    }
+    return false;
+}
+
+// What duet-detector gets from duet-sim: the frame as CAMERA's JPEG, decoded as
+// imgcodec does (cv::imdecode). False when the encoder fails.
+bool through_jpeg(cv::Mat &bgr, int q, uint8_t **jpg, size_t *cap)
+{
+    cv::Mat rgb;
+    size_t len = 0;
+    cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+    if (!rgb.isContinuous() || codec_jpeg_encode(rgb.ptr<uint8_t>(), rgb.cols, rgb.rows, q, jpg, cap, &len) != 0)
+        return false;
+    bgr = cv::imdecode(cv::Mat(1, (int)len, CV_8UC1, *jpg), cv::IMREAD_COLOR);
+    return true;
+}
+
+// Labels (oriented boxes, normalised corners) and truth lines; false when they disagree.
+bool read_truth(const std::string &base, Sample &s)
+{
+    std::ifstream lf(base + "labels/" + s.name + ".txt"), tf(base + "truth/" + s.name + ".txt");
+    std::string line;
+    std::vector<cv::RotatedRect> rects;
+    while (std::getline(lf, line)) {
+        std::istringstream ss(line);
+        int c;
+        std::vector<cv::Point2f> p(4);
+        if (!(ss >> c))
+            continue;
+        for (int k = 0; k < 4; k++) {
+            ss >> p[k].x >> p[k].y;
+            p[k].x *= s.bgr.cols;
+            p[k].y *= s.bgr.rows;
+        }
+        rects.push_back(cv::minAreaRect(p));
+    }
+    while (std::getline(tf, line)) {
+        if (line.empty() || line[0] == '#')
+            continue;
+        Truth t;
+        std::istringstream ss(line);
+        ss >> t.cls >> t.metric >> t.u >> t.v >> t.x >> t.y >> t.z >> t.yaw >> t.size >> t.vis;
+        s.truth.push_back(t);
+    }
+    if (s.truth.size() != rects.size()) {
+        log_error("%s: labels and truth disagree (%zu vs %zu lines)", s.name, rects.size(), s.truth.size());
+        return false;
+    }
+    for (size_t k = 0; k < s.truth.size(); k++)
+        s.truth[k].rect = rects[k];
+    // Unlabelled parts in view ("difficult"): a detection on one is ignored.
+    std::ifstream df(base + "difficult/" + s.name + ".txt");
+    while (std::getline(df, line)) {
+        if (line.empty() || line[0] == '#')
+            continue;
+        std::istringstream ss(line);
+        int dc;
+        double du, dv, dr;
+        if (ss >> dc >> du >> dv >> dr)
+            s.difficult.push_back(cv::Vec3d(du, dv, dr));
+    }
+    return true;
+}
+
+// Frame idx of the set: 1 read, 0 past the last one, -1 failed (logged).
+int load_sample(const Options &o, int idx, Sample &s, std::string &input, uint8_t **jpg, size_t *jpg_cap)
+{
+    std::snprintf(s.name, sizeof s.name, "%06d", idx);
+    std::string base = std::string(o.dir) + "/";
+    s.bgr = cv::imread(base + "images/" + s.name + ".png", cv::IMREAD_COLOR);
+    if (s.bgr.empty()) {
+        s.bgr = cv::imread(base + "images/" + s.name + ".jpg", cv::IMREAD_COLOR);
+        if (o.jpeg_q <= 0)
+            input = "jpg";
+    }
+    if (s.bgr.empty())
+        return 0;
+    if (o.jpeg_q > 0 && !through_jpeg(s.bgr, o.jpeg_q, jpg, jpg_cap)) {
+        log_error("%s: JPEG encoding failed", s.name);
+        return -1;
+    }
+    s.depth = cv::imread(base + "depth/" + s.name + ".png", cv::IMREAD_UNCHANGED);
+    return read_truth(base, s) ? 1 : -1;
+}
+
+// The unmatched truth with the best IoU >= 0.5 of the same class, or -1.
+int best_match(const cv::RotatedRect &r, int cls, const std::vector<Truth> &truth)
+{
+    int best = -1;
+    double bi = 0.5;
+    for (size_t k = 0; k < truth.size(); k++) {
+        if (truth[k].used || truth[k].cls != cls)
+            continue;
+        double o = iou(r, truth[k].rect);
+        if (o >= bi) {
+            bi = o;
+            best = (int)k;
+        }
+    }
+    return best;
+}
+
+bool on_difficult(const detector_det_t &d, const std::vector<cv::Vec3d> &difficult)
+{
+    bool on = false;
+    for (const cv::Vec3d &q : difficult)
+        if (std::hypot(q[0] - d.box.cx, q[1] - d.box.cy) < q[2] + 0.5 * std::max(d.box.w, d.box.h))
+            on = true;
+    return on;
+}
+
+// EVAL_DEBUG: what a false positive is next to.
+void debug_false_positive(const Eval &ev, const Sample &s, const detector_det_t &d, const cv::RotatedRect &r)
+{
+    int c = d.box.cls;
+    if (!ev.debug || d.box.score < (std::getenv("EVAL_FP_MIN") ? std::atof(std::getenv("EVAL_FP_MIN")) : ev.op_thr[c]))
+        return;
+    const std::vector<Truth> &truth = s.truth;
+    int nk = -1;
+    double nd = 1e9, niou = 0;
+    for (size_t k = 0; k < truth.size(); k++) {
+        double dd = std::hypot(truth[k].u - d.box.cx, truth[k].v - d.box.cy);
+        if (dd < nd) {
+            nd = dd;
+            nk = (int)k;
+            niou = iou(r, truth[k].rect);
+        }
+    }
+    std::printf("%s FP %s score %.2f at (%.0f, %.0f) %.0fx%.0f: nearest truth %s M%d at %.1f px, IoU %.2f, vis %.2f%s\n",
+                s.name, c == 0 ? "bolt" : c == 1 ? "nut" : "reference", d.box.score, d.box.cx, d.box.cy, d.box.w,
+                d.box.h, nk >= 0 ? (truth[(size_t)nk].cls == 0 ? "bolt" : truth[(size_t)nk].cls == 1 ? "nut" : "ref") : "-",
+                nk >= 0 ? truth[(size_t)nk].metric : 0, nd, niou, nk >= 0 ? truth[(size_t)nk].vis : 0,
+                nk >= 0 && truth[(size_t)nk].used ? " (already matched)" : "");
+}
+
+// A true positive at the operating threshold: its 3-D errors.
+void record_3d(Eval &ev, const Sample &s, const detector_det_t &d, const Truth &t)
+{
+    int c = d.box.cls;
+    double e = std::sqrt((d.xyz_base_left[0] - t.x) * (d.xyz_base_left[0] - t.x) +
+                         (d.xyz_base_left[1] - t.y) * (d.xyz_base_left[1] - t.y) +
+                         (d.xyz_base_left[2] - t.z) * (d.xyz_base_left[2] - t.z));
+    ev.centroid.v.push_back(e * 1e3);
+    double ey = std::fabs(vgeom_wrap_period(d.yaw - t.yaw, vgeom_symmetry(c))) * 180.0 / M_PI;
+    double es = std::fabs(d.size - t.size) * 1e3;
+    if (ev.debug)
+        std::printf("%s %s M%d vis %.2f score %.2f box %.1fx%.1f: centre %.2f mm, yaw %.2f deg, size %.2f vs %.2f mm\n",
+                    s.name, c ? "nut" : "bolt", t.metric, t.vis, d.box.score, d.box.w, d.box.h, e * 1e3, ey,
+                    d.size * 1e3, t.size * 1e3);
+    (c == VGEOM_BOLT ? ev.yaw_bolt : ev.yaw_nut).v.push_back(ey);
+    (c == VGEOM_BOLT ? ev.size_bolt : ev.size_nut).v.push_back(es);
+    ev.size_all.v.push_back(es);
+}
+
+// Greedy matching of one frame's detections (sorted by score) to its truth.
+void score_sample(Eval &ev, Sample &s, const detector_det_t *dets, int n)
+{
+    for (int i = 0; i < n; i++) {
+        const detector_det_t &d = dets[i];
+        cv::RotatedRect r(cv::Point2f((float)d.box.cx, (float)d.box.cy), cv::Size2f((float)d.box.w, (float)d.box.h),
+                          (float)(d.box.angle * 180.0 / M_PI));
+        int best = best_match(r, d.box.cls, s.truth);
+        int c = d.box.cls;
+        if (c < 0 || c > 2)
+            continue;
+        if (best < 0 && on_difficult(d, s.difficult)) {
+            ev.ignored++;
+            continue;
+        }
+        ev.scored[c].push_back({ d.box.score, best >= 0 });
+        if (best < 0) {
+            debug_false_positive(ev, s, d, r);
+            continue;
+        }
+        Truth &t = s.truth[(size_t)best];
+        t.used = true;
+        if (c == VGEOM_REFERENCE || !d.has_3d || d.box.score < ev.op_thr[c])
+            continue;
+        record_3d(ev, s, d, t);
+    }
+    if (ev.debug)
+        for (const Truth &t : s.truth)
+            if (!t.used && t.cls <= 1)
+                std::printf("%s MISSED %s M%d at (%.0f, %.0f) vis %.2f\n", s.name, t.cls ? "nut" : "bolt", t.metric,
+                            t.u, t.v, t.vis);
+}
+
+// Every frame of the set through the detector; 0, or the exit status.
+int evaluate(const Options &o, detector_t *det, Eval &ev, std::string &input)
+{
+    std::vector<detector_det_t> dets(DETECTOR_MAX_DET);
+    uint8_t *jpg = nullptr;
+    size_t jpg_cap = 0;
+    int rc = 0;
+    for (int idx = 0; !o.limit || idx < o.limit; idx++) {
+        Sample s;
+        int got = load_sample(o, idx, s, input, &jpg, &jpg_cap);
+        if (got <= 0) {
+            rc = got < 0 ? 1 : 0;
+            break;
+        }
+        for (const Truth &t : s.truth)
+            if (t.cls >= 0 && t.cls < 3)
+                ev.npos[t.cls]++;
+        detector_timing_t tm;
+        int n = detector_run(det, s.bgr.ptr<uint8_t>(), s.bgr.cols, s.bgr.rows, (int)s.bgr.step[0],
+                             s.depth.empty() ? nullptr : s.depth.ptr<uint16_t>(),
+                             s.depth.empty() ? 0 : (int)(s.depth.step[0] / 2), dets.data(), (int)dets.size(), &tm);
+        if (n < 0) {
+            log_error("%s: detector failed", s.name);
+            rc = 1;
+            break;
+        }
+        ev.infer.v.push_back(tm.pre_ms + tm.infer_ms + tm.post_ms);
+        ev.images++;
+        score_sample(ev, s, dets.data(), n);
+    }
+    std::free(jpg);
+    return rc;
+}
+
+// Precision and recall at the operating thresholds, AP50, the 3-D errors, the EVAL line.
+void report(Eval &ev, const std::string &input)
+{
+    double ap[3];
+    for (int c = 0; c < 3; c++) {
+        int tp = 0, fp = 0;
+        for (const Scored &x : ev.scored[c])
+            if (x.score >= ev.op_thr[c])
+                (x.tp ? tp : fp)++;
+        std::printf("%-9s at score >= %.2f: precision %.4f recall %.4f (tp %d, fp %d, missed %d)\n",
+                    c == 0 ? "bolt" : c == 1 ? "nut" : "reference", ev.op_thr[c], tp + fp ? (double)tp / (tp + fp) : 0.0,
+                    ev.npos[c] ? (double)tp / ev.npos[c] : 0.0, tp, fp, ev.npos[c] - tp);
+        ap[c] = average_precision(ev.scored[c], ev.npos[c]);
+    }
+    std::printf("images %d, objects bolt %d nut %d reference %d; per image %.1f ms median (pre+infer+post)\n",
+                ev.images, ev.npos[0], ev.npos[1], ev.npos[2], ev.infer.pct(0.5));
+    std::printf("AP50: bolt %.4f  nut %.4f  reference %.4f\n", ap[0], ap[1], ap[2]);
+    std::printf("centroid mm: mean %.2f p95 %.2f max %.2f (n=%zu)\n", ev.centroid.mean(), ev.centroid.pct(0.95),
+                ev.centroid.max(), ev.centroid.v.size());
+    std::printf("yaw deg: bolt mean %.2f p95 %.2f max %.2f | nut mean %.2f p95 %.2f max %.2f\n", ev.yaw_bolt.mean(),
+                ev.yaw_bolt.pct(0.95), ev.yaw_bolt.max(), ev.yaw_nut.mean(), ev.yaw_nut.pct(0.95), ev.yaw_nut.max());
+    std::printf("size mm: bolt mean %.2f p95 %.2f | nut mean %.2f p95 %.2f\n", ev.size_bolt.mean(),
+                ev.size_bolt.pct(0.95), ev.size_nut.mean(), ev.size_nut.pct(0.95));
+    std::printf("EVAL vision map50_bolt=%.4f map50_nut=%.4f centroid_mm=%.2f yaw_deg=%.2f size_mm=%.2f "
+                "map50_reference=%.4f centroid_p95_mm=%.2f yaw_bolt_p95_deg=%.2f yaw_nut_deg=%.2f size_p95_mm=%.2f images=%d "
+                "ignored_difficult=%d input=%s\n",
+                ap[0], ap[1], ev.centroid.mean(), ev.yaw_bolt.mean(), ev.size_all.mean(), ap[2], ev.centroid.pct(0.95),
+                ev.yaw_bolt.pct(0.95), ev.yaw_nut.mean(), ev.size_all.pct(0.95), ev.images, ev.ignored, input.c_str());
+}
+
 } // namespace
 
 int main(int argc, char **argv)
 {
-    const char *cfg_path = nullptr, *model = nullptr, *dir = nullptr;
-    int limit = 0, jpeg_q = 0; // --jpeg Q: each frame through duet-sim's CAMERA encoder first
-    for (int i = 1; i < argc; i++) {
-        std::string a = argv[i];
-        if (a == "--config" && i + 1 < argc) cfg_path = argv[++i];
-        else if (a == "--model" && i + 1 < argc) model = argv[++i];
-        else if (a == "--limit" && i + 1 < argc) limit = std::atoi(argv[++i]);
-        else if (a == "--jpeg" && i + 1 < argc) jpeg_q = std::atoi(argv[++i]);
-        else if (a[0] != '-' && !dir) dir = argv[i];
-        else {
-            std::fprintf(stderr, "usage: duet-eval-vision [--config PATH] [--model PATH] [--limit N] [--jpeg Q] DIR\n");
-            return 2;
-        }
-    }
-    if (!dir) {
-        std::fprintf(stderr, "usage: duet-eval-vision [--config PATH] [--model PATH] [--limit N] [--jpeg Q] DIR\n");
-        return 2;
-    }
+    Options o;
+    int status;
+    if (parse_options(argc, argv, o, status))
+        return status;
     log_init("duet-eval-vision", LOG_INFO);
-    std::string input = jpeg_q > 0 ? "jpeg" + std::to_string(jpeg_q) : "png"; // what the detector got
+    std::string input = o.jpeg_q > 0 ? "jpeg" + std::to_string(o.jpeg_q) : "png"; // what the detector got
     static duet_config_t cfg;
-    config_load_or_exit(cfg_path ? cfg_path : config_default_path(), &cfg);
+    config_load_or_exit(o.cfg_path ? o.cfg_path : config_default_path(), &cfg);
     detector_params_t dp;
     detector_params_from_config(&cfg, &dp);
-    if (model)
-        std::snprintf(dp.model, sizeof dp.model, "%s", model);
+    if (o.model)
+        std::snprintf(dp.model, sizeof dp.model, "%s", o.model);
     // mAP ranks every detection (as ultralytics' val does with conf 0.001); the 3-D
     // errors are taken at the operating thresholds of the config.
-    float op_thr[DETECTOR_MAX_CLASSES];
+    static Eval ev;
     for (int c = 0; c < DETECTOR_MAX_CLASSES; c++) {
-        op_thr[c] = dp.score[c];
+        ev.op_thr[c] = dp.score[c];
         dp.score[c] = 0.01f;
     }
     char err[512];
@@ -157,203 +438,13 @@ int main(int argc, char **argv)
         log_error("%s", err);
         return 2;
     }
-    std::vector<Scored> scored[3];
-    int npos[3] = {0, 0, 0};
-    Stat centroid, yaw_bolt, yaw_nut, size_bolt, size_nut, size_all, infer;
-    int images = 0, ignored = 0;
-    std::vector<detector_det_t> dets(DETECTOR_MAX_DET);
-    uint8_t *jpg = nullptr;
-    size_t jpg_cap = 0, jpg_len = 0;
-    for (int idx = 0;; idx++) {
-        if (limit && idx >= limit)
-            break;
-        char name[32];
-        std::snprintf(name, sizeof name, "%06d", idx);
-        std::string base = std::string(dir) + "/";
-        cv::Mat bgr = cv::imread(base + "images/" + name + ".png", cv::IMREAD_COLOR);
-        if (bgr.empty()) {
-            bgr = cv::imread(base + "images/" + name + ".jpg", cv::IMREAD_COLOR);
-            if (jpeg_q <= 0)
-                input = "jpg";
-        }
-        if (bgr.empty())
-            break;
-        if (jpeg_q > 0) {
-            // What duet-detector gets from duet-sim: the frame as CAMERA's JPEG, decoded
-            // as imgcodec does (cv::imdecode).
-            cv::Mat rgb;
-            cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
-            if (!rgb.isContinuous() ||
-                codec_jpeg_encode(rgb.ptr<uint8_t>(), rgb.cols, rgb.rows, jpeg_q, &jpg, &jpg_cap, &jpg_len) != 0) {
-                log_error("%s: JPEG encoding failed", name);
-                return 1;
-            }
-            bgr = cv::imdecode(cv::Mat(1, (int)jpg_len, CV_8UC1, jpg), cv::IMREAD_COLOR);
-        }
-        cv::Mat depth = cv::imread(base + "depth/" + name + ".png", cv::IMREAD_UNCHANGED);
-        std::vector<Truth> truth;
-        std::ifstream lf(base + "labels/" + name + ".txt"), tf(base + "truth/" + name + ".txt");
-        std::string line;
-        std::vector<cv::RotatedRect> rects;
-        std::vector<int> lcls;
-        while (std::getline(lf, line)) {
-            std::istringstream ss(line);
-            int c;
-            std::vector<cv::Point2f> p(4);
-            if (!(ss >> c))
-                continue;
-            for (int k = 0; k < 4; k++) {
-                ss >> p[k].x >> p[k].y;
-                p[k].x *= bgr.cols;
-                p[k].y *= bgr.rows;
-            }
-            rects.push_back(cv::minAreaRect(p));
-            lcls.push_back(c);
-        }
-        while (std::getline(tf, line)) {
-            if (line.empty() || line[0] == '#')
-                continue;
-            Truth t;
-            std::istringstream ss(line);
-            ss >> t.cls >> t.metric >> t.u >> t.v >> t.x >> t.y >> t.z >> t.yaw >> t.size >> t.vis;
-            truth.push_back(t);
-        }
-        if (truth.size() != rects.size()) {
-            log_error("%s: labels and truth disagree (%zu vs %zu lines)", name, rects.size(), truth.size());
-            return 1;
-        }
-        // Unlabelled parts in view ("difficult"): a detection on one is ignored.
-        std::vector<cv::Vec3d> difficult; // u, v, radius px
-        std::ifstream df(base + "difficult/" + name + ".txt");
-        while (std::getline(df, line)) {
-            if (line.empty() || line[0] == '#')
-                continue;
-            std::istringstream ss(line);
-            int dc;
-            double du, dv, dr;
-            if (ss >> dc >> du >> dv >> dr)
-                difficult.push_back(cv::Vec3d(du, dv, dr));
-        }
-        for (size_t k = 0; k < truth.size(); k++) {
-            truth[k].rect = rects[k];
-            if (truth[k].cls >= 0 && truth[k].cls < 3)
-                npos[truth[k].cls]++;
-        }
-        detector_timing_t tm;
-        int n = detector_run(det, bgr.ptr<uint8_t>(), bgr.cols, bgr.rows, (int)bgr.step[0],
-                             depth.empty() ? nullptr : depth.ptr<uint16_t>(), depth.empty() ? 0 : (int)(depth.step[0] / 2),
-                             dets.data(), (int)dets.size(), &tm);
-        if (n < 0) {
-            log_error("%s: detector failed", name);
-            return 1;
-        }
-        infer.v.push_back(tm.pre_ms + tm.infer_ms + tm.post_ms);
-        images++;
-        // Greedy matching by score (detections come sorted).
-        for (int i = 0; i < n; i++) {
-            const detector_det_t &d = dets[(size_t)i];
-            cv::RotatedRect r(cv::Point2f((float)d.box.cx, (float)d.box.cy), cv::Size2f((float)d.box.w, (float)d.box.h),
-                              (float)(d.box.angle * 180.0 / M_PI));
-            int best = -1;
-            double bi = 0.5;
-            for (size_t k = 0; k < truth.size(); k++) {
-                if (truth[k].used || truth[k].cls != d.box.cls)
-                    continue;
-                double o = iou(r, truth[k].rect);
-                if (o >= bi) {
-                    bi = o;
-                    best = (int)k;
-                }
-            }
-            int c = d.box.cls;
-            if (c < 0 || c > 2)
-                continue;
-            if (best < 0) {
-                bool on_difficult = false;
-                for (const cv::Vec3d &q : difficult)
-                    if (std::hypot(q[0] - d.box.cx, q[1] - d.box.cy) < q[2] + 0.5 * std::max(d.box.w, d.box.h))
-                        on_difficult = true;
-                if (on_difficult) {
-                    ignored++;
-                    continue;
-                }
-            }
-            scored[c].push_back({d.box.score, best >= 0});
-            if (best < 0) {
-                if (std::getenv("EVAL_DEBUG") && d.box.score >= (std::getenv("EVAL_FP_MIN") ? std::atof(std::getenv("EVAL_FP_MIN")) : op_thr[c])) {
-                    // What the false positive is next to.
-                    int nk = -1;
-                    double nd = 1e9, niou = 0;
-                    for (size_t k = 0; k < truth.size(); k++) {
-                        double dd = std::hypot(truth[k].u - d.box.cx, truth[k].v - d.box.cy);
-                        if (dd < nd) {
-                            nd = dd;
-                            nk = (int)k;
-                            niou = iou(r, truth[k].rect);
-                        }
-                    }
-                    std::printf("%s FP %s score %.2f at (%.0f, %.0f) %.0fx%.0f: nearest truth %s M%d at %.1f px, IoU %.2f, vis %.2f%s\n",
-                                name, c == 0 ? "bolt" : c == 1 ? "nut" : "reference", d.box.score, d.box.cx, d.box.cy, d.box.w,
-                                d.box.h, nk >= 0 ? (truth[(size_t)nk].cls == 0 ? "bolt" : truth[(size_t)nk].cls == 1 ? "nut" : "ref") : "-",
-                                nk >= 0 ? truth[(size_t)nk].metric : 0, nd, niou, nk >= 0 ? truth[(size_t)nk].vis : 0,
-                                nk >= 0 && truth[(size_t)nk].used ? " (already matched)" : "");
-                }
-                continue;
-            }
-            Truth &t = truth[(size_t)best];
-            t.used = true;
-            if (c == VGEOM_REFERENCE || !d.has_3d || d.box.score < op_thr[c])
-                continue;
-            double e = std::sqrt((d.xyz_base_left[0] - t.x) * (d.xyz_base_left[0] - t.x) +
-                                 (d.xyz_base_left[1] - t.y) * (d.xyz_base_left[1] - t.y) +
-                                 (d.xyz_base_left[2] - t.z) * (d.xyz_base_left[2] - t.z));
-            centroid.v.push_back(e * 1e3);
-            double ey = std::fabs(vgeom_wrap_period(d.yaw - t.yaw, vgeom_symmetry(c))) * 180.0 / M_PI;
-            double es = std::fabs(d.size - t.size) * 1e3;
-            if (std::getenv("EVAL_DEBUG"))
-                std::printf("%s %s M%d vis %.2f score %.2f box %.1fx%.1f: centre %.2f mm, yaw %.2f deg, size %.2f vs %.2f mm\n",
-                            name, c ? "nut" : "bolt", t.metric, t.vis, d.box.score, d.box.w, d.box.h, e * 1e3, ey,
-                            d.size * 1e3, t.size * 1e3);
-            (c == VGEOM_BOLT ? yaw_bolt : yaw_nut).v.push_back(ey);
-            (c == VGEOM_BOLT ? size_bolt : size_nut).v.push_back(es);
-            size_all.v.push_back(es);
-        }
-        if (std::getenv("EVAL_DEBUG"))
-            for (const Truth &t : truth)
-                if (!t.used && t.cls <= 1)
-                    std::printf("%s MISSED %s M%d at (%.0f, %.0f) vis %.2f\n", name, t.cls ? "nut" : "bolt", t.metric, t.u, t.v, t.vis);
+    int rc = evaluate(o, det, ev, input);
+    if (rc == 0 && ev.images == 0) {
+        log_error("%s: no images (expected images/000000.png ...)", o.dir);
+        rc = 2;
     }
-    if (images == 0) {
-        log_error("%s: no images (expected images/000000.png ...)", dir);
-        return 2;
-    }
-    double ap[3];
-    for (int c = 0; c < 3; c++) {
-        // Precision and recall at the operating threshold.
-        int tp = 0, fp = 0;
-        for (const Scored &x : scored[c])
-            if (x.score >= op_thr[c])
-                (x.tp ? tp : fp)++;
-        std::printf("%-9s at score >= %.2f: precision %.4f recall %.4f (tp %d, fp %d, missed %d)\n",
-                    c == 0 ? "bolt" : c == 1 ? "nut" : "reference", op_thr[c], tp + fp ? (double)tp / (tp + fp) : 0.0,
-                    npos[c] ? (double)tp / npos[c] : 0.0, tp, fp, npos[c] - tp);
-        ap[c] = average_precision(scored[c], npos[c]);
-    }
-    std::printf("images %d, objects bolt %d nut %d reference %d; per image %.1f ms median (pre+infer+post)\n", images,
-                npos[0], npos[1], npos[2], infer.pct(0.5));
-    std::printf("AP50: bolt %.4f  nut %.4f  reference %.4f\n", ap[0], ap[1], ap[2]);
-    std::printf("centroid mm: mean %.2f p95 %.2f max %.2f (n=%zu)\n", centroid.mean(), centroid.pct(0.95), centroid.max(),
-                centroid.v.size());
-    std::printf("yaw deg: bolt mean %.2f p95 %.2f max %.2f | nut mean %.2f p95 %.2f max %.2f\n", yaw_bolt.mean(),
-                yaw_bolt.pct(0.95), yaw_bolt.max(), yaw_nut.mean(), yaw_nut.pct(0.95), yaw_nut.max());
-    std::printf("size mm: bolt mean %.2f p95 %.2f | nut mean %.2f p95 %.2f\n", size_bolt.mean(), size_bolt.pct(0.95),
-                size_nut.mean(), size_nut.pct(0.95));
-    std::printf("EVAL vision map50_bolt=%.4f map50_nut=%.4f centroid_mm=%.2f yaw_deg=%.2f size_mm=%.2f "
-                "map50_reference=%.4f centroid_p95_mm=%.2f yaw_bolt_p95_deg=%.2f yaw_nut_deg=%.2f size_p95_mm=%.2f images=%d "
-                "ignored_difficult=%d input=%s\n",
-                ap[0], ap[1], centroid.mean(), yaw_bolt.mean(), size_all.mean(), ap[2], centroid.pct(0.95),
-                yaw_bolt.pct(0.95), yaw_nut.mean(), size_all.pct(0.95), images, ignored, input.c_str());
+    if (rc == 0)
+        report(ev, input);
     detector_destroy(det);
-    std::free(jpg);
-    return 0;
+    return rc;
 }
