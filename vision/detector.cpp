@@ -282,96 +282,120 @@ static void set_angle(const detector_params_t *p, double angle_img, int cls, det
     out->yaw = vgeom_yaw_base(out->angle_img, &p->base_left_from_cam, period);
 }
 
-extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_box_t *box,
-                                   const uint8_t *gray, int gray_stride, const uint16_t *depth,
-                                   int depth_stride, int w, int h, detector_det_t *out)
+namespace {
+
+// The frame detector_box_to_3d() measures in.
+struct Planes {
+    const uint8_t *gray;
+    int gray_stride;
+    const uint16_t *depth;
+    int depth_stride, w, h;
+};
+
+// The image direction of the object's axis (bolt: long side, refined by the image's
+// gradients; nut: the network's angle is not meaningful for a square label, the nut's
+// outline is measured later).
+double box_axis(const detector_params_t *p, const detector_box_t *box, const Planes &im)
 {
-    std::memset(out, 0, sizeof *out);
-    out->box = *box;
-    int cls = box->cls;
-    // The image direction of the object's axis (bolt: long side; nut: the network's
-    // angle is not meaningful for a square label, the nut's outline is measured).
     double axis = box->w >= box->h ? box->angle : box->angle + M_PI / 2;
-    if (cls == VGEOM_NUT)
+    if (box->cls == VGEOM_NUT)
         axis = box->angle;
-    if (p->refine && gray && cls == VGEOM_BOLT) {
+    if (p->refine && im.gray && box->cls == VGEOM_BOLT) {
         vgeom_obb_t ob = {box->cx, box->cy, box->w, box->h, box->angle};
         double a, coh;
-        if (vgeom_axis_angle(gray, w, h, gray_stride, &ob, &a, &coh) == 0 && coh > 0.3 &&
+        if (vgeom_axis_angle(im.gray, im.w, im.h, im.gray_stride, &ob, &a, &coh) == 0 && coh > 0.3 &&
             std::fabs(vgeom_wrap_period(a - axis, M_PI)) < 12.0 * M_PI / 180.0)
             axis = a;
     }
-    set_angle(p, axis, cls, out);
-    // A nut's yaw from its outline centred on (u, v), side px across corners: once,
-    // where its top face is when the depth tells (below), else at the box centre.
-    auto nut_yaw = [&](double u, double v, double side) {
-        double a;
-        if (!p->refine || !gray || vgeom_nut_angle(gray, w, h, gray_stride, u, v, side, &a) != 0)
-            return false;
-        set_angle(p, a, VGEOM_NUT, out);
-        return true;
-    };
-    auto nut_yaw_at_box = [&] {
-        if (cls == VGEOM_NUT)
-            nut_yaw(box->cx, box->cy, 0.5 * (box->w + box->h));
-    };
-    vgeom_obb_t ob = {box->cx, box->cy, box->w, box->h, box->angle};
-    double zs;
-    if (!depth || vgeom_depth_robust(depth, w, h, depth_stride, &ob, cls, p->depth_scale, &zs) != 0) {
-        nut_yaw_at_box();
-        return;
-    }
-    // The depth profile of a round part (vgeom_centre_dome) settles nut against
-    // reference: a nut's centre is its hole, 2 mm and more deeper than the top face
-    // around it; a ball's centre is nearer than its flanks by what a sphere of the
-    // box's size gives (0.306 R on that ring); discs and pins have no hole.
-    // Eval: most nut false positives were balls, and M6 nuts were taken for references.
+    return axis;
+}
+
+// A nut's yaw from its outline centred on (u, v), side px across corners: once, where
+// its top face is when the depth tells, else at the box centre.
+bool nut_yaw(const detector_params_t *p, const Planes &im, double u, double v, double side, detector_det_t *out)
+{
+    double a;
+    if (!p->refine || !im.gray || vgeom_nut_angle(im.gray, im.w, im.h, im.gray_stride, u, v, side, &a) != 0)
+        return false;
+    set_angle(p, a, VGEOM_NUT, out);
+    return true;
+}
+
+void nut_yaw_at_box(const detector_params_t *p, const Planes &im, const detector_box_t *box, int cls,
+                    detector_det_t *out)
+{
+    if (cls == VGEOM_NUT)
+        nut_yaw(p, im, box->cx, box->cy, 0.5 * (box->w + box->h), out);
+}
+
+// The depth profile of a round part (vgeom_centre_dome) settles nut against
+// reference: a nut's centre is its hole, 2 mm and more deeper than the top face
+// around it; a ball's centre is nearer than its flanks by what a sphere of the
+// box's size gives (0.306 R on that ring); discs and pins have no hole.
+// Eval: most nut false positives were balls, and M6 nuts were taken for references.
+// Returns the class, with the yaw measured for a nut.
+int settle_round(const detector_params_t *p, const Planes &im, const detector_box_t *box, double zs, double axis,
+                 int cls, detector_det_t *out)
+{
     bool round = std::max(box->w, box->h) <= 1.3 * std::min(box->w, box->h);
-    if (p->refine && zs > 0.05 && (cls == VGEOM_NUT || (cls == VGEOM_REFERENCE && round))) {
-        // Off the optical axis the camera sees a nut's side faces too: its top face
-        // (whose outline gives the yaw) is displaced from the box centre
-        // (the whole nut's) radially by the perspective of its height. Measure there.
-        double side = 0.5 * (box->w + box->h);
-        double zc = zs + vgeom_center_offset(VGEOM_NUT, vgeom_size(vgeom_size_px(VGEOM_NUT, box->w, box->h), p->fx, zs));
-        double k = zc / zs;
-        double ut = p->cx + (box->cx - p->cx) * k, vt = p->cy + (box->cy - p->cy) * k;
-        double dome_m, R = 0.5 * side * zs / p->fx;
-        if (vgeom_centre_dome(depth, w, h, depth_stride, ut, vt, side * k, p->depth_scale, &dome_m) == 0) {
-            if (cls == VGEOM_NUT && dome_m >= NUT_BALL_DOME_MIN_M && std::fabs(dome_m - 0.306 * R) <= NUT_BALL_DOME_TOL_M)
-                cls = VGEOM_REFERENCE;
-            else if (cls == VGEOM_REFERENCE && dome_m <= -NUT_HOLE_MIN_M)
-                cls = VGEOM_NUT;
-        }
-        out->box.cls = cls;
-        set_angle(p, axis, cls, out);
-        if (cls == VGEOM_NUT && !nut_yaw(ut, vt, side * k))
-            nut_yaw_at_box();
-    } else {
-        nut_yaw_at_box();
+    if (!(p->refine && zs > 0.05 && (cls == VGEOM_NUT || (cls == VGEOM_REFERENCE && round)))) {
+        nut_yaw_at_box(p, im, box, cls, out);
+        return cls;
     }
-    if (cls == VGEOM_BOLT && p->refine) {
-        // No head standing above the shank: not a bolt but a pin (reference class).
-        // A bolt's head top is (across flats - d) / 2 above its shank's when level
-        // (2 mm for M6) and ~0.75 (across flats - d) when it rests on its tip (3 mm);
-        // 1.5 mm splits them from flat pins. Measuring the step against the tip cap
-        // too keeps short bolts, whose head reaches the middle, from being taken for
-        // pins (eval: bolt AP50 0.974 without the test, 0.986 against the middle
-        // alone, 0.993 now).
-        double step;
-        if (vgeom_end_step(depth, w, h, depth_stride, &ob, p->depth_scale, &step) == 0 && step < BOLT_HEAD_MIN_M) {
-            out->box.cls = VGEOM_REFERENCE;
+    // Off the optical axis the camera sees a nut's side faces too: its top face
+    // (whose outline gives the yaw) is displaced from the box centre
+    // (the whole nut's) radially by the perspective of its height. Measure there.
+    double side = 0.5 * (box->w + box->h);
+    double zc = zs + vgeom_center_offset(VGEOM_NUT, vgeom_size(vgeom_size_px(VGEOM_NUT, box->w, box->h), p->fx, zs));
+    double k = zc / zs;
+    double ut = p->cx + (box->cx - p->cx) * k, vt = p->cy + (box->cy - p->cy) * k;
+    double dome_m, R = 0.5 * side * zs / p->fx;
+    if (vgeom_centre_dome(im.depth, im.w, im.h, im.depth_stride, ut, vt, side * k, p->depth_scale, &dome_m) == 0) {
+        if (cls == VGEOM_NUT && dome_m >= NUT_BALL_DOME_MIN_M && std::fabs(dome_m - 0.306 * R) <= NUT_BALL_DOME_TOL_M)
             cls = VGEOM_REFERENCE;
-            set_angle(p, axis, cls, out);
-        }
+        else if (cls == VGEOM_REFERENCE && dome_m <= -NUT_HOLE_MIN_M)
+            cls = VGEOM_NUT;
     }
+    out->box.cls = cls;
+    set_angle(p, axis, cls, out);
+    if (cls == VGEOM_NUT && !nut_yaw(p, im, ut, vt, side * k, out))
+        nut_yaw_at_box(p, im, box, cls, out);
+    return cls;
+}
+
+// No head standing above the shank: not a bolt but a pin (reference class).
+// A bolt's head top is (across flats - d) / 2 above its shank's when level
+// (2 mm for M6) and ~0.75 (across flats - d) when it rests on its tip (3 mm);
+// 1.5 mm splits them from flat pins. Measuring the step against the tip cap
+// too keeps short bolts, whose head reaches the middle, from being taken for
+// pins (eval: bolt AP50 0.974 without the test, 0.986 against the middle
+// alone, 0.993 now). Returns the class.
+int check_pin(const detector_params_t *p, const Planes &im, const vgeom_obb_t *ob, double axis, int cls,
+              detector_det_t *out)
+{
+    double step;
+    if (cls == VGEOM_BOLT && p->refine &&
+        vgeom_end_step(im.depth, im.w, im.h, im.depth_stride, ob, p->depth_scale, &step) == 0 &&
+        step < BOLT_HEAD_MIN_M) {
+        out->box.cls = VGEOM_REFERENCE;
+        cls = VGEOM_REFERENCE;
+        set_angle(p, axis, cls, out);
+    }
+    return cls;
+}
+
+// Size and position (camera and left base frame) of a part at depth zs.
+void place(const detector_params_t *p, const Planes &im, const detector_box_t *box, const vgeom_obb_t *ob, int cls,
+           double zs, detector_det_t *out)
+{
     out->has_3d = 1;
     out->depth_m = (float)zs;
     double side_px = vgeom_size_px(cls, box->w, box->h);
     // A bolt's shank measured in the image beats the ISO ratio from the box width,
     // when it agrees with it within 35 %.
     double sw;
-    if (cls == VGEOM_BOLT && p->refine && gray &&
-        vgeom_shank_width(gray, w, h, gray_stride, &ob, out->angle_img, &sw) == 0 &&
+    if (cls == VGEOM_BOLT && p->refine && im.gray &&
+        vgeom_shank_width(im.gray, im.w, im.h, im.gray_stride, ob, out->angle_img, &sw) == 0 &&
         std::fabs(sw - side_px) < 0.35 * side_px)
         side_px = sw;
     out->size = vgeom_size(side_px, p->fx, zs);
@@ -381,6 +405,29 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
     out->xyz_base_left[0] = pb.x;
     out->xyz_base_left[1] = pb.y;
     out->xyz_base_left[2] = pb.z;
+}
+
+} // namespace
+
+extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_box_t *box,
+                                   const uint8_t *gray, int gray_stride, const uint16_t *depth,
+                                   int depth_stride, int w, int h, detector_det_t *out)
+{
+    std::memset(out, 0, sizeof *out);
+    out->box = *box;
+    const Planes im = {gray, gray_stride, depth, depth_stride, w, h};
+    int cls = box->cls;
+    double axis = box_axis(p, box, im);
+    set_angle(p, axis, cls, out);
+    vgeom_obb_t ob = {box->cx, box->cy, box->w, box->h, box->angle};
+    double zs;
+    if (!depth || vgeom_depth_robust(depth, w, h, depth_stride, &ob, cls, p->depth_scale, &zs) != 0) {
+        nut_yaw_at_box(p, im, box, cls, out);
+        return;
+    }
+    cls = settle_round(p, im, box, zs, axis, cls, out);
+    cls = check_pin(p, im, &ob, axis, cls, out);
+    place(p, im, box, &ob, cls, zs, out);
 }
 
 namespace {
