@@ -134,6 +134,162 @@ int scenario_random(uint64_t seed, int n, const scenario_region_t *r, scenario_t
     return 0;
 }
 
+/* pose = [x m, y m, yaw deg] of object o (line: for the error). 0 or -1 with err. */
+static int load_pose(config_setting_t *e, const char *path, int line, world_object_spec_t *o, char *err, int err_len)
+{
+    config_setting_t *pose = config_setting_get_member(e, "pose");
+    if (!pose || !config_setting_is_array(pose) || config_setting_length(pose) != 3) {
+        snprintf(err, (size_t)err_len, "%s:%d: pose must be [x m, y m, yaw deg]", path, line);
+        return -1;
+    }
+    double v[3];
+    for (int k = 0; k < 3; k++) {
+        config_setting_t *x = config_setting_get_elem(pose, (unsigned)k);
+        int t = config_setting_type(x);
+        v[k] = t == CONFIG_TYPE_FLOAT ? config_setting_get_float(x) : (double)config_setting_get_int(x);
+        if (!isfinite(v[k]) || (k < 2 && fabs(v[k]) > 2.0)) {
+            snprintf(err, (size_t)err_len, "%s:%d: pose values out of range", path, line);
+            return -1;
+        }
+    }
+    o->x = v[0];
+    o->y = v[1];
+    o->yaw = v[2] * M3D_PI / 180.0;
+    return 0;
+}
+
+/* held = "left"|"right" with held_pose = [x, y, z, roll, pitch, yaw deg] (a checkpoint's
+ * part in a gripper), into out->held[i] and out->held_pose[i]. 0 or -1 with err. */
+static int load_held(config_setting_t *e, const char *path, int line, scenario_t *out, int i, char *err,
+                     int err_len)
+{
+    const char *held = NULL;
+    config_setting_t *hp = config_setting_get_member(e, "held_pose");
+    if (config_setting_lookup_string(e, "held", &held) != CONFIG_TRUE)
+        return 0;
+    int arm = !strcmp(held, "left") ? 0 : (!strcmp(held, "right") ? 1 : -1);
+    if (arm < 0 || !hp || config_setting_length(hp) != 6) {
+        snprintf(err, (size_t)err_len, "%s:%d: held must be \"left\" or \"right\" with held_pose = [6]", path, line);
+        return -1;
+    }
+    double h[6];
+    for (int k = 0; k < 6; k++) {
+        h[k] = config_setting_get_float_elem(hp, k);
+        if (!isfinite(h[k]) || fabs(h[k]) > 360.0) {
+            snprintf(err, (size_t)err_len, "%s:%d: held_pose values out of range", path, line);
+            return -1;
+        }
+    }
+    const double d2r = M3D_PI / 180.0;
+    out->held[i] = 1 + arm;
+    out->held_pose[i] = tf_from_xyz_euler(v3(h[0], h[1], h[2]), v3(h[3] * d2r, h[4] * d2r, h[5] * d2r));
+    return 0;
+}
+
+/* Element i of objects = ( ... ) into out->obj[i]. 0 or -1 with err. */
+static int load_object(config_setting_t *e, const char *path, scenario_t *out, int i, char *err, int err_len)
+{
+    int line = config_setting_source_line(e);
+    world_object_spec_t *o = &out->obj[i];
+    memset(o, 0, sizeof *o);
+    const char *cls = NULL;
+    int size = 0;
+    if (config_setting_lookup_string(e, "class", &cls) != CONFIG_TRUE ||
+        (strcmp(cls, "nut") != 0 && strcmp(cls, "bolt") != 0)) {
+        snprintf(err, (size_t)err_len, "%s:%d: class must be \"nut\" or \"bolt\"", path, line);
+        return -1;
+    }
+    o->cls = strcmp(cls, "nut") == 0 ? WORLD_CLASS_NUT : WORLD_CLASS_BOLT;
+    double s_, h_, d_;
+    if (config_setting_lookup_int(e, "size", &size) != CONFIG_TRUE || world_fastener_size(size, &s_, &h_, &d_) != 0) {
+        snprintf(err, (size_t)err_len, "%s:%d: size must be 6, 8, 10 or 12 (M size)", path, line);
+        return -1;
+    }
+    o->metric = size;
+    double len = 0;
+    if (config_setting_lookup_float(e, "length", &len) == CONFIG_TRUE) {
+        if (o->cls != WORLD_CLASS_BOLT || !(len >= 0.01 && len <= 0.2)) {
+            snprintf(err, (size_t)err_len, "%s:%d: length (bolts only) must be 0.01 .. 0.2 m", path, line);
+            return -1;
+        }
+        o->length = len;
+    }
+    if (load_pose(e, path, line, o, err, err_len) != 0)
+        return -1;
+    int grasped = 0;
+    if (config_setting_lookup_int(e, "grasped", &grasped) == CONFIG_TRUE)
+        o->times_grasped = grasped >= 0 && grasped < 1000 ? grasped : 0;
+    return load_held(e, path, line, out, i, err, err_len);
+}
+
+/* A checkpoint's resume = { time_s; contacts; q_left; q_right; grip_left; grip_right; }.
+ * 0 or -1 with err. */
+static int load_resume(config_setting_t *res, const char *path, scenario_t *out, char *err, int err_len)
+{
+    const char *qn[WORLD_NARMS] = {"q_left", "q_right"};
+    double t0 = 0;
+    int contacts = 0;
+    if (config_setting_lookup_float(res, "time_s", &t0) != CONFIG_TRUE || !(t0 >= 0 && t0 < 1e7) ||
+        config_setting_lookup_int(res, "contacts", &contacts) != CONFIG_TRUE || contacts < 0) {
+        snprintf(err, (size_t)err_len, "%s:%d: resume needs time_s (s) and contacts", path,
+                 config_setting_source_line(res));
+        return -1;
+    }
+    for (int a = 0; a < WORLD_NARMS; a++) {
+        config_setting_t *q = config_setting_get_member(res, qn[a]);
+        if (!q || config_setting_length(q) != KIN_NJ) {
+            snprintf(err, (size_t)err_len, "%s:%d: resume.%s must hold %d joint angles (rad)", path,
+                     config_setting_source_line(res), qn[a], KIN_NJ);
+            return -1;
+        }
+        for (int j = 0; j < KIN_NJ; j++) {
+            double v = config_setting_get_float_elem(q, j);
+            if (!isfinite(v) || fabs(v) > 10.0) {
+                snprintf(err, (size_t)err_len, "%s:%d: resume.%s[%d] is not a joint angle", path,
+                         config_setting_source_line(res), qn[a], j);
+                return -1;
+            }
+            out->q0[a][j] = v;
+        }
+    }
+    const char *gn[WORLD_NARMS] = {"grip_left", "grip_right"};
+    for (int a = 0; a < WORLD_NARMS; a++) {
+        double g = 0;
+        if (config_setting_lookup_float(res, gn[a], &g) == CONFIG_TRUE && g >= 0 && g <= 1)
+            out->grip[a] = g;
+    }
+    out->resume = 1;
+    out->t0 = t0;
+    out->contacts0 = contacts;
+    return 0;
+}
+
+/* The parsed file into out. 0 or -1 with err. */
+static int load_parsed(config_t *c, const char *path, scenario_t *out, char *err, int err_len)
+{
+    const char *name = NULL;
+    if (config_lookup_string(c, "name", &name) == CONFIG_TRUE)
+        snprintf(out->name, sizeof out->name, "%s", name);
+    else
+        snprintf(out->name, sizeof out->name, "%s", path);
+    config_setting_t *list = config_lookup(c, "objects");
+    if (!list || !config_setting_is_list(list)) {
+        snprintf(err, (size_t)err_len, "%s: missing list objects = ( { class = ...; size = ...; pose = [x, y, yaw_deg]; }, ... )", path);
+        return -1;
+    }
+    int n = config_setting_length(list);
+    if (n > WORLD_MAX_OBJECTS) {
+        snprintf(err, (size_t)err_len, "%s: %d objects (at most %d)", path, n, WORLD_MAX_OBJECTS);
+        return -1;
+    }
+    for (int i = 0; i < n; i++)
+        if (load_object(config_setting_get_elem(list, (unsigned)i), path, out, i, err, err_len) != 0)
+            return -1;
+    out->n = n;
+    config_setting_t *res = config_lookup(c, "resume");
+    return res ? load_resume(res, path, out, err, err_len) : 0;
+}
+
 int scenario_load(const char *path, scenario_t *out, char *err, int err_len)
 {
     memset(out, 0, sizeof *out);
@@ -145,134 +301,9 @@ int scenario_load(const char *path, scenario_t *out, char *err, int err_len)
             snprintf(err, (size_t)err_len, "%s: cannot read the file", path);
         else
             snprintf(err, (size_t)err_len, "%s:%d: %s", path, config_error_line(&c), config_error_text(&c));
-        goto done;
+    } else {
+        rc = load_parsed(&c, path, out, err, err_len);
     }
-    const char *name = NULL;
-    if (config_lookup_string(&c, "name", &name) == CONFIG_TRUE)
-        snprintf(out->name, sizeof out->name, "%s", name);
-    else
-        snprintf(out->name, sizeof out->name, "%s", path);
-    config_setting_t *list = config_lookup(&c, "objects");
-    if (!list || !config_setting_is_list(list)) {
-        snprintf(err, (size_t)err_len, "%s: missing list objects = ( { class = ...; size = ...; pose = [x, y, yaw_deg]; }, ... )", path);
-        goto done;
-    }
-    int n = config_setting_length(list);
-    if (n > WORLD_MAX_OBJECTS) {
-        snprintf(err, (size_t)err_len, "%s: %d objects (at most %d)", path, n, WORLD_MAX_OBJECTS);
-        goto done;
-    }
-    for (int i = 0; i < n; i++) {
-        config_setting_t *e = config_setting_get_elem(list, (unsigned)i);
-        int line = config_setting_source_line(e);
-        world_object_spec_t *o = &out->obj[i];
-        memset(o, 0, sizeof *o);
-        const char *cls = NULL;
-        int size = 0;
-        if (config_setting_lookup_string(e, "class", &cls) != CONFIG_TRUE ||
-            (strcmp(cls, "nut") != 0 && strcmp(cls, "bolt") != 0)) {
-            snprintf(err, (size_t)err_len, "%s:%d: class must be \"nut\" or \"bolt\"", path, line);
-            goto done;
-        }
-        o->cls = strcmp(cls, "nut") == 0 ? WORLD_CLASS_NUT : WORLD_CLASS_BOLT;
-        double s_, h_, d_;
-        if (config_setting_lookup_int(e, "size", &size) != CONFIG_TRUE || world_fastener_size(size, &s_, &h_, &d_) != 0) {
-            snprintf(err, (size_t)err_len, "%s:%d: size must be 6, 8, 10 or 12 (M size)", path, line);
-            goto done;
-        }
-        o->metric = size;
-        double len = 0;
-        if (config_setting_lookup_float(e, "length", &len) == CONFIG_TRUE) {
-            if (o->cls != WORLD_CLASS_BOLT || !(len >= 0.01 && len <= 0.2)) {
-                snprintf(err, (size_t)err_len, "%s:%d: length (bolts only) must be 0.01 .. 0.2 m", path, line);
-                goto done;
-            }
-            o->length = len;
-        }
-        config_setting_t *pose = config_setting_get_member(e, "pose");
-        if (!pose || !config_setting_is_array(pose) || config_setting_length(pose) != 3) {
-            snprintf(err, (size_t)err_len, "%s:%d: pose must be [x m, y m, yaw deg]", path, line);
-            goto done;
-        }
-        double v[3];
-        for (int k = 0; k < 3; k++) {
-            config_setting_t *x = config_setting_get_elem(pose, (unsigned)k);
-            int t = config_setting_type(x);
-            v[k] = t == CONFIG_TYPE_FLOAT ? config_setting_get_float(x) : (double)config_setting_get_int(x);
-            if (!isfinite(v[k]) || (k < 2 && fabs(v[k]) > 2.0)) {
-                snprintf(err, (size_t)err_len, "%s:%d: pose values out of range", path, line);
-                goto done;
-            }
-        }
-        o->x = v[0];
-        o->y = v[1];
-        o->yaw = v[2] * M3D_PI / 180.0;
-        int grasped = 0;
-        if (config_setting_lookup_int(e, "grasped", &grasped) == CONFIG_TRUE)
-            o->times_grasped = grasped >= 0 && grasped < 1000 ? grasped : 0;
-        const char *held = NULL;
-        config_setting_t *hp = config_setting_get_member(e, "held_pose");
-        if (config_setting_lookup_string(e, "held", &held) == CONFIG_TRUE) {
-            int arm = !strcmp(held, "left") ? 0 : (!strcmp(held, "right") ? 1 : -1);
-            if (arm < 0 || !hp || config_setting_length(hp) != 6) {
-                snprintf(err, (size_t)err_len, "%s:%d: held must be \"left\" or \"right\" with held_pose = [6]",
-                         path, line);
-                goto done;
-            }
-            double h[6];
-            for (int k = 0; k < 6; k++) {
-                h[k] = config_setting_get_float_elem(hp, k);
-                if (!isfinite(h[k]) || fabs(h[k]) > 360.0) {
-                    snprintf(err, (size_t)err_len, "%s:%d: held_pose values out of range", path, line);
-                    goto done;
-                }
-            }
-            const double d2r = M3D_PI / 180.0;
-            out->held[i] = 1 + arm;
-            out->held_pose[i] = tf_from_xyz_euler(v3(h[0], h[1], h[2]), v3(h[3] * d2r, h[4] * d2r, h[5] * d2r));
-        }
-    }
-    out->n = n;
-    config_setting_t *res = config_lookup(&c, "resume");
-    if (res) {
-        const char *qn[WORLD_NARMS] = {"q_left", "q_right"};
-        double t0 = 0;
-        int contacts = 0;
-        if (config_setting_lookup_float(res, "time_s", &t0) != CONFIG_TRUE || !(t0 >= 0 && t0 < 1e7) ||
-            config_setting_lookup_int(res, "contacts", &contacts) != CONFIG_TRUE || contacts < 0) {
-            snprintf(err, (size_t)err_len, "%s:%d: resume needs time_s (s) and contacts", path,
-                     config_setting_source_line(res));
-            goto done;
-        }
-        for (int a = 0; a < WORLD_NARMS; a++) {
-            config_setting_t *q = config_setting_get_member(res, qn[a]);
-            if (!q || config_setting_length(q) != KIN_NJ) {
-                snprintf(err, (size_t)err_len, "%s:%d: resume.%s must hold %d joint angles (rad)", path,
-                         config_setting_source_line(res), qn[a], KIN_NJ);
-                goto done;
-            }
-            for (int j = 0; j < KIN_NJ; j++) {
-                double v = config_setting_get_float_elem(q, j);
-                if (!isfinite(v) || fabs(v) > 10.0) {
-                    snprintf(err, (size_t)err_len, "%s:%d: resume.%s[%d] is not a joint angle", path,
-                             config_setting_source_line(res), qn[a], j);
-                    goto done;
-                }
-                out->q0[a][j] = v;
-            }
-        }
-        const char *gn[WORLD_NARMS] = {"grip_left", "grip_right"};
-        for (int a = 0; a < WORLD_NARMS; a++) {
-            double g = 0;
-            if (config_setting_lookup_float(res, gn[a], &g) == CONFIG_TRUE && g >= 0 && g <= 1)
-                out->grip[a] = g;
-        }
-        out->resume = 1;
-        out->t0 = t0;
-        out->contacts0 = contacts;
-    }
-    rc = 0;
-done:
     config_destroy(&c);
     return rc;
 }
