@@ -120,6 +120,51 @@ static void noise_albedo(const render_prim_t *p, float s, float t, float out[3])
     out[2] = (float)p->rgb[2] + m * ((float)p->rgb2[2] - (float)p->rgb[2]);
 }
 
+/* The span [lo, hi] (pixels from the bounding box's left edge, of width `width`) of a
+ * row where all three barycentric weights (wa, wb, wc at the left edge, slopes ax_,
+ * bx_ per pixel) are >= 0: each is affine in x, so the span is an interval (widened by
+ * a pixel, then tested exactly per pixel). lo > hi when the row misses the triangle. */
+static void row_span(float wa, float wb, float wc, float ax_, float bx_, float width, float *lo_out, float *hi_out)
+{
+    const float eps = -1e-6f;
+    float cx_ = -ax_ - bx_;
+    float lo = 0.0f, hi = width;
+    const float wgt[3] = {wa, wb, wc}, slope[3] = {ax_, bx_, cx_};
+    for (int e = 0; e < 3; e++) {
+        if (slope[e] > 1e-12f) {
+            float x = -wgt[e] / slope[e] - 1.0f;
+            if (x > lo) lo = x;
+        } else if (slope[e] < -1e-12f) {
+            float x = -wgt[e] / slope[e] + 1.0f;
+            if (x < hi) hi = x;
+        } else if (wgt[e] < eps) {
+            hi = -1.0f;
+        }
+    }
+    *lo_out = lo;
+    *hi_out = hi;
+}
+
+/* Colour (and id) of pixel k of a facet: its albedo (texture at s, t, or flat), shaded. */
+static void shade_pixel(raster_t *rs, int k, const facet_style_t *st, float s, float t)
+{
+    float alb[3];
+    if (st->prim != NULL) {
+        if (st->prim->texture == RENDER_TEX_WOOD)
+            wood_albedo(st->prim, s, t, alb);
+        else
+            noise_albedo(st->prim, s, t, alb);
+    } else {
+        alb[0] = st->r; alb[1] = st->g; alb[2] = st->b;
+    }
+    uint8_t *px = rs->rgb + 3 * k;
+    px[0] = clamp_u8(alb[0] * st->shade + st->spec);
+    px[1] = clamp_u8(alb[1] * st->shade + st->spec);
+    px[2] = clamp_u8(alb[2] * st->shade + st->spec);
+    if (rs->id)
+        rs->id[k] = (uint16_t)st->id;
+}
+
 /* Rasterises one triangle of camera-frame vertices with z >= z_near. */
 static void raster_tri(raster_t *rs, const cvert_t *a, const cvert_t *b, const cvert_t *c,
                        const facet_style_t *st)
@@ -161,22 +206,8 @@ static void raster_tri(raster_t *rs, const cvert_t *a, const cvert_t *b, const c
     for (int j = j0; j <= j1; j++) {
         float dy = (float)(j - j0);
         float wa = wa0 + ay_ * dy, wb = wb0 + by_ * dy, wc = 1.0f - wa - wb;
-        float cx_ = -ax_ - bx_;
-        /* The span of this row where all three weights are >= 0: each is affine in
-         * x, so the span is an interval (widened by a pixel, then tested exactly). */
-        float lo = 0.0f, hi = (float)(i1 - i0);
-        const float wgt[3] = {wa, wb, wc}, slope[3] = {ax_, bx_, cx_};
-        for (int e = 0; e < 3; e++) {
-            if (slope[e] > 1e-12f) {
-                float x = -wgt[e] / slope[e] - 1.0f;
-                if (x > lo) lo = x;
-            } else if (slope[e] < -1e-12f) {
-                float x = -wgt[e] / slope[e] + 1.0f;
-                if (x < hi) hi = x;
-            } else if (wgt[e] < eps) {
-                hi = -1.0f;
-            }
-        }
+        float lo, hi;
+        row_span(wa, wb, wc, ax_, bx_, (float)(i1 - i0), &lo, &hi);
         if (lo > hi)
             continue;
         int ia = i0 + (int)lo, ib = i0 + (int)hi;
@@ -195,23 +226,8 @@ static void raster_tri(raster_t *rs, const cvert_t *a, const cvert_t *b, const c
             if (!(z < rs->zbuf[k]) || z < rs->z_near)
                 continue;
             rs->zbuf[k] = z;
-            float alb[3];
-            if (tex) {
-                float s = (la * sa + lb * sb + lc * sc) * z;
-                float t = (la * ta + lb * tb + lc * tc) * z;
-                if (st->prim->texture == RENDER_TEX_WOOD)
-                    wood_albedo(st->prim, s, t, alb);
-                else
-                    noise_albedo(st->prim, s, t, alb);
-            } else {
-                alb[0] = st->r; alb[1] = st->g; alb[2] = st->b;
-            }
-            uint8_t *px = rs->rgb + 3 * k;
-            px[0] = clamp_u8(alb[0] * st->shade + st->spec);
-            px[1] = clamp_u8(alb[1] * st->shade + st->spec);
-            px[2] = clamp_u8(alb[2] * st->shade + st->spec);
-            if (rs->id)
-                rs->id[k] = (uint16_t)st->id;
+            shade_pixel(rs, k, st, tex ? (la * sa + lb * sb + lc * sc) * z : 0.0f,
+                        tex ? (la * ta + lb * tb + lc * tc) * z : 0.0f);
         }
     }
 }
