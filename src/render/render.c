@@ -574,6 +574,114 @@ int render_frame_over(const render_camera_t *cam, const render_light_t *light,
     return render_common(cam, light, prims, n, base_rgb, base_zbuf, base_id, rgb, depth, id, zbuf);
 }
 
+/* The frame before any primitive: a copy of the base frame, or the background at z_far. */
+static void clear_frame(const raster_t *rs, const render_light_t *light, const uint8_t *base_rgb,
+                        const float *base_zbuf, const uint16_t *base_id, uint8_t *rgb, uint16_t *id, float *zbuf)
+{
+    size_t npx = (size_t)rs->w * (size_t)rs->h;
+    if (base_rgb) {
+        memcpy(zbuf, base_zbuf, npx * sizeof *zbuf);
+        memcpy(rgb, base_rgb, npx * 3);
+        if (id) {
+            if (base_id)
+                memcpy(id, base_id, npx * sizeof *id);
+            else
+                memset(id, 0, npx * sizeof *id);
+        }
+    } else {
+        for (size_t k = 0; k < npx; k++) {
+            zbuf[k] = rs->z_far;
+            rgb[3 * k + 0] = light->background_rgb[0];
+            rgb[3 * k + 1] = light->background_rgb[1];
+            rgb[3 * k + 2] = light->background_rgb[2];
+        }
+        if (id)
+            memset(id, 0, npx * sizeof *id);
+    }
+}
+
+/* One primitive, culled against the depth range and the frustum planes (through the
+ * origin, inward unit normals). 1 when drawn, 0 when culled or unknown. */
+static int draw_prim(raster_t *rs, const render_prim_t *p, tf_t cam_from_world, const v3_t planes[4])
+{
+    const render_camera_t *cam = rs->cam;
+    gen_t g;
+    g.rs = rs;
+    g.prim = p;
+    g.cam_from_obj = tf_mul(cam_from_world, p->world_from_obj);
+    v3_t c = g.cam_from_obj.t;
+    double br = prim_bound_radius(p);
+    if (c.z + br < cam->z_near || c.z - br > cam->z_far)
+        return 0;
+    for (int k = 0; k < 4; k++)
+        if (v3_dot(planes[k], c) < -br)
+            return 0;
+    double zc = c.z - br > cam->z_near ? c.z - br : cam->z_near;
+    const double *d = p->dim;
+    switch (p->kind) {
+    case RENDER_BOX:
+        gen_box(&g, d);
+        break;
+    case RENDER_CYLINDER: {
+        int ns = circle_segments(rs, d[0], zc);
+        gen_tube(&g, d[0], -d[1] / 2, d[1] / 2, ns, 0);
+        gen_disc(&g, d[0], d[1] / 2, ns, 1);
+        gen_disc(&g, d[0], -d[1] / 2, ns, 0);
+        break;
+    }
+    case RENDER_CAPSULE: {
+        int ns = circle_segments(rs, d[0], zc);
+        int rings = ns / 4 > 2 ? ns / 4 : 2;
+        if (d[1] > 0.0)
+            gen_tube(&g, d[0], -d[1] / 2, d[1] / 2, ns, 0);
+        gen_sphere_band(&g, d[0], d[1] / 2, 0.0, RENDER_PI / 2, rings, ns);
+        gen_sphere_band(&g, d[0], -d[1] / 2, RENDER_PI / 2, RENDER_PI, rings, ns);
+        break;
+    }
+    case RENDER_SPHERE: {
+        int ns = circle_segments(rs, d[0], zc);
+        gen_sphere_band(&g, d[0], 0.0, 0.0, RENDER_PI, ns / 2, ns);
+        break;
+    }
+    case RENDER_HEX:
+        gen_hex(&g, d[0], d[1], d[2]);
+        break;
+    default:
+        return 0;
+    }
+    return 1;
+}
+
+/* Depth from the z-buffer; colour noise. */
+static void finish_frame(const raster_t *rs, const render_light_t *light, uint8_t *rgb, uint16_t *depth,
+                         const float *zbuf)
+{
+    const render_camera_t *cam = rs->cam;
+    size_t npx = (size_t)rs->w * (size_t)rs->h;
+    double inv_scale = cam->depth_scale > 0.0 ? 1.0 / cam->depth_scale : 1000.0;
+    if (depth) {
+        for (size_t k = 0; k < npx; k++) {
+            float z = zbuf[k];
+            double du = (z < rs->z_far) ? (double)z * inv_scale + 0.5 : 0.0;
+            depth[k] = (du >= 1.0 && du < 65535.5) ? (uint16_t)du : 0;
+        }
+    }
+    if (light->noise > 0.0) {
+        float amp = (float)(light->noise * 255.0);
+        uint32_t seed = hash32(light->noise_seed);
+        for (size_t k = 0; k < npx; k++) {
+            uint32_t hsh = hash32((uint32_t)k ^ seed);
+            /* Three roughly independent samples in [-0.5, 0.5) from one hash (luma-heavy). */
+            float common = ((float)(hsh & 1023U) / 1024.0f - 0.5f);
+            for (int ch = 0; ch < 3; ch++) {
+                float own = ((float)((hsh >> (10 + 7 * ch)) & 127U) / 128.0f - 0.5f);
+                float v = (float)rgb[3 * k + ch] + amp * (0.7f * common + 0.3f * own);
+                rgb[3 * k + ch] = clamp_u8(v);
+            }
+        }
+    }
+}
+
 static int render_common(const render_camera_t *cam, const render_light_t *light,
                          const render_prim_t *prims, int n,
                          const uint8_t *base_rgb, const float *base_zbuf, const uint16_t *base_id,
@@ -599,27 +707,7 @@ static int render_common(const render_camera_t *cam, const render_light_t *light
     rs.to_light_cam = v3_unit_or(tf_rotate(cam_from_world, light->to_light_world), v3(0, 0, -1));
     rs.ambient = light->ambient;
     rs.diffuse = light->diffuse;
-
-    size_t npx = (size_t)rs.w * (size_t)rs.h;
-    if (base_rgb) {
-        memcpy(zbuf, base_zbuf, npx * sizeof *zbuf);
-        memcpy(rgb, base_rgb, npx * 3);
-        if (id) {
-            if (base_id)
-                memcpy(id, base_id, npx * sizeof *id);
-            else
-                memset(id, 0, npx * sizeof *id);
-        }
-    } else {
-        for (size_t k = 0; k < npx; k++) {
-            zbuf[k] = rs.z_far;
-            rgb[3 * k + 0] = light->background_rgb[0];
-            rgb[3 * k + 1] = light->background_rgb[1];
-            rgb[3 * k + 2] = light->background_rgb[2];
-        }
-        if (id)
-            memset(id, 0, npx * sizeof *id);
-    }
+    clear_frame(&rs, light, base_rgb, base_zbuf, base_id, rgb, id, zbuf);
 
     /* Frustum planes through the origin (inward unit normals) for culling. */
     v3_t planes[4] = {
@@ -628,85 +716,11 @@ static int render_common(const render_camera_t *cam, const render_light_t *light
         v3_unit_or(v3(0, cam->fy, cam->cy), v3(0, 1, 0)),
         v3_unit_or(v3(0, -cam->fy, rs.h - cam->cy), v3(0, -1, 0)),
     };
-
     int drawn = 0;
-    for (int i = 0; i < n; i++) {
-        const render_prim_t *p = &prims[i];
-        if (!prim_valid(p))
-            continue;
-        gen_t g;
-        g.rs = &rs;
-        g.prim = p;
-        g.cam_from_obj = tf_mul(cam_from_world, p->world_from_obj);
-        v3_t c = g.cam_from_obj.t;
-        double br = prim_bound_radius(p);
-        if (c.z + br < cam->z_near || c.z - br > cam->z_far)
-            continue;
-        int outside = 0;
-        for (int k = 0; k < 4; k++)
-            if (v3_dot(planes[k], c) < -br)
-                outside = 1;
-        if (outside)
-            continue;
-        double zc = c.z - br > cam->z_near ? c.z - br : cam->z_near;
-        const double *d = p->dim;
-        switch (p->kind) {
-        case RENDER_BOX:
-            gen_box(&g, d);
-            break;
-        case RENDER_CYLINDER: {
-            int ns = circle_segments(&rs, d[0], zc);
-            gen_tube(&g, d[0], -d[1] / 2, d[1] / 2, ns, 0);
-            gen_disc(&g, d[0], d[1] / 2, ns, 1);
-            gen_disc(&g, d[0], -d[1] / 2, ns, 0);
-            break;
-        }
-        case RENDER_CAPSULE: {
-            int ns = circle_segments(&rs, d[0], zc);
-            int rings = ns / 4 > 2 ? ns / 4 : 2;
-            if (d[1] > 0.0)
-                gen_tube(&g, d[0], -d[1] / 2, d[1] / 2, ns, 0);
-            gen_sphere_band(&g, d[0], d[1] / 2, 0.0, RENDER_PI / 2, rings, ns);
-            gen_sphere_band(&g, d[0], -d[1] / 2, RENDER_PI / 2, RENDER_PI, rings, ns);
-            break;
-        }
-        case RENDER_SPHERE: {
-            int ns = circle_segments(&rs, d[0], zc);
-            gen_sphere_band(&g, d[0], 0.0, 0.0, RENDER_PI, ns / 2, ns);
-            break;
-        }
-        case RENDER_HEX:
-            gen_hex(&g, d[0], d[1], d[2]);
-            break;
-        default:
-            continue;
-        }
-        drawn++;
-    }
-
-    /* Depth from the z-buffer; colour noise. */
-    double inv_scale = cam->depth_scale > 0.0 ? 1.0 / cam->depth_scale : 1000.0;
-    if (depth) {
-        for (size_t k = 0; k < npx; k++) {
-            float z = zbuf[k];
-            double du = (z < rs.z_far) ? (double)z * inv_scale + 0.5 : 0.0;
-            depth[k] = (du >= 1.0 && du < 65535.5) ? (uint16_t)du : 0;
-        }
-    }
-    if (light->noise > 0.0) {
-        float amp = (float)(light->noise * 255.0);
-        uint32_t seed = hash32(light->noise_seed);
-        for (size_t k = 0; k < npx; k++) {
-            uint32_t hsh = hash32((uint32_t)k ^ seed);
-            /* Three roughly independent samples in [-0.5, 0.5) from one hash (luma-heavy). */
-            float common = ((float)(hsh & 1023U) / 1024.0f - 0.5f);
-            for (int ch = 0; ch < 3; ch++) {
-                float own = ((float)((hsh >> (10 + 7 * ch)) & 127U) / 128.0f - 0.5f);
-                float v = (float)rgb[3 * k + ch] + amp * (0.7f * common + 0.3f * own);
-                rgb[3 * k + ch] = clamp_u8(v);
-            }
-        }
-    }
+    for (int i = 0; i < n; i++)
+        if (prim_valid(&prims[i]))
+            drawn += draw_prim(&rs, &prims[i], cam_from_world, planes);
+    finish_frame(&rs, light, rgb, depth, zbuf);
     return drawn;
 }
 
