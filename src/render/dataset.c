@@ -301,6 +301,95 @@ static void place_arm(dataset_scene_t *s, rng_t *r, const duet_config_t *cfg, do
     }
 }
 
+/* A random light: elevation 0.9..1.5 rad, any azimuth, ambient, diffuse and noise. */
+static void scene_light(dataset_scene_t *s, rng_t *r)
+{
+    s->light = render_light_default();
+    double el = rng_uniform(r, 0.9, 1.5), az = rng_uniform(r, -DS_PI, DS_PI);
+    s->light.to_light_world = v3(cos(el) * cos(az), cos(el) * sin(az), sin(el));
+    s->light.ambient = rng_uniform(r, 0.25, 0.5);
+    s->light.diffuse = rng_uniform(r, 0.45, 0.8);
+    s->light.noise = rng_uniform(r, 0.0, 0.04);
+    s->light.noise_seed = (uint32_t)rng_next(r);
+}
+
+/* Table: wood most of the time, else a plain speckled top. */
+static void scene_table(dataset_scene_t *s, rng_t *r, double tz)
+{
+    render_prim_t *t = add_prim(s);
+    t->kind = RENDER_BOX;
+    t->dim[0] = 2.0; t->dim[1] = 1.6; t->dim[2] = 0.04;
+    m3_t trot = m3_rotz(rng_int(r, 0, 3) == 0 ? rng_uniform(r, -DS_PI, DS_PI) : rng_uniform(r, -0.15, 0.15));
+    t->world_from_obj = tf_make(trot, v3(0.38, 0.2, tz - 0.02));
+    if (rng_int(r, 0, 5) > 0) {
+        double h = rng_uniform(r, 0.0, 1.0);
+        set_rgb(t->rgb, 150 + 80 * h, 100 + 60 * h, 55 + 45 * h);
+        double d = rng_uniform(r, 0.5, 0.8);
+        set_rgb(t->rgb2, t->rgb[0] * d, t->rgb[1] * d * 0.95, t->rgb[2] * d * 0.9);
+        t->texture = RENDER_TEX_WOOD;
+        t->tex_scale = rng_uniform(r, 0.006, 0.03);
+    } else {
+        double g = rng_uniform(r, 60, 230);
+        set_rgb(t->rgb, g, g * rng_uniform(r, 0.9, 1.05), g * rng_uniform(r, 0.85, 1.05));
+        set_rgb(t->rgb2, t->rgb[0] * 0.8, t->rgb[1] * 0.8, t->rgb[2] * 0.8);
+        t->texture = RENDER_TEX_NOISE;
+    }
+    t->tex_seed = (uint32_t)rng_next(r);
+}
+
+/* Parts in the region [x0, x1] x [y0, y1], sometimes clustered (near-goal conflicts
+ * put parts close together), then references and distractors; ids from *id. */
+static void scene_parts(dataset_scene_t *s, rng_t *r, double x0, double x1, double y0, double y1, double tz,
+                        int *id)
+{
+    int nparts = rng_int(r, 3, 16);
+    int cluster = rng_int(r, 0, 2) == 0;
+    double ccx = rng_uniform(r, x0 + 0.08, x1 - 0.08), ccy = rng_uniform(r, y0 + 0.08, y1 - 0.08);
+    for (int i = 0; i < nparts && s->nobj < DATASET_MAX_OBJECTS - 8; i++) {
+        int cls = rng_int(r, 0, 1) ? DATASET_NUT : DATASET_BOLT;
+        for (int tries = 0; tries < 30; tries++) {
+            double x, y;
+            if (cluster && i < 6) {
+                x = ccx + rng_uniform(r, -0.05, 0.05);
+                y = ccy + rng_uniform(r, -0.05, 0.05);
+            } else {
+                x = rng_uniform(r, x0, x1);
+                y = rng_uniform(r, y0, y1);
+            }
+            if (overlaps(s, x, y, cls == DATASET_BOLT ? 0.03 : 0.012))
+                continue;
+            place_part(s, r, cls, x, y, tz, (*id)++);
+            break;
+        }
+    }
+}
+
+/* References (class reference) and distractors (no class) around the parts. */
+static void scene_others(dataset_scene_t *s, rng_t *r, double x0, double x1, double y0, double y1, double tz,
+                         int *id)
+{
+    int nref = rng_int(r, 0, 3);
+    for (int i = 0; i < nref; i++) {
+        for (int tries = 0; tries < 30; tries++) {
+            double x = rng_uniform(r, x0, x1), y = rng_uniform(r, y0, y1);
+            if (overlaps(s, x, y, 0.03))
+                continue;
+            place_reference(s, r, x, y, tz, (*id)++);
+            break;
+        }
+    }
+    int ndis = rng_int(r, 0, 3);
+    for (int i = 0; i < ndis; i++) {
+        for (int tries = 0; tries < 30; tries++) {
+            double x = rng_uniform(r, x0 - 0.05, x1 + 0.05), y = rng_uniform(r, y0 - 0.05, y1 + 0.05);
+            if (overlaps(s, x, y, 0.06))
+                continue;
+            place_distractor(s, r, x, y, tz);
+            break;
+        }
+    }
+}
+
 int dataset_scene_random(const duet_config_t *cfg, uint64_t seed, dataset_scene_t *s)
 {
     if (!cfg || !s)
@@ -309,82 +398,13 @@ int dataset_scene_random(const duet_config_t *cfg, uint64_t seed, dataset_scene_
     rng_t r = {seed * 0x2545F4914F6CDD1DULL + 12345};
     render_camera_from_config(cfg, &s->cam);
     double tz = cfg->cell.table_z;
-
-    /* Light. */
-    s->light = render_light_default();
-    double el = rng_uniform(&r, 0.9, 1.5), az = rng_uniform(&r, -DS_PI, DS_PI);
-    s->light.to_light_world = v3(cos(el) * cos(az), cos(el) * sin(az), sin(el));
-    s->light.ambient = rng_uniform(&r, 0.25, 0.5);
-    s->light.diffuse = rng_uniform(&r, 0.45, 0.8);
-    s->light.noise = rng_uniform(&r, 0.0, 0.04);
-    s->light.noise_seed = (uint32_t)rng_next(&r);
-
-    /* Table: wood most of the time, else a plain speckled top. */
-    render_prim_t *t = add_prim(s);
-    t->kind = RENDER_BOX;
-    t->dim[0] = 2.0; t->dim[1] = 1.6; t->dim[2] = 0.04;
-    m3_t trot = m3_rotz(rng_int(&r, 0, 3) == 0 ? rng_uniform(&r, -DS_PI, DS_PI) : rng_uniform(&r, -0.15, 0.15));
-    t->world_from_obj = tf_make(trot, v3(0.38, 0.2, tz - 0.02));
-    if (rng_int(&r, 0, 5) > 0) {
-        double h = rng_uniform(&r, 0.0, 1.0);
-        set_rgb(t->rgb, 150 + 80 * h, 100 + 60 * h, 55 + 45 * h);
-        double d = rng_uniform(&r, 0.5, 0.8);
-        set_rgb(t->rgb2, t->rgb[0] * d, t->rgb[1] * d * 0.95, t->rgb[2] * d * 0.9);
-        t->texture = RENDER_TEX_WOOD;
-        t->tex_scale = rng_uniform(&r, 0.006, 0.03);
-    } else {
-        double g = rng_uniform(&r, 60, 230);
-        set_rgb(t->rgb, g, g * rng_uniform(&r, 0.9, 1.05), g * rng_uniform(&r, 0.85, 1.05));
-        set_rgb(t->rgb2, t->rgb[0] * 0.8, t->rgb[1] * 0.8, t->rgb[2] * 0.8);
-        t->texture = RENDER_TEX_NOISE;
-    }
-    t->tex_seed = (uint32_t)rng_next(&r);
-
+    scene_light(s, &r);
+    scene_table(s, &r, tz);
     double x0, x1, y0, y1;
     dataset_region(cfg, &x0, &x1, &y0, &y1);
-
-    /* Parts, sometimes clustered (near-goal conflicts put parts close together). */
-    int nparts = rng_int(&r, 3, 16);
-    int cluster = rng_int(&r, 0, 2) == 0;
-    double ccx = rng_uniform(&r, x0 + 0.08, x1 - 0.08), ccy = rng_uniform(&r, y0 + 0.08, y1 - 0.08);
     int id = 1;
-    for (int i = 0; i < nparts && s->nobj < DATASET_MAX_OBJECTS - 8; i++) {
-        int cls = rng_int(&r, 0, 1) ? DATASET_NUT : DATASET_BOLT;
-        for (int tries = 0; tries < 30; tries++) {
-            double x, y;
-            if (cluster && i < 6) {
-                x = ccx + rng_uniform(&r, -0.05, 0.05);
-                y = ccy + rng_uniform(&r, -0.05, 0.05);
-            } else {
-                x = rng_uniform(&r, x0, x1);
-                y = rng_uniform(&r, y0, y1);
-            }
-            if (overlaps(s, x, y, cls == DATASET_BOLT ? 0.03 : 0.012))
-                continue;
-            place_part(s, &r, cls, x, y, tz, id++);
-            break;
-        }
-    }
-    int nref = rng_int(&r, 0, 3);
-    for (int i = 0; i < nref; i++) {
-        for (int tries = 0; tries < 30; tries++) {
-            double x = rng_uniform(&r, x0, x1), y = rng_uniform(&r, y0, y1);
-            if (overlaps(s, x, y, 0.03))
-                continue;
-            place_reference(s, &r, x, y, tz, id++);
-            break;
-        }
-    }
-    int ndis = rng_int(&r, 0, 3);
-    for (int i = 0; i < ndis; i++) {
-        for (int tries = 0; tries < 30; tries++) {
-            double x = rng_uniform(&r, x0 - 0.05, x1 + 0.05), y = rng_uniform(&r, y0 - 0.05, y1 + 0.05);
-            if (overlaps(s, x, y, 0.06))
-                continue;
-            place_distractor(s, &r, x, y, tz);
-            break;
-        }
-    }
+    scene_parts(s, &r, x0, x1, y0, y1, tz, &id);
+    scene_others(s, &r, x0, x1, y0, y1, tz, &id);
     s->first_occluder = s->nprims;
     if (rng_int(&r, 0, 2) == 0)
         place_arm(s, &r, cfg, rng_uniform(&r, x0, x1), rng_uniform(&r, y0, y1));
@@ -420,6 +440,68 @@ static void proj(const dataset_scene_t *s, v3_t p, double *u, double *v)
     }
 }
 
+/* Pixels of each object in view (cnt_vis) and in the view without occluders (cnt_free). */
+static void count_pixels(const dataset_scene_t *s, const uint16_t *id, const uint16_t *id_free, int *cnt_vis,
+                         int *cnt_free)
+{
+    int W = s->cam.width, H = s->cam.height;
+    int id_to_obj[256];
+    for (int k = 0; k < 256; k++)
+        id_to_obj[k] = -1;
+    for (int i = 0; i < s->nobj; i++)
+        if (s->obj[i].id > 0 && s->obj[i].id < 256)
+            id_to_obj[s->obj[i].id] = i;
+    memset(cnt_vis, 0, (DATASET_MAX_OBJECTS + 1) * sizeof *cnt_vis);
+    memset(cnt_free, 0, (DATASET_MAX_OBJECTS + 1) * sizeof *cnt_free);
+    for (int k = 0; k < W * H; k++) {
+        if (id[k] > 0 && id[k] < 256 && id_to_obj[id[k]] >= 0)
+            cnt_vis[id_to_obj[id[k]]]++;
+        if (id_free[k] > 0 && id_free[k] < 256 && id_to_obj[id_free[k]] >= 0)
+            cnt_free[id_to_obj[id_free[k]]]++;
+    }
+}
+
+/* A bolt's or reference's label: a rectangle along the projected long axis, spanning
+ * the projected corners of the object's bounding box, symmetric about the projected
+ * centre (cu, cv). */
+static void long_box(const dataset_scene_t *s, const dataset_object_t *o, double cu, double cv, double *half_w,
+                     double *half_h, double *ang)
+{
+    v3_t ax = m3_col(o->world_from_obj.R, 0);
+    if (o->cls == DATASET_REFERENCE && o->half_extent[0] == o->half_extent[1])
+        ax = v3(cos(o->yaw), sin(o->yaw), 0);
+    if (o->cls == DATASET_REFERENCE && s->prims[o->prim_first].kind == RENDER_CYLINDER &&
+        o->half_extent[0] != o->half_extent[1])
+        ax = m3_col(o->world_from_obj.R, 2);  /* pin: its cylinder axis */
+    v3_t up = v3(0, 0, 1);
+    v3_t side = v3_unit_or(v3_cross(up, ax), v3(0, 1, 0));
+    v3_t axh = v3_unit_or(v3_cross(side, up), v3(1, 0, 0));
+    double ua, va, ub, vb;
+    proj(s, v3_axpy(-o->half_extent[0], axh, o->center), &ua, &va);
+    proj(s, v3_axpy(o->half_extent[0], axh, o->center), &ub, &vb);
+    *ang = atan2(vb - va, ub - ua);
+    double ca = cos(*ang), sa = sin(*ang);
+    double lo0 = 1e9, hi0 = -1e9, lo1 = 1e9, hi1 = -1e9;
+    for (int a = -1; a <= 1; a += 2)
+        for (int b = -1; b <= 1; b += 2)
+            for (int c = -1; c <= 1; c += 2) {
+                v3_t p = o->center;
+                p = v3_axpy(a * o->half_extent[0], axh, p);
+                p = v3_axpy(b * o->half_extent[1], side, p);
+                p = v3_axpy(c * o->half_extent[2], up, p);
+                double pu, pv;
+                proj(s, p, &pu, &pv);
+                double e0 = (pu - cu) * ca + (pv - cv) * sa;
+                double e1 = -(pu - cu) * sa + (pv - cv) * ca;
+                if (e0 < lo0) lo0 = e0;
+                if (e0 > hi0) hi0 = e0;
+                if (e1 < lo1) lo1 = e1;
+                if (e1 > hi1) hi1 = e1;
+            }
+    *half_w = fmax(-lo0, hi0);
+    *half_h = fmax(-lo1, hi1);
+}
+
 int dataset_labels(const dataset_scene_t *s, const uint16_t *id, const uint16_t *id_free,
                    dataset_label_t *out, int max)
 {
@@ -427,20 +509,7 @@ int dataset_labels(const dataset_scene_t *s, const uint16_t *id, const uint16_t 
         return 0;
     int W = s->cam.width, H = s->cam.height;
     int cnt_vis[DATASET_MAX_OBJECTS + 1], cnt_free[DATASET_MAX_OBJECTS + 1];
-    int id_to_obj[256];
-    for (int k = 0; k < 256; k++)
-        id_to_obj[k] = -1;
-    for (int i = 0; i < s->nobj; i++)
-        if (s->obj[i].id > 0 && s->obj[i].id < 256)
-            id_to_obj[s->obj[i].id] = i;
-    memset(cnt_vis, 0, sizeof cnt_vis);
-    memset(cnt_free, 0, sizeof cnt_free);
-    for (int k = 0; k < W * H; k++) {
-        if (id[k] > 0 && id[k] < 256 && id_to_obj[id[k]] >= 0)
-            cnt_vis[id_to_obj[id[k]]]++;
-        if (id_free[k] > 0 && id_free[k] < 256 && id_to_obj[id_free[k]] >= 0)
-            cnt_free[id_to_obj[id_free[k]]]++;
-    }
+    count_pixels(s, id, id_free, cnt_vis, cnt_free);
     int n = 0;
     for (int i = 0; i < s->nobj && n < max; i++) {
         const dataset_object_t *o = &s->obj[i];
@@ -466,45 +535,7 @@ int dataset_labels(const dataset_scene_t *s, const uint16_t *id, const uint16_t 
             half_w = half_h = s->cam.fx * o->half_extent[0] / z;
             ang = 0.0;
         } else {
-            /* Rectangle along the projected long axis, spanning the projected corners
-             * of the object's bounding box. */
-            v3_t ax = m3_col(o->world_from_obj.R, 0);
-            if (o->cls == DATASET_REFERENCE && o->half_extent[0] == o->half_extent[1])
-                ax = v3(cos(o->yaw), sin(o->yaw), 0);
-            if (o->cls == DATASET_REFERENCE && s->prims[o->prim_first].kind == RENDER_CYLINDER &&
-                o->half_extent[0] != o->half_extent[1])
-                ax = m3_col(o->world_from_obj.R, 2);  /* pin: its cylinder axis */
-            v3_t up = v3(0, 0, 1);
-            v3_t side = v3_unit_or(v3_cross(up, ax), v3(0, 1, 0));
-            v3_t axh = v3_unit_or(v3_cross(side, up), v3(1, 0, 0));
-            double ua, va, ub, vb;
-            proj(s, v3_axpy(-o->half_extent[0], axh, o->center), &ua, &va);
-            proj(s, v3_axpy(o->half_extent[0], axh, o->center), &ub, &vb);
-            ang = atan2(vb - va, ub - ua);
-            double ca = cos(ang), sa = sin(ang);
-            double lo0 = 1e9, hi0 = -1e9, lo1 = 1e9, hi1 = -1e9;
-            for (int a = -1; a <= 1; a += 2)
-                for (int b = -1; b <= 1; b += 2)
-                    for (int c = -1; c <= 1; c += 2) {
-                        v3_t p = o->center;
-                        p = v3_axpy(a * o->half_extent[0], axh, p);
-                        p = v3_axpy(b * o->half_extent[1], side, p);
-                        p = v3_axpy(c * o->half_extent[2], up, p);
-                        double pu, pv;
-                        proj(s, p, &pu, &pv);
-                        double e0 = (pu - cu) * ca + (pv - cv) * sa;
-                        double e1 = -(pu - cu) * sa + (pv - cv) * ca;
-                        if (e0 < lo0) lo0 = e0;
-                        if (e0 > hi0) hi0 = e0;
-                        if (e1 < lo1) lo1 = e1;
-                        if (e1 > hi1) hi1 = e1;
-                    }
-            /* Symmetric about the projected centre (the label's centre is the centre). */
-            half_w = fmax(-lo0, hi0);
-            half_h = fmax(-lo1, hi1);
-            /* The visible extent of the side silhouette is slightly smaller than the
-             * box's projected corners; use the mean of top and full extents. */
-            (void)0;
+            long_box(s, o, cu, cv, &half_w, &half_h, &ang);
         }
         double ca = cos(ang), sa = sin(ang);
         const double sg[4][2] = {{-1, -1}, {1, -1}, {1, 1}, {-1, 1}};
@@ -589,12 +620,9 @@ static int mkdir_p(const char *path)
     return 0;
 }
 
-int dataset_export(const duet_config_t *cfg, int n, const char *dir, uint64_t seed)
+/* DIR and its sub-folders, classes.txt and camera.txt (intrinsics, world_from_camera). */
+static int export_layout(const duet_config_t *cfg, const char *dir)
 {
-    if (!cfg || !dir || n < 0) {
-        log_error("dataset: bad arguments");
-        return -1;
-    }
     char path[1024];
     const char *sub[5] = {"images", "depth", "labels", "truth", "difficult"};
     if (mkdir_p(dir)) {
@@ -608,22 +636,11 @@ int dataset_export(const duet_config_t *cfg, int n, const char *dir, uint64_t se
             return -1;
         }
     }
-    dataset_scene_t *s = malloc(sizeof *s);
-    int W = cfg->camera.width, H = cfg->camera.height;
-    size_t npx = (size_t)W * (size_t)H;
-    uint8_t *rgb = malloc(npx * 3);
-    uint16_t *depth = malloc(npx * 2), *id = malloc(npx * 2), *id_free = malloc(npx * 2);
-    float *zbuf = malloc(npx * sizeof(float));
-    int rc = -1;
-    if (!s || !rgb || !depth || !id || !id_free || !zbuf) {
-        log_error("dataset: out of memory");
-        goto done;
-    }
     snprintf(path, sizeof path, "%s/classes.txt", dir);
     FILE *f = fopen(path, "w");
     if (!f) {
         log_error("dataset: cannot write %s: %s", path, strerror(errno));
-        goto done;
+        return -1;
     }
     fprintf(f, "bolt\nnut\nreference\n");
     fclose(f);
@@ -631,97 +648,145 @@ int dataset_export(const duet_config_t *cfg, int n, const char *dir, uint64_t se
     f = fopen(path, "w");
     if (!f) {
         log_error("dataset: cannot write %s: %s", path, strerror(errno));
-        goto done;
+        return -1;
     }
-    {
-        render_camera_t cam;
-        render_camera_from_config(cfg, &cam);
-        double m[16];
-        tf_to_m44(cam.world_from_camera, m);
-        fprintf(f, "%d %d %.6f %.6f %.6f %.6f %.6g\n", W, H, cam.fx, cam.fy, cam.cx, cam.cy, cam.depth_scale);
-        for (int k = 0; k < 16; k++)
-            fprintf(f, "%.9g%c", m[k], k % 4 == 3 ? '\n' : ' ');
-    }
+    render_camera_t cam;
+    render_camera_from_config(cfg, &cam);
+    double m[16];
+    tf_to_m44(cam.world_from_camera, m);
+    fprintf(f, "%d %d %.6f %.6f %.6f %.6f %.6g\n", cfg->camera.width, cfg->camera.height, cam.fx, cam.fy, cam.cx,
+            cam.cy, cam.depth_scale);
+    for (int k = 0; k < 16; k++)
+        fprintf(f, "%.9g%c", m[k], k % 4 == 3 ? '\n' : ' ');
     fclose(f);
+    return 0;
+}
 
-    for (int i = 0; i < n; i++) {
-        uint64_t sd = seed + (uint64_t)i;
-        dataset_scene_random(cfg, sd, s);
-        if (dataset_render(s, rgb, depth, id, id_free, zbuf)) {
-            log_error("dataset: render failed for scene %d", i);
-            goto done;
-        }
-        dataset_label_t labels[DATASET_MAX_OBJECTS];
-        int nl = dataset_labels(s, id, id_free, labels, DATASET_MAX_OBJECTS);
-        snprintf(path, sizeof path, "%s/images/%06d.png", dir, i);
-        if (dataset_write_png_rgb(path, rgb, W, H)) {
-            log_error("dataset: cannot write %s", path);
-            goto done;
-        }
-        snprintf(path, sizeof path, "%s/depth/%06d.png", dir, i);
-        if (dataset_write_png_gray16(path, depth, W, H)) {
-            log_error("dataset: cannot write %s", path);
-            goto done;
-        }
-        snprintf(path, sizeof path, "%s/labels/%06d.txt", dir, i);
-        FILE *fl = fopen(path, "w");
-        snprintf(path, sizeof path, "%s/truth/%06d.txt", dir, i);
-        FILE *ft = fopen(path, "w");
-        if (!fl || !ft) {
-            if (fl) fclose(fl);
-            if (ft) fclose(ft);
-            log_error("dataset: cannot write labels of scene %d in %s", i, dir);
-            goto done;
-        }
-        fprintf(ft, "# cls metric u v x y z yaw size visible\n");
-        for (int k = 0; k < nl; k++) {
-            const dataset_label_t *L = &labels[k];
-            const dataset_object_t *o = &s->obj[L->obj];
-            fprintf(fl, "%d", L->cls);
-            for (int c = 0; c < 4; c++) {
-                double u = L->corners[c][0] / W, v = L->corners[c][1] / H;
-                u = u < 0 ? 0 : u > 1 ? 1 : u;
-                v = v < 0 ? 0 : v > 1 ? 1 : v;
-                fprintf(fl, " %.6f %.6f", u, v);
-            }
-            fprintf(fl, "\n");
-            fprintf(ft, "%d %d %.3f %.3f %.6f %.6f %.6f %.6f %.6f %.3f\n", L->cls, o->metric, L->u, L->v,
-                    o->center.x, o->center.y, o->center.z, o->yaw, o->size, L->visible);
-        }
-        /* Parts in view but left unlabelled (under 45% visible, or cut by the frame's
-         * border): "difficult", as PASCAL VOC calls them. An evaluation ignores a
-         * detection on one instead of counting it as a false positive. */
-        snprintf(path, sizeof path, "%s/difficult/%06d.txt", dir, i);
-        FILE *fd = fopen(path, "w");
-        if (fd) {
-            fprintf(fd, "# cls u v radius_px (parts in view without a label)\n");
-            for (int j = 0; j < s->nobj; j++) {
-                int labelled = 0;
-                for (int k = 0; k < nl && !labelled; k++)
-                    labelled = labels[k].obj == j;
-                double u, v, z;
-                const dataset_object_t *o = &s->obj[j];
-                if (labelled || !render_project(&s->cam, o->center, &u, &v, &z) || z <= 0)
-                    continue;
-                double r = s->cam.fx * fmax(o->half_extent[0], fmax(o->half_extent[1], o->half_extent[2])) / z;
-                if (u > -r && v > -r && u < W + r && v < H + r)
-                    fprintf(fd, "%d %.2f %.2f %.2f\n", o->cls, u, v, r);
-            }
-            fclose(fd);
-        }
-        int e1 = fclose(fl), e2 = fclose(ft);
-        if (e1 || e2) {
-            log_error("dataset: cannot write labels of scene %d in %s", i, dir);
-            goto done;
-        }
+/* Parts in view but left unlabelled (under 45% visible, or cut by the frame's border):
+ * "difficult", as PASCAL VOC calls them. An evaluation ignores a detection on one
+ * instead of counting it as a false positive. */
+static void write_difficult(const char *path, const dataset_scene_t *s, const dataset_label_t *labels, int nl)
+{
+    int W = s->cam.width, H = s->cam.height;
+    FILE *fd = fopen(path, "w");
+    if (!fd)
+        return;
+    fprintf(fd, "# cls u v radius_px (parts in view without a label)\n");
+    for (int j = 0; j < s->nobj; j++) {
+        int labelled = 0;
+        for (int k = 0; k < nl && !labelled; k++)
+            labelled = labels[k].obj == j;
+        double u, v, z;
+        const dataset_object_t *o = &s->obj[j];
+        if (labelled || !render_project(&s->cam, o->center, &u, &v, &z) || z <= 0)
+            continue;
+        double r = s->cam.fx * fmax(o->half_extent[0], fmax(o->half_extent[1], o->half_extent[2])) / z;
+        if (u > -r && v > -r && u < W + r && v < H + r)
+            fprintf(fd, "%d %.2f %.2f %.2f\n", o->cls, u, v, r);
     }
-    rc = 0;
-done:
-    free(s);
-    free(rgb);
-    free(depth);
-    free(id);
-    free(id_free);
-    free(zbuf);
+    fclose(fd);
+}
+
+/* Scene i's labels (YOLO OBB, normalised corners), truth and difficult parts. */
+static int write_labels(const char *dir, int i, const dataset_scene_t *s, const dataset_label_t *labels, int nl)
+{
+    int W = s->cam.width, H = s->cam.height;
+    char path[1024];
+    snprintf(path, sizeof path, "%s/labels/%06d.txt", dir, i);
+    FILE *fl = fopen(path, "w");
+    snprintf(path, sizeof path, "%s/truth/%06d.txt", dir, i);
+    FILE *ft = fopen(path, "w");
+    if (!fl || !ft) {
+        if (fl) fclose(fl);
+        if (ft) fclose(ft);
+        log_error("dataset: cannot write labels of scene %d in %s", i, dir);
+        return -1;
+    }
+    fprintf(ft, "# cls metric u v x y z yaw size visible\n");
+    for (int k = 0; k < nl; k++) {
+        const dataset_label_t *L = &labels[k];
+        const dataset_object_t *o = &s->obj[L->obj];
+        fprintf(fl, "%d", L->cls);
+        for (int c = 0; c < 4; c++) {
+            double u = L->corners[c][0] / W, v = L->corners[c][1] / H;
+            u = u < 0 ? 0 : u > 1 ? 1 : u;
+            v = v < 0 ? 0 : v > 1 ? 1 : v;
+            fprintf(fl, " %.6f %.6f", u, v);
+        }
+        fprintf(fl, "\n");
+        fprintf(ft, "%d %d %.3f %.3f %.6f %.6f %.6f %.6f %.6f %.3f\n", L->cls, o->metric, L->u, L->v,
+                o->center.x, o->center.y, o->center.z, o->yaw, o->size, L->visible);
+    }
+    snprintf(path, sizeof path, "%s/difficult/%06d.txt", dir, i);
+    write_difficult(path, s, labels, nl);
+    int e1 = fclose(fl), e2 = fclose(ft);
+    if (e1 || e2) {
+        log_error("dataset: cannot write labels of scene %d in %s", i, dir);
+        return -1;
+    }
+    return 0;
+}
+
+/* The frame buffers of one scene. */
+typedef struct {
+    dataset_scene_t *s;
+    uint8_t *rgb;
+    uint16_t *depth, *id, *id_free;
+    float *zbuf;
+} export_bufs_t;
+
+/* Scene i (seed sd): rendered, labelled, written. */
+static int export_scene(const duet_config_t *cfg, const char *dir, int i, uint64_t sd, export_bufs_t *b)
+{
+    int W = cfg->camera.width, H = cfg->camera.height;
+    char path[1024];
+    dataset_scene_random(cfg, sd, b->s);
+    if (dataset_render(b->s, b->rgb, b->depth, b->id, b->id_free, b->zbuf)) {
+        log_error("dataset: render failed for scene %d", i);
+        return -1;
+    }
+    dataset_label_t labels[DATASET_MAX_OBJECTS];
+    int nl = dataset_labels(b->s, b->id, b->id_free, labels, DATASET_MAX_OBJECTS);
+    snprintf(path, sizeof path, "%s/images/%06d.png", dir, i);
+    if (dataset_write_png_rgb(path, b->rgb, W, H)) {
+        log_error("dataset: cannot write %s", path);
+        return -1;
+    }
+    snprintf(path, sizeof path, "%s/depth/%06d.png", dir, i);
+    if (dataset_write_png_gray16(path, b->depth, W, H)) {
+        log_error("dataset: cannot write %s", path);
+        return -1;
+    }
+    return write_labels(dir, i, b->s, labels, nl);
+}
+
+int dataset_export(const duet_config_t *cfg, int n, const char *dir, uint64_t seed)
+{
+    if (!cfg || !dir || n < 0) {
+        log_error("dataset: bad arguments");
+        return -1;
+    }
+    size_t npx = (size_t)cfg->camera.width * (size_t)cfg->camera.height;
+    export_bufs_t b;
+    b.s = malloc(sizeof *b.s);
+    b.rgb = malloc(npx * 3);
+    b.depth = malloc(npx * 2);
+    b.id = malloc(npx * 2);
+    b.id_free = malloc(npx * 2);
+    b.zbuf = malloc(npx * sizeof(float));
+    int rc = -1;
+    if (!b.s || !b.rgb || !b.depth || !b.id || !b.id_free || !b.zbuf)
+        log_error("dataset: out of memory");
+    else if (export_layout(cfg, dir) == 0) {
+        rc = 0;
+        for (int i = 0; i < n && rc == 0; i++)
+            rc = export_scene(cfg, dir, i, seed + (uint64_t)i, &b);
+    }
+    free(b.s);
+    free(b.rgb);
+    free(b.depth);
+    free(b.id);
+    free(b.id_free);
+    free(b.zbuf);
     return rc;
 }
