@@ -431,9 +431,122 @@ static int raw_integer(const char *file, int line, const char *path, long long *
     return found;
 }
 
+/* The value of setting s (file sf, line) for key k into base, checked against the
+ * schema; range is k's range as text, for the messages. 0, or -1 with err. */
+typedef struct {
+    const config_setting_t *s;
+    const cfg_key_t *k;
+    char *base;
+    const char *sf, *file, *range;
+    int line;
+} key_site_t;
+
+static int load_int(const key_site_t *q, char *err, int len)
+{
+    const cfg_key_t *k = q->k;
+    int t = config_setting_type(q->s);
+    if (t != CONFIG_TYPE_INT && t != CONFIG_TYPE_INT64) {
+        put_err(err, len, q->sf, q->line, "%s: wrong type (expected %s)", k->path, q->range);
+        return -1;
+    }
+    double v = setting_number(q->s);
+    long long raw;
+    if (raw_integer(q->sf, q->line, k->path, &raw) == 0 && (double)raw != v) {
+        /* libconfig keeps the low 32 bits of an integer without an L suffix. */
+        put_err(err, len, q->sf, q->line, "%s: %lld is out of range (expected %s)", k->path, raw, q->range);
+        return -1;
+    }
+    if (v < k->min || v > k->max) {
+        put_err(err, len, q->sf, q->line, "%s: %g is out of range (expected %s)", k->path, v, q->range);
+        return -1;
+    }
+    *(int *)q->base = (int)v;
+    return 0;
+}
+
+static int load_double(const key_site_t *q, char *err, int len)
+{
+    const cfg_key_t *k = q->k;
+    if (!setting_is_number(q->s)) {
+        put_err(err, len, q->sf, q->line, "%s: wrong type (expected %s)", k->path, q->range);
+        return -1;
+    }
+    double v = setting_number(q->s);
+    if (!isfinite(v) || v < k->min || v > k->max) {
+        put_err(err, len, q->sf, q->line, "%s: %g is out of range (expected %s)", k->path, v, q->range);
+        return -1;
+    }
+    *(double *)q->base = v;
+    return 0;
+}
+
+static int load_text(const key_site_t *q, char *err, int len)
+{
+    const cfg_key_t *k = q->k;
+    const char *v = config_setting_get_string(q->s);
+    if (k->type == CFG_ENUM) {
+        int idx = v ? enum_index(k->choices, v) : -1;
+        if (idx < 0) {
+            put_err(err, len, q->sf, q->line, "%s: %s%s%s is not allowed (expected one of \"%s\")", k->path,
+                    v ? "\"" : "", v ? v : "a non-string", v ? "\"" : "", k->choices);
+            return -1;
+        }
+        *(int *)q->base = idx;
+        return 0;
+    }
+    if (!v) {
+        put_err(err, len, q->sf, q->line, "%s: wrong type (expected a quoted string)", k->path);
+        return -1;
+    }
+    if (strlen(v) >= k->size || (k->min > 0 && v[0] == '\0')) {
+        put_err(err, len, q->sf, q->line, "%s: string must be 1 .. %zu characters", k->path, k->size - 1);
+        return -1;
+    }
+    snprintf(q->base, k->size, "%s", v);
+    return 0;
+}
+
+static int load_vec3(const key_site_t *q, char *err, int len)
+{
+    const cfg_key_t *k = q->k;
+    double a[3];
+    if (read_numbers(q->s, k, a, 3, q->file, err, len))
+        return -1;
+    for (int i = 0; i < 3; i++)
+        if (a[i] < k->min || a[i] > k->max) {
+            put_err(err, len, q->sf, q->line, "%s[%d]: %g is out of range (expected %s)", k->path, i, a[i],
+                    q->range);
+            return -1;
+        }
+    *(v3_t *)q->base = v3(a[0], a[1], a[2]);
+    return 0;
+}
+
+static int load_pose(const key_site_t *q, char *err, int len)
+{
+    const cfg_key_t *k = q->k;
+    double a[6];
+    if (read_numbers(q->s, k, a, 6, q->file, err, len))
+        return -1;
+    for (int i = 0; i < 3; i++)
+        if (a[i] < k->min || a[i] > k->max) {
+            put_err(err, len, q->sf, q->line, "%s[%d]: %g m is out of range (expected %g .. %g m)", k->path, i,
+                    a[i], k->min, k->max);
+            return -1;
+        }
+    for (int i = 3; i < 6; i++)
+        if (a[i] < -360.0 || a[i] > 360.0) {
+            put_err(err, len, q->sf, q->line, "%s[%d]: %g deg is out of range (expected -360 .. 360 deg)",
+                    k->path, i, a[i]);
+            return -1;
+        }
+    const double d2r = M3D_PI / 180.0;
+    *(tf_t *)q->base = tf_from_xyz_euler(v3(a[0], a[1], a[2]), v3(a[3] * d2r, a[4] * d2r, a[5] * d2r));
+    return 0;
+}
+
 static int load_key(config_t *c, const cfg_key_t *k, duet_config_t *cfg, const char *file, char *err, int len)
 {
-    char *base = (char *)cfg + k->offset;
     char range[160];
     range_text(k, range, sizeof range);
     config_setting_t *s = config_lookup(c, k->path);
@@ -447,105 +560,27 @@ static int load_key(config_t *c, const cfg_key_t *k, duet_config_t *cfg, const c
                 "missing key %s (expected %s)", k->path, range);
         return -1;
     }
-    const char *sf = src_file(s, file);
-    int line = config_setting_source_line(s);
+    const key_site_t q = { s, k, (char *)cfg + k->offset, src_file(s, file), file, range,
+                           config_setting_source_line(s) };
     switch (k->type) {
-    case CFG_INT: {
-        int t = config_setting_type(s);
-        if (t != CONFIG_TYPE_INT && t != CONFIG_TYPE_INT64) {
-            put_err(err, len, sf, line, "%s: wrong type (expected %s)", k->path, range);
-            return -1;
-        }
-        double v = setting_number(s);
-        long long raw;
-        if (raw_integer(sf, line, k->path, &raw) == 0 && (double)raw != v) {
-            /* libconfig keeps the low 32 bits of an integer without an L suffix. */
-            put_err(err, len, sf, line, "%s: %lld is out of range (expected %s)", k->path, raw, range);
-            return -1;
-        }
-        if (v < k->min || v > k->max) {
-            put_err(err, len, sf, line, "%s: %g is out of range (expected %s)", k->path, v, range);
-            return -1;
-        }
-        *(int *)base = (int)v;
-        return 0;
-    }
-    case CFG_DOUBLE: {
-        if (!setting_is_number(s)) {
-            put_err(err, len, sf, line, "%s: wrong type (expected %s)", k->path, range);
-            return -1;
-        }
-        double v = setting_number(s);
-        if (!isfinite(v) || v < k->min || v > k->max) {
-            put_err(err, len, sf, line, "%s: %g is out of range (expected %s)", k->path, v, range);
-            return -1;
-        }
-        *(double *)base = v;
-        return 0;
-    }
+    case CFG_INT:
+        return load_int(&q, err, len);
+    case CFG_DOUBLE:
+        return load_double(&q, err, len);
     case CFG_BOOL:
         if (config_setting_type(s) != CONFIG_TYPE_BOOL) {
-            put_err(err, len, sf, line, "%s: wrong type (expected true or false)", k->path);
+            put_err(err, len, q.sf, q.line, "%s: wrong type (expected true or false)", k->path);
             return -1;
         }
-        *(int *)base = config_setting_get_bool(s);
+        *(int *)q.base = config_setting_get_bool(s);
         return 0;
-    case CFG_STRING: {
-        const char *v = config_setting_get_string(s);
-        if (!v) {
-            put_err(err, len, sf, line, "%s: wrong type (expected a quoted string)", k->path);
-            return -1;
-        }
-        if (strlen(v) >= k->size || (k->min > 0 && v[0] == '\0')) {
-            put_err(err, len, sf, line, "%s: string must be 1 .. %zu characters", k->path, k->size - 1);
-            return -1;
-        }
-        snprintf(base, k->size, "%s", v);
-        return 0;
-    }
-    case CFG_ENUM: {
-        const char *v = config_setting_get_string(s);
-        int idx = v ? enum_index(k->choices, v) : -1;
-        if (idx < 0) {
-            put_err(err, len, sf, line, "%s: %s%s%s is not allowed (expected one of \"%s\")", k->path,
-                    v ? "\"" : "", v ? v : "a non-string", v ? "\"" : "", k->choices);
-            return -1;
-        }
-        *(int *)base = idx;
-        return 0;
-    }
-    case CFG_VEC3: {
-        double a[3];
-        if (read_numbers(s, k, a, 3, file, err, len))
-            return -1;
-        for (int i = 0; i < 3; i++)
-            if (a[i] < k->min || a[i] > k->max) {
-                put_err(err, len, sf, line, "%s[%d]: %g is out of range (expected %s)", k->path, i, a[i], range);
-                return -1;
-            }
-        *(v3_t *)base = v3(a[0], a[1], a[2]);
-        return 0;
-    }
-    case CFG_POSE: {
-        double a[6];
-        if (read_numbers(s, k, a, 6, file, err, len))
-            return -1;
-        for (int i = 0; i < 3; i++)
-            if (a[i] < k->min || a[i] > k->max) {
-                put_err(err, len, sf, line, "%s[%d]: %g m is out of range (expected %g .. %g m)", k->path, i,
-                        a[i], k->min, k->max);
-                return -1;
-            }
-        for (int i = 3; i < 6; i++)
-            if (a[i] < -360.0 || a[i] > 360.0) {
-                put_err(err, len, sf, line, "%s[%d]: %g deg is out of range (expected -360 .. 360 deg)",
-                        k->path, i, a[i]);
-                return -1;
-            }
-        const double d2r = M3D_PI / 180.0;
-        *(tf_t *)base = tf_from_xyz_euler(v3(a[0], a[1], a[2]), v3(a[3] * d2r, a[4] * d2r, a[5] * d2r));
-        return 0;
-    }
+    case CFG_STRING:
+    case CFG_ENUM:
+        return load_text(&q, err, len);
+    case CFG_VEC3:
+        return load_vec3(&q, err, len);
+    case CFG_POSE:
+        return load_pose(&q, err, len);
     }
     return -1;
 }
