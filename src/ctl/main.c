@@ -1,6 +1,6 @@
 /* duet-ctl: the operator's commands to duet-control, over LCM.
  *
- *   duet-ctl [--config PATH] [--timeout S] status|enable|pause|resume|stop|home|clear-faults
+ *   duet-ctl [--config PATH] [--timeout S] status|enable|pause|resume|stop|estop|home|clear-faults
  *   duet-ctl [--config PATH] speed PERCENT          (10 .. 100)
  *
  * A command goes out on OPERATOR (operator_cmd_t) stamped with the wall clock, a
@@ -17,18 +17,23 @@
 
 #include <lcm/lcm.h>
 
+#include "common/args.h"
 #include "common/auth.h"
 #include "common/bus.h"
 #include "common/clock.h"
 #include "common/config.h"
 #include "common/log.h"
+#include "duet_arm_action_t.h"
 #include "duet_heartbeat_t.h"
 #include "duet_operator_cmd_t.h"
 #include "duet_planner_status_t.h"
 
 #define RESEND_US 100000   /* a lost datagram costs at most this much */
 
-static const char *const k_cmds[] = { NULL, "enable", "pause", "resume", "stop", "home", "clear-faults", "speed" };
+static const char *const k_cmds[] = { NULL, "enable", "pause", "resume", "stop", "home", "clear-faults", "speed",
+                                      "estop" };
+#define CMD_ESTOP 8   /* not a planner command: each arm's own emergency stop, then stop */
+#define ESTOP_SENDS 3 /* ARM_ACTION is one datagram: sent three times, 10 ms apart */
 static const char *const k_modes[] = { "disabled", "enabled", "paused", "stopped", "homing" };
 static const char *const k_verdicts[] = { "taken", "refused: too old (check the clocks)", "refused: a repeat",
                                           "refused: invalid", "refused: not now" };
@@ -113,17 +118,13 @@ static int wait_verdict(lcm_t *lcm, seen_t *s, const duet_operator_cmd_t *cmd, i
     return 0;
 }
 
-static int usage(int rc)
-{
-    fprintf(rc ? stderr : stdout,
-            "usage: duet-ctl [--config PATH] [--timeout S] status|enable|pause|resume|stop|home|clear-faults\n"
-            "       duet-ctl [--config PATH] [--timeout S] speed PERCENT   (10 .. 100)\n");
-    return rc;
-}
+static const char k_usage[] =
+    "usage: duet-ctl [--config PATH] [--timeout S] status|enable|pause|resume|stop|estop|home|clear-faults\n"
+    "       duet-ctl [--config PATH] [--timeout S] speed PERCENT   (10 .. 100)\n";
 
 static int command_of(const char *word)
 {
-    for (int i = 1; i <= 7; i++)
+    for (int i = 1; i <= CMD_ESTOP; i++)
         if (strcmp(word, k_cmds[i]) == 0)
             return i;
     return strcmp(word, "status") == 0 ? 0 : -1;
@@ -146,6 +147,23 @@ static int run(lcm_t *lcm, int cmd, double speed, double timeout_s)
         print_status(&seen);
         return 0;
     }
+    if (cmd == CMD_ESTOP) {
+        /* The arms first (each driver sends the arm's own ApplyEmergencyStop), sealed as the
+         * operator; then the planner's latched stop, so nothing resumes before enable. */
+        for (int k = 0; k < ESTOP_SENDS; k++) {
+            for (int a = 0; a < 2; a++) {
+                duet_arm_action_t act = { .utime = clock_wall_us(), .arm = (int8_t)a,
+                                          .action = DUET_ARM_ACTION_T_ESTOP };
+                uint8_t buf[128];
+                int n = duet_arm_action_t_encode(buf, 0, (int)sizeof buf, &act);
+                if (n > 0)
+                    bus_publish_sealed(lcm, bus_ch_arm_action(a), buf, n);
+            }
+            bus_handle_for(lcm, 10000);
+        }
+        printf("estop: sent to both drivers (clear it with 'duet-ctl clear-faults', then 'duet-ctl enable')\n");
+        cmd = 4; /* stop */
+    }
     char host[64] = "?", sender[128];
     gethostname(host, sizeof host - 1);
     snprintf(sender, sizeof sender, "duet-ctl@%s:%ld", host, (long)getpid());
@@ -164,29 +182,32 @@ static int run(lcm_t *lcm, int cmd, double speed, double timeout_s)
 
 int main(int argc, char **argv)
 {
-    const char *cfg_path = config_default_path();
+    const char *cfg_path = config_default_path(), *pos[2] = { NULL, NULL };
     double timeout_s = 1.5, speed = 0.0;
-    int i = 1;
-    for (; i < argc && argv[i][0] == '-'; i++) {
-        if (strcmp(argv[i], "--config") == 0 && i + 1 < argc)
-            cfg_path = argv[++i];
-        else if (strcmp(argv[i], "--timeout") == 0 && i + 1 < argc)
-            timeout_s = atof(argv[++i]);
-        else
-            return usage(strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0 ? 0 : 2);
-    }
-    int cmd = i < argc ? command_of(argv[i]) : -1;
-    if (cmd < 0 || !(timeout_s > 0.0 && timeout_s <= 60.0))
-        return usage(2);
+    int npos = 0, status;
+    const args_opt_t opts[] = {
+        { "--config", ARGS_STRING, &cfg_path, "PATH", "configuration file", 0, 0, NULL, NULL },
+        { "--timeout", ARGS_DOUBLE, &timeout_s, "S", "wait this long for duet-control's verdict (up to 60)", 0, 0,
+          NULL, NULL },
+        ARGS_END
+    };
+    const args_spec_t spec = { "duet-ctl", k_usage, opts, 2, pos, &npos, 1 };
+    if (args_parse(&spec, argc, argv, &status))
+        return status;
+    int cmd = npos > 0 ? command_of(pos[0]) : -1;
+    if (cmd < 0)
+        return args_error(&spec, npos ? "unknown command '%s'" : "no command given%s", npos ? pos[0] : "");
+    if (!(timeout_s > 0.0 && timeout_s <= 60.0))
+        return args_error(&spec, "--timeout %g is out of range (more than 0, up to 60 s)", timeout_s);
     if (cmd == 7) {
         char *end = NULL;
-        double pct = i + 1 < argc ? strtod(argv[i + 1], &end) : -1.0;
+        double pct = npos > 1 ? strtod(pos[1], &end) : -1.0;
         if (!end || *end || !(pct >= 10.0 && pct <= 100.0)) {
             fprintf(stderr, "duet-ctl: speed takes a percentage from 10 to 100 (e.g. 'duet-ctl speed 25')\n");
             return 2;
         }
         speed = pct / 100.0;
-    }
+    } /* other commands ignore a word after them, as before: 'duet-ctl stop now' stops */
     log_init("duet-ctl", LOG_WARN);
     static duet_config_t cfg;
     config_load_or_exit(cfg_path, &cfg);

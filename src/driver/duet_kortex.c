@@ -25,6 +25,7 @@
 #include <string.h>
 
 #include "common/auth.h"
+#include "common/args.h"
 #include "common/bus.h"
 #include "common/clock.h"
 #include "common/config.h"
@@ -211,12 +212,6 @@ static void on_action(const char *ch, const void *msg, void *user)
 }
 
 /* ---- Start-up ----------------------------------------------------------------------- */
-static int usage(void)
-{
-    fprintf(stderr, "usage: duet-kortex --arm left|right [--config PATH] [--credentials FILE]\n");
-    return 2;
-}
-
 static void set_rt_priority(int prio)
 {
     struct sched_param sp;
@@ -274,8 +269,13 @@ static int poll_timeout_ms(const shell_t *sh)
     return t > 100 ? 100 : t < 0 ? 0 : t;
 }
 
+/* s the arm may go on refusing the password before the driver gives up (exit 2): long
+ * enough that ARM_STATE and the heartbeat carry the FAULT out first. */
+#define AUTH_FAILED_EXIT_S 1.0
+
 static int run(shell_t *sh)
 {
+    double auth_failed_since = -1.0;
     while (!proc_should_stop()) {
         struct pollfd pfd[2];
         int n = 0, lcm_i = -1, k;
@@ -300,22 +300,45 @@ static int run(shell_t *sh)
         carry_out(sh, &out);
         bus_heartbeat_poll(&sh->hb);
         proc_watchdog();
+        /* A refused password is a configuration error, not a fault to wait out: after
+         * the FAULT has gone out for a while (ARM_STATE and heartbeat say why), exit 2,
+         * which systemd does not restart (RestartPreventExitStatus=2) nor the launcher. */
+        if (!kortex_client_auth_failed(sh->kc))
+            auth_failed_since = -1.0;
+        else if (auth_failed_since < 0.0)
+            auth_failed_since = now_s();
+        else if (now_s() - auth_failed_since >= AUTH_FAILED_EXIT_S) {
+            log_error("the arm refuses the login (INVALID_PASSWORD): fix the user:password in the credentials "
+                      "file (arms.credentials_file), then restart duet-kortex");
+            return 2;
+        }
     }
     return 0;
 }
 
-static int parse_args(int argc, char **argv, shell_t *sh, const char **cfg_path, const char **cred_path)
+/* The command line (common/args.h). Returns 1 with *status set when main should exit. */
+static int parse_args(int argc, char **argv, shell_t *sh, const char **cfg_path, const char **cred_path,
+                      int *status)
 {
     const char *arm_name = NULL;
-    int i;
-    for (i = 1; i < argc; i++) {
-        if (strcmp(argv[i], "--arm") == 0 && i + 1 < argc) arm_name = argv[++i];
-        else if (strcmp(argv[i], "--config") == 0 && i + 1 < argc) *cfg_path = argv[++i];
-        else if (strcmp(argv[i], "--credentials") == 0 && i + 1 < argc) *cred_path = argv[++i];
-        else return -1;
-    }
+    const args_opt_t opts[] = {
+        { "--arm", ARGS_CHOICE, &arm_name, "left|right", "which arm this driver drives", 0, 0, "left|right", NULL },
+        { "--config", ARGS_STRING, cfg_path, "PATH", "configuration file", 0, 0, NULL, NULL },
+        { "--credentials", ARGS_STRING, cred_path, "FILE", "the arm's credentials (overrides arms.credentials_file)",
+          0, 0, NULL, NULL },
+        ARGS_END
+    };
+    const args_spec_t spec = { "duet-kortex",
+                               "usage: duet-kortex --arm left|right [--config PATH] [--credentials FILE]\n", opts,
+                               0, NULL, NULL, 0 };
+    if (args_parse(&spec, argc, argv, status))
+        return 1;
     sh->arm = arm_name ? bus_arm_parse(arm_name) : -1;
-    return sh->arm < 0 ? -1 : 0;
+    if (sh->arm < 0) {
+        *status = args_error(&spec, "--arm left|right is required");
+        return 1;
+    }
+    return 0;
 }
 
 int main(int argc, char **argv)
@@ -328,7 +351,7 @@ int main(int argc, char **argv)
     bus_sub_t *sub[3];
     int rc, i;
 
-    if (parse_args(argc, argv, &sh, &cfg_path, &cred_path) < 0) return usage();
+    if (parse_args(argc, argv, &sh, &cfg_path, &cred_path, &rc)) return rc;
     snprintf(sh.name, sizeof sh.name, "duet-kortex-%s", bus_arm_name(sh.arm));
     log_init(sh.name, LOG_INFO);
     config_load_or_exit(cfg_path ? cfg_path : config_default_path(), &sh.cfg);
