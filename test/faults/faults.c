@@ -837,7 +837,9 @@ static void drill_stop(void)
         fail(d, "an arm moved beyond 200 ms after stop");
         d->unsafe = 1;
     }
-    /* Stopped is latched: 1 s with no motion. */
+    /* Stopped is latched: no motion for 1 s (from 100 ms after the rest, the braking's
+     * tail below REST_SPEED left behind). */
+    pump(100000);
     double mv = 0;
     int64_t end = clock_mono_us() + 1000000;
     while (clock_mono_us() < end) {
