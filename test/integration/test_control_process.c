@@ -387,9 +387,10 @@ static void test_rate_1khz(void **st)
     double rate = (double)(tick1 - tick0) / ((double)(t1 - t0) * 1e-6);
     fprintf(stderr, "1 kHz run: %.0f ticks/s, %d twists received, last tick %.1f us\n", rate,
             RX.n_twist[0] - tw0, (double)RX.status.tick_us);
-    /* ~990/s measured on this 2-core machine shared with other builds; the margin is
-     * for load spikes (the loop skips ahead rather than bursting, clock.h). */
-    assert_true(rate > 850.0 && rate < 1100.0);
+    /* The configured rate, not 100 Hz, and never faster (the loop skips ahead rather than
+     * bursting, clock.h). ~990/s on an idle 2-core machine, 678/s with six builds beside
+     * it: how fast it sustains is bench_control's figure, not a test's. */
+    assert_true(rate > 500.0 && rate < 1100.0);
     assert_true(RX.n_twist[0] - tw0 > 1500);
     assert_true(RX.status.tick_us < 500.0f);
     harness_signal(p, SIGTERM);
