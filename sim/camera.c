@@ -139,7 +139,7 @@ static int scene_static(const world_t *w, render_prim_t *prims, int max)
     /* Bins: four grey walls each. */
     for (int b = 0; b < WORLD_NARMS; b++) {
         v3_t c = wp->bin_center[b];
-        double t = 0.005, hs = wp->bin_size / 2, h = wp->bin_height;
+        double t = wp->bin_wall, hs = wp->bin_size / 2, h = wp->bin_height;
         for (int k = 0; k < 4; k++) {
             if (!(p = NEWP()))
                 return n;

@@ -46,6 +46,9 @@ int cell_params_from_config(const duet_config_t *cfg, cell_params_t *out, char *
     w->bin_class[0] = WORLD_CLASS_NUT;
     w->bin_class[1] = WORLD_CLASS_BOLT;
     w->table_z = cfg->cell.table_z;
+    /* The bins' size is the config's (cell.bin_*): the planner's bin footprint too. */
+    w->bin_size = cfg->cell.bin_size;
+    w->bin_wall = cfg->cell.bin_wall;
     /* Table top: the tools' workspace box plus a margin (config limits). */
     w->table_min = v3(cfg->limits.workspace_min.x - 0.05, cfg->limits.workspace_min.y - 0.05, 0);
     w->table_max = v3(cfg->limits.workspace_max.x + 0.05, cfg->limits.workspace_max.y + 0.15, 0);

@@ -125,6 +125,7 @@ void world_params_default(world_params_t *p)
     p->bin_class[1] = WORLD_CLASS_BOLT;  /* bolts to the right */
     p->bin_size = 0.14;
     p->bin_height = 0.04;
+    p->bin_wall = 0.005;
     p->physics_hz = 1000.0;
     p->solver_iterations = 20;
     p->gripper_stroke = 0.085;
@@ -319,7 +320,7 @@ static void build_arm(world_t *w, int a)
 
 static void build_bins(world_t *w)
 {
-    const double t = 0.005, hsz = w->p.bin_size / 2, h = w->p.bin_height;
+    const double t = w->p.bin_wall, hsz = w->p.bin_size / 2, h = w->p.bin_height;
     w->bin_info.kind = G_BIN;
     for (int b = 0; b < WORLD_NARMS; b++) {
         v3_t c = w->p.bin_center[b];

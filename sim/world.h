@@ -65,6 +65,7 @@ typedef struct {
     int    bin_class[WORLD_NARMS];       /* WORLD_CLASS_* that belongs in each bin */
     double bin_size;                     /* m, inner width of a square bin (0.14) */
     double bin_height;                   /* m, wall height (0.04) */
+    double bin_wall;                     /* m, wall thickness (0.005) */
     double physics_hz;                   /* steps per second of sim time (1000) */
     int    solver_iterations;            /* QuickStep iterations (20) */
     double gripper_stroke;               /* m, finger gap when open (0.085) */
@@ -158,7 +159,10 @@ double world_link_radius(int seg);
  * (m) if axis_dist is not NULL. */
 double world_arm_distance(const world_t *w, double *axis_dist);
 
-/* Counts objects sorted into the right bin and the rest (lost ones included). */
+/* Counts objects sorted into the right bin and the rest (lost ones included). A part
+ * is in a bin when its centre lies inside the bin's walls (bin_size square around
+ * bin_center, edges along world x and y) below their top: one that fell beside a bin,
+ * or lies on its wall, is not sorted. */
 void world_sort_counts(const world_t *w, int *sorted, int *remaining);
 
 /* Finger boxes of arm for rendering: pose (world) and full sizes (m). */

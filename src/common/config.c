@@ -68,6 +68,8 @@ static const cfg_key_t k_schema[] = {
     K_POSE("cell.left_from_right", cell.left_from_right),
     K_POSE("cell.right_from_camera", cell.right_from_camera),
     K_DBL("cell.table_z", cell.table_z, -1.0, 1.0, "m"),
+    K_DBL("cell.bin_size_m", cell.bin_size, 0.05, 0.5, "m"),
+    K_DBL("cell.bin_wall_m", cell.bin_wall, 0.001, 0.05, "m"),
 
     /* camera (RealSense D415 colour at 640x480, paper Eq. 6) */
     K_INT("camera.width", camera.width, 16, 4096, "px"),
@@ -183,7 +185,7 @@ static const cfg_key_t k_schema[] = {
     K_VEC3("control.pick_max", control.pick_max, -2.0, 2.0, "m"),
     K_DBL("control.reach_max_m", control.reach_max, 0.05, 1.5, "m"),
     K_DBL("control.reach_min_m", control.reach_min, 0.0, 0.5, "m"),
-    K_DBL("control.bin_exclusion_m", control.bin_exclusion, 0.0, 0.5, "m"),
+    K_DBL("control.no_progress_s", control.no_progress_s, 5.0, 3600.0, "s"),
     K_DBL("control.gripper_stroke_m", control.gripper_stroke, 0.01, 0.3, "m"),
     K_DBL("control.pregrasp_margin_m", control.pregrasp_margin, 0.0, 0.2, "m"),
     K_DBL("control.finger_close_offset_rad", control.finger_close_offset, -7.0, 7.0, "rad"),

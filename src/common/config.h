@@ -40,6 +40,8 @@ typedef struct {
         tf_t   left_from_right;    /* right base in left base (paper T_lr) */
         tf_t   right_from_camera;  /* camera in right base (paper T_rc) */
         double table_z;            /* m, table surface height in world */
+        double bin_size;           /* m, inner width of each square bin (edges along world x, y) */
+        double bin_wall;           /* m, wall thickness: the footprint is bin_size + 2 bin_wall */
     } cell;
 
     struct {
@@ -134,7 +136,7 @@ typedef struct {
         double reach_max;          /* m, horizontal reach from a base */
         double reach_min;          /* m, nearer a base a detection is implausible */
         int    start_enabled;      /* operator.start_enabled: move without duet-ctl enable */
-        double bin_exclusion;      /* m, detections this near (xy) a drop pose are ignored */
+        double no_progress_s;      /* s without a placement while parts are pending: say so */
         double gripper_stroke;     /* m, finger gap at gripper position 0 (fully open) */
         double pregrasp_margin;    /* m, pre-grasp gap = part size + this */
         double finger_close_offset;/* rad, closing direction - tool yaw (tool y: pi/2) */

@@ -1,7 +1,8 @@
-/* control: see control.h. One tick (control_step) runs seven named stages in order on
+/* control: see control.h. One tick (control_step) runs nine named stages in order on
  * one tick_t: sense (FK of both arms, the full inter-arm distance matrix), allocate
- * (task allocation), grasp (the FSM's inputs), fsm (the priority FSM and its task
- * events), motion (iAPF linear and PD angular velocity), safety (the safety layer),
+ * (task allocation), grasp (the FSM's inputs), adopt (once per arm after a start: the
+ * arm as it is found, fsm_adopt), fsm (the priority FSM and its task events), progress
+ * (time without a placement), motion (iAPF linear and PD angular velocity), safety (the safety layer),
  * emit (the frame change to each arm's base, gripper commands, PLANNER_STATUS). The
  * planning cores themselves are in src/plan, each built from its own config section. */
 #include "control/control.h"
@@ -66,6 +67,9 @@ struct control {
     op_verdict_t  op_verdict;         /* of the latest operator command */
     int64_t       op_seq;             /* its seq, -1 none */
     char          op_sender[OP_SENDER_MAX];
+    int           adopt_seen[2];      /* the arm's first inputs went to fsm_adopt */
+    int64_t       progress_tick;      /* tick of the last progress (or reset) */
+    int64_t       progress_placed;    /* placements counted then */
     control_stats_t st;
 };
 
@@ -382,7 +386,8 @@ static void stage_allocate(control_t *c, int64_t t_us, const tick_t *k)
     alloc_expire(&c->alloc, t_us, lost);
     v3_t tool_pos[2] = { k->tool[0].t, k->tool[1].t };
     for (int i = 0; i < 2; i++)
-        free_arm[i] = k->moves && c->in[i].have && c->fsm[i].state == FSM_IDLE;
+        free_arm[i] = k->moves && c->in[i].have && c->fsm[i].state == FSM_IDLE &&
+                      c->fsm[i].adopt == FSM_ADOPT_NONE;
     alloc_assign(&c->alloc, free_arm, tool_pos, t_us, claimed);
 }
 
@@ -438,6 +443,18 @@ static void stage_grasp(control_t *c, tick_t *k)
     }
 }
 
+/* adopt: a (re)started planner takes each arm as it finds it, once, at its first
+ * inputs (fsm_adopt): a gripper that may hold a part is closed, never opened. */
+static void stage_adopt(control_t *c, const tick_t *k)
+{
+    for (int i = 0; i < 2; i++) {
+        if (c->adopt_seen[i] || !c->in[i].have)
+            continue;
+        c->adopt_seen[i] = 1;
+        fsm_adopt(&c->fp, &c->fsm[i], &k->fin[i]);
+    }
+}
+
 /* fsm: the task events of arm i to the allocation and the counters. */
 static void fsm_events(control_t *c, int i, int64_t t_us)
 {
@@ -451,6 +468,11 @@ static void fsm_events(control_t *c, int i, int64_t t_us)
     case FSM_EV_PLACED:
         alloc_done(&c->alloc, a->object_id);
         c->st.placed++;
+        break;
+    case FSM_EV_ADOPTED:
+        /* The part in the gripper becomes this arm's held task: placing it counts. */
+        a->object_id = alloc_adopt(&c->alloc, i, c->in[i].tool_w, t_us);
+        c->st.adopted[i]++;
         break;
     case FSM_EV_ABORTED:
         if (alloc_get(&c->alloc, a->object_id) && alloc_claim_of(&c->alloc, i) == a->object_id)
@@ -514,6 +536,8 @@ static void stage_motion(control_t *c, tick_t *k)
         /* The planner's rate limit runs on its own previous command: run on the output
          * instead, a safety scale s would pin the speed near a_max dt s / (1 - s). */
         k->v[i] = iapf_command(&c->ip, &ch, &ii, &a->zcon, c->v_plan[i], dt, &k->F[i]);
+        if (a->adopt == FSM_ADOPT_CHECK)
+            k->v[i] = v3(0, 0, 0);   /* stands still while the fingers close */
         c->v_plan[i] = k->v[i];
 
         double tilt = acos(fmax(-1.0, fmin(1.0, -tool->R.m[2][2])));
@@ -522,6 +546,8 @@ static void stage_motion(control_t *c, tick_t *k)
         v3_t w = pd_omega(&c->pp, &c->pd[i], pd_tool_down(k->goal_yaw[i]), tool->R, dt, &yaw_err_v);
         v3_t dw = v3_clamp_norm(v3_sub(w, c->w_plan[i]), cfg->limits.angular_accel * dt);
         k->w[i] = v3_clamp_norm(v3_add(c->w_plan[i], dw), cfg->limits.angular);
+        if (a->adopt == FSM_ADOPT_CHECK)
+            k->w[i] = v3(0, 0, 0);
         c->w_plan[i] = k->w[i];
     }
 }
@@ -673,6 +699,39 @@ static void stage_emit(control_t *c, const tick_t *k, int64_t utime, control_out
     }
 }
 
+/* progress: planner time since the last placement while parts are pending. Held still
+ * by the operator (pause, stop, not enabled) or with nothing pending, the cell is not
+ * stuck: the count starts again. */
+static void stage_progress(control_t *c, const tick_t *k)
+{
+    int pending = alloc_pending(&c->alloc, NULL);
+    if (!k->moves || pending == 0 || c->st.placed != c->progress_placed) {
+        c->progress_tick = c->st.ticks;
+        c->progress_placed = c->st.placed;
+    }
+    c->st.no_progress_s = (double)(c->st.ticks - c->progress_tick) * k->dt;
+    c->st.stuck = c->st.no_progress_s + 0.5 * k->dt > c->cfg.control.no_progress_s;
+}
+
+int control_no_progress(const control_t *c, char *msg, int msg_len)
+{
+    if (msg_len > 0)
+        msg[0] = '\0';
+    if (!c->st.stuck)
+        return 0;
+    int abandoned = 0;
+    int pending = alloc_pending(&c->alloc, &abandoned);
+    if (msg_len > 0) {
+        char ab[48] = "";
+        if (abandoned > 0)
+            snprintf(ab, sizeof ab, ", %d given up", abandoned);
+        snprintf(msg, (size_t)msg_len, "no progress for %.0f s: %d part%s known%s, %lld placed",
+                 floor(c->st.no_progress_s), pending, pending == 1 ? "" : "s", ab,
+                 (long long)c->st.placed);
+    }
+    return 1;
+}
+
 void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
 {
     tick_t k;
@@ -686,7 +745,9 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
     stage_sense(c, &k);
     stage_allocate(c, t_us, &k);
     stage_grasp(c, &k);
+    stage_adopt(c, &k);
     stage_fsm(c, t_us, &k);
+    stage_progress(c, &k);
     stage_motion(c, &k);
     stage_safety(c, t_us, &k);
     stage_emit(c, &k, utime, out);

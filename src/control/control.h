@@ -50,6 +50,10 @@ typedef struct {
     int64_t sender_restarts[2];             /* arm states whose seq or feedback time went back */
     int64_t safety_stops[2];                /* ticks an arm spent in SAFETY_STOP */
     int64_t placed, grasp_failures, aborts;
+    int64_t adopted[2];                     /* parts found in a gripper at start, carried on */
+    double  no_progress_s;                  /* s of planner time without a placement while
+                                               parts are pending and the cell may move */
+    int     stuck;                          /* no_progress_s >= control.no_progress_s */
     double  d_min_seen;                     /* m, smallest d_min since start (1e9 before) */
 } control_stats_t;
 
@@ -86,6 +90,10 @@ control_reject_t control_feed_detections(control_t *c, const duet_detection_list
 void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out);
 
 const control_stats_t *control_stats(const control_t *c);
+/* 1 while the cell makes no progress (control_stats: stuck), with one line for the log
+ * and the heartbeat in msg: "no progress for N s: K parts known, M placed" (K: parts
+ * pending, ", A given up" when some were abandoned). 0 (msg "") otherwise. */
+int control_no_progress(const control_t *c, char *msg, int msg_len);
 const char *control_reject_name(control_reject_t r);
 /* An operator command (duet-ctl); age_s is now minus its own stamp (s). The verdict
  * and the resulting mode go out in PLANNER_STATUS. */

@@ -57,6 +57,7 @@ typedef struct {
     int64_t stale_dropped;     /* messages older than their limit by their own stamp */
     log_limit_t lim_stale[2];  /* arm states, detections */
     int64_t tick_utime, tick_mono;   /* the latest tick's wall and monotonic time, us */
+    int stuck_logged;          /* the no-progress line went out (control_no_progress) */
 } app_t;
 
 static void note_reject(app_t *app, control_reject_t r, const char *what)
@@ -549,11 +550,33 @@ int main(int argc, char **argv)
             seen_aborts = cs->aborts;
         }
 
+        {
+            /* Parts found in a gripper at start: carried on, never dropped. */
+            static int64_t seen_adopted[2];
+            const control_stats_t *cs = control_stats(ctl);
+            for (int i = 0; i < 2; i++) {
+                if (cs->adopted[i] != seen_adopted[i])
+                    log_info("%s arm: found holding a part at start: carrying it to its bin", bus_arm_name(i));
+                seen_adopted[i] = cs->adopted[i];
+            }
+        }
+        /* A cell that places nothing while parts are pending says so: one line when it
+         * begins, one when it ends, and the heartbeat's message while it lasts. */
+        char stuck_msg[160];
+        int stuck = control_no_progress(ctl, stuck_msg, sizeof stuck_msg);
+        if (stuck && !app.stuck_logged)
+            log_warn("%s (control.no_progress_s = %.0f s)", stuck_msg, cfg.control.no_progress_s);
+        else if (!stuck && app.stuck_logged)
+            log_info("progress again: %" PRId64 " placed", control_stats(ctl)->placed);
+        app.stuck_logged = stuck;
         int ok = out.status.arms[0].safety != 2 && out.status.arms[1].safety != 2;
-        if (ok)
+        if (ok && !stuck)
             bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_OK, "running");
+        else if (ok)
+            bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_DEGRADED, "%s", stuck_msg);
         else
-            bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_DEGRADED, "left %s, right %s",
+            bus_heartbeat_set(&hb, DUET_HEARTBEAT_T_DEGRADED, "%s%sleft %s, right %s", stuck_msg,
+                              stuck ? "; " : "",
                               out.status.arms[0].safety_reason[0] ? out.status.arms[0].safety_reason : "ok",
                               out.status.arms[1].safety_reason[0] ? out.status.arms[1].safety_reason : "ok");
         bus_heartbeat_poll(&hb);

@@ -23,9 +23,9 @@ void alloc_from_config(const duet_config_t *cfg, alloc_params_t *p)
     for (int i = 0; i < 2; i++) {
         tf_t wb = config_world_from_base(cfg, i);
         p->arm_base[i] = wb.t;
-        p->exclude_xy[i] = tf_apply(wb, cfg->arm[i].drop);   /* the bins under the drop poses */
+        p->bin_xy[i] = tf_apply(wb, cfg->arm[i].drop);   /* the bins under the drop poses */
     }
-    p->exclude_radius = cfg->control.bin_exclusion;
+    p->bin_half = 0.5 * cfg->cell.bin_size + cfg->cell.bin_wall;
 }
 
 void alloc_init(alloc_t *a, const alloc_params_t *p)
@@ -40,12 +40,19 @@ void alloc_init(alloc_t *a, const alloc_params_t *p)
     a->sorted = a->ignored = a->overflow = 0;
 }
 
-static int in_region(const alloc_params_t *p, v3_t x)
+int alloc_in_bin(const alloc_params_t *p, v3_t x)
 {
     for (int k = 0; k < 2; k++)
-        if (p->exclude_radius > 0.0 &&
-            hypot(x.x - p->exclude_xy[k].x, x.y - p->exclude_xy[k].y) < p->exclude_radius)
-            return 0;
+        if (p->bin_half > 0.0 && fabs(x.x - p->bin_xy[k].x) < p->bin_half &&
+            fabs(x.y - p->bin_xy[k].y) < p->bin_half)
+            return 1;
+    return 0;
+}
+
+static int in_region(const alloc_params_t *p, v3_t x)
+{
+    if (alloc_in_bin(p, x))
+        return 0;
     return x.x >= p->region_min.x && x.x <= p->region_max.x && x.y >= p->region_min.y &&
            x.y <= p->region_max.y && x.z >= p->region_min.z && x.z <= p->region_max.z;
 }
@@ -266,6 +273,34 @@ void alloc_fail(alloc_t *a, int id, int64_t t_us)
     }
 }
 
+int alloc_adopt(alloc_t *a, int arm, v3_t xyz, int64_t t_us)
+{
+    if (arm < 0 || arm > 1 || !v3_isfinite(xyz))
+        return -1;
+    for (int i = 0; i < ALLOC_MAX_TRACKS; i++) {
+        alloc_track_t *t = &a->tracks[i];
+        if (t->used)
+            continue;
+        t->used = 1;
+        t->id = a->next_id;
+        a->next_id = a->next_id < 0x3fffffff ? a->next_id + 1 : 0;
+        t->cls = a->p.mode == ALLOC_BY_CLASS ? a->p.arm_class[arm] : -1;
+        t->xyz = xyz;
+        t->yaw = 0.0;
+        t->size = 0.0;
+        t->first_us = t->last_us = t_us;
+        t->hits = a->p.confirm_hits;
+        t->owner = arm;
+        t->held = 1;
+        t->retries = 0;
+        t->abandoned = 0;
+        t->cooldown_until_us = t_us;
+        return t->id;
+    }
+    a->overflow++;
+    return -1;
+}
+
 void alloc_done(alloc_t *a, int id)
 {
     alloc_track_t *t = find(a, id);
@@ -274,6 +309,8 @@ void alloc_done(alloc_t *a, int id)
         t->owner = -1;
         t->held = 0;
         a->sorted++;
+    } else if (id < 0) {
+        a->sorted++;   /* an adopted part without a track */
     }
 }
 
@@ -283,5 +320,20 @@ int alloc_known(const alloc_t *a)
     for (int i = 0; i < ALLOC_MAX_TRACKS; i++)
         if (a->tracks[i].used && !a->tracks[i].abandoned)
             n++;
+    return n;
+}
+
+int alloc_pending(const alloc_t *a, int *abandoned)
+{
+    int n = 0, ab = 0;
+    for (int i = 0; i < ALLOC_MAX_TRACKS; i++) {
+        const alloc_track_t *t = &a->tracks[i];
+        if (!t->used || (t->hits < a->p.confirm_hits && !t->held))
+            continue;
+        n++;
+        ab += t->abandoned ? 1 : 0;
+    }
+    if (abandoned)
+        *abandoned = ab;
     return n;
 }

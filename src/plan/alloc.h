@@ -62,9 +62,10 @@ typedef struct {
     double retry_cooldown;   /* s */
     int    max_retries;      /* >= 0 */
     v3_t   region_min, region_max; /* m, world: detections outside are ignored */
-    v3_t   exclude_xy[2];    /* m, world: bin centres (the drop poses); z ignored */
-    double exclude_radius;   /* m: detections this near a bin centre (xy) are parts
-                                already sorted, never picked (0: none) */
+    v3_t   bin_xy[2];        /* m, world: bin centres (under the drop poses); z ignored */
+    double bin_half;         /* m: half the bin's outer width (inner half + wall); a
+                                detection within it along world x and y is a part in
+                                that bin (or on its wall), never picked (0: none) */
     v3_t   arm_base[2];      /* m, world: base origins, for reach */
     double reach_max;        /* m, horizontal reach from a base */
 } alloc_params_t;
@@ -82,6 +83,8 @@ typedef struct {
  * drop poses poses.*.drop: values, units and reasons in config/common.conf). */
 void alloc_from_config(const duet_config_t *cfg, alloc_params_t *p);
 void alloc_init(alloc_t *a, const alloc_params_t *p);
+/* 1 when x (m, world; z ignored) lies on a bin's footprint: a part already sorted. */
+int  alloc_in_bin(const alloc_params_t *p, v3_t x);
 
 /* Feeds one frame of n detections (n is clamped to ALLOC_MAX_DETS) seen at t_us. */
 void alloc_update(alloc_t *a, const alloc_det_t *dets, int n, int64_t t_us);
@@ -101,9 +104,19 @@ int  alloc_claim_of(const alloc_t *a, int arm);
 void alloc_hold(alloc_t *a, int id, int held);
 /* Releases a claim after a failure at t_us (one retry spent). */
 void alloc_fail(alloc_t *a, int id, int64_t t_us);
+/* A part found in arm's gripper after a restart (fsm_adopt), at xyz (m, world) at t_us:
+ * a track claimed by that arm and held (never matched to detections, never expires),
+ * so detections right at it are not a new object and alloc_done counts it. Its class
+ * is the arm's in ALLOC_BY_CLASS, else -1 (unknown). Returns its id, -1 when no slot is
+ * free (the part is still carried; alloc_done(-1) counts it). */
+int  alloc_adopt(alloc_t *a, int arm, v3_t xyz, int64_t t_us);
 /* The object was placed: its track is removed and counted as sorted. */
 void alloc_done(alloc_t *a, int id);
 /* Tracks that are not abandoned (objects still to sort). */
 int  alloc_known(const alloc_t *a);
+/* Parts the cell still has on its hands: confirmed tracks (confirm_hits sightings) and
+ * held ones, abandoned ones included (they lie there still); *abandoned (may be NULL)
+ * gets how many of them were given up after max_retries. */
+int  alloc_pending(const alloc_t *a, int *abandoned);
 
 #endif

@@ -50,6 +50,7 @@ void fsm_init(fsm_arm_t arms[2])
         a->grip_prev = 0.0;
         a->pregrasp = 0.0;
         a->waiting = a->uses_vision = 0;
+        a->adopt = FSM_ADOPT_NONE;
         a->event = FSM_EV_NONE;
     }
 }
@@ -230,6 +231,43 @@ static void progress_grip(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_
     }
 }
 
+/* The carrying height (m): transition points wait at the higher of home and drop. */
+static double carry_z(const fsm_arm_in_t *in) { return in->home.z > in->drop.z ? in->home.z : in->drop.z; }
+
+int fsm_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in)
+{
+    if (a->state != FSM_IDLE || !v3_isfinite(in->tool) || !isfinite(in->gripper) ||
+        !(in->gripper > p->gripper_open_tol))
+        return 0;
+    a->adopt = FSM_ADOPT_CHECK;
+    a->timer = a->dwell = 0.0;
+    a->grip_prev = in->gripper;
+    a->target = in->tool;           /* stands still here while checking */
+    a->goal = a->task_goal = in->tool;
+    a->gripper_cmd = 1.0;           /* closing never drops what the fingers hold */
+    a->zcon.kind = IAPF_Z_NONE;
+    return 1;
+}
+
+/* FSM_ADOPT_CHECK: the closing rule of GRIP_CLOSE (fingers still, or gripper_max). */
+static void progress_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in, double dt)
+{
+    int still = fabs(in->gripper - a->grip_prev) < FSM_GRIP_STILL;
+    a->grip_prev = in->gripper;
+    if (!(reached(a->timer, p->gripper_max, dt) ||
+          (reached(a->timer, p->gripper_settle, dt) && dwell(a, still, p->dwell, dt))))
+        return;
+    if (in->gripper > p->gripper_open_tol && in->gripper < p->gripper_empty) {
+        set_state(a, FSM_PLACE);
+        a->adopt = FSM_ADOPT_LIFT;
+        a->grasped = 1;
+        a->target = in->tool;       /* the lift starts here */
+        a->event = FSM_EV_ADOPTED;
+    } else {
+        a->adopt = FSM_ADOPT_NONE;  /* closed on nothing: IDLE opens it */
+    }
+}
+
 /* Progress of one arm (no lock decisions here). */
 static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in, double dt)
 {
@@ -238,7 +276,9 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
     int target_ok = in->target_valid && v3_isfinite(in->target) && in->object_id == a->object_id;
     switch (a->state) {
     case FSM_IDLE:
-        if (in->target_valid && v3_isfinite(in->target)) {
+        if (a->adopt == FSM_ADOPT_CHECK) {
+            progress_adopt(p, a, in, dt);
+        } else if (in->target_valid && v3_isfinite(in->target)) {
             a->object_id = in->object_id;
             a->target = in->target;
             a->target_yaw = in->target_yaw;
@@ -255,7 +295,12 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
         progress_grip(p, a, in, dt);
         break;
     case FSM_PLACE:
-        break; /* waits for the lock */
+        /* Waits for the lock; an adopted part is lifted first (as GRIP_LIFT: done 1 cm
+         * short, or after pick_timeout). */
+        if (a->adopt == FSM_ADOPT_LIFT &&
+            (in->tool.z >= carry_z(in) - p->lift_tol || reached(a->timer, p->pick_timeout, dt)))
+            a->adopt = FSM_ADOPT_NONE;
+        break;
     case FSM_PLACE_LOCK:
         if (dwell(a, v3_dist(in->tool, in->drop) < p->drop_tol, p->dwell, dt))
             set_state(a, FSM_UNGRIP);
@@ -294,10 +339,24 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
     switch (a->state) {
     case FSM_IDLE:
     case FSM_DONE:
-        a->gripper_cmd = 0.0;
+        if (a->adopt == FSM_ADOPT_CHECK) {
+            a->gripper_cmd = 1.0;
+            a->goal = a->task_goal = a->target;
+        } else {
+            a->gripper_cmd = 0.0;
+        }
         break;
-    case FSM_PICK:
     case FSM_PLACE:
+        if (a->adopt == FSM_ADOPT_LIFT) {
+            a->gripper_cmd = 1.0;
+            a->goal = v3(a->target.x, a->target.y, carry_z(in));
+            a->zcon.kind = IAPF_Z_LIFT;
+            a->zcon.z_lo = a->target.z;
+            a->zcon.z_hi = carry_z(in);
+            break;
+        }
+        /* fall through */
+    case FSM_PICK:
         a->waiting = 1;
         a->uses_vision = a->state == FSM_PICK;
         a->gripper_cmd = a->state == FSM_PLACE ? 1.0 : 0.0;
@@ -352,7 +411,10 @@ void fsm_step(const fsm_params_t *p, fsm_arm_t arms[2], const fsm_arm_in_t in[2]
 {
     for (int i = 0; i < 2; i++)
         progress(p, &arms[i], &in[i], dt);
-    fsm_state_t st[2] = { arms[0].state, arms[1].state };
+    /* An arm still adopting asks for no lock. */
+    fsm_state_t st[2];
+    for (int i = 0; i < 2; i++)
+        st[i] = arms[i].adopt != FSM_ADOPT_NONE ? FSM_IDLE : arms[i].state;
     double dist[2];
     for (int i = 0; i < 2; i++)
         dist[i] = v3_dist(in[i].tool, task_goal_of(p, &arms[i], &in[i]));

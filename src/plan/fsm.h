@@ -42,8 +42,20 @@ enum {
     FSM_EV_GRASPED = 3,       /* the gripper closed on something */
     FSM_EV_GRASP_FAILED = 4,  /* the gripper closed on nothing */
     FSM_EV_PLACED = 5,        /* UNGRIP finished: the object is in the bin */
-    FSM_EV_ABORTED = 6        /* target lost or pick timed out before GRIP */
+    FSM_EV_ABORTED = 6,       /* target lost or pick timed out before GRIP */
+    FSM_EV_ADOPTED = 7        /* after a restart: the gripper was found closed on a part,
+                                 now carried to the bin (PLACE) */
 };
+
+/* Adoption of an arm found after a (re)start of the planner (fsm_adopt). */
+typedef enum {
+    FSM_ADOPT_NONE = 0,
+    FSM_ADOPT_CHECK = 1,      /* IDLE: the gripper is closed (never opened) and the arm
+                                 stands still until the fingers stop, then the reading
+                                 decides as in GRIP: part held -> PLACE, empty -> open */
+    FSM_ADOPT_LIFT = 2        /* PLACE: straight up to the carrying height first (the
+                                 higher of home and drop), no lock asked until there */
+} fsm_adopt_t;
 
 typedef struct {
     double reach_tol;        /* m, PICK_LOCK -> GRIP: tool this near the approach point */
@@ -94,6 +106,7 @@ typedef struct {
     int    object_id;        /* -1 when none */
     v3_t   target;           /* latched grasp point */
     double target_yaw;
+    int    adopt;            /* fsm_adopt_t */
     /* outputs */
     v3_t   goal;             /* m, world: what the force field attracts to */
     v3_t   task_goal;        /* m: the goal of the task (not the transition point) */
@@ -112,6 +125,14 @@ void fsm_init(fsm_arm_t arms[2]);
 /* 1 for PICK_LOCK, GRIP, PLACE_LOCK, UNGRIP. */
 int  fsm_is_critical(fsm_state_t s);
 const char *fsm_state_name(fsm_state_t s);
+
+/* A planner that (re)starts finds the arm as it is: call once per arm, with that arm's
+ * first inputs, before its first fsm_step. An IDLE arm whose gripper is not open
+ * (reading > gripper_open_tol) may hold a part: it is commanded closed at once (a
+ * restart never opens a gripper) and checked (FSM_ADOPT_CHECK), then carried to its
+ * bin (event FSM_EV_ADOPTED, PLACE) or, closed on nothing, opened. Returns 1 when the
+ * check began, 0 when the arm is taken as it is (open gripper, or not IDLE). */
+int  fsm_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in);
 
 /* One tick of dt seconds (> 0, the control period): progress of each arm, then
  * upgrade_lock, then goals and gripper commands. */

@@ -348,7 +348,7 @@ static void test_cycle_random_six(void **state)
                 y = urand(-0.20, 0.20);
                 /* Within tool-down reach (control.reach_max_m) of its class's arm. */
                 ok = (k % 2 == 1) ? hypot(x, y) < 0.46 : hypot(0.761 - x, y) < 0.46;
-                /* Clear of the bins (control.bin_exclusion_m around the drops). */
+                /* Clear of the bins (cell.bin_size_m square footprints under the drops). */
                 if (hypot(x - 0.218, y + 0.15) < 0.14 || hypot(x - 0.543, y + 0.15) < 0.14)
                     ok = 0;
                 for (int j = 0; j < c.nparts; j++)

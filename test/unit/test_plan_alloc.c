@@ -230,7 +230,7 @@ static void test_region_reach_capacity(void **st)
     /* Capacity: 40 objects 4 cm apart fill the 32 slots, the rest are counted. */
     alloc_params_t cp;
     alloc_from_config(sim_cfg(), &cp);
-    cp.exclude_radius = 0.0;
+    cp.bin_half = 0.0;
     alloc_init(&A, &cp);
     alloc_det_t many[40];
     for (int k = 0; k < 40; k++)
@@ -250,7 +250,7 @@ static void test_from_config(void **st)
     (void)st;
     duet_config_t cfg = *sim_cfg();
     double *keys[] = { &cfg.control.assoc_radius, &cfg.control.vanish_timeout, &cfg.control.forget_timeout,
-                       &cfg.control.retry_cooldown, &cfg.control.reach_max, &cfg.control.bin_exclusion };
+                       &cfg.control.retry_cooldown, &cfg.control.reach_max };
     for (unsigned k = 0; k < sizeof keys / sizeof keys[0]; k++)
         *keys[k] = 0.05 + 0.01 * k;
     cfg.control.alloc_mode = CONFIG_ALLOC_NEAREST;
@@ -263,7 +263,7 @@ static void test_from_config(void **st)
     alloc_params_t p;
     alloc_from_config(&cfg, &p);
     const double got[] = { p.assoc_radius, p.vanish_timeout, p.forget_timeout, p.retry_cooldown,
-                           p.reach_max, p.exclude_radius };
+                           p.reach_max };
     for (unsigned k = 0; k < sizeof got / sizeof got[0]; k++)
         assert_true(got[k] == 0.05 + 0.01 * k);
     assert_true(p.mode == ALLOC_NEAREST && p.arm_class[0] == 0 && p.arm_class[1] == 1);
@@ -273,14 +273,127 @@ static void test_from_config(void **st)
     cfg.control.forget_timeout = cfg.control.vanish_timeout - 0.01;
     alloc_from_config(&cfg, &p);
     assert_true(p.forget_timeout == cfg.control.vanish_timeout);
+    /* The bin footprint: half the inner width plus the wall, from cell.bin_*. */
+    cfg.cell.bin_size = 0.2;
+    cfg.cell.bin_wall = 0.01;
+    alloc_from_config(&cfg, &p);
+    assert_true(fabs(p.bin_half - 0.11) < 1e-12);
     /* The shipped cell: bases 0.761 m apart, bins under the drop poses (world xy). */
     alloc_from_config(sim_cfg(), &p);
     for (int i = 0; i < 2; i++) {
         tf_t wb = config_world_from_base(sim_cfg(), i);
         assert_true(v3_dist(p.arm_base[i], wb.t) == 0.0);
-        assert_true(v3_dist(p.exclude_xy[i], tf_apply(wb, sim_cfg()->arm[i].drop)) == 0.0);
+        assert_true(v3_dist(p.bin_xy[i], tf_apply(wb, sim_cfg()->arm[i].drop)) == 0.0);
     }
+    assert_true(fabs(p.bin_half - 0.075) < 1e-12);   /* 0.14 m inside, 5 mm walls */
     assert_true(fabs(p.arm_base[1].x - p.arm_base[0].x - 0.761) < 1e-9);
+}
+
+/* Bin membership is the bin's real footprint (0.14 m square inside, 5 mm walls, edges
+ * along world x and y): a part that fell 0.10 m from a drop pose, outside the walls,
+ * is on the table and picked (the old 0.12 m radius called it binned and the cell idled
+ * with it for ever); one inside the walls is sorted and never picked. */
+static void test_bin_footprint(void **st)
+{
+    (void)st;
+    const duet_config_t *cfg = sim_cfg();
+    v3_t drop[2];
+    for (int i = 0; i < 2; i++)
+        drop[i] = tf_apply(config_world_from_base(cfg, i), cfg->arm[i].drop);
+    alloc_params_t p;
+    alloc_from_config(cfg, &p);
+    /* Outside: 0.10 m from the left drop pose toward the table centre (+x, the issue's
+     * 0.102 m fall), and 0.10 m along y; just outside the wall's outer edge. */
+    const v3_t out[] = { v3(drop[0].x + 0.10, drop[0].y, 0.01), v3(drop[0].x, drop[0].y + 0.10, 0.01),
+                         v3(drop[0].x + 0.08, drop[0].y - 0.05, 0.01),
+                         v3(drop[1].x - 0.077, drop[1].y, 0.01) };
+    const v3_t in[] = { drop[0], v3(drop[0].x + 0.06, drop[0].y - 0.06, 0.01),
+                        v3(drop[1].x - 0.074, drop[1].y + 0.074, 0.01), v3(drop[1].x, drop[1].y + 0.03, 0.0) };
+    for (unsigned k = 0; k < sizeof out / sizeof out[0]; k++)
+        assert_false(alloc_in_bin(&p, out[k]));
+    for (unsigned k = 0; k < sizeof in / sizeof in[0]; k++)
+        assert_true(alloc_in_bin(&p, in[k]));
+    /* Through the tracker: the part beside the left bin is claimed by the left arm (a
+     * nut), the one in the bin never is. */
+    init(ALLOC_BY_CLASS);
+    alloc_det_t beside[1] = { det(drop[0].x + 0.10, drop[0].y, NUT) };
+    beside[0].xyz.y = drop[0].y;
+    alloc_det_t inside[1] = { det(drop[0].x + 0.05, drop[0].y + 0.02, NUT) };
+    frames(beside, 1, 0, 3);
+    frames(inside, 1, 200000, 3);
+    assert_int_equal(alloc_known(&A), 1);
+    int id[2];
+    alloc_assign(&A, both, tools, 400000, id);
+    const alloc_track_t *t = alloc_get(&A, id[0]);
+    assert_non_null(t);
+    assert_true(fabs(t->xyz.x - (drop[0].x + 0.10)) < 1e-9);
+    assert_int_equal(id[1], -1);
+    /* Picked once: after it is placed nothing of it is left to claim. */
+    alloc_hold(&A, id[0], 1);
+    alloc_done(&A, id[0]);
+    alloc_assign(&A, both, tools, 500000, id);
+    assert_int_equal(id[0], -1);
+    assert_true(A.sorted == 1);
+}
+
+/* A part found in a gripper after a restart is that arm's held task: claimed by it,
+ * never matched or expired, detections right at it are not a new object, placing it
+ * counts; it is pending (as are confirmed and abandoned tracks, not unconfirmed ones). */
+static void test_adopt_and_pending(void **st)
+{
+    (void)st;
+    init(ALLOC_BY_CLASS);
+    int ab = -1;
+    assert_int_equal(alloc_pending(&A, &ab), 0);
+    assert_int_equal(ab, 0);
+    int id = alloc_adopt(&A, 1, v3(0.45, 0.05, 0.03), 0);
+    assert_true(id >= 0);
+    assert_int_equal(alloc_claim_of(&A, 1), id);
+    const alloc_track_t *t = alloc_get(&A, id);
+    assert_non_null(t);
+    assert_true(t->held && t->owner == 1 && t->cls == BOLT);
+    assert_int_equal(alloc_pending(&A, NULL), 1);
+    /* The part itself seen where it hangs: no new track; held: never expires. */
+    alloc_det_t d[1] = { det(0.45, 0.05, BOLT) };
+    frames(d, 1, 0, 5);
+    alloc_expire(&A, 60 * S, NULL);
+    assert_int_equal(alloc_known(&A), 1);
+    assert_non_null(alloc_get(&A, id));
+    /* One unconfirmed sighting elsewhere is not pending yet. */
+    alloc_det_t other[1] = { det(0.30, 0.20, NUT) };
+    alloc_update(&A, other, 1, 61 * S);
+    assert_int_equal(alloc_pending(&A, NULL), 1);
+    alloc_update(&A, other, 1, 61 * S + 50000);
+    alloc_update(&A, other, 1, 61 * S + 100000);
+    assert_int_equal(alloc_pending(&A, NULL), 2);
+    alloc_done(&A, id);
+    assert_true(A.sorted == 1);
+    assert_null(alloc_get(&A, id));
+    assert_int_equal(alloc_pending(&A, NULL), 1);
+    /* Abandoned after max_retries: still pending (it lies there), counted as given up. */
+    int nut = alloc_claim_of(&A, 0);
+    int ids[2];
+    for (int k = 0; k <= sim_cfg()->control.max_retries; k++) {
+        int64_t t_us = 62 * S + k * 10 * S;
+        alloc_update(&A, other, 1, t_us);
+        alloc_assign(&A, both, tools, t_us, ids);
+        nut = ids[0];
+        assert_true(nut >= 0);
+        alloc_fail(&A, nut, t_us);
+    }
+    assert_true(alloc_get(&A, nut)->abandoned);
+    assert_int_equal(alloc_pending(&A, &ab), 1);
+    assert_int_equal(ab, 1);
+    assert_int_equal(alloc_known(&A), 0);
+    /* No slot free: -1, and placing it (alloc_done(-1)) still counts; a bad arm: -1. */
+    init(ALLOC_NEAREST);
+    for (int k = 0; k < ALLOC_MAX_TRACKS; k++)
+        assert_true(alloc_adopt(&A, k % 2, v3(0.1 + 0.01 * k, 0, 0.1), 0) >= 0);
+    assert_int_equal(alloc_get(&A, alloc_claim_of(&A, 0))->cls, -1);   /* class unknown */
+    assert_int_equal(alloc_adopt(&A, 0, v3(0.5, 0, 0.1), 0), -1);
+    assert_int_equal(alloc_adopt(&A, 2, v3(0.5, 0, 0.1), 0), -1);
+    alloc_done(&A, -1);
+    assert_true(A.sorted == 1);
 }
 
 int main(void)
@@ -293,6 +406,8 @@ int main(void)
         cmocka_unit_test(test_hold_and_done),
         cmocka_unit_test(test_region_reach_capacity),
         cmocka_unit_test(test_from_config),
+        cmocka_unit_test(test_bin_footprint),
+        cmocka_unit_test(test_adopt_and_pending),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -419,6 +419,125 @@ static void test_durations_in_seconds(void **st)
                 p.pick_timeout == sim_cfg()->control.pick_timeout);
 }
 
+/* Ideal arm for the adoption tests: the tool moves toward the goal at most 1 cm a tick;
+ * the gripper follows its command at half the gap a tick but stops at `part` (0.8: a
+ * part between the fingers; > 1: nothing, it closes fully). */
+static void ideal_arm(const fsm_arm_t *a, fsm_arm_in_t *in, double part)
+{
+    in->tool = v3_add(in->tool, v3_clamp_norm(v3_sub(a->goal, in->tool), 0.01));
+    double g = in->gripper + (a->gripper_cmd - in->gripper) * 0.5;
+    in->gripper = g > part ? part : g;
+}
+
+/* A restarted planner finds arm 0 low over the table with its gripper closed on a part
+ * (0.8, between open and empty): it never opens the gripper until UNGRIP at the drop,
+ * stands still while checking, then lifts straight up to the carrying height before it
+ * asks for the lock, and places the part (ADOPTED once, PLACED once). A claim offered
+ * meanwhile is not taken. Both arms adopting at once never hold the lock together. */
+static void test_adopt_holding(void **st)
+{
+    (void)st;
+    setup_params();
+    for (int both_arms = 0; both_arms < 2; both_arms++) {
+        fsm_arm_t a[2];
+        fsm_init(a);
+        fsm_arm_in_t in[2];
+        inputs(in);
+        const v3_t start[2] = { v3(0.36, 0.02, 0.012), v3(0.42, 0.05, 0.03) };
+        int narms = both_arms ? 2 : 1;
+        for (int i = 0; i < narms; i++) {
+            in[i].tool = start[i];
+            in[i].gripper = 0.8;
+            assert_int_equal(fsm_adopt(&P, &a[i], &in[i]), 1);
+            assert_true(a[i].gripper_cmd == 1.0);        /* closed before any step */
+            assert_int_equal(a[i].adopt, FSM_ADOPT_CHECK);
+            assert_true(v3_dist(a[i].goal, start[i]) < 1e-12);
+        }
+        in[0].target_valid = 1;                          /* a claim offered at once */
+        in[0].object_id = 9;
+        in[0].target = v3(0.30, -0.10, 0.01);
+        int adopted[2] = { 0, 0 }, placed[2] = { 0, 0 }, lock_while_low = 0;
+        for (int k = 0; k < 600 && !(placed[0] && (!both_arms || placed[1])); k++) {
+            fsm_step(&P, a, in, DT);
+            for (int i = 0; i < narms; i++) {
+                if (a[i].event == FSM_EV_ADOPTED) {
+                    adopted[i]++;
+                    in[0].target_valid = 0;              /* the planner's claim is the part */
+                }
+                if (a[i].event == FSM_EV_PLACED)
+                    placed[i]++;
+                assert_true(a[i].state != FSM_PICK && a[i].state != FSM_GRIP);
+                if (a[i].state != FSM_UNGRIP && !placed[i] && a[i].state != FSM_DONE)
+                    assert_true(a[i].gripper_cmd == 1.0);
+                if (a[i].adopt == FSM_ADOPT_CHECK)
+                    assert_true(v3_dist(a[i].goal, start[i]) < 1e-12);   /* stands still */
+                if (a[i].adopt == FSM_ADOPT_LIFT) {
+                    assert_int_equal(a[i].state, FSM_PLACE);
+                    assert_true(fabs(a[i].goal.x - start[i].x) < 1e-12 && fabs(a[i].goal.y - start[i].y) < 1e-12);
+                    assert_true(a[i].goal.z == 0.20 && a[i].zcon.kind == IAPF_Z_LIFT);
+                }
+                if (fsm_is_critical(a[i].state) && in[i].tool.z < 0.20 - P.lift_tol - 0.01 && !placed[i])
+                    lock_while_low = 1;
+                ideal_arm(&a[i], &in[i], a[i].state == FSM_UNGRIP ? 0.0 : 0.8);
+            }
+            assert_false(fsm_is_critical(a[0].state) && fsm_is_critical(a[1].state));
+        }
+        for (int i = 0; i < narms; i++) {
+            assert_int_equal(adopted[i], 1);
+            assert_int_equal(placed[i], 1);
+        }
+        assert_false(lock_while_low);
+    }
+}
+
+/* Closed on nothing (the reading reaches gripper_empty): after the check the gripper
+ * opens and the arm goes on with a claim. An open gripper, or an arm already working,
+ * is taken as it is. The decision waits for the fingers to stop: a gripper still
+ * closing when the planner starts is not judged on its first reading. */
+static void test_adopt_empty_or_open(void **st)
+{
+    (void)st;
+    setup_params();
+    fsm_arm_t a[2];
+    fsm_init(a);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    in[0].gripper = 0.5;                 /* still closing, on nothing */
+    assert_int_equal(fsm_adopt(&P, &a[0], &in[0]), 1);
+    int k, opened = 0;
+    for (k = 0; k < 100 && !opened; k++) {
+        fsm_step(&P, a, in, DT);
+        assert_true(a[0].event != FSM_EV_ADOPTED);
+        assert_int_equal(a[0].state, FSM_IDLE);
+        if (a[0].adopt == FSM_ADOPT_NONE) {
+            assert_true(in[0].gripper >= P.gripper_empty);   /* judged closed, not at 0.5 */
+            assert_true(a[0].gripper_cmd == 0.0);
+            opened = 1;
+        } else {
+            assert_true(a[0].gripper_cmd == 1.0);
+        }
+        ideal_arm(&a[0], &in[0], 2.0);
+    }
+    assert_true(opened);
+    in[0].target_valid = 1;
+    in[0].object_id = 4;
+    in[0].target = v3(0.30, -0.10, 0.01);
+    fsm_step(&P, a, in, DT);
+    assert_int_equal(a[0].event, FSM_EV_STARTED);
+    /* Open: nothing to adopt. Not IDLE: nothing to adopt. */
+    fsm_init(a);
+    inputs(in);
+    in[0].gripper = P.gripper_open_tol;
+    assert_int_equal(fsm_adopt(&P, &a[0], &in[0]), 0);
+    assert_int_equal(a[0].adopt, FSM_ADOPT_NONE);
+    in[0].gripper = NAN;
+    assert_int_equal(fsm_adopt(&P, &a[0], &in[0]), 0);
+    a[1].state = FSM_PLACE_LOCK;
+    in[1].gripper = 0.8;
+    assert_int_equal(fsm_adopt(&P, &a[1], &in[1]), 0);
+    assert_int_equal(a[1].state, FSM_PLACE_LOCK);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -431,6 +550,8 @@ int main(void)
         cmocka_unit_test(test_transition_point),
         cmocka_unit_test(test_randomized),
         cmocka_unit_test(test_durations_in_seconds),
+        cmocka_unit_test(test_adopt_holding),
+        cmocka_unit_test(test_adopt_empty_or_open),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

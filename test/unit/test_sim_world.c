@@ -274,6 +274,33 @@ static void test_bins(void **state)
     assert_int_equal(sorted, 1);
     assert_int_equal(rem, 1);
     world_destroy(w);
+
+    /* Membership is the bin's real footprint (0.14 m inside): a nut that fell 0.10 m
+     * from the drop pose lies beside the bin, on the table, and is not sorted; one
+     * 0.05 m off centre is in it. With wider bins (bin_size, walls and count alike)
+     * the same spot is inside. */
+    for (int wide = 0; wide < 2; wide++) {
+        world_params_t wp;
+        world_params_default(&wp);
+        if (wide)
+            wp.bin_size = 0.24;
+        w = world_create(&wp);
+        assert_non_null(w);
+        v3_t c = wp.bin_center[0];
+        world_object_spec_t beside = { WORLD_CLASS_NUT, 8, 0, c.x + 0.10, c.y, 0, 0 };
+        world_object_spec_t in = { WORLD_CLASS_NUT, 8, 0, c.x + 0.05, c.y - 0.02, 0, 0 };
+        world_add_object(w, &beside);
+        world_add_object(w, &in);
+        world_settle(w, 0.2);
+        world_object(w, 0, &o);
+        assert_int_equal(o.state, wide ? WORLD_IN_BIN : WORLD_ON_TABLE);
+        world_object(w, 1, &o);
+        assert_int_equal(o.state, WORLD_IN_BIN);
+        world_sort_counts(w, &sorted, &rem);
+        assert_int_equal(sorted, wide ? 2 : 1);
+        assert_int_equal(rem, wide ? 0 : 1);
+        world_destroy(w);
+    }
 }
 
 /* Swinging the left arm's first joint toward the right arm's tool: one collision,
