@@ -1,0 +1,306 @@
+/* control restarted mid-task, in lockstep with the simulated cell (control_t against
+ * simloop: the ODE world and both arms' firmware models, ground-truth detections), as
+ * duet-control would be after a SIGKILL and a restart by the launcher: the old
+ * planner's commands stop, the driver's deadman halts the arm (modelled here by a zero
+ * twist for the gap), and a fresh control_t finds the arms as they are.
+ *   - killed mid-transport (PLACE_LOCK, part 0.08-0.20 m short of the bin, in the air;
+ *     dropped there it would land outside the bin): the new planner never opens
+ *     the gripper before the drop, goes to PLACE with the part and drops it in its bin;
+ *   - killed just after the grasp closed (GRIP, part at the table): the same, lifted
+ *     first; the part is grasped once in all (never dropped and picked again);
+ *   - a gripper found closed on nothing: closed (not opened) while checked, then
+ *     opened, and the cell sorts everything.
+ * Oracles are the simulator's: which part each gripper holds, times grasped, object
+ * state (in its bin), not the planner's own counters. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "common/config.h"
+#include "control/control.h"
+#include "simloop.h"
+
+static duet_config_t g_cfg;
+static simloop_t g_sim;
+static control_out_t g_out;
+static duet_detection_t g_dets[WORLD_MAX_OBJECTS];
+static int64_t g_seq, g_det_seq, g_next_ctl, g_next_det;
+
+static void arm_state_from_fw(int arm, int64_t utime, duet_arm_state_t *m)
+{
+    const arm_fw_t *fw = &g_sim.fw[arm];
+    memset(m, 0, sizeof *m);
+    m->utime = m->feedback_utime = utime;
+    m->seq = g_seq;
+    m->arm = (int8_t)arm;
+    m->link = DUET_ARM_STATE_T_LINK_CONNECTED;
+    m->fresh = 1;
+    for (int j = 0; j < KIN_NJ; j++) {
+        m->q[j] = ang_wrap(fw->q[j]);
+        m->qd[j] = fw->qd[j];
+    }
+    v3_t xyz, eul;
+    arm_fw_pose(fw, &xyz, &eul);
+    v3_to_array(xyz, m->tool_xyz);
+    v3_to_array(eul, m->tool_euler);
+    m->has_twist = 1;
+    m->tool_twist[0] = fw->tool_v.x; m->tool_twist[1] = fw->tool_v.y; m->tool_twist[2] = fw->tool_v.z;
+    m->tool_twist[3] = fw->tool_w.x; m->tool_twist[4] = fw->tool_w.y; m->tool_twist[5] = fw->tool_w.z;
+    m->gripper = world_gripper_position(g_sim.world, arm);
+    m->arm_mode = (int32_t)fw->mode;
+    m->faulted = fw->mode == ARM_FW_FAULT || fw->mode == ARM_FW_ESTOP;
+    m->fault_text = "";
+}
+
+/* Every part on the table, exactly (world = left base in the shipped config). */
+static int truth_detections(void)
+{
+    int n = 0;
+    for (int i = 0; i < world_object_count(g_sim.world); i++) {
+        world_object_t o;
+        if (world_object(g_sim.world, i, &o) != 0 || o.state != WORLD_ON_TABLE)
+            continue;
+        duet_detection_t *d = &g_dets[n++];
+        memset(d, 0, sizeof *d);
+        d->cls = (int8_t)o.cls;
+        d->score = 0.95f;
+        v3_to_array(o.pose.t, d->xyz_base_left);
+        v3_t ax = m3_col(o.pose.R, 0);
+        d->yaw = atan2(ax.y, ax.x);
+        d->size = o.size;
+        d->depth_m = (float)(0.75 - o.pose.t.z);
+    }
+    return n;
+}
+
+/* One physics step; at the control rate first the planner's inputs and tick (c NULL:
+ * no planner, the arms get zero twists as the driver's deadman would send). Returns 1
+ * when the planner ticked (g_out holds its commands). */
+static int step(control_t *c)
+{
+    int ticked = 0;
+    int64_t t_us = (int64_t)llround(simloop_time(&g_sim) * 1e6);
+    if (t_us >= g_next_ctl) {
+        if (c) {
+            for (int a = 0; a < 2; a++) {
+                duet_arm_state_t m;
+                arm_state_from_fw(a, t_us, &m);
+                control_feed_arm_state(c, a, &m, t_us);
+            }
+            if (t_us >= g_next_det) {
+                duet_detection_list_t dl;
+                memset(&dl, 0, sizeof dl);
+                dl.utime = dl.frame_utime = t_us;
+                dl.frame_seq = g_det_seq++;
+                dl.num = truth_detections();
+                dl.detections = g_dets;
+                control_feed_detections(c, &dl, t_us);
+                g_next_det += 33333;
+            }
+            control_step(c, t_us, t_us, &g_out);
+            for (int a = 0; a < 2; a++) {
+                arm_fw_twist(&g_sim.fw[a], v3_from_array(g_out.twist[a].linear),
+                             v3_from_array(g_out.twist[a].angular));
+                if (g_out.send_gripper[a])
+                    arm_fw_gripper(&g_sim.fw[a], g_out.gripper[a].position, 0.0);
+            }
+            ticked = 1;
+        } else {
+            for (int a = 0; a < 2; a++)
+                arm_fw_twist(&g_sim.fw[a], v3(0, 0, 0), v3(0, 0, 0));
+        }
+        g_seq++;
+        g_next_ctl += 10000;
+    }
+    simloop_step(&g_sim);
+    return ticked;
+}
+
+static void start(const char *scenario_text)
+{
+    char err[256];
+    assert_int_equal(config_load("config/sim.conf", &g_cfg, err, sizeof err), 0);
+    assert_true(fabs(g_cfg.control.rate_hz - 100.0) < 1e-9);   /* step() ticks every 10 ms */
+    const char *path = "build/test/test_control_restart.scenario";
+    FILE *f = fopen(path, "w");
+    assert_non_null(f);
+    fputs(scenario_text, f);
+    fclose(f);
+    static scenario_t sc;
+    assert_int_equal(scenario_load(path, &sc, err, sizeof err), 0);
+    assert_int_equal(simloop_init(&g_sim, &g_cfg, &sc, 0, err, sizeof err), 0);
+    g_seq = g_det_seq = g_next_ctl = g_next_det = 0;
+}
+
+static control_t *planner(void)
+{
+    char err[256];
+    control_t *c = control_create(&g_cfg, err, sizeof err);
+    assert_non_null(c);
+    return c;
+}
+
+enum { KILL_IN_TRANSPORT = 0, KILL_AFTER_GRASP = 1 };
+
+/* One nut (left arm) and one bolt (right arm). The planner is killed when the left arm
+ * carries the nut (at `when`), the arms halt for 0.3 s, a new planner takes over. */
+static void restart_while_holding(int when)
+{
+    start("name = \"restart\";\n"
+          "objects = ( { class = \"nut\"; size = 10; pose = [0.30, 0.12, 20.0]; },\n"
+          "            { class = \"bolt\"; size = 8; length = 0.04; pose = [0.47, 0.16, -30.0]; } );\n");
+    control_t *c = planner();
+    int64_t ticks_in_lock = 0;   /* in PLACE or PLACE_LOCK */
+    int killed = 0;
+    for (int k = 0; k < 60000 && !killed; k++) {
+        if (!step(c))
+            continue;
+        const duet_arm_plan_t *L = &g_out.status.arms[0];
+        int held = world_grasped_object(g_sim.world, 0);
+        ticks_in_lock = L->state == DUET_ARM_PLAN_T_STATE_PLACE_LOCK || L->state == DUET_ARM_PLAN_T_STATE_PLACE
+                            ? ticks_in_lock + 1 : 0;
+        if (when == KILL_IN_TRANSPORT && held >= 0 && ticks_in_lock > 0) {
+            /* Half way: the part high in the air, 0.08-0.20 m short of the bin centre
+             * (the issue's drop fell 17.5 cm and landed 0.102 m from the drop pose). */
+            world_object_t o;
+            world_object(g_sim.world, held, &o);
+            v3_t b = g_sim.cell.world.bin_center[0];
+            double d = hypot(o.pose.t.x - b.x, o.pose.t.y - b.y);
+            killed = o.pose.t.z > 0.10 && d > 0.08 && d < 0.20;
+        }
+        if (when == KILL_AFTER_GRASP && held >= 0 && L->state == DUET_ARM_PLAN_T_STATE_GRIP)
+            killed = 1;
+    }
+    assert_true(killed);
+    const int part = world_grasped_object(g_sim.world, 0);
+    const int right_part = world_grasped_object(g_sim.world, 1);   /* it may carry too */
+    assert_true(part >= 0);
+    v3_t tool_at_kill;
+    {
+        world_object_t o;
+        world_object(g_sim.world, part, &o);
+        tool_at_kill = o.pose.t;
+    }
+    control_destroy(c);
+    for (int k = 0; k < 300; k++)
+        step(NULL);   /* the gap: deadman stop, no gripper command */
+    assert_int_equal(world_grasped_object(g_sim.world, 0), part);
+    double reading = world_gripper_position(g_sim.world, 0);
+    assert_true(reading > g_cfg.control.gripper_open_tol && reading < g_cfg.control.gripper_empty);
+
+    c = planner();
+    int ungrip = 0, saw_place = 0, first_grip_cmds = 0, picked_before_drop = 0;
+    double lowest_xy_move_z = 1.0;
+    for (int k = 0; k < 120000 && !simloop_all_sorted(&g_sim); k++) {
+        if (!step(c))
+            continue;
+        const duet_arm_plan_t *L = &g_out.status.arms[0];
+        if (L->state == DUET_ARM_PLAN_T_STATE_UNGRIP)
+            ungrip = 1;
+        if (ungrip)
+            continue;
+        /* Until the drop: the gripper is only ever commanded closed, the part stays in
+         * it, the arm works on nothing else, and it is in PLACE with the part. */
+        if (g_out.send_gripper[0]) {
+            assert_true(g_out.gripper[0].position == 1.0);
+            first_grip_cmds++;
+        }
+        assert_int_equal(world_grasped_object(g_sim.world, 0), part);
+        if (L->state == DUET_ARM_PLAN_T_STATE_PICK || L->state == DUET_ARM_PLAN_T_STATE_PICK_LOCK ||
+            L->state == DUET_ARM_PLAN_T_STATE_GRIP)
+            picked_before_drop = 1;
+        if (L->state == DUET_ARM_PLAN_T_STATE_PLACE || L->state == DUET_ARM_PLAN_T_STATE_PLACE_LOCK)
+            saw_place = 1;
+        /* Lifted before it travels: 2 cm sideways from the kill point only above 0.10 m. */
+        world_object_t o;
+        world_object(g_sim.world, part, &o);
+        if (hypot(o.pose.t.x - tool_at_kill.x, o.pose.t.y - tool_at_kill.y) > 0.02 && o.pose.t.z < lowest_xy_move_z)
+            lowest_xy_move_z = o.pose.t.z;
+    }
+    fprintf(stderr, "kill at part (%.3f %.3f %.3f), drop pose %.3f m away; c2 placed %lld adopted %lld/%lld failures %lld aborts %lld\n",
+            tool_at_kill.x, tool_at_kill.y, tool_at_kill.z,
+            hypot(tool_at_kill.x - g_sim.cell.world.bin_center[0].x, tool_at_kill.y - g_sim.cell.world.bin_center[0].y),
+            (long long)control_stats(c)->placed, (long long)control_stats(c)->adopted[0],
+            (long long)control_stats(c)->adopted[1], (long long)control_stats(c)->grasp_failures,
+            (long long)control_stats(c)->aborts);
+    assert_true(first_grip_cmds >= 1);   /* the close went out (and was refreshed) */
+    assert_true(saw_place && ungrip);
+    assert_false(picked_before_drop);
+    assert_true(lowest_xy_move_z > 0.10);
+    assert_true(simloop_all_sorted(&g_sim));
+    const control_stats_t *st = control_stats(c);
+    assert_true(st->adopted[0] == 1);
+    assert_true(st->adopted[1] == (right_part >= 0 ? 1 : 0));
+    for (int i = 0; i < world_object_count(g_sim.world); i++) {
+        world_object_t o;
+        world_object(g_sim.world, i, &o);
+        assert_int_equal(o.state, WORLD_IN_BIN);
+        assert_int_equal(o.times_grasped, 1);   /* picked once: never dropped and re-picked */
+    }
+    assert_int_equal(simloop_contacts(&g_sim), 0);
+    fprintf(stderr, "restart %s: part carried to its bin, all sorted at sim %.1f s, placed %lld (right arm held %s),"
+            " lowest z moving sideways %.3f m\n",
+            when == KILL_IN_TRANSPORT ? "mid-transport" : "after the grasp", simloop_time(&g_sim),
+            (long long)st->placed, right_part >= 0 ? "one too" : "none", lowest_xy_move_z);
+    control_destroy(c);
+    simloop_free(&g_sim);
+}
+
+static void test_restart_mid_transport(void **st)
+{
+    (void)st;
+    restart_while_holding(KILL_IN_TRANSPORT);
+}
+
+static void test_restart_after_grasp(void **st)
+{
+    (void)st;
+    restart_while_holding(KILL_AFTER_GRASP);
+}
+
+/* The left gripper is closed on nothing when the planner starts: it is not opened at
+ * once (it might hold a part) but kept closed while checked, then opened, and the cell
+ * sorts both parts. */
+static void test_restart_empty_closed(void **st)
+{
+    (void)st;
+    start("name = \"restart-empty\";\n"
+          "objects = ( { class = \"nut\"; size = 8; pose = [0.30, 0.10, 0.0]; } );\n");
+    arm_fw_gripper(&g_sim.fw[0], 1.0, 1.0);
+    for (int k = 0; k < 1500; k++)
+        step(NULL);
+    assert_true(world_gripper_position(g_sim.world, 0) >= g_cfg.control.gripper_empty);
+    control_t *c = planner();
+    int sent = 0, opened_at = -1, k;
+    for (k = 0; k < 60000 && !simloop_all_sorted(&g_sim); k++) {
+        if (!step(c) || !g_out.send_gripper[0])
+            continue;
+        if (sent++ == 0)
+            assert_true(g_out.gripper[0].position == 1.0);   /* first command: closed */
+        if (opened_at < 0 && g_out.gripper[0].position < 1.0)
+            opened_at = (int)control_stats(c)->ticks;
+    }
+    assert_true(opened_at > 0);
+    /* Opened after the check (gripper_settle at least), not at the first tick. */
+    assert_true(opened_at * 0.01 + 1e-9 >= g_cfg.control.gripper_settle);
+    assert_true(simloop_all_sorted(&g_sim));
+    assert_true(control_stats(c)->adopted[0] == 0);
+    control_destroy(c);
+    simloop_free(&g_sim);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_restart_mid_transport),
+        cmocka_unit_test(test_restart_after_grasp),
+        cmocka_unit_test(test_restart_empty_closed),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
