@@ -19,3 +19,5 @@ $(B)/test/test_control_fw: EXTRA_LDLIBS += $(SIM_LDLIBS)
 # The planner restarted in lockstep with the simulated cell (control_t + simloop).
 $(B)/test/test_control_restart: $(CONTROL_OBJS) $(LIB_SIM) $(SIM_RENDER_LIB)
 $(B)/test/test_control_restart: EXTRA_LDLIBS += $(SIM_LDLIBS)
+$(B)/test/test_control_progress: $(CONTROL_OBJS) $(LIB_SIM) $(SIM_RENDER_LIB)
+$(B)/test/test_control_progress: EXTRA_LDLIBS += $(SIM_LDLIBS)
