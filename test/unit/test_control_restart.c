@@ -8,6 +8,9 @@
  *     the gripper before the drop, goes to PLACE with the part and drops it in its bin;
  *   - killed just after the grasp closed (GRIP, part at the table): the same, lifted
  *     first; the part is grasped once in all (never dropped and picked again);
+ *   - the same with the cell disabled at start (the real cell's operator.start_enabled
+ *     = false): the gripper is commanded closed from the first command, nothing moves
+ *     until the operator enables the cell, then the part is carried on;
  *   - a gripper found closed on nothing: closed (not opened) while checked, then
  *     opened, and the cell sorts everything.
  * Oracles are the simulator's: which part each gripper holds, times grasped, object
@@ -138,15 +141,19 @@ static void start(const char *scenario_text)
     g_seq = g_det_seq = g_next_ctl = g_next_det = 0;
 }
 
-static control_t *planner(void)
+static control_t *planner_enabled(int enabled)
 {
     char err[256];
-    control_t *c = control_create(&g_cfg, err, sizeof err);
+    duet_config_t cfg = g_cfg;
+    cfg.control.start_enabled = enabled;
+    control_t *c = control_create(&cfg, err, sizeof err);
     assert_non_null(c);
     return c;
 }
 
-enum { KILL_IN_TRANSPORT = 0, KILL_AFTER_GRASP = 1 };
+static control_t *planner(void) { return planner_enabled(1); }
+
+enum { KILL_IN_TRANSPORT = 0, KILL_AFTER_GRASP = 1, KILL_IN_TRANSPORT_DISABLED = 2 };
 
 /* One nut (left arm) and one bolt (right arm). The planner is killed when the left arm
  * carries the nut (at `when`), the arms halt for 0.3 s, a new planner takes over. */
@@ -165,7 +172,7 @@ static void restart_while_holding(int when)
         int held = world_grasped_object(g_sim.world, 0);
         ticks_in_lock = L->state == DUET_ARM_PLAN_T_STATE_PLACE_LOCK || L->state == DUET_ARM_PLAN_T_STATE_PLACE
                             ? ticks_in_lock + 1 : 0;
-        if (when == KILL_IN_TRANSPORT && held >= 0 && ticks_in_lock > 0) {
+        if (when != KILL_AFTER_GRASP && held >= 0 && ticks_in_lock > 0) {
             /* Half way: the part high in the air, 0.08-0.20 m short of the bin centre
              * (the issue's drop fell 17.5 cm and landed 0.102 m from the drop pose). */
             world_object_t o;
@@ -194,7 +201,33 @@ static void restart_while_holding(int when)
     double reading = world_gripper_position(g_sim.world, 0);
     assert_true(reading > g_cfg.control.gripper_open_tol && reading < g_cfg.control.gripper_empty);
 
-    c = planner();
+    if (when == KILL_IN_TRANSPORT_DISABLED) {
+        /* The real cell starts disabled (operator.start_enabled = false), after a
+         * restart too: 5 s with nobody enabling it. The gripper is commanded closed
+         * from the first command on, the arm does not move, the part stays. */
+        c = planner_enabled(0);
+        int grip_cmds = 0;
+        for (int k = 0; k < 5000; k++) {
+            if (!step(c))
+                continue;
+            if (g_out.send_gripper[0]) {
+                assert_true(g_out.gripper[0].position == 1.0);
+                grip_cmds++;
+            }
+            for (int j = 0; j < 3; j++)
+                assert_true(g_out.twist[0].linear[j] == 0.0 && g_out.twist[0].angular[j] == 0.0);
+        }
+        assert_true(grip_cmds >= 5);   /* the first tick, then the 0.5 s refresh */
+        assert_int_equal(world_grasped_object(g_sim.world, 0), part);
+        duet_operator_cmd_t m;
+        memset(&m, 0, sizeof m);
+        m.seq = 1;
+        m.sender = (char *)"test@host:1";
+        m.command = DUET_OPERATOR_CMD_T_ENABLE;
+        assert_int_equal(control_feed_operator(c, &m, 0.0), OP_TAKEN);
+    } else {
+        c = planner();
+    }
     int ungrip = 0, saw_place = 0, first_grip_cmds = 0, picked_before_drop = 0;
     double lowest_xy_move_z = 1.0;
     for (int k = 0; k < 120000 && !simloop_all_sorted(&g_sim); k++) {
@@ -246,7 +279,9 @@ static void restart_while_holding(int when)
     assert_int_equal(simloop_contacts(&g_sim), 0);
     fprintf(stderr, "restart %s: part carried to its bin, all sorted at sim %.1f s, placed %lld (right arm held %s),"
             " lowest z moving sideways %.3f m\n",
-            when == KILL_IN_TRANSPORT ? "mid-transport" : "after the grasp", simloop_time(&g_sim),
+            when == KILL_AFTER_GRASP ? "after the grasp" : when == KILL_IN_TRANSPORT ? "mid-transport"
+                                                                             : "mid-transport, disabled at start",
+            simloop_time(&g_sim),
             (long long)st->placed, right_part >= 0 ? "one too" : "none", lowest_xy_move_z);
     control_destroy(c);
     simloop_free(&g_sim);
@@ -256,6 +291,12 @@ static void test_restart_mid_transport(void **st)
 {
     (void)st;
     restart_while_holding(KILL_IN_TRANSPORT);
+}
+
+static void test_restart_disabled_at_start(void **st)
+{
+    (void)st;
+    restart_while_holding(KILL_IN_TRANSPORT_DISABLED);
 }
 
 static void test_restart_after_grasp(void **st)
@@ -300,6 +341,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_restart_mid_transport),
         cmocka_unit_test(test_restart_after_grasp),
+        cmocka_unit_test(test_restart_disabled_at_start),
         cmocka_unit_test(test_restart_empty_closed),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
