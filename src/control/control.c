@@ -386,7 +386,7 @@ static void stage_allocate(control_t *c, int64_t t_us, const tick_t *k)
     alloc_expire(&c->alloc, t_us, lost);
     v3_t tool_pos[2] = { k->tool[0].t, k->tool[1].t };
     for (int i = 0; i < 2; i++)
-        free_arm[i] = k->moves && c->in[i].have && c->fsm[i].state == FSM_IDLE &&
+        free_arm[i] = k->moves && c->in[i].have && c->adopt_seen[i] && c->fsm[i].state == FSM_IDLE &&
                       c->fsm[i].adopt == FSM_ADOPT_NONE;
     alloc_assign(&c->alloc, free_arm, tool_pos, t_us, claimed);
 }
@@ -444,11 +444,13 @@ static void stage_grasp(control_t *c, tick_t *k)
 }
 
 /* adopt: a (re)started planner takes each arm as it finds it, once, at its first
- * inputs (fsm_adopt): a gripper that may hold a part is closed, never opened. */
+ * healthy state (connected, fresh, not faulted: a gripper reading to go by): a gripper
+ * that may hold a part is closed, never opened (fsm_adopt). Until then the arm gets no
+ * gripper command and no task. */
 static void stage_adopt(control_t *c, const tick_t *k)
 {
     for (int i = 0; i < 2; i++) {
-        if (c->adopt_seen[i] || !c->in[i].have)
+        if (c->adopt_seen[i] || !c->in[i].have || !c->in[i].ok)
             continue;
         c->adopt_seen[i] = 1;
         fsm_adopt(&c->fp, &c->fsm[i], &k->fin[i]);
@@ -623,8 +625,9 @@ static void emit_commands(control_t *c, int i, const tick_t *k, int64_t utime, c
     /* On change, and every GRIPPER_REFRESH_S (to the nearest tick). */
     double since = (double)(c->st.ticks - c->grip_sent_tick[i]) * k->dt;
     if (a->gripper_cmd != c->grip_sent[i] || since + 0.5 * k->dt > GRIPPER_REFRESH_S) {
-        out->send_gripper[i] = c->in[i].have;
-        if (c->in[i].have) {
+        const int found = c->in[i].have && c->adopt_seen[i];   /* stage_adopt */
+        out->send_gripper[i] = found;
+        if (found) {
             c->grip_sent[i] = a->gripper_cmd;
             c->grip_sent_tick[i] = c->st.ticks;
         }

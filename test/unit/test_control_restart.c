@@ -336,6 +336,49 @@ static void test_restart_empty_closed(void **st)
     simloop_free(&g_sim);
 }
 
+/* The planner judges a gripper only by a healthy state (connected, fresh, not
+ * faulted): while the driver reports the link down its reading (0 here, open) says
+ * nothing, so no gripper command goes out at all; the first healthy state shows the
+ * part (0.8) and the first command is closed. */
+static void test_adopt_waits_for_a_healthy_state(void **st)
+{
+    (void)st;
+    static const double q_home[6] = { -0.0181, 0.2347, 2.1408, -1.5708, -1.2355, 1.5522 };
+    char err[256];
+    assert_int_equal(config_load("config/sim.conf", &g_cfg, err, sizeof err), 0);
+    control_t *c = planner();
+    int64_t t = 1000000;
+    int sent = 0;
+    for (int k = 0; k < 200; k++) {
+        t += 10000;
+        int healthy = k >= 100;
+        for (int a = 0; a < 2; a++) {
+            duet_arm_state_t m;
+            memset(&m, 0, sizeof m);
+            m.utime = m.feedback_utime = t;
+            m.seq = k;
+            m.arm = (int8_t)a;
+            m.link = healthy ? DUET_ARM_STATE_T_LINK_CONNECTED : DUET_ARM_STATE_T_LINK_DISCONNECTED;
+            m.fresh = healthy;
+            memcpy(m.q, q_home, sizeof m.q);
+            m.gripper = healthy ? 0.8 : 0.0;
+            m.fault_text = (char *)"";
+            assert_int_equal(control_feed_arm_state(c, a, &m, t), CONTROL_OK);
+        }
+        control_step(c, t, t, &g_out);
+        for (int a = 0; a < 2; a++) {
+            if (!healthy)
+                assert_false(g_out.send_gripper[a]);
+            else if (g_out.send_gripper[a]) {
+                assert_true(g_out.gripper[a].position == 1.0);
+                sent++;
+            }
+        }
+    }
+    assert_true(sent >= 2);   /* both arms, at the first healthy tick */
+    control_destroy(c);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -343,6 +386,7 @@ int main(void)
         cmocka_unit_test(test_restart_after_grasp),
         cmocka_unit_test(test_restart_disabled_at_start),
         cmocka_unit_test(test_restart_empty_closed),
+        cmocka_unit_test(test_adopt_waits_for_a_healthy_state),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
