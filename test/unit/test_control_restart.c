@@ -336,6 +336,52 @@ static void test_restart_empty_closed(void **st)
     simloop_free(&g_sim);
 }
 
+/* A part that fell 0.10 m from the left drop pose (toward the table, outside the bin's
+ * walls; the old 0.12 m radius counted it as binned) is re-detected and picked once, into
+ * its bin; a part inside the bin is never touched. */
+static void test_dropped_part_picked_once(void **st)
+{
+    (void)st;
+    char text[512];
+    v3_t drop;
+    {
+        char err[256];
+        duet_config_t cfg;
+        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+        drop = tf_apply(config_world_from_base(&cfg, 0), cfg.arm[0].drop);
+    }
+    snprintf(text, sizeof text,
+             "name = \"dropped\";\n"
+             "objects = ( { class = \"nut\"; size = 8; pose = [%.3f, %.3f, 0.0]; },\n"
+             "            { class = \"nut\"; size = 8; pose = [%.3f, %.3f, 15.0]; } );\n",
+             drop.x, drop.y + 0.10, drop.x + 0.03, drop.y - 0.02);
+    start(text);
+    world_object_t o;
+    world_object(g_sim.world, 0, &o);
+    assert_int_equal(o.state, WORLD_ON_TABLE);
+    world_object(g_sim.world, 1, &o);
+    assert_int_equal(o.state, WORLD_IN_BIN);
+    control_t *c = planner();
+    for (int k = 0; k < 60000 && !simloop_all_sorted(&g_sim); k++)
+        step(c);
+    fprintf(stderr, "dropped part: sorted at sim %.1f s\n", simloop_time(&g_sim));
+    assert_true(simloop_all_sorted(&g_sim));
+    world_object(g_sim.world, 0, &o);
+    assert_int_equal(o.times_grasped, 1);
+    world_object(g_sim.world, 1, &o);
+    assert_int_equal(o.times_grasped, 0);
+    /* And nothing left to do: the planner goes idle, it is not looking for more. */
+    for (int k = 0; k < 3000; k++)
+        step(c);
+    world_object(g_sim.world, 0, &o);
+    assert_int_equal(o.times_grasped, 1);
+    world_object(g_sim.world, 1, &o);
+    assert_int_equal(o.times_grasped, 0);
+    assert_true(control_stats(c)->placed == 1);
+    control_destroy(c);
+    simloop_free(&g_sim);
+}
+
 /* The planner judges a gripper only by a healthy state (connected, fresh, not
  * faulted): while the driver reports the link down its reading (0 here, open) says
  * nothing, so no gripper command goes out at all; the first healthy state shows the
@@ -387,6 +433,7 @@ int main(void)
         cmocka_unit_test(test_restart_disabled_at_start),
         cmocka_unit_test(test_restart_empty_closed),
         cmocka_unit_test(test_adopt_waits_for_a_healthy_state),
+        cmocka_unit_test(test_dropped_part_picked_once),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
