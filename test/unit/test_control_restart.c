@@ -13,6 +13,9 @@
  *     until the operator enables the cell, then the part is carried on;
  *   - a gripper found closed on nothing: closed (not opened) while checked, then
  *     opened, and the cell sorts everything.
+ *   - a gripper is judged only by a healthy state (no command while the link is down);
+ *   - a part lying 0.10 m from a drop pose, outside the bin, is picked once; one inside
+ *     the bin never.
  * Oracles are the simulator's: which part each gripper holds, times grasped, object
  * state (in its bin), not the planner's own counters. */
 #include <setjmp.h>
