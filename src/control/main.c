@@ -63,6 +63,8 @@ typedef struct {
     int64_t stale_dropped;     /* messages older than their limit by their own stamp */
     log_limit_t lim_stale[2];  /* arm states, detections */
     int64_t tick_utime, tick_mono;   /* the latest tick's wall and monotonic time, us */
+    int stuck_logged;          /* the no-progress line went out (control_no_progress) */
+    double no_progress_s;      /* control.no_progress_s, for that line */
 } app_t;
 
 static void note_reject(app_t *app, control_reject_t r, const char *what)
@@ -540,18 +542,38 @@ static void log_task_events(const control_t *ctl)
     seen_placed = cs->placed;
     seen_failed = cs->grasp_failures;
     seen_aborts = cs->aborts;
+    /* Parts found in a gripper at start: carried on, never dropped. */
+    static int64_t seen_adopted[2];
+    for (int i = 0; i < 2; i++) {
+        if (cs->adopted[i] != seen_adopted[i])
+            log_info("%s arm: found holding a part at start: carrying it to its bin", bus_arm_name(i));
+        seen_adopted[i] = cs->adopted[i];
+    }
 }
 
-static void report_health(bus_heartbeat_t *hb, const control_out_t *out)
+/* The heartbeat: OK, or DEGRADED with why. A cell that places nothing while parts are
+ * pending says so: one line when it begins, one when it ends, and the heartbeat's
+ * message while it lasts. */
+static void report_health(app_t *app, const control_out_t *out)
 {
-    int ok = out->status.arms[0].safety != 2 && out->status.arms[1].safety != 2;
-    if (ok)
-        bus_heartbeat_set(hb, DUET_HEARTBEAT_T_OK, "running");
+    char stuck_msg[160];
+    int stuck = control_no_progress(app->ctl, stuck_msg, sizeof stuck_msg);
+    if (stuck && !app->stuck_logged)
+        log_warn("%s (control.no_progress_s = %.0f s)", stuck_msg, app->no_progress_s);
+    else if (!stuck && app->stuck_logged)
+        log_info("progress again: %" PRId64 " placed", control_stats(app->ctl)->placed);
+    app->stuck_logged = stuck;
+    const duet_arm_plan_t *a = out->status.arms;
+    int ok = a[0].safety != 2 && a[1].safety != 2;
+    if (ok && !stuck)
+        bus_heartbeat_set(app->hb, DUET_HEARTBEAT_T_OK, "running");
+    else if (ok)
+        bus_heartbeat_set(app->hb, DUET_HEARTBEAT_T_DEGRADED, "%s", stuck_msg);
     else
-        bus_heartbeat_set(hb, DUET_HEARTBEAT_T_DEGRADED, "left %s, right %s",
-                          out->status.arms[0].safety_reason[0] ? out->status.arms[0].safety_reason : "ok",
-                          out->status.arms[1].safety_reason[0] ? out->status.arms[1].safety_reason : "ok");
-    bus_heartbeat_poll(hb);
+        bus_heartbeat_set(app->hb, DUET_HEARTBEAT_T_DEGRADED, "%s%sleft %s, right %s", stuck ? stuck_msg : "",
+                          stuck ? "; " : "", a[0].safety_reason[0] ? a[0].safety_reason : "ok",
+                          a[1].safety_reason[0] ? a[1].safety_reason : "ok");
+    bus_heartbeat_poll(app->hb);
 }
 
 /* One tick: step the planner, journal the tick, publish, log what changed. */
@@ -594,7 +616,7 @@ static void run_live(lcm_t *lcm, app_t *app, control_out_t *out)
         clock_rate_advance(&rate);
         log_changes(out, prev_state, prev_safety);
         log_task_events(app->ctl);
-        report_health(app->hb, out);
+        report_health(app, out);
         /* The loop itself is healthy even while the arms are stopped for safety. */
         proc_watchdog();
         if (rate.overruns > overruns_logged && rate.overruns % 100 == 1) {
@@ -648,6 +670,7 @@ static int live(control_t *ctl, const duet_config_t *cfg, const opts_t *o)
         return 2;
     }
     app.state_max_age = cfg->safety.state_max_age;
+    app.no_progress_s = cfg->control.no_progress_s;
     app.det_max_age = cfg->safety.det_max_age;
     app.clock_skew = cfg->safety.clock_skew;
     if (o->journal && open_journal(&app, o, cfg) != 0) {
