@@ -446,6 +446,79 @@ static void hex_convex(object_t *o, int axis, double s, double h, double cx)
     /* ODE pairs planes[i] with polygon i: side k has normal 60k deg in both. */
 }
 
+/* A nut's body, mass and hull; returns its resting pose (render frame in the world). */
+static tf_t add_nut(world_t *w, object_t *o, const world_object_spec_t *sp, double s, double h, double d,
+                    dMass *m)
+{
+    double area = sqrt(3.0) / 2 * s * s - M3D_PI * d * d / 4;
+    double mass = STEEL_DENSITY * area * h;
+    /* Inertia of a cylinder of the hexagon's mean radius: close enough. */
+    dMassSetCylinderTotal(m, mass, 3, 0.5 * (s / 2 + s / sqrt(3.0)), h);
+    hex_convex(o, 2, s, h, 0);
+    o->geom[0] = dCreateConvex(w->space, o->planes, 8, o->points, 12, o->polys);
+    o->ngeom = 1;
+    o->body_from_render = tf_identity();
+    o->pub.across_flats = s;
+    o->pub.height = h;
+    o->pub.diameter = d;
+    o->pub.length = 0;
+    o->pub.size = s;
+    o->pub.mass = mass;
+    return tf_make(m3_rotz(sp->yaw), v3(sp->x, sp->y, w->p.table_z + h / 2 + 1e-4));
+}
+
+/* A bolt's body (head hull and shank cylinder about the centre of mass), mass and
+ * geoms; returns its resting pose: head on a flat, tilted about y until the shank tip
+ * touches. Ls is the shank length (m). */
+static tf_t add_bolt(world_t *w, object_t *o, const world_object_spec_t *sp, double s, double d, double Ls,
+                     dMass *m)
+{
+    double k = bolt_head_height(sp->metric);
+    double Lt = k + Ls;
+    double mh = STEEL_DENSITY * sqrt(3.0) / 2 * s * s * k;
+    double ms = STEEL_DENSITY * M3D_PI * d * d / 4 * Ls;
+    double xh = -Lt / 2 + k / 2, xs = -Lt / 2 + k + Ls / 2; /* render frame */
+    double xc = (mh * xh + ms * xs) / (mh + ms);
+    /* Body frame = render frame shifted to the centre of mass (ODE needs the COM at the
+     * body origin). */
+    dMass mh_m, ms_m;
+    dMatrix3 Rx;
+    m3_to_ode(m3_roty(M3D_PI / 2), Rx); /* cylinder z -> body x */
+    dMassSetCylinderTotal(&mh_m, mh, 3, 0.5 * (s / 2 + s / sqrt(3.0)), k);
+    dMassRotate(&mh_m, Rx);
+    dMassTranslate(&mh_m, xh - xc, 0, 0);
+    dMassSetCylinderTotal(&ms_m, ms, 3, d / 2, Ls);
+    dMassRotate(&ms_m, Rx);
+    dMassTranslate(&ms_m, xs - xc, 0, 0);
+    *m = mh_m;
+    dMassAdd(m, &ms_m);
+    m->c[0] = m->c[1] = m->c[2] = 0; /* exact after the shift; clear rounding */
+    /* The head hull is centred on its own geom (ODE wants the origin inside a convex),
+     * offset along the axis. */
+    hex_convex(o, 0, s, k, 0);
+    o->geom[0] = dCreateConvex(w->space, o->planes, 8, o->points, 12, o->polys);
+    dGeomSetBody(o->geom[0], o->body);
+    dGeomSetOffsetPosition(o->geom[0], xh - xc, 0, 0);
+    o->geom[1] = dCreateCylinder(w->space, d / 2, Ls);
+    dGeomSetBody(o->geom[1], o->body);
+    dGeomSetOffsetPosition(o->geom[1], xs - xc, 0, 0);
+    dGeomSetOffsetRotation(o->geom[1], Rx);
+    o->ngeom = 2;
+    o->body_from_render = tf_make(m3_identity(), v3(-xc, 0, 0));
+    o->pub.across_flats = s;
+    o->pub.height = k;
+    o->pub.diameter = d;
+    o->pub.length = Ls;
+    o->pub.size = d;
+    o->pub.mass = mh + ms;
+    double xp = -Lt / 2 + k;
+    double sn = (s - d) / (2 * Ls);
+    double th = asin(sn > 0.5 ? 0.5 : sn);
+    m3_t R = m3_mul(m3_rotz(sp->yaw), m3_roty(th));
+    double oz = w->p.table_z + xp * sin(th) + (s / 2) * cos(th) + 1e-4;
+    return tf_make(R, v3(sp->x, sp->y, oz));
+}
+
 int world_add_object(world_t *w, const world_object_spec_t *sp)
 {
     if (!w || !sp || w->nobj >= WORLD_MAX_OBJECTS)
@@ -457,6 +530,9 @@ int world_add_object(world_t *w, const world_object_spec_t *sp)
     double s, h, d;
     if (world_fastener_size(sp->metric, &s, &h, &d) != 0)
         return -1;
+    double Ls = sp->length > 0 ? sp->length : (sp->metric <= 8 ? 0.030 : 0.040); /* bolts */
+    if (sp->cls == WORLD_CLASS_BOLT && (Ls < 0.01 || Ls > 0.2))
+        return -1; /* checked before any ODE object exists: nothing to undo */
     int i = w->nobj;
     object_t *o = &w->obj[i];
     memset(o, 0, sizeof *o);
@@ -469,73 +545,8 @@ int world_add_object(world_t *w, const world_object_spec_t *sp)
     o->info.index = i;
     o->body = dBodyCreate(w->world);
     dMass m;
-    tf_t world_from_render;
-    if (sp->cls == WORLD_CLASS_NUT) {
-        double area = sqrt(3.0) / 2 * s * s - M3D_PI * d * d / 4;
-        double mass = STEEL_DENSITY * area * h;
-        /* Inertia of a cylinder of the hexagon's mean radius: close enough. */
-        dMassSetCylinderTotal(&m, mass, 3, 0.5 * (s / 2 + s / sqrt(3.0)), h);
-        hex_convex(o, 2, s, h, 0);
-        o->geom[0] = dCreateConvex(w->space, o->planes, 8, o->points, 12, o->polys);
-        o->ngeom = 1;
-        o->body_from_render = tf_identity();
-        o->pub.across_flats = s;
-        o->pub.height = h;
-        o->pub.diameter = d;
-        o->pub.length = 0;
-        o->pub.size = s;
-        o->pub.mass = mass;
-        world_from_render = tf_make(m3_rotz(sp->yaw), v3(sp->x, sp->y, w->p.table_z + h / 2 + 1e-4));
-    } else {
-        double k = bolt_head_height(sp->metric);
-        double Ls = sp->length > 0 ? sp->length : (sp->metric <= 8 ? 0.030 : 0.040);
-        if (Ls < 0.01 || Ls > 0.2)
-            return -1;
-        double Lt = k + Ls;
-        double mh = STEEL_DENSITY * sqrt(3.0) / 2 * s * s * k;
-        double ms = STEEL_DENSITY * M3D_PI * d * d / 4 * Ls;
-        double xh = -Lt / 2 + k / 2, xs = -Lt / 2 + k + Ls / 2; /* render frame */
-        double xc = (mh * xh + ms * xs) / (mh + ms);
-        /* Body frame = render frame shifted to the centre of mass (ODE needs the COM
-         * at the body origin). */
-        dMass mh_m, ms_m;
-        dMatrix3 Rx;
-        m3_to_ode(m3_roty(M3D_PI / 2), Rx); /* cylinder z -> body x */
-        dMassSetCylinderTotal(&mh_m, mh, 3, 0.5 * (s / 2 + s / sqrt(3.0)), k);
-        dMassRotate(&mh_m, Rx);
-        dMassTranslate(&mh_m, xh - xc, 0, 0);
-        dMassSetCylinderTotal(&ms_m, ms, 3, d / 2, Ls);
-        dMassRotate(&ms_m, Rx);
-        dMassTranslate(&ms_m, xs - xc, 0, 0);
-        m = mh_m;
-        dMassAdd(&m, &ms_m);
-        m.c[0] = m.c[1] = m.c[2] = 0; /* exact after the shift; clear rounding */
-        /* The head hull is centred on its own geom (ODE wants the origin inside a
-         * convex), offset along the axis. */
-        hex_convex(o, 0, s, k, 0);
-        o->geom[0] = dCreateConvex(w->space, o->planes, 8, o->points, 12, o->polys);
-        dGeomSetBody(o->geom[0], o->body);
-        dGeomSetOffsetPosition(o->geom[0], xh - xc, 0, 0);
-        o->geom[1] = dCreateCylinder(w->space, d / 2, Ls);
-        dGeomSetBody(o->geom[1], o->body);
-        dGeomSetOffsetPosition(o->geom[1], xs - xc, 0, 0);
-        dGeomSetOffsetRotation(o->geom[1], Rx);
-        o->ngeom = 2;
-        o->body_from_render = tf_make(m3_identity(), v3(-xc, 0, 0));
-        o->pub.across_flats = s;
-        o->pub.height = k;
-        o->pub.diameter = d;
-        o->pub.length = Ls;
-        o->pub.size = d;
-        o->pub.mass = mh + ms;
-        /* Resting pose: head on a flat, tilted about y until the shank tip touches. */
-        double xp = -Lt / 2 + k;
-        double sn = (s - d) / (2 * Ls);
-        double th = asin(sn > 0.5 ? 0.5 : sn);
-        m3_t R = m3_mul(m3_rotz(sp->yaw), m3_roty(th));
-        double oz = w->p.table_z + xp * sin(th) + (s / 2) * cos(th) + 1e-4;
-        world_from_render = tf_make(R, v3(sp->x, sp->y, oz));
-    }
+    tf_t world_from_render = sp->cls == WORLD_CLASS_NUT ? add_nut(w, o, sp, s, h, d, &m)
+                                                        : add_bolt(w, o, sp, s, d, Ls, &m);
     dBodySetMass(o->body, &m);
     if (sp->cls == WORLD_CLASS_NUT)
         dGeomSetBody(o->geom[0], o->body);

@@ -201,22 +201,34 @@ def build_procs(args, run_dir):
 
 
 class Progress:
-    """Latest SIM_TRUTH and PLANNER_STATUS, read on a background thread."""
+    """Latest SIM_TRUTH and PLANNER_STATUS, and whether duet-control says the cell makes
+    no progress (its heartbeat's message), read on a background thread."""
 
     def __init__(self):
         self.truth = None
         self.status = None
+        self.stuck = None     # duet-control's "no progress for N s: ..." while it lasts
+        self.stuck_seen = None  # the last such message, for the summary
         self.lc = None
         try:
             import lcm  # noqa: F401  (venv from make deps)
-            from duet import planner_status_t, sim_truth_t
+            from duet import heartbeat_t, planner_status_t, sim_truth_t
             self.lc = lcm.LCM()
+            self.lc.subscribe("HEARTBEAT", lambda c, d: self._heartbeat(heartbeat_t.decode(d)))
             self.lc.subscribe("SIM_TRUTH", lambda c, d: setattr(self, "truth", sim_truth_t.decode(d)))
             self.lc.subscribe("PLANNER_STATUS",
                               lambda c, d: setattr(self, "status", planner_status_t.decode(d)))
             threading.Thread(target=self._loop, daemon=True).start()
         except Exception as e:  # progress is a convenience: never fail the run on it
             log("no live progress (%s); run 'make deps' for the Python tools" % e)
+
+    def _heartbeat(self, hb):
+        if hb.process != "duet-control":
+            return
+        msg = hb.message or ""
+        self.stuck = msg.split(";")[0] if msg.startswith("no progress for") else None
+        if self.stuck:
+            self.stuck_seen = self.stuck
 
     def _loop(self):
         while True:
@@ -237,6 +249,8 @@ class Progress:
                 a = s.arms[i]
                 name = STATE_NAMES[a.state] if 0 <= a.state < len(STATE_NAMES) else "?"
                 parts.append("%s %s%s" % (arm, name, "*" if a.lock else ""))
+        if self.stuck:
+            parts.append("STUCK: " + self.stuck)
         return " | ".join(parts)
 
 
@@ -330,6 +344,8 @@ def supervise(args, procs, run_dir):
         lines = [l for l in open(final.log_path, errors="replace") if l.startswith("duet-sim: result=")]
         result = lines[-1].strip() if lines else ""
     t = progress.truth
+    if progress.stuck_seen:
+        print("stuck: duet-control reported %s" % progress.stuck_seen)
     for p in procs:
         if p.gave_up:
             print("lost: %s %s" % (p.name, p.gave_up))
