@@ -57,6 +57,15 @@ typedef struct {
     int ticks_below_dstop;
     int sorted_by_wrong_arm;
     int placed[2];
+    /* Forced-conflict scenes: the arm states carry the tool twist (world velocity of the
+     * last tick, by FK differences), so the test knows the closing speed the planner
+     * sees and can check d_stop against the formula. */
+    int send_twist;
+    v3_t v_tool[2];
+    /* Intruder scene: while set, the right arm ignores its commands and its tool moves
+     * at this world velocity (a hand-guided or runaway arm). */
+    int intrude;
+    v3_t intruder_v;
 #ifdef CYCLE_USE_FW
     arm_fw_t fw[2];
 #endif
@@ -105,6 +114,14 @@ static void feed(cell_t *c, int64_t n)
             s.q[j] = ang_wrap(s.q[j]);
         s.gripper = c->grip[a];
         s.fault_text = (char *)"";
+        if (c->send_twist) {
+            m3_t Rbw = m3_transpose(config_world_from_base(&c->cfg, a).R);
+            v3_t vb = m3_apply(Rbw, c->v_tool[a]);
+            s.has_twist = 1;
+            s.tool_twist[0] = vb.x;
+            s.tool_twist[1] = vb.y;
+            s.tool_twist[2] = vb.z;
+        }
         assert_int_equal(control_feed_arm_state(c->ctl, a, &s, c->t), CONTROL_OK);
     }
     /* Camera at 20 FPS: parts on the table, 1 mm noise, 10 % of sightings missed, and a
@@ -143,9 +160,14 @@ static void feed(cell_t *c, int64_t n)
 static void physics(cell_t *c, const control_out_t *o, double dt)
 {
     for (int a = 0; a < 2; a++) {
+        v3_t before = tool_world(c, a).t;
         double J[6][KIN_NJ], qd[KIN_NJ];
         kin_jacobian(c->q[a], KIN_TOOL_GRIPPER, J);
         v3_t v = v3_from_array(o->twist[a].linear), w = v3_from_array(o->twist[a].angular);
+        if (a == 1 && c->intrude) {
+            v = m3_apply(m3_transpose(config_world_from_base(&c->cfg, a).R), c->intruder_v);
+            w = v3(0, 0, 0);
+        }
         /* Cartesian limits of the simulated arm: 0.3 m/s, 0.85 rad/s. */
         assert_true(v3_norm(v) <= 0.3 + 1e-9);
         assert_true(v3_norm(w) <= 0.85 + 1e-9);
@@ -210,6 +232,7 @@ static void physics(cell_t *c, const control_out_t *o, double dt)
             if (p->state == 1)
                 p->xyz = tw.t;
         }
+        c->v_tool[a] = v3_scale(v3_sub(tw.t, before), 1.0 / dt);
     }
 }
 
@@ -367,6 +390,211 @@ static void test_cycle_random_six(void **state)
     assert_int_equal(failed, 0);
 }
 
+/* ------------------------------------------------------------- forced conflict scenes */
+
+/* What a forced-conflict scene saw. */
+typedef struct {
+    int    slow_ticks;        /* arm-ticks at SLOW for separation, with 0 < scale < 1 */
+    int    stop_ticks;        /* arm-ticks at STOP for separation */
+    int    stop_approach;     /* arm-ticks stopped for separation yet commanded closer */
+    int    stop_too_fast;     /* arm-ticks stopped for separation faster than retreat_speed */
+    double max_v_close;       /* m/s, largest closing speed the arm states reported */
+    double max_dstop_err;     /* m, largest |status d_stop - formula| */
+    double max_dstop;         /* m, largest d_stop reported */
+    int64_t intrude_at;       /* tick the right arm starts to intrude (-1: never) */
+} conflict_t;
+
+/* d_stop = C + v_rel (T_r + T_s) + S_s + Z (docs/paper.md, safety section; ISO/TS 15066
+ * 5.5.4), written out here from the config so the test does not trust safety_d_stop. */
+static double dstop_formula(const duet_config_t *cfg, double v_rel)
+{
+    return cfg->safety.link_clearance + (v_rel > 0.0 ? v_rel : 0.0) *
+           (cfg->safety.reaction_time + cfg->safety.stopping_time) +
+           cfg->safety.stopping_distance + cfg->safety.position_uncertainty;
+}
+
+/* Both arms' goals on one point between the bases: each arm's home (own base) is set
+ * to world (x, y, z), and with no parts on the table home is the goal. norep: no
+ * repulsion (charge_obs 0), so only the safety layer keeps the arms apart. */
+static void conflict_init(cell_t *c, int mode_apf, double x, double y, double z, int norep)
+{
+    memset(c, 0, sizeof *c);
+    config_load_or_exit("config/sim.conf", &c->cfg);
+    c->cfg.control.mode = mode_apf ? CONFIG_MODE_APF : CONFIG_MODE_IAPF;
+    if (norep)
+        c->cfg.control.charge_obs = 0.0;
+    for (int a = 0; a < 2; a++)
+        c->cfg.arm[a].home = tf_apply(tf_inverse(config_world_from_base(&c->cfg, a)), v3(x, y, z));
+    char err[256];
+    c->ctl = control_create(&c->cfg, err, sizeof err);
+    assert_non_null(c->ctl);
+    /* Start at the published homes, tool down (q from the kinematics' IK is not needed:
+     * the folded start of cell_init reaches them within a second). */
+    const double q0[6] = { 0.0, 0.35, 2.1, -1.57, -0.8, 1.57 };
+    for (int a = 0; a < 2; a++)
+        memcpy(c->q[a], q0, sizeof q0);
+#ifdef CYCLE_USE_FW
+    arm_fw_params_t fp;
+    arm_fw_default_params(&fp);
+    for (int a = 0; a < 2; a++)
+        arm_fw_init(&c->fw[a], &fp, q0);
+#endif
+    c->t = 1000000;
+    c->d_min_seen = 1e9;
+    c->send_twist = 1;
+}
+
+static void run_conflict(cell_t *c, int64_t ticks, conflict_t *r)
+{
+    static control_out_t out;
+    int64_t intrude_at = r->intrude_at;
+    memset(r, 0, sizeof *r);
+    r->intrude_at = intrude_at;
+    double dt = (double)control_period_us(c->ctl) * 1e-6;
+    for (int64_t n = 0; n < ticks; n++) {
+        feed(c, n);
+        control_step(c->ctl, c->t, c->t, &out);
+        const duet_planner_status_t *S = &out.status;
+        if (S->d_min >= 0.0 && S->d_min < c->d_min_seen)
+            c->d_min_seen = S->d_min;
+        if (S->d_min >= 0.0 && S->d_min < S->d_stop)
+            c->ticks_below_dstop++;
+        assert_false(S->arms[0].lock && S->arms[1].lock);
+        /* The closing speed from the twists this tick's arm states carried, along the
+         * unit vector from the right arm's closest point to the left's. */
+        v3_t cl = v3_from_array(S->closest_xyz_left), cr = v3_from_array(S->closest_xyz_right);
+        v3_t away = v3_sub(cl, cr);
+        double dn = v3_norm(away);
+        if (S->d_min > 0.01 && dn > 1e-6) {
+            away = v3_scale(away, 1.0 / dn);
+            double v_close = -v3_dot(v3_sub(c->v_tool[0], c->v_tool[1]), away);
+            if (v_close > r->max_v_close)
+                r->max_v_close = v_close;
+            double e = fabs(S->d_stop - dstop_formula(&c->cfg, v_close));
+            if (e > r->max_dstop_err)
+                r->max_dstop_err = e;
+            if (S->d_stop > r->max_dstop)
+                r->max_dstop = S->d_stop;
+            for (int a = 0; a < 2; a++) {
+                const duet_arm_plan_t *P = &S->arms[a];
+                v3_t v = v3_from_array(P->v_cmd);
+                v3_t away_a = a == 0 ? away : v3_scale(away, -1.0);
+                if (P->safety == 1 && strcmp(P->safety_reason, "separation below d_slow") == 0 &&
+                    P->speed_scale > 0.0 && P->speed_scale < 1.0)
+                    r->slow_ticks++;
+                if (P->safety == 2 && strcmp(P->safety_reason, "separation below d_stop") == 0) {
+                    r->stop_ticks++;
+                    if (v3_dot(v, away_a) < -1e-9)
+                        r->stop_approach++;
+                    if (v3_norm(v) > c->cfg.safety.retreat_speed + 1e-9)
+                        r->stop_too_fast++;
+                }
+            }
+        }
+        if (c->intrude) {
+            /* The right tool heads for the left tool at 0.15 m/s until the centre lines
+             * are 3 cm inside the static d_stop, then holds still. */
+            v3_t to = v3_sub(tool_world(c, 0).t, tool_world(c, 1).t);
+            double dstop0 = dstop_formula(&c->cfg, 0.0);
+            c->intruder_v = S->d_min > dstop0 - 0.03 ? v3_scale(v3_unit_or(to, v3(0, 0, 0)), 0.15) : v3(0, 0, 0);
+        }
+        physics(c, &out, dt);
+        c->t += control_period_us(c->ctl);
+        if (n == r->intrude_at)
+            c->intrude = 1;
+    }
+}
+
+static void conflict_report(const char *name, cell_t *c, const conflict_t *r)
+{
+    const control_stats_t *s = control_stats(c->ctl);
+    fprintf(stderr, "%s: d_min %.3f m, ticks below d_stop %d, slow arm-ticks %d, stop arm-ticks %d "
+            "(approaching %d, too fast %d), safety stops L%lld R%lld, max closing %.3f m/s, "
+            "max d_stop %.3f m, d_stop error %.2e m\n",
+            name, c->d_min_seen, c->ticks_below_dstop, r->slow_ticks, r->stop_ticks,
+            r->stop_approach, r->stop_too_fast, (long long)s->safety_stops[0],
+            (long long)s->safety_stops[1], r->max_v_close, r->max_dstop, r->max_dstop_err);
+}
+
+/* What every forced conflict must show: the arms came inside d_slow and were slowed
+ * there, reached d_stop and were stopped there (only backing away, at most
+ * retreat_speed), never went below d_stop, and d_stop followed the closing speed. */
+static void conflict_check(cell_t *c, const conflict_t *r, double min_v_close)
+{
+    const control_stats_t *s = control_stats(c->ctl);
+    double dstop0 = dstop_formula(&c->cfg, 0.0);
+    assert_true(c->d_min_seen < dstop0 + c->cfg.safety.slow_margin);   /* inside d_slow */
+    assert_int_equal(c->ticks_below_dstop, 0);
+    assert_true(c->d_min_seen >= dstop0);
+    (void)s;
+    assert_true(r->slow_ticks > 0);
+    assert_int_equal(r->stop_approach, 0);
+    assert_int_equal(r->stop_too_fast, 0);
+    /* d_stop wired to the closing speed: the arms closed fast enough that the dynamic
+     * part of d_stop mattered, and the reported d_stop is the formula's every tick. */
+    assert_true(r->max_v_close > min_v_close);
+    assert_true(r->max_dstop > dstop0 + min_v_close * (c->cfg.safety.reaction_time + c->cfg.safety.stopping_time));
+    assert_true(r->max_dstop_err < 1e-6);
+}
+
+/* Both goals on the table's centre line, no repulsion: only the safety layer. */
+static void test_conflict_same_goal_norep(void **state)
+{
+    (void)state;
+    static cell_t c;
+    conflict_t r = { .intrude_at = -1 };
+    conflict_init(&c, 0, 0.38, 0.0, 0.20, 1);
+    run_conflict(&c, 1500, &r);
+    conflict_report("conflict/same-goal/no-repulsion", &c, &r);
+    conflict_check(&c, &r, 0.1);
+    control_destroy(c.ctl);
+}
+
+/* The same with the classic APF's repulsion on: the field does not keep them out of
+ * d_slow on its own when the goals coincide. */
+static void test_conflict_same_goal_apf(void **state)
+{
+    (void)state;
+    static cell_t c;
+    conflict_t r = { .intrude_at = -1 };
+    conflict_init(&c, 1, 0.38, 0.05, 0.15, 0);
+    run_conflict(&c, 1500, &r);
+    conflict_report("conflict/same-goal/apf", &c, &r);
+    conflict_check(&c, &r, 0.04);
+    control_destroy(c.ctl);
+}
+
+/* The right arm runs into the left one (it ignores its commands from 4 s on) and
+ * pushes 3 cm inside d_stop: the left arm must stop there, only backing away at no more
+ * than retreat_speed, and both arms' commands must be stops. */
+static void test_conflict_intruder_stop(void **state)
+{
+    (void)state;
+    static cell_t c;
+    conflict_t r = { .intrude_at = 400 };
+    conflict_init(&c, 0, 0.0, 0.0, 0.0, 0);
+    c.cfg.arm[0].home = v3(0.33, 0.0, 0.20);    /* left: a goal on the centre line */
+    control_destroy(c.ctl);
+    char err[256];
+    c.ctl = control_create(&c.cfg, err, sizeof err);
+    assert_non_null(c.ctl);
+    run_conflict(&c, 1200, &r);
+    conflict_report("conflict/intruder", &c, &r);
+    const control_stats_t *s = control_stats(c.ctl);
+    double dstop0 = dstop_formula(&c.cfg, 0.0);
+    assert_true(c.d_min_seen < dstop0 - 0.02);
+    assert_true(c.ticks_below_dstop > 0);
+    assert_true(r.slow_ticks > 0);
+    /* Every tick below d_stop is a separation stop for both arms. */
+    assert_true(r.stop_ticks >= 2 * c.ticks_below_dstop);
+    assert_true(s->safety_stops[0] >= c.ticks_below_dstop);
+    assert_true(s->safety_stops[1] >= c.ticks_below_dstop);
+    assert_int_equal(r.stop_approach, 0);
+    assert_int_equal(r.stop_too_fast, 0);
+    assert_true(r.max_dstop_err < 1e-6);
+    control_destroy(c.ctl);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -374,6 +602,9 @@ int main(void)
         cmocka_unit_test(test_cycle_near_goal_conflict),
         cmocka_unit_test(test_cycle_apf_nearest),
         cmocka_unit_test(test_cycle_random_six),
+        cmocka_unit_test(test_conflict_same_goal_norep),
+        cmocka_unit_test(test_conflict_same_goal_apf),
+        cmocka_unit_test(test_conflict_intruder_stop),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
