@@ -102,6 +102,12 @@ static const broken_case_t k_broken[] = {
      * top-level group: nested, or not a group, it is an unknown key as any other. */
     {"table_z = 0.0;", "table_z = 0.0; realsense = { serial = \"\"; };", "unknown key cell.realsense", 0},
     {"lcm = {", "realsense = 1;\nlcm = {", "unknown key realsense", 0},
+    /* Every element of a vector key is range-checked, the last (z) too. */
+    {"workspace_min = [-0.30, -0.45, 0.002];", "workspace_min = [-0.30, -0.45, 5.0];",
+     "limits.workspace_min[2]: 5 is out of range", 0},
+    {"home = [0.165, -0.07, 0.20];", "home = [0.165, -0.07, 3.0];", "poses.left.home[2]: 3 is out of range", 0},
+    {"left_from_right = [0.761, 0.0, 0.0,", "left_from_right = [0.761, 0.0, 12.0,",
+     "cell.left_from_right[2]: 12 m is out of range", 0},
 };
 
 static int line_of(const char *text, const char *needle)

@@ -81,6 +81,32 @@ static void test_derivative(void **st)
     assert_true(v3_norm(w) == 0.0);
 }
 
+/* An error of almost pi: the rotation vector flips from +(pi - 0.001) z to
+ * -(pi - 0.001) z when the arm turns 0.002 rad through pi. The jump (about 2 pi in one
+ * tick) is not a rate: the derivative must stay what it was (0 here), so the command is
+ * the proportional term alone, not kd * 2 pi / dt. */
+static void test_derivative_pi_flip(void **st)
+{
+    (void)st;
+    pd_params_t p;
+    pd_from_config(sim_cfg(), &p);
+    p.kd = 1.0;
+    p.d_lpf = 1.0;
+    p.w_max = 1000.0;
+    pd_state_t s;
+    pd_reset(&s);
+    v3_t e;
+    v3_t w = pd_omega(&p, &s, m3_rotz(M3D_PI - 0.001), m3_identity(), 0.01, &e);
+    assert_true(fabs(e.z - (M3D_PI - 0.001)) < 1e-9);
+    w = pd_omega(&p, &s, m3_rotz(M3D_PI + 0.001), m3_identity(), 0.01, &e);
+    assert_true(fabs(e.z + (M3D_PI - 0.001)) < 1e-9);          /* flipped */
+    assert_true(fabs(w.z - p.kp * e.z) < 1e-9);                 /* no derivative kick */
+    assert_true(fabs(w.x) < 1e-9 && fabs(w.y) < 1e-9);
+    /* A genuine rate right after the flip is still seen: 0.01 rad in 0.01 s. */
+    w = pd_omega(&p, &s, m3_rotz(M3D_PI + 0.011), m3_identity(), 0.01, &e);
+    assert_true(fabs(w.z - (p.kp * e.z + 1.0)) < 1e-6);
+}
+
 static void test_closed_loop_converges(void **st)
 {
     (void)st;
@@ -221,6 +247,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_proportional_exact),
         cmocka_unit_test(test_derivative),
+        cmocka_unit_test(test_derivative_pi_flip),
         cmocka_unit_test(test_closed_loop_converges),
         cmocka_unit_test(test_tool_down_yaw),
         cmocka_unit_test(test_q6_sign),
