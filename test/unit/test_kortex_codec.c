@@ -254,6 +254,68 @@ static void test_message_round_trips_feedback(void **state)
     }
 }
 
+/* More fingers than KORTEX_MAX_FINGERS (4): a GripperCommand or Gripper carrying 5 is
+ * refused (malformed), never copied past finger[]; exactly 4 decode; encoding 5 or a
+ * negative count is refused. Wire bytes by hand (kortex.proto: Finger { uint32 id = 1;
+ * float value = 2; }, Gripper { repeated Finger finger = 1; }, GripperCommand { mode = 1;
+ * Gripper gripper = 2; duration = 3; }). */
+static size_t gripper_wire(int n_fingers, int wrap_in_command, uint8_t *buf)
+{
+    uint8_t g[128];
+    size_t k = 0, n = 0;
+    for (int i = 0; i < n_fingers; i++) {
+        g[k++] = 0x0A; g[k++] = 7;                  /* finger, 7 bytes */
+        g[k++] = 0x08; g[k++] = (uint8_t)(i + 1);   /* finger_identifier */
+        g[k++] = 0x15;                              /* value: float 0.5 */
+        g[k++] = 0x00; g[k++] = 0x00; g[k++] = 0x00; g[k++] = 0x3F;
+    }
+    if (!wrap_in_command) {
+        memcpy(buf, g, k);
+        return k;
+    }
+    buf[n++] = 0x08; buf[n++] = 3;                  /* mode */
+    buf[n++] = 0x12; buf[n++] = (uint8_t)k;         /* gripper */
+    memcpy(buf + n, g, k);
+    return n + k;
+}
+
+static void test_too_many_fingers(void **state)
+{
+    uint8_t buf[256];
+    size_t n;
+    (void)state;
+    {
+        kortex_gripper_command_t c;
+        memset(&c, 0x5A, sizeof c);
+        n = gripper_wire(KORTEX_MAX_FINGERS, 1, buf);
+        assert_int_equal(kortex_dec_gripper_command(buf, n, &c), 0);
+        assert_int_equal(c.gripper.n, KORTEX_MAX_FINGERS);
+        assert_int_equal(c.mode, 3);
+        assert_int_equal(c.gripper.finger[3].finger_identifier, 4);
+        assert_true(c.gripper.finger[3].value == 0.5f);
+        n = gripper_wire(KORTEX_MAX_FINGERS + 1, 1, buf);
+        assert_int_equal(kortex_dec_gripper_command(buf, n, &c), KORTEX_E_MALFORMED);
+    }
+    {
+        kortex_gripper_t g;
+        n = gripper_wire(KORTEX_MAX_FINGERS, 0, buf);
+        assert_int_equal(kortex_dec_gripper(buf, n, &g), 0);
+        assert_int_equal(g.n, KORTEX_MAX_FINGERS);
+        n = gripper_wire(KORTEX_MAX_FINGERS + 1, 0, buf);
+        assert_int_equal(kortex_dec_gripper(buf, n, &g), KORTEX_E_MALFORMED);
+    }
+    {
+        kortex_gripper_command_t c;
+        memset(&c, 0, sizeof c);
+        c.gripper.n = KORTEX_MAX_FINGERS + 1;
+        assert_int_equal(kortex_enc_gripper_command(&c, buf, sizeof buf), KORTEX_E_ARG);
+        c.gripper.n = -1;
+        assert_int_equal(kortex_enc_gripper_command(&c, buf, sizeof buf), KORTEX_E_ARG);
+        c.gripper.n = KORTEX_MAX_FINGERS;
+        assert_true(kortex_enc_gripper_command(&c, buf, sizeof buf) > 0);
+    }
+}
+
 static void test_malformed_payloads(void **state)
 {
     /* Truncated varint, length beyond the end, bad wire type, field number 0. */
@@ -441,6 +503,7 @@ int main(void)
         cmocka_unit_test(test_message_round_trips_feedback),
         cmocka_unit_test(test_malformed_payloads),
         cmocka_unit_test(test_truncated_fixed_fields),
+        cmocka_unit_test(test_too_many_fingers),
         cmocka_unit_test(test_stream),
         cmocka_unit_test(test_names),
     };

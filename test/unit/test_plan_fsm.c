@@ -246,6 +246,39 @@ static void test_vanish_mid_pick(void **st)
     assert_int_equal(a[0].event, FSM_EV_ABORTED);
 }
 
+/* NaN targets: an idle arm does not start on one; an arm picking a target that turns
+ * NaN gives up (aborts, lock released) instead of chasing it; goals stay finite. */
+static void test_nan_targets(void **st)
+{
+    (void)st;
+    setup_params();
+    fsm_arm_t a[2];
+    fsm_init(a);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    in[0].target_valid = 1;
+    in[0].object_id = 3;
+    in[0].target = v3(NAN, 0.0, 0.01);
+    for (int k = 0; k < 5; k++) {
+        fsm_step(&P, a, in, DT);
+        assert_int_equal(a[0].state, FSM_IDLE);
+        assert_int_equal(a[0].event, FSM_EV_NONE);
+        assert_true(v3_isfinite(a[0].goal) && v3_dist(a[0].goal, in[0].home) < 1e-12);
+    }
+    in[0].target = v3(0.30, -0.10, 0.01);
+    fsm_step(&P, a, in, DT);
+    assert_int_equal(a[0].state, FSM_PICK_LOCK);
+    in[0].target.z = NAN;                       /* the same object, now NaN */
+    fsm_step(&P, a, in, DT);
+    assert_int_equal(a[0].event, FSM_EV_ABORTED);
+    assert_int_equal(a[0].state, FSM_DONE);
+    assert_false(fsm_is_critical(a[0].state));
+    assert_true(v3_isfinite(a[0].goal) && v3_isfinite(a[0].target));
+    fsm_step(&P, a, in, DT);
+    assert_int_equal(a[0].state, FSM_IDLE);
+    assert_true(v3_isfinite(a[0].goal));
+}
+
 /* Both arms arrive in PLACE in the same tick: exactly one gets PLACE_LOCK, the nearer. */
 static void test_both_place_together(void **st)
 {
@@ -427,6 +460,7 @@ int main(void)
         cmocka_unit_test(test_pick_sequence_and_gripper),
         cmocka_unit_test(test_failed_grasp),
         cmocka_unit_test(test_vanish_mid_pick),
+        cmocka_unit_test(test_nan_targets),
         cmocka_unit_test(test_both_place_together),
         cmocka_unit_test(test_transition_point),
         cmocka_unit_test(test_randomized),

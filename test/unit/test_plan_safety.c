@@ -107,6 +107,64 @@ static void test_stop_below_dstop(void **st)
     assert_true(v3_norm(o.v) == 0.0);
 }
 
+/* Unknown separation with retreat allowed (retreat_speed > 0, arm without the lock,
+ * moving along "away"): unknown means no retreat either, only a stop. The same with
+ * d_min NaN, and with a NaN "away" below d_stop. */
+static void test_unknown_separation_no_retreat(void **st)
+{
+    (void)st;
+    safety_params_t p = params();
+    assert_true(p.retreat_speed > 0.0);
+    safety_arm_in_t in;
+    make_in(&in, q_ok);
+    in.may_retreat = 1;
+    in.v = v3(-0.2, 0.0, 0.0);                /* purely separating */
+    safety_out_t o;
+    /* Known and below d_stop: this arm backs away at retreat_speed (the case works). */
+    safety_apply(&p, 0.12, 0.13, 0.23, &in, &o);
+    near3(o.v, v3(-p.retreat_speed, 0, 0), 1e-12);
+    const double unknown[2] = { -1.0, NAN };
+    for (int i = 0; i < 2; i++) {
+        safety_apply(&p, unknown[i], 0.13, 0.23, &in, &o);
+        assert_int_equal(o.level, SAFETY_STOP);
+        assert_string_equal(o.reason, "separation unknown");
+        assert_true(v3_norm(o.v) == 0.0 && v3_norm(o.w) == 0.0 && o.scale == 0.0);
+    }
+    in.away = v3(NAN, 0.0, 0.0);
+    safety_apply(&p, 0.12, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_true(v3_norm(o.v) == 0.0 && v3_isfinite(o.v));
+}
+
+/* NaN ages and positions are stale / unknown: a stop, never a pass. */
+static void test_nan_ages(void **st)
+{
+    (void)st;
+    safety_params_t p = params();
+    safety_arm_in_t in;
+    safety_out_t o;
+    make_in(&in, q_ok);
+    in.state_age = NAN;
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "stale arm state");
+    assert_true(v3_norm(o.v) == 0.0 && v3_norm(o.w) == 0.0);
+    make_in(&in, q_ok);
+    in.det_age = NAN;
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "stale detections");
+    assert_true(v3_norm(o.v) == 0.0 && v3_norm(o.w) == 0.0);
+    make_in(&in, q_ok);
+    in.r = v3(0.2, NAN, 0.2);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "tool position unknown");
+    assert_true(v3_norm(o.v) == 0.0);
+    /* A NaN closing speed counts as motion (d_stop above the static part). */
+    assert_true(isfinite(safety_d_stop(&p, NAN)) && safety_d_stop(&p, INFINITY) > 0.13);
+}
+
 static void test_slow_between(void **st)
 {
     (void)st;
@@ -303,6 +361,8 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_protective_separation),
         cmocka_unit_test(test_stop_below_dstop),
+        cmocka_unit_test(test_unknown_separation_no_retreat),
+        cmocka_unit_test(test_nan_ages),
         cmocka_unit_test(test_slow_between),
         cmocka_unit_test(test_stale_and_link),
         cmocka_unit_test(test_workspace),
