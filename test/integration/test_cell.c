@@ -8,7 +8,11 @@
  * - the launcher restarts the process (a new pid in its heartbeat);
  * - sorting completes (the launcher exits 0), every part in its right bin, none lost,
  *   none picked twice, no arm-arm contact.
- * Then malformed bus input is rejected and counted, with no motion outside the limits. */
+ * Then malformed bus input is rejected and counted, with no motion outside the limits.
+ * The speed limits are checked where each process's own clamp acts: every twist
+ * duet-control sends (ARM_TWIST_*, its clamp to limits.*) and the simulated arm's
+ * tool speed (SIM_TRUTH, the arm's own clamp). The driver's clamp never acts here
+ * (the planner's twists are within it): test_cell_bad_input checks it on the wire. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -23,6 +27,7 @@
 
 #include "common/bus.h"
 #include "common/clock.h"
+#include "common/config.h"
 #include "duet_sim_truth_t.h"
 #include "duet_twist_cmd_t.h"
 #include "harness/harness.h"
@@ -42,6 +47,8 @@ typedef struct {
     int     pid[NPROC];
     int64_t rx_rejected[NPROC];
     int     hb_ok[NPROC];
+    int     n_twist;
+    double  max_cmd_linear, max_cmd_angular;   /* largest twist duet-control sent */
 } cell_t;
 
 static cell_t g;
@@ -74,6 +81,16 @@ static void on_heartbeat(const lcm_recv_buf_t *rb, const char *ch, const duet_he
             g.rx_rejected[i] = m->rx_rejected;
             g.hb_ok[i] = m->state == DUET_HEARTBEAT_T_OK;
         }
+}
+
+static void on_twist(const lcm_recv_buf_t *rb, const char *ch, const duet_twist_cmd_t *m, void *u)
+{
+    (void)rb; (void)ch; (void)u;
+    double l = sqrt(m->linear[0] * m->linear[0] + m->linear[1] * m->linear[1] + m->linear[2] * m->linear[2]);
+    double w = sqrt(m->angular[0] * m->angular[0] + m->angular[1] * m->angular[1] + m->angular[2] * m->angular[2]);
+    g.n_twist++;
+    if (!(l <= g.max_cmd_linear)) g.max_cmd_linear = l;   /* NaN counts as over */
+    if (!(w <= g.max_cmd_angular)) g.max_cmd_angular = w;
 }
 
 static int index_of(const char *name)
@@ -155,6 +172,7 @@ static void test_cell_survives_kills(void **state)
     assert_non_null(g_lcm);
     duet_sim_truth_t_subscribe(g_lcm, BUS_CH_SIM_TRUTH, on_truth, NULL);
     duet_heartbeat_t_subscribe(g_lcm, BUS_CH_HEARTBEAT, on_heartbeat, NULL);
+    duet_twist_cmd_t_subscribe(g_lcm, "ARM_TWIST_.*", on_twist, NULL);
     const char *argv[] = {"tools/launcher", "--headless", "--no-plots", "--scenario", "config/scenarios/faults4.conf",
                           "--run-dir", run_dir, "--time-limit", "900", NULL};
     g_launcher = harness_spawn(argv, "launcher: duet-control ready", 120000000);
@@ -196,6 +214,15 @@ static void test_cell_survives_kills(void **state)
     }
     for (int a = 0; a < 2; a++)
         assert_true(g.max_speed[a] <= 0.3 + 0.02); /* the arms' own Cartesian limit */
+    static duet_config_t cfg;
+    char err[256];
+    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    fprintf(stderr, "  duet-control: %d twists, max %.4f m/s %.4f rad/s (limits %.2f, %.2f)\n", g.n_twist,
+            g.max_cmd_linear, g.max_cmd_angular, cfg.limits.linear, cfg.limits.angular);
+    assert_true(g.n_twist > 1000);
+    assert_true(g.max_cmd_linear <= cfg.limits.linear * (1 + 1e-9));
+    assert_true(g.max_cmd_angular <= cfg.limits.angular * (1 + 1e-9));
+    assert_true(g.max_cmd_linear > 0.5 * cfg.limits.linear);   /* the arms did move fast */
 }
 
 int main(void)

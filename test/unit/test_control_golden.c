@@ -1,0 +1,60 @@
+/* control: a golden journal (test/data/control-golden.journal, recorded from the
+ * simulated cell; how, and when to re-record it: test/data/README.md) replayed by the
+ * current duet-control must reproduce every recorded command byte for byte. The replay
+ * test (test_control_replay) records and replays with one binary; this one compares
+ * with commands an earlier build sent, so a change of behaviour shows. The replay opens
+ * no bus. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "harness/harness.h"
+
+#define GOLDEN "test/data/control-golden.journal"
+
+static void test_golden_journal_replays(void **state)
+{
+    (void)state;
+    const char *argv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--replay", GOLDEN, NULL};
+    harness_proc_t *p = harness_spawn(argv, NULL, 0);
+    assert_non_null(p);
+    assert_int_equal(harness_wait_exit(p, 60000000), 0);
+    char line[256];
+    assert_int_equal(harness_line_with(p, "replay journal", line, sizeof line), 0);
+    fprintf(stderr, "  %s\n", line);
+    assert_non_null(strstr(line, " mismatches=0 "));
+    /* Not vacuous: the recorded commands were there and compared (718 when recorded). */
+    const char *c = strstr(line, " compared=");
+    assert_non_null(c);
+    assert_true(atol(c + 10) >= 700);
+    const char *t = strstr(line, "ticks=");
+    assert_non_null(t);
+    assert_true(atol(t + 6) >= 350);
+}
+
+/* The same journal under the classic APF: other commands, and the replay says so. */
+static void test_golden_differs_under_apf(void **state)
+{
+    (void)state;
+    const char *argv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--mode", "apf",
+                          "--replay", GOLDEN, NULL};
+    harness_proc_t *p = harness_spawn(argv, NULL, 0);
+    assert_non_null(p);
+    assert_int_equal(harness_wait_exit(p, 60000000), 1);
+    assert_true(harness_saw_line(p, "replay differs from the recorded ARM_TWIST"));
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_golden_journal_replays),
+        cmocka_unit_test(test_golden_differs_under_apf),
+    };
+    return cmocka_run_group_tests_name("control_golden", tests, NULL, NULL);
+}
