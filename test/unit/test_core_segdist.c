@@ -455,7 +455,11 @@ static void test_polylines(void **state)
     print_message("segdist_batch over 10^5 pairs (hard cases, 1e-300..1e300 m): vs oracle %.3g (relative to scale)\n",
                   max_batch);
     assert_true(max_batch <= 1e-12);
-    segdist_batch(pts, 0, bd); /* n = 0: nothing */
+    /* n = 0 (and negative): nothing written. */
+    for (int k = 0; k < NBATCH; k++) bd[k] = -7.0;
+    segdist_batch(pts, 0, bd);
+    segdist_batch(pts, -1, bd);
+    for (int k = 0; k < NBATCH; k++) assert_true(bd[k] == -7.0);
 
     int bi = 5, bj = 5;
     v3_t P[2] = { v3(0, 0, 0), v3(1, 0, 0) };

@@ -238,9 +238,19 @@ static void test_region_reach_capacity(void **st)
     alloc_update(&A, many, 40, 0);
     assert_int_equal(alloc_known(&A), ALLOC_MAX_TRACKS);
     assert_true(A.overflow == 8);
-    /* NULL or negative counts are harmless. */
+    /* NULL or negative counts are harmless: nothing read, nothing added or counted. */
+    int known0 = alloc_known(&A);
+    int64_t ignored0 = (int64_t)A.ignored, overflow0 = (int64_t)A.overflow;
     alloc_update(&A, NULL, 5, 1);
+    assert_int_equal(alloc_known(&A), known0);
+    assert_true((int64_t)A.ignored == ignored0 && (int64_t)A.overflow == overflow0);
     alloc_update(&A, many, -3, 2);
+    assert_int_equal(alloc_known(&A), known0);
+    assert_true((int64_t)A.ignored == ignored0 && (int64_t)A.overflow == overflow0);
+    /* And a negative count does not clear the tracks either: the next frame of the
+     * same parts matches them (no new track, no overflow). */
+    alloc_update(&A, many, 40, 3);
+    assert_int_equal(alloc_known(&A), known0);
 }
 
 /* Each parameter comes from its own key; forget_timeout is never below vanish_timeout;
