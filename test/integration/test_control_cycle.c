@@ -398,6 +398,8 @@ typedef struct {
     int    stop_ticks;        /* arm-ticks at STOP for separation */
     int    stop_approach;     /* arm-ticks stopped for separation yet commanded closer */
     int    stop_too_fast;     /* arm-ticks stopped for separation faster than retreat_speed */
+    int    stop_holder;       /* arm-ticks stopped for separation while holding the lock */
+    int    stop_holder_moving;/* of those: commanded any motion (the holder may not back away) */
     double max_v_close;       /* m/s, largest closing speed the arm states reported */
     double max_dstop_err;     /* m, largest |status d_stop - formula| */
     double max_dstop;         /* m, largest d_stop reported */
@@ -488,6 +490,11 @@ static void run_conflict(cell_t *c, int64_t ticks, conflict_t *r)
                         r->stop_approach++;
                     if (v3_norm(v) > c->cfg.safety.retreat_speed + 1e-9)
                         r->stop_too_fast++;
+                    if (P->lock) {
+                        r->stop_holder++;
+                        if (v3_norm(v) != 0.0 || v3_norm(v3_from_array(P->w_cmd)) != 0.0)
+                            r->stop_holder_moving++;
+                    }
                 }
             }
         }
@@ -595,6 +602,30 @@ static void test_conflict_intruder_stop(void **state)
     control_destroy(c.ctl);
 }
 
+/* The same intrusion while the left arm holds the priority lock (it is picking a nut
+ * on the centre line): the holder is stopped outright, no backing away. */
+static void test_conflict_intruder_lock_holder(void **state)
+{
+    (void)state;
+    static cell_t c;
+    conflict_t r = { .intrude_at = 400 };
+    conflict_init(&c, 0, 0.0, 0.0, 0.0, 0);
+    config_load_or_exit("config/sim.conf", &c.cfg);   /* the published homes back */
+    control_destroy(c.ctl);
+    char err[256];
+    c.ctl = control_create(&c.cfg, err, sizeof err);
+    assert_non_null(c.ctl);
+    add_part(&c, 0.33, 0.02, 1, 0.0);         /* a nut: the left arm's class */
+    run_conflict(&c, 1200, &r);
+    conflict_report("conflict/intruder/lock-holder", &c, &r);
+    fprintf(stderr, "  lock holder stopped %d ticks, moving on %d of them\n", r.stop_holder, r.stop_holder_moving);
+    assert_true(c.ticks_below_dstop > 0);
+    assert_true(r.stop_holder > 0);
+    assert_int_equal(r.stop_holder_moving, 0);
+    assert_int_equal(r.stop_approach, 0);
+    control_destroy(c.ctl);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -605,6 +636,7 @@ int main(void)
         cmocka_unit_test(test_conflict_same_goal_norep),
         cmocka_unit_test(test_conflict_same_goal_apf),
         cmocka_unit_test(test_conflict_intruder_stop),
+        cmocka_unit_test(test_conflict_intruder_lock_holder),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -8,6 +8,7 @@
 #include <stdint.h>
 #include <cmocka.h>
 
+#include <math.h>
 #include <string.h>
 
 #include "common/config.h"
@@ -150,6 +151,104 @@ static void test_implausible_detections_rejected(void **st)
     assert_int_equal(out.status.objects_known, 1);
 }
 
+/* Every field the planner uses is checked on its own: NaN in any joint angle, speed,
+ * twist or the gripper is NONFINITE; a joint speed over 10 rad/s, an angle outside
+ * (-pi, pi], a twist over 5, a gripper far outside 0..1, a link code out of range are
+ * ABSURD (control.c); just inside each bound is accepted. */
+static void test_each_field_checked(void **st)
+{
+    fix_t *f = *st;
+    int64_t seq = 100;
+    for (int field = 0; field < 12; field++) {
+        for (int bad = 0; bad < 2; bad++) {
+            duet_arm_state_t s;
+            memset(&s, 0, sizeof s);
+            s.utime = s.feedback_utime = 7000000 + seq * 20000;
+            s.seq = seq++;
+            s.arm = 0;
+            s.link = DUET_ARM_STATE_T_LINK_CONNECTED;
+            s.fresh = 1;
+            memcpy(s.q, q_home, sizeof s.q);
+            s.fault_text = (char *)"";
+            control_reject_t want = bad ? CONTROL_REJ_ABSURD : CONTROL_OK;
+            switch (field) {
+            case 0: s.qd[field % 6] = bad ? 10.5 : 9.5; break;
+            case 1: s.qd[5] = bad ? -10.5 : -9.5; break;
+            case 2: s.q[1] = bad ? 3.2 : 3.14; break;
+            case 3: s.gripper = bad ? 1.3 : 1.1; break;
+            case 4: s.gripper = bad ? -0.3 : -0.1; break;
+            case 5: s.has_twist = 1; s.tool_twist[2] = bad ? 5.5 : 4.5; break;
+            case 6: s.link = bad ? 3 : 2; break;
+            case 7: s.q[4] = bad ? NAN : 0.0; want = bad ? CONTROL_REJ_NONFINITE : CONTROL_OK; break;
+            case 8: s.qd[2] = bad ? NAN : 0.0; want = bad ? CONTROL_REJ_NONFINITE : CONTROL_OK; break;
+            case 9: s.gripper = bad ? NAN : 0.5; want = bad ? CONTROL_REJ_NONFINITE : CONTROL_OK; break;
+            case 10: s.has_twist = 1; s.tool_twist[4] = bad ? INFINITY : 0.1;
+                     want = bad ? CONTROL_REJ_NONFINITE : CONTROL_OK; break;
+            default: s.arm = bad ? 1 : 0; want = bad ? CONTROL_REJ_WRONG_ARM : CONTROL_OK; break;
+            }
+            f->t_us += 20000;
+            assert_int_equal(control_feed_arm_state(f->ctl, 0, &s, f->t_us), want);
+        }
+    }
+}
+
+/* One arm's state goes stale (its driver stopped) while the other's stays fresh: d_min
+ * is unknown, so BOTH arms stop with "stale arm state" (the older of the two ages
+ * counts, safety.h). */
+static void test_one_stale_arm_stops_both(void **st)
+{
+    fix_t *f = *st;
+    int ok;
+    run(f, 0, 5000000, 200, &ok);
+    static control_out_t out;
+    control_step(f->ctl, f->t_us, f->t_us, &out);
+    assert_string_equal(out.status.arms[0].safety_reason, "");
+    for (int k = 1; k <= 10; k++) {                 /* 200 ms: only the left arm reports */
+        f->t_us += 20000;
+        assert_int_equal(feed(f, 0, 100 + k, 5200000 + (int64_t)k * 20000), CONTROL_OK);
+    }
+    control_step(f->ctl, f->t_us, f->t_us, &out);
+    for (int a = 0; a < 2; a++) {
+        assert_int_equal(out.status.arms[a].safety, 2);
+        assert_string_equal(out.status.arms[a].safety_reason, "stale arm state");
+        for (int j = 0; j < 3; j++)
+            assert_true(out.twist[a].linear[j] == 0.0 && out.twist[a].angular[j] == 0.0);
+    }
+}
+
+/* An arm whose driver says it is not connected, not fresh, or faulted gets a zero twist
+ * with "arm not ready"; the other arm is not held by it for that reason. */
+static void test_arm_not_ready(void **st)
+{
+    fix_t *f = *st;
+    int ok;
+    run(f, 0, 5000000, 200, &ok);
+    static control_out_t out;
+    for (int kind = 0; kind < 3; kind++) {
+        duet_arm_state_t s;
+        for (int k = 0; k < 3; k++) {
+            f->t_us += 20000;
+            memset(&s, 0, sizeof s);
+            s.utime = s.feedback_utime = 6000000 + kind * 100000 + k * 20000;
+            s.seq = 1000 + kind * 10 + k;
+            s.arm = 1;
+            s.link = kind == 0 ? DUET_ARM_STATE_T_LINK_CONNECTING : DUET_ARM_STATE_T_LINK_CONNECTED;
+            s.fresh = kind != 1;
+            s.faulted = kind == 2;
+            memcpy(s.q, q_home, sizeof s.q);
+            s.fault_text = (char *)"";
+            assert_int_equal(control_feed_arm_state(f->ctl, 1, &s, f->t_us), CONTROL_OK);
+            assert_int_equal(feed(f, 0, 1000 + kind * 10 + k, s.feedback_utime), CONTROL_OK);
+        }
+        control_step(f->ctl, f->t_us, f->t_us, &out);
+        assert_int_equal(out.status.arms[1].safety, 2);
+        assert_string_equal(out.status.arms[1].safety_reason, "arm not ready");
+        for (int j = 0; j < 3; j++)
+            assert_true(out.twist[1].linear[j] == 0.0 && out.twist[1].angular[j] == 0.0);
+        assert_string_not_equal(out.status.arms[0].safety_reason, "arm not ready");
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -157,6 +256,9 @@ int main(void)
         cmocka_unit_test_setup_teardown(test_forged_huge_seq_cannot_lock_out, setup, teardown),
         cmocka_unit_test_setup_teardown(test_exact_repeat_dropped, setup, teardown),
         cmocka_unit_test_setup_teardown(test_implausible_detections_rejected, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_each_field_checked, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_one_stale_arm_stops_both, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_arm_not_ready, setup, teardown),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
