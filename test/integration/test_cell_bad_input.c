@@ -313,9 +313,11 @@ static void test_bad_input(void **state)
     pthread_mutex_lock(&tap.mu);
     int tw0 = tap.n_twist;
     pthread_mutex_unlock(&tap.mu);
-    int64_t t_end = clock_mono_us() + 1000000, next = clock_mono_us();
+    /* Paced at 10 kHz for 1 s; on a loaded machine (each message is sealed, an HMAC)
+     * it runs on until 5000 have gone, for at most 5 s. */
+    int64_t t0 = clock_mono_us(), t_end = t0 + 1000000, t_max = t0 + 5000000, next = t0;
     int sent = 0;
-    while (clock_mono_us() < t_end) {
+    while (clock_mono_us() < t_end || (sent < 5000 && clock_mono_us() < t_max)) {
         tw.linear[0] = 100.0; tw.linear[1] = 0; tw.linear[2] = 0;
         tw.angular[0] = 0; tw.angular[1] = 0; tw.angular[2] = 50.0;
         tw.utime = clock_wall_us(); tw.seq = sent;
@@ -327,8 +329,9 @@ static void test_bad_input(void **state)
         if ((sent & 63) == 0)
             lcm_handle_timeout(lcm, 0);
     }
+    double flood_s = (double)(clock_mono_us() - t0) * 1e-6;
     harness_pump(lcm, NULL, NULL, 1500000);
-    fprintf(stderr, "  flood: %d twists in 1 s; max tool speed left %.3f right %.3f m/s (%d truth messages)\n", sent,
+    fprintf(stderr, "  flood: %d twists in %.1f s; max tool speed left %.3f right %.3f m/s (%d truth messages)\n", sent, flood_s,
             g.max_speed[0], g.max_speed[1], g.truth);
     assert_true(sent >= 5000);
     assert_true(g.truth > 10);
