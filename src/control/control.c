@@ -79,6 +79,8 @@ const char *control_reject_name(control_reject_t r)
 
 int64_t control_period_us(const control_t *c) { return c->period_us; }
 const control_stats_t *control_stats(const control_t *c) { return &c->st; }
+void control_bench_separation_off(control_t *c) { c->sp.separation_off = 1; }
+int control_grip_phase(const control_t *c, int arm) { return c->fsm[arm & 1].phase; }
 
 control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
 {

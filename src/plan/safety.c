@@ -20,6 +20,7 @@ void safety_from_config(const duet_config_t *cfg, safety_params_t *p)
     p->joint_margin = cfg->safety.joint_margin;
     p->manip_slow = cfg->safety.manip_slow;
     p->manip_min_scale = cfg->safety.manip_min_scale;
+    p->separation_off = 0;   /* never from a config file (safety.h) */
 }
 
 static double clampd(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
@@ -269,7 +270,8 @@ void safety_apply(const safety_params_t *p, double d_min, double d_stop, double 
     out->manip = manipulability(in->J);
     v3_t v = v3_isfinite(in->v) ? in->v : zero;
     v3_t w = v3_isfinite(in->w) ? in->w : zero;
-    if (hard_stop(p, in, out) || separation(p, in, d_min, d_stop, d_slow, &v, &w, out)) {
+    if (hard_stop(p, in, out) ||
+        (!p->separation_off && separation(p, in, d_min, d_stop, d_slow, &v, &w, out))) {
         out->v = out->w = zero;
         out->scale = 0.0;
         return;

@@ -298,6 +298,35 @@ static void test_from_config(void **st)
     assert_true(v3_dist(p.ws_max, v3(0.9, 0.3, 0.5)) == 0.0);
 }
 
+/* The bench's separation_off (tools/bench/bench_cell *_nosafety): never set from a
+ * config, and when set it removes the separation stop and slow-down only. */
+static void test_separation_off_bench_only(void **st)
+{
+    (void)st;
+    safety_params_t p;
+    memset(&p, 0xff, sizeof p);
+    safety_from_config(sim_cfg(), &p);
+    assert_int_equal(p.separation_off, 0);
+    p.manip_slow = 1e-12;
+    safety_arm_in_t in;
+    make_in(&in, q_ok);
+    safety_out_t o;
+    safety_apply(&p, 0.05, 0.13, 0.23, &in, &o);       /* 5 cm, under d_stop: stop */
+    assert_int_equal(o.level, SAFETY_STOP);
+    p.separation_off = 1;
+    safety_apply(&p, 0.05, 0.13, 0.23, &in, &o);       /* switched off: untouched */
+    assert_int_equal(o.level, SAFETY_OK);
+    near3(o.v, in.v, 0);
+    near3(o.w, in.w, 0);
+    safety_apply(&p, 0.155, 0.13, 0.23, &in, &o);      /* no slow-down either */
+    assert_int_equal(o.level, SAFETY_OK);
+    in.state_age = 1.0;                                 /* every other check still holds */
+    safety_apply(&p, 0.05, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "stale arm state");
+    assert_true(v3_norm(o.v) == 0.0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -309,6 +338,7 @@ int main(void)
         cmocka_unit_test(test_joint_limit),
         cmocka_unit_test(test_singularity),
         cmocka_unit_test(test_from_config),
+        cmocka_unit_test(test_separation_off_bench_only),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
