@@ -2,9 +2,12 @@
 # Reads CONTROL_OBJS, LIB_SIM, SIM_LDLIBS and LIB_RENDER from the control, sim and
 # render fragments.
 BENCH_CELL := $(B)/bench/bench_cell
-$(BENCH_CELL): $(call objs_of,tools/bench/bench_cell.c) $(CONTROL_OBJS) $(LIB_SIM) $(LIB_RENDER) $(C_LIBS)
+$(BENCH_CELL): $(call objs_of,tools/bench/bench_cell.c tools/bench/cell_bound.c) $(CONTROL_OBJS) $(LIB_SIM) $(LIB_RENDER) $(C_LIBS)
 	$(link)
 $(BENCH_CELL): EXTRA_LDLIBS += $(SIM_LDLIBS)
+
+# The bound bench_cell's efficiency divides by (tools/bench/cell_bound.h), unit-tested.
+$(B)/test/test_cell_bound: $(call objs_of,tools/bench/cell_bound.c)
 
 BENCH_CELL_ARGS ?= --runs 50
 .PHONY: bench-cell

@@ -1,7 +1,9 @@
 /* bench_cell: iAPF against classic APF on K seeded near-goal-conflict scenarios.
  *
  *   build/bench/bench_cell [--runs K] [--objects N] [--seed S] [--time-limit S]
- *                          [--config FILE] [--mode iapf|apf|both] [--verbose]
+ *                          [--config FILE] [--mode M] [--verbose]
+ *   M: all (default: iapf, apf, iapf_nosafety, apf_nosafety) | both (iapf, apf) |
+ *      nosafety (the two _nosafety) | iapf | apf | iapf_nosafety | apf_nosafety
  *
  * Each scenario runs once per planner mode in lockstep: the real planner core
  * (control_t, the same object duet-control runs) against the simulated cell (simloop:
@@ -12,15 +14,37 @@
  * what the planner would get from a perfect detector. The cell process tests cover
  * the full chain.
  *
+ * The *_nosafety modes are SIMULATION ONLY: the same planner with the safety layer's
+ * separation stop and slow-down switched off (control_bench_separation_off; no config
+ * key reaches it), to see what each planner does on its own. A contact faults both
+ * simulated arms (the firmware's collision detection), so such a run ends at its first
+ * contact.
+ *
  * Metrics per mode, over all runs:
  *   success         share of parts sorted into their right bin
  *   objects_per_min parts sorted per minute of sim time
- *   min_dist_m      smallest true inter-arm capsule distance seen
+ *   efficiency      sum of the scenes' lower bounds (cell_bound.h: the arms' limits,
+ *                   heights, gripper times, best order, both arms at once, no waiting)
+ *                   over the sum of their sim times
+ *   min_dist_m      smallest true inter-arm capsule (surface) distance seen
+ *   near_misses     times the capsules' centre lines came within safety.link_clearance_m
+ *                   (C: the two links' radii plus margin), counted once per approach
  *   path_m          mean tool path length per arm and run
  *   jerk            mean |d^3 x / dt^3| of the tool (m/s^3), from the commanded twist
  *   oscillations    sign changes of the commanded velocity along the path, per arm and
- *                   run (each axis, ignoring speeds below 5 mm/s)
- *   stop_s          mean time per run an arm spent in safety stop
+ *                   run (each axis, ignoring speeds below 5 mm/s), as it always was
+ *   osc_goal        the same, counted only while the arm heads for one goal (the same
+ *                   FSM state, grip phase and goal), moves towards it (v . (goal - tool)
+ *                   > 0) faster than 2 cm/s, with both signs beyond 2 cm/s: a reversal
+ *                   for a new goal (down to a part, then up) or a waiting arm's drift
+ *                   between its transition point, home and the other arm is not counted
+ *   <phase>_s       where the time goes, arm-seconds per run (both arms), from each
+ *                   arm's FSM state and safety level each tick: travel (PICK_LOCK,
+ *                   PLACE_LOCK beyond FINE_M of the goal), fine (within it), grasp (GRIP
+ *                   opening, descending, closing), lift (GRIP lifting), place (UNGRIP),
+ *                   wait (PICK, PLACE: waiting for the lock), idle (IDLE, DONE: nothing
+ *                   claimed), slow (any safety slow-down), stop (safety stop); slow and
+ *                   stop take the tick whatever the state
  *   contacts        arm-arm collisions (total)
  * Ends with one BENCH line per mode.
  */
@@ -33,14 +57,35 @@
 #include "common/config.h"
 #include "common/log.h"
 #include "control/control.h"
+#include "plan/fsm.h"
+#include "plan/grasp.h"
+#include "plan/safety.h"
+#include "cell_bound.h"
 #include "scenario.h"
 #include "simloop.h"
 
+/* Where the time goes (see the top). */
+enum { PH_TRAVEL, PH_FINE, PH_GRASP, PH_LIFT, PH_PLACE, PH_WAIT, PH_IDLE, PH_SLOW, PH_STOP, PH_N };
+static const char *k_phase[PH_N] = { "travel", "fine", "grasp", "lift", "place", "wait", "idle", "slow", "stop" };
+/* m: "fine" is the last 3 cm to a PICK_LOCK or PLACE_LOCK goal. The attraction's
+ * command near a goal is about 1.25 d m/s (config/common.conf, control section), so
+ * these 3 cm down to reach_tol take at least 0.8 s ln 2 = 0.55 s where the bound's
+ * rest-to-rest move needs under 0.4 s (2 sqrt(0.03 / 0.4) = 0.55 s for all 3 cm). */
+#define FINE_M 0.03
+/* m/s: osc_goal's speed threshold, 1/15 of the 0.3 m/s limit (0.2 mm per 10 ms tick). */
+#define OSC_MOVING 0.02
+/* m: a goal that jumps further than this in one tick is a new goal (the tracked part
+ * moves by the 1 mm detection noise, a transition point in steps of 10 % of its path). */
+#define OSC_SAME_GOAL 0.01
+/* Roles for the oscillation split: the lock holder, the arm waiting for it, idle. */
+enum { ROLE_HOLD, ROLE_WAIT, ROLE_IDLE, ROLE_N };
+
 typedef struct {
-    int    runs, parts, sorted, contacts;
-    double sim_s, min_dist, path, jerk_sum, stop_s;
-    long   jerk_n, osc;
-    int    timeouts;
+    int    runs, parts, sorted, contacts, near_misses;
+    double sim_s, min_dist, path, jerk_sum, stop_s, bound_s;
+    double phase_s[PH_N];
+    long   jerk_n, osc, osc_goal, osc_role[ROLE_N], osc_goal_role[ROLE_N];
+    int    timeouts, excluded;
 } mode_stats_t;
 
 typedef struct {
@@ -49,7 +94,25 @@ typedef struct {
     v3_t   v_prev, a_prev;
     int    n_v;
     int    sign[3];
+    /* osc_goal */
+    int    has_seg, seg_state, seg_phase;
+    v3_t   seg_goal;
+    int    gsign[3];
 } arm_track_t;
+
+/* The planners: name, control.mode, safety stops off. */
+typedef struct {
+    const char *name;
+    int         mode;
+    int         nosafety;
+} bench_mode_t;
+static const bench_mode_t k_modes[] = {
+    { "iapf", CONFIG_MODE_IAPF, 0 },
+    { "apf", CONFIG_MODE_APF, 0 },
+    { "iapf_nosafety", CONFIG_MODE_IAPF, 1 },
+    { "apf_nosafety", CONFIG_MODE_APF, 1 },
+};
+#define N_MODES 4
 
 static uint64_t g_rng = 1;
 static double noise(double sigma)
@@ -115,7 +178,14 @@ static int truth_detections(const simloop_t *s, const duet_config_t *cfg, duet_d
     return n;
 }
 
-static void track_arm(arm_track_t *t, v3_t pos, v3_t v, double dt, mode_stats_t *st)
+static int role_of(int state)
+{
+    if (fsm_is_critical((fsm_state_t)state))
+        return ROLE_HOLD;
+    return state == FSM_PICK || state == FSM_PLACE ? ROLE_WAIT : ROLE_IDLE;
+}
+
+static void track_arm(arm_track_t *t, v3_t pos, v3_t v, double dt, int state, mode_stats_t *st)
 {
     if (t->has_pos)
         st->path += v3_dist(pos, t->last_pos);
@@ -135,20 +205,105 @@ static void track_arm(arm_track_t *t, v3_t pos, v3_t v, double dt, mode_stats_t 
     for (int k = 0; k < 3; k++) {
         int sg = c[k] > 0.005 ? 1 : (c[k] < -0.005 ? -1 : 0);
         if (sg != 0) {
-            if (t->sign[k] != 0 && sg != t->sign[k])
+            if (t->sign[k] != 0 && sg != t->sign[k]) {
                 st->osc++;
+                st->osc_role[role_of(state)]++;
+            }
             t->sign[k] = sg;
         }
     }
 }
 
+/* osc_goal (see the top): sign changes while heading for one goal, towards it. */
+static void track_goal(arm_track_t *t, v3_t pos, v3_t v, v3_t goal, int state, int phase, mode_stats_t *st)
+{
+    int same = t->has_seg && state == t->seg_state && phase == t->seg_phase &&
+               v3_dist(goal, t->seg_goal) < OSC_SAME_GOAL;
+    if (!same)
+        t->gsign[0] = t->gsign[1] = t->gsign[2] = 0;
+    t->has_seg = 1;
+    t->seg_state = state;
+    t->seg_phase = phase;
+    t->seg_goal = goal;
+    if (v3_norm(v) < OSC_MOVING || v3_dot(v, v3_sub(goal, pos)) <= 0.0)
+        return;
+    const double c[3] = {v.x, v.y, v.z};
+    for (int k = 0; k < 3; k++) {
+        int sg = c[k] > OSC_MOVING ? 1 : (c[k] < -OSC_MOVING ? -1 : 0);
+        if (sg != 0) {
+            if (t->gsign[k] != 0 && sg != t->gsign[k]) {
+                st->osc_goal++;
+                st->osc_goal_role[role_of(state)]++;
+            }
+            t->gsign[k] = sg;
+        }
+    }
+}
+
+static int phase_of(const duet_arm_plan_t *P, int grip_phase)
+{
+    if (P->safety == DUET_ARM_PLAN_T_SAFETY_STOP)
+        return PH_STOP;
+    if (P->safety == DUET_ARM_PLAN_T_SAFETY_SLOW)
+        return PH_SLOW;
+    switch (P->state) {
+    case FSM_PICK_LOCK:
+    case FSM_PLACE_LOCK: return P->pos_err < FINE_M ? PH_FINE : PH_TRAVEL;
+    case FSM_GRIP: return grip_phase == FSM_GRIP_LIFT ? PH_LIFT : PH_GRASP;
+    case FSM_UNGRIP: return PH_PLACE;
+    case FSM_PICK:
+    case FSM_PLACE: return PH_WAIT;
+    default: return PH_IDLE;
+    }
+}
+
+/* The scene's lower bound (cell_bound.h) from the parts as they lie at t = 0. */
+static double scene_bound(const simloop_t *s, const duet_config_t *cfg, int *excluded)
+{
+    bound_params_t p;
+    p.v_max = cfg->limits.linear;
+    p.a_max = cfg->limits.linear_accel;
+    p.approach_height = cfg->control.approach_height;
+    p.lift_height = cfg->control.lift_height;
+    p.gap_speed = world_params(s->world)->gripper_full_speed;  /* command speed 1, as the planner sends */
+    p.pregrasp_margin = cfg->control.pregrasp_margin;
+    p.stroke = cfg->control.gripper_stroke;
+    p.by_class = cfg->control.alloc_mode == CONFIG_ALLOC_CLASS;
+    p.arm_class[0] = cfg->control.arm_class[0];
+    p.arm_class[1] = cfg->control.arm_class[1];
+    p.reach_min = cfg->control.reach_min;
+    p.reach_max = cfg->control.reach_max;
+    bound_arms_t arms;
+    for (int a = 0; a < 2; a++) {
+        tf_t wb = config_world_from_base(cfg, a);
+        v3_t pos, eul;
+        arm_fw_pose(&s->fw[a], &pos, &eul);
+        arms.start[a] = tf_apply(wb, pos);
+        arms.drop[a] = tf_apply(wb, cfg->arm[a].drop);
+        arms.base[a] = wb.t;
+    }
+    static bound_part_t parts[BOUND_MAX_PARTS];
+    int n = 0;
+    for (int i = 0; i < world_object_count(s->world) && n < BOUND_MAX_PARTS; i++) {
+        world_object_t o;
+        if (world_object(s->world, i, &o) != 0 || o.state != WORLD_ON_TABLE)
+            continue;
+        parts[n].grasp = grasp_point(o.pose.t, cfg->control.grasp_z_offset,
+                                     cfg->cell.table_z + cfg->control.grasp_z_min);
+        parts[n].size = o.size;
+        parts[n].cls = o.cls;
+        n++;
+    }
+    return bound_scene(&p, &arms, parts, n, excluded);
+}
+
 /* One scenario in one mode. Returns 0, or -1 on a set-up failure. */
-static int run_one(const duet_config_t *base_cfg, int mode, uint64_t seed, int parts, double time_limit,
-                   int verbose, mode_stats_t *st)
+static int run_one(const duet_config_t *base_cfg, const bench_mode_t *bm, uint64_t seed, int parts,
+                   double time_limit, int verbose, mode_stats_t *st)
 {
     static duet_config_t cfg;
     cfg = *base_cfg;
-    cfg.control.mode = mode;
+    cfg.control.mode = bm->mode;
     cfg.control.status_hz = cfg.control.rate_hz;
 
     scenario_region_t region;
@@ -171,6 +326,13 @@ static int run_one(const duet_config_t *base_cfg, int mode, uint64_t seed, int p
         simloop_free(&s);
         return -1;
     }
+    if (bm->nosafety)
+        control_bench_separation_off(c);
+    int excluded = 0;
+    double bound = scene_bound(&s, &cfg, &excluded);
+    const double link_clearance = cfg.safety.link_clearance;
+    int near = 0, near_misses = 0;
+    double phase_s[PH_N] = {0};
     g_rng = seed * 2654435761u + 1;
     const int64_t period_us = control_period_us(c);
     const int64_t det_period_us = 33333;
@@ -210,18 +372,29 @@ static int run_one(const duet_config_t *base_cfg, int mode, uint64_t seed, int p
                 tf_t wb = config_world_from_base(&cfg, a);
                 v3_t pos, eul;
                 arm_fw_pose(&s.fw[a], &pos, &eul);
-                track_arm(&track[a], tf_apply(wb, pos), tf_rotate(wb, v), period_us * 1e-6, st);
-                if (out.status.arms[a].safety == DUET_ARM_PLAN_T_SAFETY_STOP)
+                const duet_arm_plan_t *P = &out.status.arms[a];
+                v3_t tool_w = tf_apply(wb, pos), v_w = tf_rotate(wb, v);
+                track_arm(&track[a], tool_w, v_w, period_us * 1e-6, P->state, st);
+                int gph = control_grip_phase(c, a);
+                track_goal(&track[a], tool_w, v_w, v3_from_array(P->goal_xyz), P->state, gph, st);
+                phase_s[phase_of(P, gph)] += period_us * 1e-6;
+                if (P->safety == DUET_ARM_PLAN_T_SAFETY_STOP)
                     stop_s += period_us * 1e-6;
             }
-            double d = world_arm_distance(s.world, NULL);
+            double axis = 1e9;
+            double d = world_arm_distance(s.world, &axis);
             if (d < min_dist)
                 min_dist = d;
+            if (axis < link_clearance && !near)
+                near_misses++;
+            near = axis < link_clearance;
             next_ctl += period_us;
         }
         simloop_step(&s);
         if (simloop_all_sorted(&s) || simloop_time(&s) >= time_limit)
             done = 1;
+        if (bm->nosafety && s.collisions > 0)
+            done = 1;   /* both arms faulted: the run is over */
     }
     int sorted, remaining;
     world_sort_counts(s.world, &sorted, &remaining);
@@ -233,12 +406,17 @@ static int run_one(const duet_config_t *base_cfg, int mode, uint64_t seed, int p
     st->contacts += s.collisions;
     st->sim_s += simloop_time(&s);
     st->stop_s += stop_s;
+    st->bound_s += bound;
+    st->excluded += excluded;
+    st->near_misses += near_misses;
+    for (int k = 0; k < PH_N; k++)
+        st->phase_s[k] += phase_s[k];
     if (min_dist < st->min_dist)
         st->min_dist = min_dist;
     if (verbose)
-        fprintf(stderr, "  %-4s seed %-4llu sorted %d/%d in %6.1f s  min_dist %.3f m  contacts %d\n",
-                mode == CONFIG_MODE_IAPF ? "iapf" : "apf", (unsigned long long)seed, sorted,
-                sorted + remaining, simloop_time(&s), min_dist, s.collisions);
+        fprintf(stderr, "  %-13s seed %-4llu sorted %d/%d in %6.1f s (bound %5.1f s)  min_dist %.3f m  "
+                "near misses %d  contacts %d\n", bm->name, (unsigned long long)seed, sorted, sorted + remaining,
+                simloop_time(&s), bound, min_dist, near_misses, s.collisions);
     if (verbose && !simloop_all_sorted(&s)) {
         const control_stats_t *cs = control_stats(c);
         fprintf(stderr, "    planner: placed %lld grasp failures %lld aborts %lld; parts not sorted:\n",
@@ -256,15 +434,41 @@ static int run_one(const duet_config_t *base_cfg, int mode, uint64_t seed, int p
     return 0;
 }
 
-static void print_line(const char *name, const mode_stats_t *st)
+static double per_run(const mode_stats_t *st, double x) { return x / (st->runs ? st->runs : 1); }
+static double per_arm_run(const mode_stats_t *st, double x) { return x / (2.0 * (st->runs ? st->runs : 1)); }
+static double success_of(const mode_stats_t *st) { return st->parts ? (double)st->sorted / st->parts : 0.0; }
+static double opm_of(const mode_stats_t *st) { return st->sim_s > 0 ? st->sorted / (st->sim_s / 60.0) : 0.0; }
+static double eff_of(const mode_stats_t *st) { return st->sim_s > 0 ? st->bound_s / st->sim_s : 0.0; }
+static double jerk_of(const mode_stats_t *st) { return st->jerk_n ? st->jerk_sum / st->jerk_n : 0.0; }
+
+static void print_line(const bench_mode_t *bm, const mode_stats_t *st)
 {
-    double arms_runs = 2.0 * (st->runs ? st->runs : 1);
-    printf("BENCH cell mode=%s success=%.4f objects_per_min=%.2f min_dist_m=%.4f path_m=%.3f jerk=%.2f "
-           "oscillations=%.1f stop_s=%.2f contacts=%d runs=%d timeouts=%d\n",
-           name, st->parts ? (double)st->sorted / st->parts : 0.0,
-           st->sim_s > 0 ? st->sorted / (st->sim_s / 60.0) : 0.0, st->min_dist, st->path / arms_runs,
-           st->jerk_n ? st->jerk_sum / st->jerk_n : 0.0, st->osc / arms_runs,
-           st->stop_s / (st->runs ? st->runs : 1), st->contacts, st->runs, st->timeouts);
+    if (bm->nosafety) {
+        printf("BENCH cell mode=%s contacts=%d near_misses=%d min_dist_m=%.4f success=%.4f objects_per_min=%.2f "
+               "oscillations=%.1f osc_goal=%.1f runs=%d timeouts=%d\n",
+               bm->name, st->contacts, st->near_misses, st->min_dist, success_of(st), opm_of(st),
+               per_arm_run(st, (double)st->osc), per_arm_run(st, (double)st->osc_goal), st->runs, st->timeouts);
+        return;
+    }
+    printf("BENCH cell mode=%s success=%.4f objects_per_min=%.2f efficiency=%.3f min_dist_m=%.4f "
+           "oscillations=%.1f osc_goal=%.1f jerk=%.2f path_m=%.3f",
+           bm->name, success_of(st), opm_of(st), eff_of(st), st->min_dist, per_arm_run(st, (double)st->osc),
+           per_arm_run(st, (double)st->osc_goal), jerk_of(st), per_arm_run(st, st->path));
+    for (int k = 0; k < PH_N; k++)
+        printf(" %s_s=%.2f", k_phase[k], per_run(st, st->phase_s[k]));
+    printf(" bound_s=%.2f contacts=%d near_misses=%d runs=%d timeouts=%d\n", per_run(st, st->bound_s),
+           st->contacts, st->near_misses, st->runs, st->timeouts);
+}
+
+static int mode_selected(const char *which, const bench_mode_t *bm)
+{
+    if (!strcmp(which, "all"))
+        return 1;
+    if (!strcmp(which, "both"))
+        return !bm->nosafety;
+    if (!strcmp(which, "nosafety"))
+        return bm->nosafety;
+    return !strcmp(which, bm->name);
 }
 
 int main(int argc, char **argv)
@@ -273,7 +477,7 @@ int main(int argc, char **argv)
     uint64_t seed0 = 1000;
     double time_limit = 240.0;
     const char *cfg_path = "config/sim.conf";
-    const char *which = "both";
+    const char *which = "all";
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--runs") && i + 1 < argc) runs = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--objects") && i + 1 < argc) parts = atoi(argv[++i]);
@@ -283,44 +487,89 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--mode") && i + 1 < argc) which = argv[++i];
         else if (!strcmp(argv[i], "--verbose")) verbose = 1;
         else {
-            fprintf(stderr, "usage: bench_cell [--runs K] [--objects N] [--seed S] [--time-limit S] "
-                            "[--config F] [--mode iapf|apf|both] [--verbose]\n");
+            fprintf(stderr, "usage: bench_cell [--runs K] [--objects N] [--seed S] [--time-limit S] [--config F] "
+                            "[--mode all|both|nosafety|iapf|apf|iapf_nosafety|apf_nosafety] [--verbose]\n");
             return 2;
         }
+    }
+    int any = 0;
+    for (int m = 0; m < N_MODES; m++)
+        any |= mode_selected(which, &k_modes[m]);
+    if (!any) {
+        fprintf(stderr, "bench_cell: unknown --mode '%s': use all, both, nosafety, iapf, apf, iapf_nosafety "
+                        "or apf_nosafety\n", which);
+        return 2;
+    }
+    if (runs < 1 || parts < 1 || parts > BOUND_MAX_PARTS || !(time_limit > 0.0)) {
+        fprintf(stderr, "bench_cell: --runs and --time-limit must be positive and --objects 1..%d\n",
+                BOUND_MAX_PARTS);
+        return 2;
     }
     log_init("bench_cell", LOG_WARN);
     static duet_config_t cfg;
     config_load_or_exit(cfg_path, &cfg);
     log_set_level(LOG_WARN);
-    mode_stats_t st[2];
+    static mode_stats_t st[N_MODES];
     memset(st, 0, sizeof st);
-    st[0].min_dist = st[1].min_dist = 1e9;
-    const char *names[2] = {"iapf", "apf"};
+    for (int m = 0; m < N_MODES; m++)
+        st[m].min_dist = 1e9;
     clock_t t0 = clock();
     for (int k = 0; k < runs; k++) {
-        for (int m = 0; m < 2; m++) {
-            if (strcmp(which, "both") != 0 && strcmp(which, names[m]) != 0)
+        for (int m = 0; m < N_MODES; m++) {
+            if (!mode_selected(which, &k_modes[m]))
                 continue;
-            if (run_one(&cfg, m == 0 ? CONFIG_MODE_IAPF : CONFIG_MODE_APF, seed0 + (uint64_t)k, parts, time_limit,
-                        verbose, &st[m]) != 0)
+            if (run_one(&cfg, &k_modes[m], seed0 + (uint64_t)k, parts, time_limit, verbose, &st[m]) != 0)
                 return 1;
         }
     }
     double cpu = (double)(clock() - t0) / CLOCKS_PER_SEC;
-    printf("%-5s %8s %8s %10s %8s %8s %6s %7s %8s %8s\n", "mode", "success", "obj/min", "min_dist_m", "path_m",
-           "jerk", "osc", "stop_s", "contacts", "timeouts");
-    for (int m = 0; m < 2; m++) {
-        if (!st[m].runs)
+    printf("%-13s %8s %8s %6s %10s %8s %8s %6s %8s %6s %8s %8s\n", "mode", "success", "obj/min", "eff",
+           "min_dist_m", "path_m", "jerk", "osc", "osc_goal", "near", "contacts", "timeouts");
+    for (int m = 0; m < N_MODES; m++) {
+        const mode_stats_t *q = &st[m];
+        if (!q->runs)
             continue;
-        double ar = 2.0 * st[m].runs;
-        printf("%-5s %8.4f %8.2f %10.4f %8.3f %8.2f %6.1f %7.2f %8d %8d\n", names[m],
-               st[m].parts ? (double)st[m].sorted / st[m].parts : 0.0, st[m].sorted / (st[m].sim_s / 60.0),
-               st[m].min_dist, st[m].path / ar, st[m].jerk_n ? st[m].jerk_sum / st[m].jerk_n : 0.0,
-               st[m].osc / ar, st[m].stop_s / st[m].runs, st[m].contacts, st[m].timeouts);
+        printf("%-13s %8.4f %8.2f %6.3f %10.4f %8.3f %8.2f %6.1f %8.1f %6d %8d %8d\n", k_modes[m].name,
+               success_of(q), opm_of(q), eff_of(q), q->min_dist, per_arm_run(q, q->path), jerk_of(q),
+               per_arm_run(q, (double)q->osc), per_arm_run(q, (double)q->osc_goal), q->near_misses, q->contacts,
+               q->timeouts);
     }
-    printf("(%d scenarios of %d parts, baseline = classic APF in the same run; %.0f s CPU)\n", runs, parts, cpu);
-    for (int m = 0; m < 2; m++)
+    printf("\nwhere the time goes: arm-seconds summed over the %d scenes (both arms), share of all\n", runs);
+    printf("%-13s", "mode");
+    for (int k = 0; k < PH_N; k++)
+        printf(" %13s", k_phase[k]);
+    printf(" %9s %9s\n", "sim_s", "bound_s");
+    for (int m = 0; m < N_MODES; m++) {
+        const mode_stats_t *q = &st[m];
+        if (!q->runs || k_modes[m].nosafety)
+            continue;
+        double all = 0.0;
+        for (int k = 0; k < PH_N; k++)
+            all += q->phase_s[k];
+        printf("%-13s", k_modes[m].name);
+        for (int k = 0; k < PH_N; k++)
+            printf(" %7.1f %4.1f%%", q->phase_s[k], all > 0 ? 100.0 * q->phase_s[k] / all : 0.0);
+        printf(" %9.1f %9.1f\n", q->sim_s, q->bound_s);
+    }
+    printf("\noscillations by role, per arm and run: lock holder / waiting for the lock / idle\n");
+    printf("%-13s %20s   %20s\n", "mode", "oscillations", "osc_goal");
+    for (int m = 0; m < N_MODES; m++) {
+        const mode_stats_t *q = &st[m];
+        if (q->runs)
+            printf("%-13s %6.1f %6.1f %6.1f   %6.1f %6.1f %6.1f\n", k_modes[m].name,
+                   per_arm_run(q, (double)q->osc_role[ROLE_HOLD]), per_arm_run(q, (double)q->osc_role[ROLE_WAIT]),
+                   per_arm_run(q, (double)q->osc_role[ROLE_IDLE]), per_arm_run(q, (double)q->osc_goal_role[ROLE_HOLD]),
+                   per_arm_run(q, (double)q->osc_goal_role[ROLE_WAIT]),
+                   per_arm_run(q, (double)q->osc_goal_role[ROLE_IDLE]));
+    }
+    int excluded = 0;
+    for (int m = 0; m < N_MODES; m++)
+        excluded = st[m].excluded > excluded ? st[m].excluded : excluded;
+    printf("(%d scenarios of %d parts, baseline = classic APF in the same run; *_nosafety = SIMULATION ONLY, "
+           "the safety layer's separation stop and slow-down off; parts no arm may sort, left out of the "
+           "bound: %d; %.0f s CPU)\n", runs, parts, excluded, cpu);
+    for (int m = 0; m < N_MODES; m++)
         if (st[m].runs)
-            print_line(names[m], &st[m]);
+            print_line(&k_modes[m], &st[m]);
     return 0;
 }
