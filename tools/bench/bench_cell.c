@@ -27,8 +27,9 @@
  *                   heights, gripper times, best order, both arms at once, no waiting)
  *                   over the sum of their sim times
  *   min_dist_m      smallest true inter-arm capsule (surface) distance seen
- *   near_misses     times the capsules' centre lines came within safety.link_clearance_m
- *                   (C: the two links' radii plus margin), counted once per approach
+ *   near_misses     times the two arms' capsules (surfaces, as min_dist_m) came within
+ *                   safety.link_clearance_m of each other, counted once per approach (a
+ *                   new one after the gap has opened to NEAR_HYST_M beyond it again)
  *   path_m          mean tool path length per arm and run
  *   jerk            mean |d^3 x / dt^3| of the tool (m/s^3), from the commanded twist
  *   oscillations    sign changes of the commanded velocity along the path, per arm and
@@ -77,6 +78,9 @@ static const char *k_phase[PH_N] = { "travel", "fine", "grasp", "lift", "place",
 /* m: a goal that jumps further than this in one tick is a new goal (the tracked part
  * moves by the 1 mm detection noise, a transition point in steps of 10 % of its path). */
 #define OSC_SAME_GOAL 0.01
+/* m: a near miss ends when the gap is this much wider than link_clearance again (the
+ * distance jitters by millimetres from tick to tick; one approach is one near miss). */
+#define NEAR_HYST_M 0.01
 /* Roles for the oscillation split: the lock holder, the arm waiting for it, idle. */
 enum { ROLE_HOLD, ROLE_WAIT, ROLE_IDLE, ROLE_N };
 
@@ -381,13 +385,15 @@ static int run_one(const duet_config_t *base_cfg, const bench_mode_t *bm, uint64
                 if (P->safety == DUET_ARM_PLAN_T_SAFETY_STOP)
                     stop_s += period_us * 1e-6;
             }
-            double axis = 1e9;
-            double d = world_arm_distance(s.world, &axis);
+            double d = world_arm_distance(s.world, NULL);
             if (d < min_dist)
                 min_dist = d;
-            if (axis < link_clearance && !near)
+            if (d < link_clearance && !near) {
                 near_misses++;
-            near = axis < link_clearance;
+                near = 1;
+            } else if (d > link_clearance + NEAR_HYST_M) {
+                near = 0;
+            }
             next_ctl += period_us;
         }
         simloop_step(&s);
