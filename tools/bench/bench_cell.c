@@ -68,10 +68,9 @@
 /* Where the time goes (see the top). */
 enum { PH_TRAVEL, PH_FINE, PH_GRASP, PH_LIFT, PH_PLACE, PH_WAIT, PH_IDLE, PH_SLOW, PH_STOP, PH_N };
 static const char *k_phase[PH_N] = { "travel", "fine", "grasp", "lift", "place", "wait", "idle", "slow", "stop" };
-/* m: "fine" is the last 3 cm to a PICK_LOCK or PLACE_LOCK goal. The attraction's
- * command near a goal is about 1.25 d m/s (config/common.conf, control section), so
- * these 3 cm down to reach_tol take at least 0.8 s ln 2 = 0.55 s where the bound's
- * rest-to-rest move needs under 0.4 s (2 sqrt(0.03 / 0.4) = 0.55 s for all 3 cm). */
+/* m: "fine" is the last 3 cm to a PICK_LOCK or PLACE_LOCK goal: there the attraction's
+ * command (about 1.25 d m/s near a goal, config/common.conf's control section) is under
+ * 4 cm/s, and the arm creeps to reach_tol or drop_tol and dwells. */
 #define FINE_M 0.03
 /* m/s: osc_goal's speed threshold, 1/15 of the 0.3 m/s limit (0.2 mm per 10 ms tick). */
 #define OSC_MOVING 0.02
