@@ -107,6 +107,64 @@ static void test_stop_below_dstop(void **st)
     assert_true(v3_norm(o.v) == 0.0);
 }
 
+/* Unknown separation with retreat allowed (retreat_speed > 0, arm without the lock,
+ * moving along "away"): unknown means no retreat either, only a stop. The same with
+ * d_min NaN, and with a NaN "away" below d_stop. */
+static void test_unknown_separation_no_retreat(void **st)
+{
+    (void)st;
+    safety_params_t p = params();
+    assert_true(p.retreat_speed > 0.0);
+    safety_arm_in_t in;
+    make_in(&in, q_ok);
+    in.may_retreat = 1;
+    in.v = v3(-0.2, 0.0, 0.0);                /* purely separating */
+    safety_out_t o;
+    /* Known and below d_stop: this arm backs away at retreat_speed (the case works). */
+    safety_apply(&p, 0.12, 0.13, 0.23, &in, &o);
+    near3(o.v, v3(-p.retreat_speed, 0, 0), 1e-12);
+    const double unknown[2] = { -1.0, NAN };
+    for (int i = 0; i < 2; i++) {
+        safety_apply(&p, unknown[i], 0.13, 0.23, &in, &o);
+        assert_int_equal(o.level, SAFETY_STOP);
+        assert_string_equal(o.reason, "separation unknown");
+        assert_true(v3_norm(o.v) == 0.0 && v3_norm(o.w) == 0.0 && o.scale == 0.0);
+    }
+    in.away = v3(NAN, 0.0, 0.0);
+    safety_apply(&p, 0.12, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_true(v3_norm(o.v) == 0.0 && v3_isfinite(o.v));
+}
+
+/* NaN ages and positions are stale / unknown: a stop, never a pass. */
+static void test_nan_ages(void **st)
+{
+    (void)st;
+    safety_params_t p = params();
+    safety_arm_in_t in;
+    safety_out_t o;
+    make_in(&in, q_ok);
+    in.state_age = NAN;
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "stale arm state");
+    assert_true(v3_norm(o.v) == 0.0 && v3_norm(o.w) == 0.0);
+    make_in(&in, q_ok);
+    in.det_age = NAN;
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "stale detections");
+    assert_true(v3_norm(o.v) == 0.0 && v3_norm(o.w) == 0.0);
+    make_in(&in, q_ok);
+    in.r = v3(0.2, NAN, 0.2);
+    safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "tool position unknown");
+    assert_true(v3_norm(o.v) == 0.0);
+    /* A NaN closing speed counts as motion (d_stop above the static part). */
+    assert_true(isfinite(safety_d_stop(&p, NAN)) && safety_d_stop(&p, INFINITY) > 0.13);
+}
+
 static void test_slow_between(void **st)
 {
     (void)st;
@@ -298,17 +356,49 @@ static void test_from_config(void **st)
     assert_true(v3_dist(p.ws_max, v3(0.9, 0.3, 0.5)) == 0.0);
 }
 
+/* The bench's separation_off (tools/bench/bench_cell *_nosafety): never set from a
+ * config, and when set it removes the separation stop and slow-down only. */
+static void test_separation_off_bench_only(void **st)
+{
+    (void)st;
+    safety_params_t p;
+    memset(&p, 0xff, sizeof p);
+    safety_from_config(sim_cfg(), &p);
+    assert_int_equal(p.separation_off, 0);
+    p.manip_slow = 1e-12;
+    safety_arm_in_t in;
+    make_in(&in, q_ok);
+    safety_out_t o;
+    safety_apply(&p, 0.05, 0.13, 0.23, &in, &o);       /* 5 cm, under d_stop: stop */
+    assert_int_equal(o.level, SAFETY_STOP);
+    p.separation_off = 1;
+    safety_apply(&p, 0.05, 0.13, 0.23, &in, &o);       /* switched off: untouched */
+    assert_int_equal(o.level, SAFETY_OK);
+    near3(o.v, in.v, 0);
+    near3(o.w, in.w, 0);
+    safety_apply(&p, 0.155, 0.13, 0.23, &in, &o);      /* no slow-down either */
+    assert_int_equal(o.level, SAFETY_OK);
+    in.state_age = 1.0;                                 /* every other check still holds */
+    safety_apply(&p, 0.05, 0.13, 0.23, &in, &o);
+    assert_int_equal(o.level, SAFETY_STOP);
+    assert_string_equal(o.reason, "stale arm state");
+    assert_true(v3_norm(o.v) == 0.0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_protective_separation),
         cmocka_unit_test(test_stop_below_dstop),
+        cmocka_unit_test(test_unknown_separation_no_retreat),
+        cmocka_unit_test(test_nan_ages),
         cmocka_unit_test(test_slow_between),
         cmocka_unit_test(test_stale_and_link),
         cmocka_unit_test(test_workspace),
         cmocka_unit_test(test_joint_limit),
         cmocka_unit_test(test_singularity),
         cmocka_unit_test(test_from_config),
+        cmocka_unit_test(test_separation_off_bench_only),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
