@@ -641,8 +641,8 @@ static void test_recovery(void **state)
     }
     assert_non_null(drv);
     assert_true(serve(3000, left_ok));
-    /* common.conf: the arm stops 150 ms after silence, the session ends after 1 s. */
-    assert_int_equal(g_arm.login_conn_timeout_ms, 150);
+    /* common.conf: the arm stops 100 ms after silence, the session ends after 1 s. */
+    assert_int_equal(g_arm.login_conn_timeout_ms, 100);
     assert_int_equal(g_arm.login_session_timeout_ms, 1000);
 
     recovery_old_twists();
