@@ -658,7 +658,7 @@ static void test_config_bounds(void **state)
     assert_int_equal(config_load(conf_with("deadman_s = 0.1;", "deadman_s = 0.25;"), &cfg, err, sizeof err), -1);
     assert_non_null(strstr(err, "kortex.deadman_s: 0.25 is out of range"));
     assert_non_null(strstr(err, "0.2"));
-    assert_int_equal(config_load(conf_with("inactivity_timeout_s = 0.15;", "inactivity_timeout_s = 0.5;"), &cfg, err,
+    assert_int_equal(config_load(conf_with("inactivity_timeout_s = 0.1;", "inactivity_timeout_s = 0.5;"), &cfg, err,
                                  sizeof err), -1);
     assert_non_null(strstr(err, "kortex.inactivity_timeout_s"));
     assert_int_equal(config_load(conf_with("keepalive_s = 0.05;", "keepalive_s = 0.1;"), &cfg, err, sizeof err), -1);
