@@ -34,6 +34,19 @@ def tmpdir():
     return d
 
 
+# Tries of a record-and-play test before a short playback counts as a failure: the SDK
+# loses a frameset in about one playback of three of a software-device recording here.
+SDK_TRIES = 6
+
+
+def sdk_lost_frames(cams, n):
+    """A short playback that the SDK caused: fewer than n frames, none twice, in order
+    (a duet-camera that dropped or repeated frames itself fails every try)."""
+    seqs = [m.seq for m in cams]
+    stamps = [m.utime for m in cams]
+    return 0 < len(cams) < n and seqs == list(range(len(cams))) and stamps == sorted(set(stamps))
+
+
 def write_config(d, realsense="", extra=""):
     """d/cell.conf: the shipped cell.conf with its realsense group replaced by
     `realsense` (text inside the braces) and `extra` appended; d/common.conf copied."""
