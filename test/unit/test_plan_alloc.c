@@ -13,19 +13,7 @@
 #include "common/config.h"
 #include "plan/alloc.h"
 
-/* The parameters as duet-control gets them: from config/sim.conf (which includes
- * config/common.conf), the only place their values live. */
-static const duet_config_t *sim_cfg(void)
-{
-    static duet_config_t cfg;
-    static int loaded;
-    char err[512];
-    if (!loaded) {
-        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
-        loaded = 1;
-    }
-    return &cfg;
-}
+#include "plan_fixture.h"
 
 #define BOLT 0
 #define NUT 1

@@ -15,28 +15,8 @@
 #include "plan/fsm.h"
 #include "common/config.h"
 
-/* The parameters as duet-control gets them: from config/sim.conf (which includes
- * config/common.conf), the only place their values live. */
-static const duet_config_t *sim_cfg(void)
-{
-    static duet_config_t cfg;
-    static int loaded;
-    char err[512];
-    if (!loaded) {
-        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
-        loaded = 1;
-    }
-    return &cfg;
-}
+#include "plan_fixture.h"
 
-static uint64_t rng = 0xD1B54A32D192ED03ull;
-static double urand(double lo, double hi)
-{
-    rng ^= rng >> 12;
-    rng ^= rng << 25;
-    rng ^= rng >> 27;
-    return lo + (hi - lo) * ((double)((rng * 0x2545F4914F6CDD1Dull) >> 11) * (1.0 / 9007199254740992.0));
-}
 
 /* Oracle written from docs/paper.md section 6, independently of fsm.c. */
 static int oracle(int s0, int s1, double d0, double d1)
@@ -573,6 +553,7 @@ static void test_adopt_empty_or_open(void **st)
 
 int main(void)
 {
+    rng = 0xD1B54A32D192ED03ull; /* this test's own sequence */
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_upgrade_table),
         cmocka_unit_test(test_shared_region),

@@ -14,28 +14,8 @@
 #include "common/config.h"
 #include "plan/iapf.h"
 
-/* The parameters as duet-control gets them: from config/sim.conf (which includes
- * config/common.conf), the only place their values live. */
-static const duet_config_t *sim_cfg(void)
-{
-    static duet_config_t cfg;
-    static int loaded;
-    char err[512];
-    if (!loaded) {
-        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
-        loaded = 1;
-    }
-    return &cfg;
-}
+#include "plan_fixture.h"
 
-static uint64_t rng = 0x9E3779B97F4A7C15ull;
-static double urand(double lo, double hi)
-{
-    rng ^= rng >> 12;
-    rng ^= rng << 25;
-    rng ^= rng >> 27;
-    return lo + (hi - lo) * ((double)((rng * 0x2545F4914F6CDD1Dull) >> 11) * (1.0 / 9007199254740992.0));
-}
 
 #define EPS 1e-9
 static void near3(v3_t a, v3_t b, double tol)
@@ -356,6 +336,7 @@ static void test_three_way_equilibrium(void **st)
 
 int main(void)
 {
+    rng = 0x9E3779B97F4A7C15ull; /* this test's own sequence */
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_terms_exact),
         cmocka_unit_test(test_charges_and_holder),

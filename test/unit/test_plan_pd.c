@@ -13,28 +13,8 @@
 #include "core/kin.h"
 #include "plan/pd.h"
 
-/* The parameters as duet-control gets them: from config/sim.conf (which includes
- * config/common.conf), the only place their values live. */
-static const duet_config_t *sim_cfg(void)
-{
-    static duet_config_t cfg;
-    static int loaded;
-    char err[512];
-    if (!loaded) {
-        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
-        loaded = 1;
-    }
-    return &cfg;
-}
+#include "plan_fixture.h"
 
-static uint64_t rng = 0x243F6A8885A308D3ull;
-static double urand(double lo, double hi)
-{
-    rng ^= rng >> 12;
-    rng ^= rng << 25;
-    rng ^= rng >> 27;
-    return lo + (hi - lo) * ((double)((rng * 0x2545F4914F6CDD1Dull) >> 11) * (1.0 / 9007199254740992.0));
-}
 
 static void test_proportional_exact(void **st)
 {
@@ -244,6 +224,7 @@ static void test_from_config(void **st)
 
 int main(void)
 {
+    rng = 0x243F6A8885A308D3ull; /* this test's own sequence */
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_proportional_exact),
         cmocka_unit_test(test_derivative),

@@ -12,19 +12,7 @@
 #include "core/kin.h"
 #include "plan/safety.h"
 
-/* The parameters as duet-control gets them: from config/sim.conf (which includes
- * config/common.conf), the only place their values live. */
-static const duet_config_t *sim_cfg(void)
-{
-    static duet_config_t cfg;
-    static int loaded;
-    char err[512];
-    if (!loaded) {
-        assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
-        loaded = 1;
-    }
-    return &cfg;
-}
+#include "plan_fixture.h"
 
 static const double q_ok[6] = { 0.0, 0.2347, 2.1408, -1.5708, -1.2355, 0.3 };
 
