@@ -328,6 +328,36 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
         a->pick_time = 0.0;
 }
 
+/* GRIP's outputs by phase: open above the part, descend, close in a band, lift. */
+static void grip_outputs(const fsm_params_t *p, fsm_arm_t *a)
+{
+    switch (a->phase) {
+    case FSM_GRIP_OPEN:
+        a->gripper_cmd = a->pregrasp;
+        a->goal = approach_point(p, a->target);
+        break;
+    case FSM_GRIP_DESCEND:
+        a->gripper_cmd = a->pregrasp;
+        a->zcon.kind = IAPF_Z_FLOOR;
+        a->zcon.z_lo = a->target.z - p->grasp_band;
+        break;
+    case FSM_GRIP_CLOSE:
+        a->gripper_cmd = 1.0;
+        a->zcon.kind = IAPF_Z_BAND;
+        a->zcon.z_lo = a->target.z - p->grasp_band;
+        a->zcon.z_hi = a->target.z + p->grasp_band;
+        break;
+    case FSM_GRIP_LIFT:
+    default:
+        a->gripper_cmd = a->grasped ? 1.0 : 0.0;
+        a->goal = v3(a->target.x, a->target.y, a->target.z + p->lift_height);
+        a->zcon.kind = IAPF_Z_LIFT;
+        a->zcon.z_lo = a->target.z;
+        a->zcon.z_hi = a->target.z + p->lift_height;
+        break;
+    }
+}
+
 static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
                     const fsm_arm_t *other, const fsm_arm_in_t *oin)
 {
@@ -374,31 +404,7 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
         a->zcon.z_lo = a->goal.z - FSM_APPROACH_FLOOR;
         break;
     case FSM_GRIP:
-        switch (a->phase) {
-        case FSM_GRIP_OPEN:
-            a->gripper_cmd = a->pregrasp;
-            a->goal = approach_point(p, a->target);
-            break;
-        case FSM_GRIP_DESCEND:
-            a->gripper_cmd = a->pregrasp;
-            a->zcon.kind = IAPF_Z_FLOOR;
-            a->zcon.z_lo = a->target.z - p->grasp_band;
-            break;
-        case FSM_GRIP_CLOSE:
-            a->gripper_cmd = 1.0;
-            a->zcon.kind = IAPF_Z_BAND;
-            a->zcon.z_lo = a->target.z - p->grasp_band;
-            a->zcon.z_hi = a->target.z + p->grasp_band;
-            break;
-        case FSM_GRIP_LIFT:
-        default:
-            a->gripper_cmd = a->grasped ? 1.0 : 0.0;
-            a->goal = v3(a->target.x, a->target.y, a->target.z + p->lift_height);
-            a->zcon.kind = IAPF_Z_LIFT;
-            a->zcon.z_lo = a->target.z;
-            a->zcon.z_hi = a->target.z + p->lift_height;
-            break;
-        }
+        grip_outputs(p, a);
         break;
     case FSM_PLACE_LOCK:
         a->gripper_cmd = 1.0;
