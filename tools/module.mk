@@ -8,13 +8,16 @@
 # src/, sim/ and vision/, never test/ (the shared fake arm and harness are test code).
 $(B)/obj/tools/%.o: INC = -Isrc -Ivision -Isim $(GEN_INC)
 BENCH_CELL := $(B)/bench/bench_cell
-$(BENCH_CELL): $(call objs_of,test/bench/bench_cell.c tools/bench/cell_bound.c test/harness/lockstep/lockstep.c) \
+$(BENCH_CELL): $(call objs_of,test/bench/bench_cell.c test/bench/osc_count.c tools/bench/cell_bound.c \
+                              test/harness/lockstep/lockstep.c) \
                $(CONTROL_OBJS) $(LIB_SIM) $(LIB_RENDER) $(C_LIBS)
 	$(link)
 $(BENCH_CELL): EXTRA_LDLIBS += $(SIM_LDLIBS)
 
 # The bound bench_cell's efficiency divides by (tools/bench/cell_bound.h), unit-tested.
 $(B)/test/test_cell_bound: $(call objs_of,tools/bench/cell_bound.c)
+# Its oscillation count (test/bench/osc_count.h), unit-tested.
+$(B)/test/test_osc_count: $(call objs_of,test/bench/osc_count.c)
 
 BENCH_CELL_ARGS ?= --runs 50
 .PHONY: bench-cell

@@ -43,6 +43,9 @@ enum { CONFIG_FSM_PAPER = 0, CONFIG_FSM_SCOPED = 1 };
 enum { CONFIG_ATTRACTION_PAPER = 0, CONFIG_ATTRACTION_BRAKING = 1 };
 /* control.repulsion: along the links' closest-point direction, or its horizontal part. */
 enum { CONFIG_REPULSION_PAPER = 0, CONFIG_REPULSION_HORIZONTAL = 1 };
+/* control.rest: an arm without a task phase of its own follows the field always, or
+ * holds still near its equilibrium (hysteresis, src/plan/iapf.h). */
+enum { CONFIG_REST_PAPER = 0, CONFIG_REST_HOLD = 1 };
 enum { CONFIG_SOURCE_LCM = 0, CONFIG_SOURCE_IMAGES = 1, CONFIG_SOURCE_VIDEO = 2, CONFIG_SOURCE_V4L2 = 3 };
 
 typedef struct {
@@ -134,6 +137,9 @@ typedef struct {
         int    repulsion;          /* CONFIG_REPULSION_PAPER | CONFIG_REPULSION_HORIZONTAL */
         double brake_accel;        /* m/s^2, braking floor's deceleration */
         double goal_gain;          /* 1/s, braking floor's final linear gain */
+        int    rest;               /* CONFIG_REST_PAPER | CONFIG_REST_HOLD */
+        double rest_speed;         /* m/s, rest = hold: the field's speed under which it rests */
+        double rest_release;       /* m/s, ... and over which it moves again */
         double rate_hz;            /* control loop rate (100; 1000 sustainable) */
         double status_hz;          /* PLANNER_STATUS rate, <= rate_hz */
         int    first_seg;          /* armdist: first link segment considered (0 = all) */

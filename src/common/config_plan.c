@@ -25,6 +25,9 @@ static const cfg_key_t k_iapf[] = {
     K_DBL("control.brake_accel_mps2", control.brake_accel, 0.01, 10.0, "m/s^2"),
     K_DBL("control.goal_gain", control.goal_gain, 0.1, 50.0, "1/s"),
     K_ENUM("control.repulsion", control.repulsion, "paper|horizontal"),
+    K_ENUM("control.rest", control.rest, "paper|hold"),
+    K_DBL("control.rest_speed_mps", control.rest_speed, 0.0, 0.1, "m/s"),
+    K_DBL("control.rest_release_mps", control.rest_release, 0.0, 0.3, "m/s"),
 };
 
 /* The rate limit (limits.linear_accel) must be able to follow the braking floor. */
@@ -34,6 +37,12 @@ static int iapf_check(const duet_config_t *cfg, char *msg, size_t n, const char 
         *key = "control.brake_accel_mps2";
         snprintf(msg, n, "control.brake_accel_mps2 must be below limits.linear_accel_mps2 (%g m/s^2)",
                  cfg->limits.linear_accel);
+        return -1;
+    }
+    if (cfg->control.rest_release <= cfg->control.rest_speed) {
+        *key = "control.rest_release_mps";
+        snprintf(msg, n, "control.rest_release_mps must exceed control.rest_speed_mps (%g m/s): the hysteresis",
+                 cfg->control.rest_speed);
         return -1;
     }
     return 0;

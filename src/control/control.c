@@ -56,6 +56,7 @@ struct control {
     v3_t          v_prev[2], w_prev[2]; /* world, last command sent */
     v3_t          v_plan[2], w_plan[2]; /* world, last planner command (before safety) */
     double        hold_yaw[2];
+    int           resting[2];         /* iapf_rest: the arm rests near its equilibrium */
     int           grasp_obj_id[2];    /* object the cached grasp yaw belongs to */
     double        grasp_obj_yaw[2];   /* rad, its yaw when chosen */
     double        grasp_yaw[2];       /* rad, the chosen tool yaw */
@@ -541,7 +542,11 @@ static void stage_motion(control_t *c, tick_t *k)
         ii.away = away[i];
         /* The planner's rate limit runs on its own previous command: run on the output
          * instead, a safety scale s would pin the speed near a_max dt s / (1 - s). */
-        k->v[i] = iapf_command(&c->ip, &ch, &ii, &a->zcon, c->v_plan[i], dt, &k->F[i]);
+        /* Only an arm with no task phase of its own rests (iapf.h): waiting, idle. */
+        if (holder)
+            c->resting[i] = 0;
+        k->v[i] = iapf_command(&c->ip, &ch, &ii, &a->zcon, c->v_plan[i], dt, holder ? NULL : &c->resting[i],
+                               &k->F[i]);
         if (a->adopt == FSM_ADOPT_CHECK)
             k->v[i] = v3(0, 0, 0);   /* stands still while the fingers close */
         c->v_plan[i] = k->v[i];

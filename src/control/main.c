@@ -3,13 +3,14 @@
  * PLANNER_STATUS. Every decision is in control.c; this file only moves bytes.
  *
  *   duet-control [--config PATH] [--mode iapf|apf] [--fsm paper|scoped] [--attraction paper|braking]
- *                [--repulsion paper|horizontal] [--journal FILE [--journal-max-mb N]]
- *   duet-control [--config PATH] [--mode ..] [--fsm ..] [--attraction ..] [--repulsion ..] --replay LOGFILE
+ *                [--repulsion paper|horizontal] [--rest paper|hold] [--journal FILE [--journal-max-mb N]]
+ *   duet-control [--config PATH] [--mode ..] [--fsm ..] [--attraction ..] [--repulsion ..] [--rest ..]
+ *                --replay LOGFILE
  *
- * --mode, --fsm, --attraction and --repulsion override control.mode, control.fsm,
- * control.attraction and control.repulsion (the comparisons of README "iAPF against
- * classic APF"; a journal recorded under the paper's planner replays with --fsm paper
- * --attraction paper --repulsion paper).
+ * --mode, --fsm, --attraction, --repulsion and --rest override control.mode, control.fsm,
+ * control.attraction, control.repulsion and control.rest (the comparisons of README "iAPF
+ * against classic APF"; a journal recorded under the paper's planner replays with --fsm
+ * paper --attraction paper --repulsion paper --rest paper).
  *
  * --journal FILE records, as an LCM log, every input message with its monotonic
  * receive time, a CONTROL_TICK event per tick (its time, and the wall clock stamped on
@@ -467,7 +468,7 @@ static int run_replay(control_t *ctl, const char *path)
 
 /* The command line (common/args.h). */
 typedef struct {
-    const char *cfg_path, *replay, *journal, *mode, *fsm, *attraction, *repulsion;
+    const char *cfg_path, *replay, *journal, *mode, *fsm, *attraction, *repulsion, *rest;
     double journal_max_mb;   /* < 0: control.journal_max_mb */
 } opts_t;
 
@@ -487,12 +488,15 @@ static const args_spec_t *control_args(opts_t *o)
           0, 0, "paper|braking", NULL },
         { "--repulsion", ARGS_CHOICE, NULL, "paper|horizontal", "repulsion direction (overrides control.repulsion)",
           0, 0, "paper|horizontal", NULL },
+        { "--rest", ARGS_CHOICE, NULL, "paper|hold", "waiting arm near its equilibrium (overrides control.rest)",
+          0, 0, "paper|hold", NULL },
         ARGS_END
     };
     static const args_spec_t spec = {
         "duet-control",
         "usage: duet-control [--config PATH] [--mode iapf|apf] [--fsm paper|scoped] [--attraction paper|braking]\n"
-        "                    [--repulsion paper|horizontal] [--journal FILE [--journal-max-mb N]] | --replay LOGFILE\n",
+        "                    [--repulsion paper|horizontal] [--rest paper|hold] [--journal FILE [--journal-max-mb N]]\n"
+        "                    | --replay LOGFILE\n",
         opts, 0, NULL, NULL, 0
     };
     opts[0].ptr = &o->cfg_path;
@@ -503,6 +507,7 @@ static const args_spec_t *control_args(opts_t *o)
     opts[5].ptr = &o->fsm;
     opts[6].ptr = &o->attraction;
     opts[7].ptr = &o->repulsion;
+    opts[8].ptr = &o->rest;
     return &spec;
 }
 
@@ -705,7 +710,7 @@ static int live(control_t *ctl, const duet_config_t *cfg, const opts_t *o)
 
 int main(int argc, char **argv)
 {
-    opts_t o = { config_default_path(), NULL, NULL, NULL, NULL, NULL, NULL, -1.0 };
+    opts_t o = { config_default_path(), NULL, NULL, NULL, NULL, NULL, NULL, NULL, -1.0 };
     int status;
     if (args_parse(control_args(&o), argc, argv, &status))
         return status;
@@ -720,6 +725,8 @@ int main(int argc, char **argv)
         cfg.control.attraction = strcmp(o.attraction, "paper") == 0 ? CONFIG_ATTRACTION_PAPER : CONFIG_ATTRACTION_BRAKING;
     if (o.repulsion)
         cfg.control.repulsion = strcmp(o.repulsion, "paper") == 0 ? CONFIG_REPULSION_PAPER : CONFIG_REPULSION_HORIZONTAL;
+    if (o.rest)
+        cfg.control.rest = strcmp(o.rest, "paper") == 0 ? CONFIG_REST_PAPER : CONFIG_REST_HOLD;
     char err[256];
     control_t *ctl = control_create(&cfg, err, sizeof err);
     if (!ctl) {

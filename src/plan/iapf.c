@@ -25,6 +25,9 @@ void iapf_from_config(const duet_config_t *cfg, iapf_params_t *p)
     p->rep_horizontal = cfg->control.repulsion == CONFIG_REPULSION_HORIZONTAL;
     p->brake_accel = cfg->control.brake_accel;
     p->goal_gain = cfg->control.goal_gain;
+    p->rest = cfg->control.rest == CONFIG_REST_HOLD;
+    p->rest_speed = cfg->control.rest_speed;
+    p->rest_release = cfg->control.rest_release;
 }
 
 static int fin(double x) { return isfinite(x); }
@@ -37,7 +40,7 @@ int iapf_params_check(const iapf_params_t *p)
         return -1;
     double vals[] = { p->k_att, p->k_rep, p->k_home, p->k_damp, p->eta, p->s, p->d_floor,
                       p->apf_d0, p->exp_arg_max, p->v_max, p->a_max, p->vel_lpf,
-                      p->brake_accel, p->goal_gain };
+                      p->brake_accel, p->goal_gain, p->rest_speed, p->rest_release };
     for (unsigned i = 0; i < sizeof vals / sizeof vals[0]; i++)
         if (!fin(vals[i]) || vals[i] < 0.0)
             return -1;
@@ -46,6 +49,8 @@ int iapf_params_check(const iapf_params_t *p)
         (p->rep_horizontal != 0 && p->rep_horizontal != 1))
         return -1;
     if (p->braking && !(p->brake_accel > 0.0 && p->goal_gain > 0.0))
+        return -1;
+    if ((p->rest != 0 && p->rest != 1) || (p->rest && !(p->rest_release > p->rest_speed)))
         return -1;
     return 0;
 }
@@ -208,8 +213,20 @@ v3_t iapf_saturate(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt)
     return v;
 }
 
+v3_t iapf_rest(const iapf_params_t *p, int *resting, v3_t v)
+{
+    assert(p != NULL && resting != NULL);
+    if (!p->rest || !v3_isfinite(v)) {
+        *resting = 0;
+        return v;
+    }
+    double n = v3_norm(v);
+    *resting = *resting ? !(n > p->rest_release) : n < p->rest_speed;
+    return *resting ? zero3 : v;
+}
+
 v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
-                  const iapf_zcon_t *zc, v3_t v_prev, double dt, iapf_forces_t *out)
+                  const iapf_zcon_t *zc, v3_t v_prev, double dt, int *resting, iapf_forces_t *out)
 {
     assert(p != NULL && c != NULL && in != NULL);
     iapf_forces_t f;
@@ -219,6 +236,8 @@ v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_in
     v3_t v = f.v_raw;
     if (zc)
         v = iapf_zconstrain(zc, in->r.z, v);
+    if (resting)
+        v = iapf_rest(p, resting, v);
     return iapf_saturate(p, v, v_prev, dt);
 }
 

@@ -38,6 +38,15 @@
  * classic APF"). The arms face each other across the table: it is horizontally that the
  * waiting arm gets out of the way, and never down towards the parts.
  *
+ * Rest (rest = hold, both modes; only where the caller asks: an arm that neither holds
+ * the lock nor works): once the field's velocity (after the z constraint) falls under
+ * rest_speed the arm rests (command 0, reached through the rate limit), and it moves
+ * again only when the field asks more than rest_release. iAPF's repulsion never
+ * vanishes, so a waiting arm's equilibrium between its goal, home and the other arm
+ * moves with every motion of the other arm, and without a dead band the arm followed it
+ * to and fro at a few mm/s. The hysteresis leaves the equilibria where they are: a
+ * resting arm is within rest_speed s / |grad f| of one.
+ *
  * Charges (c_*) are chosen per FSM state by the caller (the lock holder drops repulsion
  * and home: c_rep = c_home = 0, docs/paper.md section 3).
  */
@@ -69,6 +78,9 @@ typedef struct {
     int    rep_horizontal; /* 1: repulsion along the horizontal part of `away` (see the top) */
     double brake_accel;/* m/s^2, a_b (> 0) */
     double goal_gain;  /* 1/s, k_g (> 0) */
+    int    rest;       /* 1: rest near an equilibrium (see the top) */
+    double rest_speed; /* m/s, rests under this ... */
+    double rest_release; /* m/s, ... moves again over this (> rest_speed) */
 } iapf_params_t;
 
 /* Per-state charges, each >= 0 (0 switches a term off); brake 1: the braking floor
@@ -139,10 +151,16 @@ v3_t iapf_zconstrain(const iapf_zcon_t *zc, double z, v3_t v);
  * dt <= 0 skips the rate limit). Returns the command. */
 v3_t iapf_saturate(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt);
 
-/* The whole chain of one tick: forces, v = f/s, z constraint (zc may be NULL),
- * saturation and rate limit. Writes the forces to out (may be NULL). */
+/* Rest (see the top) of a field velocity v (m/s): *resting (caller-owned, per arm, 0 at
+ * the start) is updated; returns v, or zero while resting. With p->rest == 0 it returns
+ * v and clears *resting. */
+v3_t iapf_rest(const iapf_params_t *p, int *resting, v3_t v);
+
+/* The whole chain of one tick: forces, v = f/s, z constraint (zc may be NULL), rest
+ * (resting may be NULL: never rests), saturation and rate limit. Writes the forces to
+ * out (may be NULL). */
 v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
-                  const iapf_zcon_t *zc, v3_t v_prev, double dt, iapf_forces_t *out);
+                  const iapf_zcon_t *zc, v3_t v_prev, double dt, int *resting, iapf_forces_t *out);
 
 void iapf_vel_reset(iapf_vel_t *e);
 /* Updates the estimate with a tool position r (m) at t_us (monotonic us). When twist is

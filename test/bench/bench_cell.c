@@ -33,7 +33,10 @@
  *   path_m          mean tool path length per arm and run
  *   jerk            mean |d^3 x / dt^3| of the tool (m/s^3), from the commanded twist
  *   oscillations    sign changes of the commanded velocity along the path, per arm and
- *                   run (each axis, ignoring speeds below 5 mm/s), as it always was
+ *                   run (each axis, ignoring speeds below 5 mm/s), after the component
+ *                   moved within the last OSC_STILL_S (osc_count.h: a reversal after a
+ *                   stop is a new move)
+ *   osc_raw         every such sign change, stops or not (the count before osc_count.h)
  *   osc_goal        the same, counted only while the arm heads for one goal (the same
  *                   FSM state, grip phase and goal), moves towards it (v . (goal - tool)
  *                   > 0) faster than 2 cm/s, with both signs beyond 2 cm/s: a reversal
@@ -78,6 +81,7 @@
 #include "scenario.h"
 #include "simloop.h"
 #include "harness/lockstep/lockstep.h"
+#include "osc_count.h"
 
 /* Where the time goes (see the top). */
 enum { PH_TRAVEL, PH_FINE, PH_GRASP, PH_LIFT, PH_PLACE, PH_WAIT, PH_IDLE, PH_SLOW, PH_STOP, PH_N };
@@ -86,6 +90,10 @@ static const char *k_phase[PH_N] = { "travel", "fine", "grasp", "lift", "place",
  * command (about 1.25 d m/s near a goal, config/common.conf's control section) is under
  * 4 cm/s, and the arm creeps to reach_tol or drop_tol and dwells. */
 #define FINE_M 0.03
+/* m/s: oscillations' dead band; s: a reversal after the component stood still longer
+ * than OSC_STILL_S is a stop and a new move, not an oscillation (osc_count.h). */
+#define OSC_DEAD 0.005
+#define OSC_STILL_S 1.0
 /* m/s: osc_goal's speed threshold, 1/15 of the 0.3 m/s limit (0.2 mm per 10 ms tick). */
 #define OSC_MOVING 0.02
 /* m: a goal that jumps further than this in one tick is a new goal (the tracked part
@@ -101,7 +109,7 @@ typedef struct {
     int    runs, parts, sorted, contacts, near_misses;
     double sim_s, min_dist, path, jerk_sum, stop_s, bound_s;
     double phase_s[PH_N];
-    long   jerk_n, osc, osc_goal, osc_role[ROLE_N], osc_goal_role[ROLE_N];
+    long   jerk_n, osc, osc_raw, osc_goal, osc_role[ROLE_N], osc_goal_role[ROLE_N];
     int    timeouts, excluded;
     long   free_close;
     double both_work_s;
@@ -113,12 +121,28 @@ typedef struct {
     int    has_pos;
     v3_t   v_prev, a_prev;
     int    n_v;
-    int    sign[3];
+    osc_axis_t ax[3];        /* oscillations (osc_count.h) */
     /* osc_goal */
     int    has_seg, seg_state, seg_phase;
     v3_t   seg_goal;
     int    gsign[3];
+    /* --osc-log */
+    v3_t   last_goal;
+    double goal_t;           /* s, sim time of the goal's last jump (> OSC_SAME_GOAL) */
+    int    last_state;
+    double state_t;          /* s, sim time of the last FSM state change */
 } arm_track_t;
+
+/* --osc-log FILE: one line per sign change of `oscillations`, to see where they come
+ * from (which arm, state, term). */
+static FILE *g_osc_log;
+typedef struct {
+    const char *mode;
+    unsigned long long seed;
+    int arm;
+    double t;
+    const duet_arm_plan_t *P;
+} osc_ctx_t;
 
 /* The planners: name, control.mode, safety stops off. */
 typedef struct {
@@ -141,8 +165,29 @@ static int role_of(int state)
     return state == FSM_PICK || state == FSM_PLACE ? ROLE_WAIT : ROLE_IDLE;
 }
 
-static void track_arm(arm_track_t *t, v3_t pos, v3_t v, double dt, int state, mode_stats_t *st)
+static void osc_log(const osc_ctx_t *x, const arm_track_t *t, int axis, double v_old, double v_new)
 {
+    if (!g_osc_log || !x)
+        return;
+    const duet_arm_plan_t *P = x->P;
+    fprintf(g_osc_log, "%s %llu %d %.2f %s %d %.4f %.4f %.2f %.2f %.1f %.1f %.1f %.1f %d %.4f %.2f\n", x->mode, x->seed,
+            x->arm, x->t, fsm_state_name((fsm_state_t)P->state), axis, v_old, v_new, x->t - t->goal_t,
+            x->t - t->state_t, P->f_att[axis], P->f_home[axis], P->f_rep[axis], P->f_damp[axis], P->safety,
+            P->pos_err, t->ax[axis].still_s);
+}
+
+static void track_arm(arm_track_t *t, v3_t pos, v3_t v, double dt, int state, mode_stats_t *st,
+                      const osc_ctx_t *x)
+{
+    if (x) {
+        v3_t g = v3_from_array(x->P->goal_xyz);
+        if (!t->has_pos || v3_dist(g, t->last_goal) > OSC_SAME_GOAL)
+            t->goal_t = x->t;
+        t->last_goal = g;
+        if (!t->has_pos || state != t->last_state)
+            t->state_t = x->t;
+        t->last_state = state;
+    }
     if (t->has_pos)
         st->path += v3_dist(pos, t->last_pos);
     t->last_pos = pos;
@@ -159,13 +204,17 @@ static void track_arm(arm_track_t *t, v3_t pos, v3_t v, double dt, int state, mo
     t->n_v++;
     const double c[3] = {v.x, v.y, v.z};
     for (int k = 0; k < 3; k++) {
-        int sg = c[k] > 0.005 ? 1 : (c[k] < -0.005 ? -1 : 0);
-        if (sg != 0) {
-            if (t->sign[k] != 0 && sg != t->sign[k]) {
-                st->osc++;
-                st->osc_role[role_of(state)]++;
-            }
-            t->sign[k] = sg;
+        int raw = 0, old = t->ax[k].sign;
+        double still = t->ax[k].still_s;
+        if (osc_axis_step(&t->ax[k], c[k], dt, OSC_DEAD, OSC_STILL_S, &raw)) {
+            st->osc++;
+            st->osc_role[role_of(state)]++;
+        }
+        if (raw) {
+            st->osc_raw++;
+            t->ax[k].still_s = still;   /* for the log line */
+            osc_log(x, t, k, (double)old, c[k]);
+            t->ax[k].still_s = 0.0;
         }
     }
 }
@@ -342,7 +391,8 @@ static int run_one(const duet_config_t *base_cfg, const bench_mode_t *bm, uint64
                 arm_fw_pose(&s.fw[a], &pos, &eul);
                 const duet_arm_plan_t *P = &out->status.arms[a];
                 v3_t tool_w = tf_apply(wb, pos), v_w = tf_rotate(wb, v);
-                track_arm(&track[a], tool_w, v_w, period_us * 1e-6, P->state, st);
+                osc_ctx_t x = { bm->name, (unsigned long long)seed, a, simloop_time(&s), P };
+                track_arm(&track[a], tool_w, v_w, period_us * 1e-6, P->state, st, &x);
                 int gph = control_grip_phase(c, a);
                 track_goal(&track[a], tool_w, v_w, v3_from_array(P->goal_xyz), P->state, gph, st);
                 phase_s[phase_of(P, gph)] += period_us * 1e-6;
@@ -415,15 +465,16 @@ static void print_line(const bench_mode_t *bm, const mode_stats_t *st)
 {
     if (bm->nosafety) {
         printf("BENCH cell mode=%s contacts=%d near_misses=%d min_dist_m=%.4f success=%.4f objects_per_min=%.2f "
-               "oscillations=%.1f osc_goal=%.1f runs=%d timeouts=%d\n",
+               "oscillations=%.1f osc_raw=%.1f osc_goal=%.1f runs=%d timeouts=%d\n",
                bm->name, st->contacts, st->near_misses, st->min_dist, success_of(st), opm_of(st),
-               per_arm_run(st, (double)st->osc), per_arm_run(st, (double)st->osc_goal), st->runs, st->timeouts);
+               per_arm_run(st, (double)st->osc), per_arm_run(st, (double)st->osc_raw), per_arm_run(st, (double)st->osc_goal),
+               st->runs, st->timeouts);
         return;
     }
     printf("BENCH cell mode=%s success=%.4f objects_per_min=%.2f efficiency=%.3f min_dist_m=%.4f "
-           "oscillations=%.1f osc_goal=%.1f jerk=%.2f path_m=%.3f",
+           "oscillations=%.1f osc_raw=%.1f osc_goal=%.1f jerk=%.2f path_m=%.3f",
            bm->name, success_of(st), opm_of(st), eff_of(st), st->min_dist, per_arm_run(st, (double)st->osc),
-           per_arm_run(st, (double)st->osc_goal), jerk_of(st), per_arm_run(st, st->path));
+           per_arm_run(st, (double)st->osc_raw), per_arm_run(st, (double)st->osc_goal), jerk_of(st), per_arm_run(st, st->path));
     for (int k = 0; k < PH_N; k++)
         printf(" %s_s=%.2f", k_phase[k], per_run(st, st->phase_s[k]));
     printf(" bound_s=%.2f both_work_s=%.2f contacts=%d near_misses=%d free_close=%ld stop_margin_m=%.4f sweep_out_m=%.4f "
@@ -457,6 +508,13 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--config") && i + 1 < argc) cfg_path = argv[++i];
         else if (!strcmp(argv[i], "--mode") && i + 1 < argc) which = argv[++i];
         else if (!strcmp(argv[i], "--verbose")) verbose = 1;
+        else if (!strcmp(argv[i], "--osc-log") && i + 1 < argc) {
+            g_osc_log = fopen(argv[++i], "w");
+            if (!g_osc_log) {
+                fprintf(stderr, "bench_cell: cannot write --osc-log %s\n", argv[i]);
+                return 2;
+            }
+        }
         else {
             fprintf(stderr, "usage: bench_cell [--runs K] [--objects N] [--seed S] [--time-limit S] [--config F] "
                             "[--mode all|both|nosafety|iapf|apf|iapf_nosafety|apf_nosafety] [--verbose]\n");

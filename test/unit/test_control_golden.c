@@ -4,8 +4,8 @@
  * test (test_control_replay) records and replays with one binary; this one compares
  * with commands an earlier build sent, so a change of behaviour shows. The replay opens
  * no bus. It was recorded under the paper's planner (the paper's lock and force law),
- * so it replays with --fsm paper --attraction paper --repulsion paper; the defaults
- * (scoped lock, braking attraction, horizontal repulsion) send other commands, and the
+ * so it replays with --fsm paper --attraction paper --repulsion paper --rest paper; the
+ * defaults (scoped lock, braking attraction, horizontal repulsion, resting waiter) send other commands, and the
  * replay says so. */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -54,7 +54,7 @@ static void test_golden_journal_replays(void **state)
 {
     (void)state;
     const char *argv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--fsm", "paper",
-                          "--attraction", "paper", "--repulsion", "paper", "--replay", GOLDEN, NULL};
+                          "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--replay", GOLDEN, NULL};
     harness_proc_t *p = replay(argv, 0);
     char line[256];
     /* 718 commands compared when recorded. */
@@ -69,7 +69,7 @@ static void test_golden_differs_under_apf(void **state)
 {
     (void)state;
     const char *argv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--mode", "apf",
-                          "--fsm", "paper", "--attraction", "paper", "--repulsion", "paper", "--replay", GOLDEN, NULL};
+                          "--fsm", "paper", "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--replay", GOLDEN, NULL};
     assert_replay_differs(argv, "replay differs from the recorded ARM_TWIST");
 }
 
@@ -92,7 +92,7 @@ static void test_golden_scoped_replays(void **state)
     char line[256];
     assert_replayed_clean(replay(argv, 0), 760, line, sizeof line);
     const char *argv_paper[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--fsm", "paper",
-                                "--attraction", "paper", "--repulsion", "paper", "--replay", GOLDEN_SCOPED, NULL};
+                                "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--replay", GOLDEN_SCOPED, NULL};
     assert_replay_differs(argv_paper, "replay differs from the recorded");
 }
 

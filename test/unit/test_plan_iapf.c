@@ -156,14 +156,14 @@ static void test_nonfinite_inputs(void **st)
             default: in.away.y = bad[k]; break;
             }
             iapf_forces_t f;
-            v3_t v = iapf_command(&p, &all_on, &in, NULL, v3(0, 0, 0), 0.01, &f);
+            v3_t v = iapf_command(&p, &all_on, &in, NULL, v3(0, 0, 0), 0.01, NULL, &f);
             assert_true(v3_isfinite(v) && v3_norm(v) == 0.0);
             assert_true(v3_isfinite(f.f_total));
         }
     /* Huge distances: exponentials clamped, still finite and saturated. */
     iapf_input_t in = input();
     in.goal = v3(1e6, 0, 0);
-    v3_t v = iapf_command(&p, &all_on, &in, NULL, v3(0, 0, 0), 0.0, NULL);
+    v3_t v = iapf_command(&p, &all_on, &in, NULL, v3(0, 0, 0), 0.0, NULL, NULL);
     assert_true(v3_isfinite(v) && fabs(v3_norm(v) - 0.3) < 1e-12);
 }
 
@@ -297,7 +297,7 @@ static void lyapunov_mode(iapf_mode_t mode)
         double V = iapf_potential(&p, &holder, &in).total;
         int reached = 0;
         for (int k = 0; k < 20000 && !reached; k++) {
-            vcmd = iapf_command(&p, &holder, &in, NULL, vcmd, dt, NULL);
+            vcmd = iapf_command(&p, &holder, &in, NULL, vcmd, dt, NULL, NULL);
             in.r = v3_axpy(dt, vcmd, in.r);
             in.v = vcmd;                       /* an ideal arm tracks the command */
             double Vn = iapf_potential(&p, &holder, &in).total;
@@ -337,7 +337,7 @@ static void test_three_way_equilibrium(void **st)
     in.away = v3(0, 0, 0);
     v3_t vcmd = v3(0, 0, 0);
     for (int k = 0; k < 3000; k++) {
-        vcmd = iapf_command(&p, &c, &in, NULL, vcmd, 0.01, NULL);
+        vcmd = iapf_command(&p, &c, &in, NULL, vcmd, 0.01, NULL, NULL);
         in.r = v3_axpy(0.01, vcmd, in.r);
         in.v = vcmd;
     }
@@ -386,7 +386,7 @@ static void test_braking_floor(void **st)
         in.v = v3(0, 0, 0);
         v3_t v = v3(0, 0, 0);
         for (int k = 0; k < 3000 && t_reach[m] == 0; k++) {
-            v = iapf_command(pp, &holder, &in, NULL, v, 0.01, NULL);
+            v = iapf_command(pp, &holder, &in, NULL, v, 0.01, NULL, NULL);
             in.r = v3_axpy(0.01, v, in.r);
             in.v = v;
             if (m == 0)
@@ -419,6 +419,81 @@ static void test_horizontal_repulsion(void **st)
     near3(f.f_rep, v3(0, 0, 0), 0);
 }
 
+/* Rest (iapf.h, rest = hold): exact hysteresis, off when rest = 0. */
+static void test_rest_hysteresis(void **st)
+{
+    (void)st;
+    iapf_params_t p;
+    iapf_from_config(sim_cfg(), &p);
+    assert_true(p.rest == 1 && p.rest_speed == sim_cfg()->control.rest_speed &&
+                p.rest_release == sim_cfg()->control.rest_release);
+    p.rest_speed = 0.02;
+    p.rest_release = 0.06;
+    int r = 0;
+    near3(iapf_rest(&p, &r, v3(0.05, 0, 0)), v3(0.05, 0, 0), 0);
+    assert_int_equal(r, 0);
+    near3(iapf_rest(&p, &r, v3(0.0, 0.019, 0)), v3(0, 0, 0), 0);       /* under rest_speed: rests */
+    assert_int_equal(r, 1);
+    near3(iapf_rest(&p, &r, v3(0.05, 0, 0)), v3(0, 0, 0), 0);          /* under the release: still rests */
+    assert_int_equal(r, 1);
+    near3(iapf_rest(&p, &r, v3(0.0, 0.0, 0.061)), v3(0, 0, 0.061), 0); /* over it: moves */
+    assert_int_equal(r, 0);
+    near3(iapf_rest(&p, &r, v3(0.03, 0, 0)), v3(0.03, 0, 0), 0);       /* moving: on to rest_speed */
+    p.rest = 0;
+    r = 1;
+    near3(iapf_rest(&p, &r, v3(0.001, 0, 0)), v3(0.001, 0, 0), 0);
+    assert_int_equal(r, 0);
+    assert_int_equal(iapf_params_check(&p), 0);
+    p.rest = 1;
+    p.rest_release = p.rest_speed;
+    assert_int_equal(iapf_params_check(&p), -1);
+}
+
+/* A waiting arm (attraction, home and repulsion on) whose repulsion breathes with the
+ * other arm's work (d_min 0.30 +- 0.03 m at 0.5 Hz): under the paper's rule it follows its
+ * moving equilibrium to and fro (bench-cell's oscillations); resting, it stands still
+ * within rest_speed's reach of the equilibrium and moves again once pushed harder. */
+static int waiting_reversals(int rest, double d_amp, double *x_end)
+{
+    iapf_params_t p;
+    iapf_from_config(sim_cfg(), &p);
+    p.rest = rest;
+    iapf_input_t in;
+    in.r = v3(0.18, 0.0, 0.2);
+    in.home = v3(0.0, 0.0, 0.2);
+    in.goal = v3(0.4, 0.0, 0.2);
+    in.v = v3(0, 0, 0);
+    in.away = v3(-1, 0, 0);
+    v3_t vcmd = v3(0, 0, 0);
+    int resting = 0, sign = 0, rev = 0;
+    for (int k = 0; k < 2000; k++) {
+        in.d_min = 0.30 + d_amp * sin(3.14159265358979 * k * 0.01) - (k >= 1500 ? 0.12 : 0.0);
+        vcmd = iapf_command(&p, &all_on, &in, NULL, vcmd, 0.01, &resting, NULL);
+        in.r = v3_axpy(0.01, vcmd, in.r);
+        in.v = vcmd;
+        int sg = vcmd.x > 0.005 ? 1 : (vcmd.x < -0.005 ? -1 : 0);
+        if (k < 1500 && sg != 0 && sign != 0 && sg != sign)
+            rev++;
+        if (sg != 0)
+            sign = sg;
+    }
+    *x_end = in.r.x;
+    return rev;
+}
+
+static void test_rest_in_closed_loop(void **st)
+{
+    (void)st;
+    double x_paper, x_rest;
+    int paper = waiting_reversals(0, 0.03, &x_paper), held = waiting_reversals(1, 0.03, &x_rest);
+    fprintf(stderr, "  reversals in 15 s: paper %d, rest %d; x after the push %.3f / %.3f m\n", paper, held,
+            x_paper, x_rest);
+    assert_true(paper >= 10);
+    assert_true(held <= paper / 5);
+    /* Pushed harder (the other arm 12 cm nearer for the last 5 s): it gives way as before. */
+    assert_true(x_rest < 0.15 && fabs(x_rest - x_paper) < 0.02);
+}
+
 int main(void)
 {
     rng = 0x9E3779B97F4A7C15ull; /* this test's own sequence */
@@ -437,6 +512,8 @@ int main(void)
         cmocka_unit_test(test_three_way_equilibrium),
         cmocka_unit_test(test_braking_floor),
         cmocka_unit_test(test_horizontal_repulsion),
+        cmocka_unit_test(test_rest_hysteresis),
+        cmocka_unit_test(test_rest_in_closed_loop),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
