@@ -39,6 +39,10 @@ enum { CONFIG_MODE_IAPF = 0, CONFIG_MODE_APF = 1 };
 enum { CONFIG_ALLOC_CLASS = 0, CONFIG_ALLOC_NEAREST = 1 };
 /* control.fsm: the paper's lock (every task phase serialised) or the scoped lock. */
 enum { CONFIG_FSM_PAPER = 0, CONFIG_FSM_SCOPED = 1 };
+/* control.scope_sweep: the scoped lock's arm body: a square about the base, or the links. */
+enum { CONFIG_SWEEP_SQUARE = 0, CONFIG_SWEEP_LINKS = 1 };
+/* control.scope_clear: sweeps apart by d_slow or by d_stop at the largest closing speed. */
+enum { CONFIG_CLEAR_SLOW = 0, CONFIG_CLEAR_STOP = 1 };
 /* control.attraction: the paper's force law alone, or with a braking floor near the goal. */
 enum { CONFIG_ATTRACTION_PAPER = 0, CONFIG_ATTRACTION_BRAKING = 1 };
 /* control.repulsion: along the links' closest-point direction, or its horizontal part. */
@@ -46,6 +50,9 @@ enum { CONFIG_REPULSION_PAPER = 0, CONFIG_REPULSION_HORIZONTAL = 1 };
 /* control.rest: an arm without a task phase of its own follows the field always, or
  * holds still near its equilibrium (hysteresis, src/plan/iapf.h). */
 enum { CONFIG_REST_PAPER = 0, CONFIG_REST_HOLD = 1 };
+/* control.wait_aim: a waiting iAPF arm attracted to its transition point, or beyond it so
+ * that its equilibrium with home lies there (src/plan/iapf.h, iapf_aim). */
+enum { CONFIG_AIM_PAPER = 0, CONFIG_AIM_EQUILIBRIUM = 1 };
 enum { CONFIG_SOURCE_LCM = 0, CONFIG_SOURCE_IMAGES = 1, CONFIG_SOURCE_VIDEO = 2, CONFIG_SOURCE_V4L2 = 3 };
 
 typedef struct {
@@ -133,11 +140,14 @@ typedef struct {
         int    fsm;                /* CONFIG_FSM_PAPER | CONFIG_FSM_SCOPED */
         double reach_speed;        /* m/s */
         double scope_margin;       /* m, body margin of the scoped lock's sweeps */
+        int    scope_sweep;        /* CONFIG_SWEEP_SQUARE | CONFIG_SWEEP_LINKS */
+        int    scope_clearance;    /* CONFIG_CLEAR_SLOW | CONFIG_CLEAR_STOP */
         int    attraction;         /* CONFIG_ATTRACTION_PAPER | CONFIG_ATTRACTION_BRAKING */
         int    repulsion;          /* CONFIG_REPULSION_PAPER | CONFIG_REPULSION_HORIZONTAL */
         double brake_accel;        /* m/s^2, braking floor's deceleration */
         double goal_gain;          /* 1/s, braking floor's final linear gain */
         int    rest;               /* CONFIG_REST_PAPER | CONFIG_REST_HOLD */
+        int    wait_aim;           /* CONFIG_AIM_PAPER | CONFIG_AIM_EQUILIBRIUM */
         double rest_speed;         /* m/s, rest = hold: the field's speed under which it rests */
         double rest_release;       /* m/s, ... and over which it moves again */
         double rate_hz;            /* control loop rate (100; 1000 sustainable) */

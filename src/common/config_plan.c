@@ -26,6 +26,7 @@ static const cfg_key_t k_iapf[] = {
     K_DBL("control.goal_gain", control.goal_gain, 0.1, 50.0, "1/s"),
     K_ENUM("control.repulsion", control.repulsion, "paper|horizontal"),
     K_ENUM("control.rest", control.rest, "paper|hold"),
+    K_ENUM("control.wait_aim", control.wait_aim, "paper|equilibrium"),
     K_DBL("control.rest_speed_mps", control.rest_speed, 0.0, 0.1, "m/s"),
     K_DBL("control.rest_release_mps", control.rest_release, 0.0, 0.3, "m/s"),
 };
@@ -87,6 +88,8 @@ static const cfg_key_t k_fsm[] = {
     K_DBL("control.transition_clearance_m", control.transition_clearance, 0.0, 1.0, "m"),
     K_ENUM("control.fsm", control.fsm, "paper|scoped"),
     K_DBL("control.scope_margin_m", control.scope_margin, 0.0, 0.5, "m"),
+    K_ENUM("control.scope_sweep", control.scope_sweep, "square|links"),
+    K_ENUM("control.scope_clear", control.scope_clearance, "slow|stop"),
 };
 CFG_SECTION(config_section_fsm, "plan/fsm", k_fsm, NULL);
 

@@ -436,6 +436,7 @@ static void stage_grasp(control_t *c, tick_t *k)
         f->home = tf_apply(c->world_from_base[i], cfg->arm[i].home);
         f->drop = tf_apply(c->world_from_base[i], cfg->arm[i].drop);
         f->base = c->world_from_base[i].t;
+        memcpy(f->links, k->pts[i], sizeof f->links);
         f->target_valid = 0;
         f->object_id = -1;
         f->target = f->home;
@@ -535,7 +536,8 @@ static void stage_motion(control_t *c, tick_t *k)
         ch.brake = holder;
         iapf_input_t ii;
         ii.r = tool->t;
-        ii.goal = a->goal;
+        /* A waiting arm comes to rest at its transition point (iapf_aim). */
+        ii.goal = a->waiting ? iapf_aim(&c->ip, &ch, k->fin[i].home, a->goal) : a->goal;
         ii.home = k->fin[i].home;
         ii.v = c->in[i].vel.v;
         ii.d_min = k->d_min;

@@ -11,10 +11,13 @@
 /* A gripper reading (0 open .. 1 closed) that changes by less than this in one tick:
  * the fingers have stopped, on the part or fully closed. */
 #define FSM_GRIP_STILL 0.002
+/* Scoped: a closing gripper whose reading rose this much since the close began has
+ * started (4 mm of the 85 mm stroke): once still again it holds the part or is shut. */
+#define FSM_GRIP_MOVED 0.05
 /* m: in PICK_LOCK the tool travels at approach height, never more than this below it. */
 #define FSM_APPROACH_FLOOR 0.01
 /* Points of one arm's sweep at most (sweep_of). */
-#define FSM_SWEEP_N 8
+#define FSM_SWEEP_N 12
 
 void fsm_from_config(const duet_config_t *cfg, fsm_params_t *p)
 {
@@ -40,7 +43,9 @@ void fsm_from_config(const duet_config_t *cfg, fsm_params_t *p)
     safety_from_config(cfg, &sp);
     p->scoped = cfg->control.fsm == CONFIG_FSM_SCOPED;
     p->scope_margin = cfg->control.scope_margin;
-    p->scope_clear = safety_d_stop(&sp, 2.0 * cfg->limits.linear) + sp.slow_margin + p->scope_margin;
+    p->sweep_links = cfg->control.scope_sweep == CONFIG_SWEEP_LINKS;
+    p->scope_clear = safety_d_stop(&sp, 2.0 * cfg->limits.linear) + p->scope_margin +
+                     (cfg->control.scope_clearance == CONFIG_CLEAR_SLOW ? sp.slow_margin : 0.0);
     p->a_max = cfg->limits.linear_accel;
     /* Not config keys: the lift counts as done 1 cm short of lift_height; the z
      * constraints pull at 2 /s with 5 cm/s extra lift speed (iapf_zcon_t). */
@@ -63,7 +68,7 @@ void fsm_init(fsm_arm_t arms[2])
         a->zcon.kind = IAPF_Z_NONE;
         a->zcon.z_lo = a->zcon.z_hi = a->zcon.k_z = a->zcon.v_lift = 0.0;
         a->gripper_cmd = 0.0;
-        a->grip_prev = 0.0;
+        a->grip_prev = a->grip_start = 0.0;
         a->pregrasp = 0.0;
         a->waiting = a->uses_vision = 0;
         a->adopt = FSM_ADOPT_NONE;
@@ -276,7 +281,7 @@ static void progress_grip(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_
         a->pick_time += dt;
         if (dwell(a, v3_dist(in->tool, a->target) < p->grasp_tol, p->dwell, dt)) {
             next_phase(a, FSM_GRIP_CLOSE);
-            a->grip_prev = in->gripper;
+            a->grip_prev = a->grip_start = in->gripper;
         } else if (exceeded(a->pick_time, p->pick_timeout, dt)) {
             /* Could not get down to it: lift away empty. */
             next_phase(a, FSM_GRIP_LIFT);
@@ -286,11 +291,14 @@ static void progress_grip(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_
         break;
     case FSM_GRIP_CLOSE: {
         /* Decide once the fingers have stopped (on the part or fully closed), or at
-         * the latest after gripper_max. */
+         * the latest after gripper_max. Still before they started means nothing:
+         * gripper_settle gives them the time to start, unless (scoped) they already
+         * moved and stopped again. */
         int still = fabs(in->gripper - a->grip_prev) < FSM_GRIP_STILL;
+        int moved = p->scoped && in->gripper - a->grip_start >= FSM_GRIP_MOVED;
         a->grip_prev = in->gripper;
         if (reached(a->timer, p->gripper_max, dt) ||
-            (reached(a->timer, p->gripper_settle, dt) && dwell(a, still, p->dwell, dt))) {
+            ((moved || reached(a->timer, p->gripper_settle, dt)) && dwell(a, still, p->dwell, dt))) {
             a->grasped = in->gripper < p->gripper_empty;
             a->event = a->grasped ? FSM_EV_GRASPED : FSM_EV_GRASP_FAILED;
             next_phase(a, FSM_GRIP_LIFT);
@@ -500,13 +508,18 @@ static int sweep_of(const fsm_params_t *p, const fsm_arm_t *a, const fsm_arm_in_
                     v3_t pts[FSM_SWEEP_N], double *r)
 {
     const double m = p->scope_margin;
-    pts[0] = v3(in->base.x - m, in->base.y - m, 0.0);
-    pts[1] = v3(in->base.x + m, in->base.y - m, 0.0);
-    pts[2] = v3(in->base.x + m, in->base.y + m, 0.0);
-    pts[3] = v3(in->base.x - m, in->base.y + m, 0.0);
-    pts[4] = in->tool;
-    pts[5] = task_goal_of(p, a, in);
-    int n = 6;
+    int n = 0;
+    if (p->sweep_links) {
+        for (int k = 0; k < KIN_NPTS; k++)
+            pts[n++] = in->links[k];   /* the tool is the last */
+    } else {
+        pts[n++] = v3(in->base.x - m, in->base.y - m, 0.0);
+        pts[n++] = v3(in->base.x + m, in->base.y - m, 0.0);
+        pts[n++] = v3(in->base.x + m, in->base.y + m, 0.0);
+        pts[n++] = v3(in->base.x - m, in->base.y + m, 0.0);
+        pts[n++] = in->tool;
+    }
+    pts[n++] = task_goal_of(p, a, in);
     int pick = a->state == FSM_PICK || a->state == FSM_PICK_LOCK || a->state == FSM_GRIP;
     if (!pick || a->adopt != FSM_ADOPT_NONE)
         pts[n++] = in->home;

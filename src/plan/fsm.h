@@ -23,11 +23,16 @@
  * scope_margin about its base (the shoulder and an elbow folded behind or beside the
  * base), its tool, task goal and, unless it picks (PICK, PICK_LOCK, GRIP: these end in
  * PLACE, which asks again), home (where an idle arm goes; a waiting arm heads between
- * home and its goal), the tool widened by its braking distance |v|^2 / (2 a_max). The links lie near the vertical plane through base and tool
- * (bench-cell measures how near: side_off_m, back_off_m). A wanting arm (PICK, PLACE)
- * whose sweep is at least scope_clear from the other's (scope_clear = d_slow at the
- * largest closing speed 2 v_max, plus scope_margin beside the plane) starts working
- * without the lock (lock = 0). If the sweeps are nearer,
+ * home and its goal), the tool widened by its braking distance |v|^2 / (2 a_max). The
+ * links lie near the vertical plane through base and tool (bench-cell: sweep_out_m).
+ * With sweep_links (control.scope_sweep = "links") the arm's link chain as it is now
+ * (fsm_arm_in_t.links: the capsules' centre points, docs/gen3-lite.md's kinematics)
+ * replaces the base square. A wanting arm (PICK, PLACE) whose sweep is at least
+ * scope_clear from the other's starts working without the lock (lock = 0):
+ * scope_clear = d_slow (control.scope_clear = "slow") or d_stop ("stop") at the largest
+ * closing speed 2 v_max, plus scope_margin for the links beside the plane or swinging
+ * beyond the hull of the chain now; with "stop" the safety layer may slow two arms
+ * working without the lock, but never has to stop them. If the sweeps are nearer,
  * the lock decides as in the paper: an arm working without it is given it (it goes on,
  * the asker waits); a lock holder keeps it; two askers: the nearer goal wins; an idle
  * other: the asker takes it. So at most one arm holds the lock, two arms work at once
@@ -35,7 +40,8 @@
  * fixed when it starts), and nobody asks for ever while nobody holds it. In this mode the
  * gripper waits (gripper_settle) count from the command's last change, not from the
  * phase: the gripper commanded to the pre-grasp width during PICK_LOCK need not settle
- * again in GRIP_OPEN; and UNGRIP ends once the fingers are as open as the pre-grasp width
+ * again in GRIP_OPEN; GRIP_CLOSE ends once the fingers have moved (FSM_GRIP_MOVED) and
+ * stopped, without waiting out gripper_settle; and UNGRIP ends once the fingers are as open as the pre-grasp width
  * (the part's size + pregrasp_margin: the part is free) for a dwell, not fully open
  * after gripper_settle; they open on in DONE and IDLE.
  *
@@ -45,6 +51,7 @@
 #define DUET_FSM_H
 
 #include "common/config.h"
+#include "core/kin.h"
 #include "core/math3d.h"
 #include "plan/iapf.h"
 
@@ -103,6 +110,8 @@ typedef struct {
     int    scoped;               /* 1: the scoped lock (see the top), 0: the paper's */
     double scope_margin;         /* m, the links beside the base-tool plane (> 0) */
     double scope_clear;          /* m, sweeps this far apart need no lock */
+    int    sweep_links;          /* 1: the sweep's body is the link chain now (fsm_arm_in_t.links),
+                                    0: the square of half-width scope_margin about the base */
     double a_max;                /* m/s^2, the tool's braking for the sweeps */
 } fsm_params_t;
 
@@ -114,6 +123,7 @@ typedef struct {
     double gripper;          /* measured 0 open .. 1 closed */
     v3_t   home, drop;       /* m */
     v3_t   base;             /* m, own base origin */
+    v3_t   links[KIN_NPTS];  /* m, the link chain points now (kin_chain_points; sweep_links) */
     int    target_valid;     /* 1: a claimed object exists */
     int    object_id;
     v3_t   target;           /* m, grasp point of the claimed object */
@@ -131,6 +141,7 @@ typedef struct {
     double pick_time;        /* s, time since PICK_LOCK began */
     int    grasped;          /* 1 when holding an object */
     double grip_prev;        /* gripper reading of the previous tick (CLOSE) */
+    double grip_start;       /* gripper reading when CLOSE began */
     double pregrasp;         /* latched pre-grasp opening (fsm_arm_in_t) */
     int    object_id;        /* -1 when none */
     v3_t   target;           /* latched grasp point */
@@ -175,7 +186,7 @@ int  fsm_upgrade_lock(const fsm_state_t st[2], const double dist[2]);
 
 /* The scoped lock's geometry (exposed for tests): the horizontal distance (m, >= 0)
  * between the convex hulls of a[0..na-1] and b[0..nb-1] (z ignored; 1 <= n <= 8). */
-#define FSM_HULL_MAX 8
+#define FSM_HULL_MAX 12
 double fsm_hull_distance(const v3_t *a, int na, const v3_t *b, int nb);
 
 /* Transition point for arm i waiting while the other works (see top). */

@@ -26,6 +26,7 @@ void iapf_from_config(const duet_config_t *cfg, iapf_params_t *p)
     p->brake_accel = cfg->control.brake_accel;
     p->goal_gain = cfg->control.goal_gain;
     p->rest = cfg->control.rest == CONFIG_REST_HOLD;
+    p->aim = cfg->control.wait_aim == CONFIG_AIM_EQUILIBRIUM;
     p->rest_speed = cfg->control.rest_speed;
     p->rest_release = cfg->control.rest_release;
 }
@@ -211,6 +212,19 @@ v3_t iapf_saturate(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt)
         v = v3_clamp_norm(v3_add(v_prev, dv), p->v_max);
     }
     return v;
+}
+
+v3_t iapf_aim(const iapf_params_t *p, const iapf_charges_t *c, v3_t home, v3_t q)
+{
+    assert(p != NULL && c != NULL);
+    v3_t hq = v3_sub(q, home);
+    double d = v3_norm(hq);
+    if (!p->aim || p->mode != IAPF_MODE_IAPF || !(c->att > 0.0) || !(c->home > 0.0) || !(d > 1e-9) ||
+        !v3_isfinite(hq))
+        return q;
+    double x = log1p(c->home * p->k_home / (c->att * p->k_att) * expm1(d < p->exp_arg_max ? d : p->exp_arg_max));
+    x = x < p->exp_arg_max ? x : p->exp_arg_max;
+    return v3_add(q, v3_scale(hq, x / d));
 }
 
 v3_t iapf_rest(const iapf_params_t *p, int *resting, v3_t v)

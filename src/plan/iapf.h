@@ -79,6 +79,7 @@ typedef struct {
     double brake_accel;/* m/s^2, a_b (> 0) */
     double goal_gain;  /* 1/s, k_g (> 0) */
     int    rest;       /* 1: rest near an equilibrium (see the top) */
+    int    aim;        /* 1: iapf_aim aims a waiting arm beyond its point (see there) */
     double rest_speed; /* m/s, rests under this ... */
     double rest_release; /* m/s, ... moves again over this (> rest_speed) */
 } iapf_params_t;
@@ -150,6 +151,14 @@ v3_t iapf_zconstrain(const iapf_zcon_t *zc, double z, v3_t v);
 /* Saturates |v| to v_max and limits the change from v_prev to a_max * dt (dt in s, > 0;
  * dt <= 0 skips the rate limit). Returns the command. */
 v3_t iapf_saturate(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt);
+
+/* Where to attract an arm (charges c, attraction and home on) that should come to rest at
+ * q (m, the waiting arm's transition point): with iAPF and p->aim, the point g beyond q
+ * on the ray home -> q where attraction and home balance at q,
+ *   c_att k_att (exp(|g - q|) - 1) = c_home k_home (exp(|q - h|) - 1),
+ * so the paper's three-way equilibrium (repulsion on top) sits at q, not short of it
+ * nearer home. Otherwise (APF, no home charge, q at home, p->aim = 0) q itself. */
+v3_t iapf_aim(const iapf_params_t *p, const iapf_charges_t *c, v3_t home, v3_t q);
 
 /* Rest (see the top) of a field velocity v (m/s): *resting (caller-owned, per arm, 0 at
  * the start) is updated; returns v, or zero while resting. With p->rest == 0 it returns

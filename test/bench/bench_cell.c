@@ -54,6 +54,10 @@
  *   free_close      ticks with both arms working (critical states) and neither holding
  *                   the lock while the planner's d_min was under its d_slow: the scoped
  *                   lock's promise (src/plan/fsm.h) is 0
+ *   free_min_m      smallest planner d_min (centre lines) with both arms working without
+ *                   the lock (-1: never): with control.scope_clear = "stop" the scoped
+ *                   lock promises at least d_stop at 2 v_max (0.238 m) less the links'
+ *                   excursion beyond the sweeps that scope_margin_m covers
  *   stop_margin_m   smallest d_min - d_stop the planner saw (centre lines, its own
  *                   d_stop for the closing speed of the tick): under 0 the separation
  *                   stop had to act
@@ -61,6 +65,8 @@
  *                   of its arm's base square (half-width control.scope_margin_m) and
  *                   tool: the scoped lock's sweeps (src/plan/fsm.h) assume the links
  *                   within scope_margin_m of it, so it must stay under that
+ *                   (control.scope_sweep = "square" only; the links' sweeps contain
+ *                   the chain itself: 0)
  * Ends with one BENCH line per mode.
  */
 #include <math.h>
@@ -112,6 +118,7 @@ typedef struct {
     long   jerk_n, osc, osc_raw, osc_goal, osc_role[ROLE_N], osc_goal_role[ROLE_N];
     int    timeouts, excluded;
     long   free_close;
+    double free_min;         /* m, smallest d_min with both arms working without the lock */
     double both_work_s;
     double stop_margin, sweep_out;
 } mode_stats_t;
@@ -288,11 +295,13 @@ static void track_cell(const simloop_t *s, const duet_config_t *cfg, const duet_
     int working = fsm_is_critical((fsm_state_t)S->arms[0].state) && fsm_is_critical((fsm_state_t)S->arms[1].state);
     if (working)
         st->both_work_s += dt;
-    if (working && !S->arms[0].lock && !S->arms[1].lock && S->d_min >= 0.0 && S->d_min < S->d_slow)
-        st->free_close++;
+    if (working && !S->arms[0].lock && !S->arms[1].lock && S->d_min >= 0.0) {
+        st->free_close += S->d_min < S->d_slow;
+        st->free_min = S->d_min < st->free_min ? S->d_min : st->free_min;
+    }
     if (S->d_min >= 0.0 && S->d_min - S->d_stop < st->stop_margin)
         st->stop_margin = S->d_min - S->d_stop;
-    for (int a = 0; a < 2; a++) {
+    for (int a = 0; a < 2 && cfg->control.scope_sweep == CONFIG_SWEEP_SQUARE; a++) {
         double o = sweep_outside(s, cfg, a, cfg->control.scope_margin);
         st->sweep_out = o > st->sweep_out ? o : st->sweep_out;
     }
@@ -477,9 +486,10 @@ static void print_line(const bench_mode_t *bm, const mode_stats_t *st)
            per_arm_run(st, (double)st->osc_raw), per_arm_run(st, (double)st->osc_goal), jerk_of(st), per_arm_run(st, st->path));
     for (int k = 0; k < PH_N; k++)
         printf(" %s_s=%.2f", k_phase[k], per_run(st, st->phase_s[k]));
-    printf(" bound_s=%.2f both_work_s=%.2f contacts=%d near_misses=%d free_close=%ld stop_margin_m=%.4f sweep_out_m=%.4f "
-           "runs=%d timeouts=%d\n", per_run(st, st->bound_s), per_run(st, st->both_work_s), st->contacts,
-           st->near_misses, st->free_close, st->stop_margin, st->sweep_out, st->runs, st->timeouts);
+    printf(" bound_s=%.2f both_work_s=%.2f contacts=%d near_misses=%d free_close=%ld free_min_m=%.4f stop_margin_m=%.4f "
+           "sweep_out_m=%.4f runs=%d timeouts=%d\n", per_run(st, st->bound_s), per_run(st, st->both_work_s), st->contacts,
+           st->near_misses, st->free_close, st->free_min < 1e8 ? st->free_min : -1.0, st->stop_margin, st->sweep_out,
+           st->runs, st->timeouts);
 }
 
 static int mode_selected(const char *which, const bench_mode_t *bm)
@@ -541,7 +551,7 @@ int main(int argc, char **argv)
     static mode_stats_t st[N_MODES];
     memset(st, 0, sizeof st);
     for (int m = 0; m < N_MODES; m++)
-        st[m].min_dist = st[m].stop_margin = 1e9;
+        st[m].min_dist = st[m].stop_margin = st[m].free_min = 1e9;
     clock_t t0 = clock();
     for (int k = 0; k < runs; k++) {
         for (int m = 0; m < N_MODES; m++) {

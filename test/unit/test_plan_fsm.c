@@ -616,36 +616,71 @@ static void test_scoped_hull_distance(void **st)
     assert_true(fsm_hull_distance(sq, 4, edge, 2) < 1e-12);
 }
 
-/* The test's own sweep (fsm.h) of a working arm: the base square, tool, task goal, and
- * home after a place (PLACE_LOCK, UNGRIP). */
+/* The test's own sweep (fsm.h) of a working arm: the base square (or, sweep_links, the
+ * link chain), tool, task goal, and home after a place (PLACE_LOCK, UNGRIP). */
 static double sweep_gap(const fsm_params_t *p, const fsm_arm_t a[2], const fsm_arm_in_t in[2])
 {
-    v3_t h[2][7];
+    v3_t h[2][KIN_NPTS + 3];
     int n[2];
     for (int i = 0; i < 2; i++) {
         double m = p->scope_margin;
         v3_t b = in[i].base;
-        h[i][0] = v3(b.x - m, b.y - m, 0);
-        h[i][1] = v3(b.x + m, b.y - m, 0);
-        h[i][2] = v3(b.x + m, b.y + m, 0);
-        h[i][3] = v3(b.x - m, b.y + m, 0);
-        h[i][4] = in[i].tool;
-        h[i][5] = a[i].task_goal;
-        h[i][6] = in[i].home;
-        n[i] = a[i].state == FSM_PLACE_LOCK || a[i].state == FSM_UNGRIP ? 7 : 6;
+        int k = 0;
+        if (p->sweep_links) {
+            for (int j = 0; j < KIN_NPTS; j++)
+                h[i][k++] = in[i].links[j];
+        } else {
+            h[i][k++] = v3(b.x - m, b.y - m, 0);
+            h[i][k++] = v3(b.x + m, b.y - m, 0);
+            h[i][k++] = v3(b.x + m, b.y + m, 0);
+            h[i][k++] = v3(b.x - m, b.y + m, 0);
+        }
+        h[i][k++] = in[i].tool;
+        h[i][k++] = a[i].task_goal;
+        if (a[i].state == FSM_PLACE_LOCK || a[i].state == FSM_UNGRIP)
+            h[i][k++] = in[i].home;
+        n[i] = k;
     }
     return hull_gap_oracle(h[0], n[0], h[1], n[1]);
 }
 
-/* Scoped lock, randomized: a wide cell (bases 1.6 m apart) with targets anywhere between,
- * tools moving at most 0.3 m/s toward their goals, 10^5 ticks. */
-static void test_scoped_randomized(void **st)
+/* A link chain for the randomized runs: base, shoulder above it, an elbow bent up to
+ * 0.1 m beside the base-tool line (the side drifting with the tool's y), the tool last. */
+static void fake_links(fsm_arm_in_t *in)
 {
-    (void)st;
+    v3_t b = in->base, t = in->tool;
+    v3_t d = v3(t.x - b.x, t.y - b.y, 0.0);
+    double L = v3_norm(d);
+    v3_t side = L > 1e-9 ? v3(-d.y / L, d.x / L, 0.0) : v3(0, 1, 0);
+    double bend = 0.1 * sin(7.0 * t.y + 3.0 * t.x);
+    in->links[0] = b;
+    in->links[1] = v3(b.x, b.y, b.z + 0.24);
+    for (int j = 2; j < KIN_NPTS - 1; j++) {
+        double f = (j - 1.0) / (KIN_NPTS - 1.0);
+        in->links[j] = v3_add(v3_add(b, v3_scale(v3_sub(t, b), f)), v3_scale(side, bend * sin(3.14159 * f)));
+        in->links[j].z = 0.3;
+    }
+    in->links[KIN_NPTS - 1] = t;
+}
+
+/* Scoped lock, randomized: a wide cell (bases 1.6 m apart) with targets anywhere between,
+ * tools moving at most 0.3 m/s toward their goals, 10^5 ticks; the base-square sweeps
+ * with the d_slow clearance, or (links) the link chains' with d_stop's. */
+static void scoped_randomized(int links)
+{
     fsm_arm_t a[2];
     fsm_arm_in_t in[2];
     begin(a, in);
     P.scoped = 1;
+    P.sweep_links = links;
+    if (links) {
+        duet_config_t cfg = *sim_cfg();
+        cfg.control.scope_clearance = CONFIG_CLEAR_STOP;
+        fsm_params_t q;
+        fsm_from_config(&cfg, &q);
+        P.scope_clear = q.scope_clear;
+        assert_true(P.scope_clear < 0.238 + cfg.control.scope_margin + 1e-9);
+    }
     P.pick_timeout = 40.0;
     const double X = 1.6;
     in[1].base = v3(X, 0, 0);
@@ -656,6 +691,8 @@ static void test_scoped_randomized(void **st)
     long placed[2] = { 0, 0 }, both_free = 0, both_work = 0, locked = 0;
     for (long k = 0; k < 100000; k++) {
         random_targets(in, &next_id, 0.2, X - 0.2, 0.3, 0.0005);
+        for (int i = 0; i < 2; i++)
+            fake_links(&in[i]);
         fsm_step(&P, a, in, DT);
         int want = a[0].state == FSM_PICK || a[0].state == FSM_PLACE || a[1].state == FSM_PICK ||
                    a[1].state == FSM_PLACE;
@@ -689,6 +726,49 @@ static void test_scoped_randomized(void **st)
     /* Both arms place parts, and they worked at once both with and without the lock. */
     assert_true(placed[0] > 100 && placed[1] > 100);
     assert_true(both_free > 1000 && both_work > both_free && locked > 1000);
+}
+
+static void test_scoped_randomized(void **st) { (void)st; scoped_randomized(0); }
+static void test_scoped_randomized_links(void **st) { (void)st; scoped_randomized(1); }
+
+/* Ticks of GRIP_CLOSE until the grasp is decided: the fingers start at the pre-grasp 0.4
+ * and, if `moves`, close 0.05 a tick onto a part at 0.6, else stay (not started yet). */
+static int close_ticks(int scoped, int moves)
+{
+    fsm_arm_t a[2];
+    fsm_arm_in_t in[2];
+    begin(a, in);
+    P.scoped = scoped;
+    P.gripper_settle = 0.5;
+    P.gripper_max = 2.0;
+    a[0].state = FSM_GRIP;
+    a[0].phase = FSM_GRIP_CLOSE;
+    a[0].object_id = 5;
+    a[0].lock = 1;
+    a[0].grip_prev = a[0].grip_start = 0.4;
+    a[0].target = v3(0.3, -0.1, 0.01);
+    in[0].tool = a[0].target;
+    in[0].gripper = 0.4;
+    for (int k = 1; k <= 1000; k++) {
+        if (moves && in[0].gripper < 0.6 - 1e-9)
+            in[0].gripper += 0.05;
+        fsm_step(&P, a, in, DT);
+        if (a[0].event == FSM_EV_GRASPED || a[0].event == FSM_EV_GRASP_FAILED)
+            return k;
+    }
+    return -1;
+}
+
+/* Scoped: a close is decided once the fingers moved and stopped (still 2 ticks after
+ * they reach the part at tick 4), not after the 0.5 s settle; fingers that never moved
+ * still get the settle (still before starting means nothing). The paper's rule waits. */
+static void test_scoped_close(void **st)
+{
+    (void)st;
+    assert_int_equal(close_ticks(1, 1), 6);
+    assert_int_equal(close_ticks(0, 1), 51);   /* settle at tick 50, then the 2-tick dwell */
+    assert_int_equal(close_ticks(1, 0), 51);
+    assert_int_equal(close_ticks(0, 0), 51);
 }
 
 /* Ticks from UNGRIP until PLACED with the fingers at `reading` (0 open .. 1 closed),
@@ -741,6 +821,8 @@ int main(void)
         cmocka_unit_test(test_adopt_empty_or_open),
         cmocka_unit_test(test_scoped_hull_distance),
         cmocka_unit_test(test_scoped_randomized),
+        cmocka_unit_test(test_scoped_randomized_links),
+        cmocka_unit_test(test_scoped_close),
         cmocka_unit_test(test_scoped_ungrip),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

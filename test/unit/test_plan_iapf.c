@@ -494,6 +494,46 @@ static void test_rest_in_closed_loop(void **st)
     assert_true(x_rest < 0.15 && fabs(x_rest - x_paper) < 0.02);
 }
 
+/* iapf_aim (iapf.h): the aimed goal balances attraction and home at q exactly; a
+ * closed loop from home (the field alone, no repulsion) comes to rest at q, where the
+ * paper's aim stops short (test_three_way_equilibrium); APF and p->aim = 0 keep q. */
+static void test_aim_equilibrium(void **st)
+{
+    (void)st;
+    iapf_params_t p;
+    iapf_from_config(sim_cfg(), &p);
+    p.aim = 1;
+    iapf_charges_t c = { 0.1, 0.0, 0.01, 1.0, 0 };
+    v3_t home = v3(0.0, 0.0, 0.2), q = v3(0.16, 0.12, 0.2);   /* 0.2 m from home */
+    v3_t g = iapf_aim(&p, &c, home, q);
+    double a = v3_dist(g, q);
+    assert_true(fabs(0.1 * 50000.0 * expm1(a) - 0.01 * 600000.0 * expm1(0.2)) < 1e-6);
+    assert_true(fabs(v3_dot(v3_sub(g, q), v3(0.8, 0.6, 0.0)) - a) < 1e-12);   /* on the ray */
+    iapf_input_t in;
+    in.r = home;
+    in.home = home;
+    in.goal = g;
+    in.v = v3(0, 0, 0);
+    in.d_min = -1;
+    in.away = v3(0, 0, 0);
+    v3_t vcmd = v3(0, 0, 0);
+    for (int k = 0; k < 3000; k++) {
+        vcmd = iapf_command(&p, &c, &in, NULL, vcmd, 0.01, NULL, NULL);
+        in.r = v3_axpy(0.01, vcmd, in.r);
+        in.v = vcmd;
+    }
+    assert_true(v3_dist(in.r, q) < 1e-4);
+    p.aim = 0;
+    near3(iapf_aim(&p, &c, home, q), q, 0);
+    p.aim = 1;
+    p.mode = IAPF_MODE_APF;
+    near3(iapf_aim(&p, &c, home, q), q, 0);
+    p.mode = IAPF_MODE_IAPF;
+    near3(iapf_aim(&p, &c, home, home), home, 0);
+    c.home = 0.0;
+    near3(iapf_aim(&p, &c, home, q), q, 0);
+}
+
 int main(void)
 {
     rng = 0x9E3779B97F4A7C15ull; /* this test's own sequence */
@@ -514,6 +554,7 @@ int main(void)
         cmocka_unit_test(test_horizontal_repulsion),
         cmocka_unit_test(test_rest_hysteresis),
         cmocka_unit_test(test_rest_in_closed_loop),
+        cmocka_unit_test(test_aim_equilibrium),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
