@@ -54,8 +54,8 @@
  *   free_close      ticks with both arms working (critical states) and neither holding
  *                   the lock while the planner's d_min was under its d_slow: the scoped
  *                   lock's promise (src/plan/fsm.h) is 0
- *   free_min_m      smallest planner d_min (centre lines) with both arms working without
- *                   the lock (-1: never): with control.scope_clear = "stop" the scoped
+ *   free_min_m      smallest planner d_min (centre lines) with both arms working and at
+ *                   least one of them without the lock (-1: never): with control.scope_clear = "stop" the scoped
  *                   lock promises at least d_stop at 2 v_max (0.238 m) less the links'
  *                   excursion beyond the sweeps that scope_margin_m covers
  *   stop_margin_m   smallest d_min - d_stop the planner saw (centre lines, its own
@@ -295,10 +295,10 @@ static void track_cell(const simloop_t *s, const duet_config_t *cfg, const duet_
     int working = fsm_is_critical((fsm_state_t)S->arms[0].state) && fsm_is_critical((fsm_state_t)S->arms[1].state);
     if (working)
         st->both_work_s += dt;
-    if (working && !S->arms[0].lock && !S->arms[1].lock && S->d_min >= 0.0) {
-        st->free_close += S->d_min < S->d_slow;
-        st->free_min = S->d_min < st->free_min ? S->d_min : st->free_min;
-    }
+    if (working && !S->arms[0].lock && !S->arms[1].lock && S->d_min >= 0.0 && S->d_min < S->d_slow)
+        st->free_close++;
+    if (working && (!S->arms[0].lock || !S->arms[1].lock) && S->d_min >= 0.0 && S->d_min < st->free_min)
+        st->free_min = S->d_min;
     if (S->d_min >= 0.0 && S->d_min - S->d_stop < st->stop_margin)
         st->stop_margin = S->d_min - S->d_stop;
     for (int a = 0; a < 2 && cfg->control.scope_sweep == CONFIG_SWEEP_SQUARE; a++) {

@@ -82,15 +82,15 @@ static void test_golden_differs_under_defaults(void **state)
     assert_replay_differs(argv, "replay differs from the recorded");
 }
 
-/* The second golden, recorded under the defaults (scoped lock, braking attraction,
- * horizontal repulsion; 372 ticks, 780 commands when recorded): replays byte for byte
- * with them, and not under the paper's planner. */
+/* The second golden, recorded under the defaults (scoped lock with link sweeps, braking
+ * attraction, horizontal repulsion, resting waiter; 363 ticks, 759 commands when
+ * recorded): replays byte for byte with them, and not under the paper's planner. */
 static void test_golden_scoped_replays(void **state)
 {
     (void)state;
     const char *argv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--replay", GOLDEN_SCOPED, NULL};
     char line[256];
-    assert_replayed_clean(replay(argv, 0), 760, line, sizeof line);
+    assert_replayed_clean(replay(argv, 0), 740, line, sizeof line);
     const char *argv_paper[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--fsm", "paper",
                                 "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--replay", GOLDEN_SCOPED, NULL};
     assert_replay_differs(argv_paper, "replay differs from the recorded");
