@@ -73,6 +73,12 @@ PHOTOS_EVAL ?=
 eval-photos: $(B)/bin/duet-eval-vision
 	@test -n "$(PHOTOS_EVAL)" || { echo "eval-photos: set PHOTOS_EVAL=DIR (images/, labels/, data.yaml)"; exit 2; }
 	$(B)/bin/duet-eval-vision --yolo $(PHOTOS_EVAL)
+# The public real photos of models/photos-manifest.tsv (CC BY 4.0) into
+# $(B)/photos/kletech-nutsandbolts/{heldout,train}: clones the source (network, ~60 MB)
+# and checks every file's sha256 (tools/fetch_photos.sh). Never part of make test.
+.PHONY: photos
+photos:
+	tools/fetch_photos.sh $(B)/photos/kletech-nutsandbolts
 
 # ---------------------------------------------------------------------------
 # Benchmark: end-to-end FPS, ultralytics and onnxruntime baselines in the same run.
