@@ -111,7 +111,10 @@ define link
 	$(LINKER) $(LDFLAGS) -o $@ $(filter %.o,$^) -Wl,--start-group $(filter %.a,$^) -Wl,--end-group $(EXTRA_LDLIBS) $(PKG_LIBS)
 endef
 
-HARNESS_OBJS := $(call objs_of,$(wildcard test/harness/*.c))
+# The process harness and fixtures (test/harness), linked by tests, benches and drills;
+# the CMocka binaries also link the main() they share (test/harness/test_main.h).
+TEST_MAIN_OBJ := $(call objs_of,test/harness/test_main.c)
+HARNESS_OBJS := $(filter-out $(TEST_MAIN_OBJ),$(call objs_of,$(wildcard test/harness/*.c)))
 GEN_STAMPS  := $(LCM_STAMP)
 BINS        :=
 BENCHES     :=
@@ -147,9 +150,9 @@ INTEG_TESTS := $(patsubst test/integration/%.c,$(B)/test/%,$(wildcard test/integ
 # Script tests (tools, units, plots): executables under test/scripts, run in the namespace.
 SCRIPT_TESTS := $(wildcard test/scripts/test_*)
 
-$(B)/test/%: $(B)/obj/test/unit/%.o $(HARNESS_OBJS) $(C_LIBS)
+$(B)/test/%: $(B)/obj/test/unit/%.o $(TEST_MAIN_OBJ) $(HARNESS_OBJS) $(C_LIBS)
 	$(link) $(CMOCKA_LIBS)
-$(B)/test/%: $(B)/obj/test/integration/%.o $(HARNESS_OBJS) $(C_LIBS)
+$(B)/test/%: $(B)/obj/test/integration/%.o $(TEST_MAIN_OBJ) $(HARNESS_OBJS) $(C_LIBS)
 	$(link) $(CMOCKA_LIBS)
 
 
@@ -173,8 +176,9 @@ $(B)/debug/obj/%.o: %.c | $(GEN_STAMPS)
 	@mkdir -p $(@D)
 	$(CC) $(INC) $(CPPFLAGS) $(DEBUG_CFLAGS) $(PKG_C) -c $< -o $@
 # The debug core and plan objects come first, so the linker takes no member of
-# libduet_core.a or libduet_plan.a; the other libraries are the release ones.
-$(B)/debug/test/%: $(B)/debug/obj/test/unit/%.o $(DEBUG_OBJS) $(C_LIBS)
+# libduet_core.a or libduet_plan.a; the other libraries are the release ones. The tests'
+# main() is the harness's (test/harness/test_main.h).
+$(B)/debug/test/%: $(B)/debug/obj/test/unit/%.o $(patsubst $(B)/%,$(B)/debug/%,$(TEST_MAIN_OBJ)) $(DEBUG_OBJS) $(C_LIBS)
 	@mkdir -p $(@D)
 	$(CC) -fsanitize=undefined -o $@ $(filter %.o,$^) -Wl,--start-group $(filter %.a,$^) -Wl,--end-group \
 		$(PKG_LIBS) $(CMOCKA_LIBS)

@@ -22,11 +22,11 @@ $(B)/obj/src/core/segdist.o: EXTRA_CFLAGS += -ftree-loop-vectorize -fvect-cost-m
 # are checked on every run, not only argued. About 5 s.
 TEST_EXTRA += core-ubsan
 .PHONY: core-ubsan
-CORE_UBSAN_SRCS := src/core/segdist.c src/core/math3d.c test/unit/test_core_segdist.c
-$(B)/test-ubsan/test_core_segdist: $(CORE_UBSAN_SRCS) src/core/segdist.h src/core/math3d.h
+CORE_UBSAN_SRCS := src/core/segdist.c src/core/math3d.c test/unit/test_core_segdist.c test/harness/test_main.c
+$(B)/test-ubsan/test_core_segdist: $(CORE_UBSAN_SRCS) src/core/segdist.h src/core/math3d.h test/harness/test_main.h
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -D_POSIX_C_SOURCE=200809L $(WARN) -O1 -g -fsanitize=undefined -fno-sanitize-recover=all \
-		-fno-math-errno -fno-trapping-math -Isrc $(CORE_UBSAN_SRCS) -lcmocka -lm -o $@
+		-fno-math-errno -fno-trapping-math -Isrc -Itest $(CORE_UBSAN_SRCS) -lcmocka -lm -o $@
 core-ubsan: $(B)/test-ubsan/test_core_segdist
 	@$< >$(B)/test-ubsan/test_core_segdist.log 2>&1 || { cat $(B)/test-ubsan/test_core_segdist.log; exit 1; }
 	@echo "core-ubsan: test_core_segdist passed under -fsanitize=undefined"

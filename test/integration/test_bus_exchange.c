@@ -18,6 +18,7 @@
 #include "common/bus.h"
 #include "harness/harness.h"
 #include "lcm_fill.h"
+#include "harness/test_main.h"
 
 #define NTYPES 13
 static const char *const k_types[NTYPES] = {
@@ -226,11 +227,7 @@ static void test_exchange_and_replay(void **state)
     harness_kill_all();
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_only_loopback),
-        cmocka_unit_test(test_exchange_and_replay),
-    };
-    return cmocka_run_group_tests_name("bus_exchange", tests, NULL, NULL);
-}
+#define TESTS(X)                \
+    X(test_only_loopback)       \
+    X(test_exchange_and_replay)
+DUET_TEST_MAIN(TESTS)

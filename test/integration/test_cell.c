@@ -32,6 +32,7 @@
 #include "duet_twist_cmd_t.h"
 #include "harness/fixture.h"
 #include "harness/harness.h"
+#include "harness/test_main.h"
 
 #define NPROC 6
 static const char *const k_names[NPROC] = {"duet-sim", "duet-kortex-left", "duet-kortex-right", "duet-detector",
@@ -216,10 +217,6 @@ static void test_cell_survives_kills(void **state)
     assert_true(g.max_cmd_linear > 0.5 * cfg.limits.linear);   /* the arms did move fast */
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_cell_survives_kills),
-    };
-    return cmocka_run_group_tests_name("cell", tests, NULL, NULL); /* the harness stops what it started at exit */
-}
+#define TESTS(X)                \
+    X(test_cell_survives_kills)
+DUET_TEST_MAIN(TESTS) /* the harness stops what it started at exit */

@@ -34,6 +34,7 @@
 #include "duet_twist_cmd_t.h"
 #include "harness/harness.h"
 #include "kortex/kortex_codec.h"
+#include "harness/test_main.h"
 
 /* ------------------------------------------------------------------- Kortex wire tap */
 
@@ -351,8 +352,6 @@ static void test_bad_input(void **state)
     lcm_destroy(lcm);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {cmocka_unit_test(test_bad_input)};
-    return cmocka_run_group_tests_name("cell_bad_input", tests, NULL, NULL);
-}
+#define TESTS(X)      \
+    X(test_bad_input)
+DUET_TEST_MAIN(TESTS)

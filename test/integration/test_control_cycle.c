@@ -23,6 +23,7 @@
 #include "core/kin.h"
 #include "plan/safety.h"
 #include "harness/fixture.h"
+#include "harness/test_main.h"
 #ifdef CYCLE_USE_FW
 #include "arm_fw.h"
 #endif
@@ -616,17 +617,13 @@ static void test_conflict_intruder_lock_holder(void **state)
     control_destroy(c.ctl);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_cycle_iapf_class),
-        cmocka_unit_test(test_cycle_near_goal_conflict),
-        cmocka_unit_test(test_cycle_apf_nearest),
-        cmocka_unit_test(test_cycle_random_six),
-        cmocka_unit_test(test_conflict_same_goal_norep),
-        cmocka_unit_test(test_conflict_same_goal_apf),
-        cmocka_unit_test(test_conflict_intruder_stop),
-        cmocka_unit_test(test_conflict_intruder_lock_holder),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                          \
+    X(test_cycle_iapf_class)              \
+    X(test_cycle_near_goal_conflict)      \
+    X(test_cycle_apf_nearest)             \
+    X(test_cycle_random_six)              \
+    X(test_conflict_same_goal_norep)      \
+    X(test_conflict_same_goal_apf)        \
+    X(test_conflict_intruder_stop)        \
+    X(test_conflict_intruder_lock_holder)
+DUET_TEST_MAIN(TESTS)

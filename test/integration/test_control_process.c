@@ -25,6 +25,7 @@
 #include "duet_twist_cmd_t.h"
 #include "harness/fixture.h"
 #include "harness/harness.h"
+#include "harness/test_main.h"
 #include <lcm/eventlog.h>
 
 typedef struct {
@@ -370,14 +371,9 @@ static void test_rate_1khz(void **st)
     lcm_destroy(L);
 }
 
-int main(void)
-{
-    memset(&RX, 0, sizeof RX);
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_process),
-        cmocka_unit_test(test_bad_config),
-        cmocka_unit_test(test_replay_deterministic),
-        cmocka_unit_test(test_rate_1khz),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL); /* the harness stops what it started at exit */
-}
+#define TESTS(X)                 \
+    X(test_process)              \
+    X(test_bad_config)           \
+    X(test_replay_deterministic) \
+    X(test_rate_1khz)
+DUET_TEST_MAIN(TESTS) /* the harness stops what it started at exit */

@@ -19,6 +19,7 @@
 #include "duet_detection_list_t.h"
 #include "harness/harness.h"
 #include "harness/fixture.h"
+#include "harness/test_main.h"
 
 static void arm_state(int arm, int64_t seq, duet_arm_state_t *m)
 {
@@ -162,9 +163,7 @@ static void test_journal_is_bounded(void **state)
     assert_false(harness_saw_line(r, "without its end record"));
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {cmocka_unit_test(test_journal_replays_exactly),
-                                       cmocka_unit_test(test_journal_is_bounded)};
-    return cmocka_run_group_tests_name("control_replay", tests, NULL, NULL);
-}
+#define TESTS(X)                    \
+    X(test_journal_replays_exactly) \
+    X(test_journal_is_bounded)
+DUET_TEST_MAIN(TESTS)

@@ -26,6 +26,7 @@
 #include "duet_sim_truth_t.h"
 #include "harness/fixture.h"
 #include "harness/harness.h"
+#include "harness/test_main.h"
 
 typedef struct {
     harness_truth_t t;          /* the latest SIM_TRUTH */
@@ -170,10 +171,6 @@ static void test_restart_while_carrying(void **state)
     lcm_destroy(lcm);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_restart_while_carrying),
-    };
-    return cmocka_run_group_tests_name("control restart", tests, NULL, NULL); /* the harness stops what it started at exit */
-}
+#define TESTS(X)                   \
+    X(test_restart_while_carrying)
+DUET_TEST_MAIN(TESTS) /* the harness stops what it started at exit */

@@ -23,6 +23,7 @@
 #include "duet_heartbeat_t.h"
 #include "harness/fixture.h"
 #include "harness/harness.h"
+#include "harness/test_main.h"
 
 static lcm_t *L;
 static int64_t g_seq[2];
@@ -134,10 +135,6 @@ static void test_no_progress_reported(void **st)
     lcm_destroy(L);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_no_progress_reported),
-    };
-    return cmocka_run_group_tests_name("control no progress", tests, NULL, NULL); /* the harness stops what it started at exit */
-}
+#define TESTS(X)                 \
+    X(test_no_progress_reported)
+DUET_TEST_MAIN(TESTS) /* the harness stops what it started at exit */

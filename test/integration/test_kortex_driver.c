@@ -34,6 +34,7 @@
 #include "duet_twist_cmd_t.h"
 #include "harness/harness.h"
 #include "unit/test_kortex_arm.h"
+#include "harness/test_main.h"
 
 #define DEG (M_PI / 180.0)
 
@@ -620,12 +621,8 @@ static void test_recovery(void **state)
     lcm_destroy(g_lcm);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_driver),
-        cmocka_unit_test(test_bad_credentials),
-        cmocka_unit_test(test_recovery),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)            \
+    X(test_driver)          \
+    X(test_bad_credentials) \
+    X(test_recovery)
+DUET_TEST_MAIN(TESTS)

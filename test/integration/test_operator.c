@@ -27,6 +27,7 @@
 #include "duet_twist_cmd_t.h"
 #include "harness/fixture.h"
 #include "harness/harness.h"
+#include "harness/test_main.h"
 
 static char CONF[512];   /* the real cell's config, with the test's bus key */
 
@@ -264,8 +265,6 @@ static void test_operator_gate(void **st)
     lcm_destroy(L);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = { cmocka_unit_test(test_operator_gate) };
-    return cmocka_run_group_tests_name("operator", tests, NULL, NULL);
-}
+#define TESTS(X)          \
+    X(test_operator_gate)
+DUET_TEST_MAIN(TESTS)

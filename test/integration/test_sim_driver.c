@@ -27,6 +27,7 @@
 #include "duet_sim_truth_t.h"
 #include "duet_twist_cmd_t.h"
 #include "harness/harness.h"
+#include "harness/test_main.h"
 
 static lcm_t *g_lcm;
 static duet_arm_state_t g_st;
@@ -261,11 +262,7 @@ static void test_exit_status(void **state)
     harness_kill_all();
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_exit_status),
-        cmocka_unit_test(test_sim_with_driver),
-    };
-    return cmocka_run_group_tests_name("sim_kortex_integration", tests, NULL, NULL);
-}
+#define TESTS(X)            \
+    X(test_exit_status)     \
+    X(test_sim_with_driver)
+DUET_TEST_MAIN(TESTS)

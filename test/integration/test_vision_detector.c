@@ -19,6 +19,7 @@
 #include "duet_heartbeat_t.h"
 #include "duet_image_t.h"
 #include "harness/harness.h"
+#include "harness/test_main.h"
 
 #define DATA "test/data/vision"
 
@@ -194,12 +195,8 @@ static void test_images_folder_source(void **state)
     lcm_destroy(lcm);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_bad_model_and_source),
-        cmocka_unit_test(test_camera_to_detections),
-        cmocka_unit_test(test_images_folder_source),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL); /* the harness stops what it started at exit */
-}
+#define TESTS(X)                 \
+    X(test_bad_model_and_source) \
+    X(test_camera_to_detections) \
+    X(test_images_folder_source)
+DUET_TEST_MAIN(TESTS) /* the harness stops what it started at exit */

@@ -2,7 +2,8 @@
  * only (after cmocka.h): static functions, one copy per test binary.
  *   sim_cfg()  the parameters as duet-control gets them: from config/sim.conf (which
  *              includes config/common.conf), the only place their values live.
- *   urand()    a seeded xorshift64* in [lo, hi); each test sets `rng` to its own seed. */
+ *   urand()    a seeded xorshift64* in [lo, hi); a test that wants its own sequence
+ *              defines PLAN_FIXTURE_SEED before including this. */
 #ifndef DUET_TEST_PLAN_FIXTURE_H
 #define DUET_TEST_PLAN_FIXTURE_H
 
@@ -22,7 +23,10 @@ static const duet_config_t *sim_cfg(void)
     return &cfg;
 }
 
-static uint64_t rng = 0x9E3779B97F4A7C15ull;
+#ifndef PLAN_FIXTURE_SEED
+#define PLAN_FIXTURE_SEED 0x9E3779B97F4A7C15ull
+#endif
+static uint64_t rng = PLAN_FIXTURE_SEED;
 
 static double urand(double lo, double hi) __attribute__((unused));
 static double urand(double lo, double hi)

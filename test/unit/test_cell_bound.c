@@ -11,6 +11,7 @@
 #include <string.h>
 
 #include "../../tools/bench/cell_bound.h"
+#include "harness/test_main.h"
 
 /* The shipped values: limits 0.3 m/s and 0.4 m/s^2, approach 0.095 m, lift 0.15 m, the
  * simulator's 0.1 m/s finger gap speed, a 15 mm pre-grasp margin, an 85 mm stroke. */
@@ -186,13 +187,9 @@ static void test_scene(void **st)
     assert_true(bound_scene(&p, &A, g_parts, 0, &ex) == 0.0 && ex == 0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_move_time),
-        cmocka_unit_test(test_one_part),
-        cmocka_unit_test(test_best_order_is_every_permutation),
-        cmocka_unit_test(test_scene),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                            \
+    X(test_move_time)                       \
+    X(test_one_part)                        \
+    X(test_best_order_is_every_permutation) \
+    X(test_scene)
+DUET_TEST_MAIN(TESTS)

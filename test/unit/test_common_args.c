@@ -16,6 +16,7 @@
 #include <unistd.h>
 
 #include "common/args.h"
+#include "harness/test_main.h"
 
 typedef struct {
     const char *cfg, *mode, *dir, *pos[2];
@@ -220,13 +221,9 @@ static void test_positionals(void **st)
     assert_string_equal(g.pos[1], "--print");
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_values),
-        cmocka_unit_test(test_help),
-        cmocka_unit_test(test_errors),
-        cmocka_unit_test(test_positionals),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)        \
+    X(test_values)      \
+    X(test_help)        \
+    X(test_errors)      \
+    X(test_positionals)
+DUET_TEST_MAIN(TESTS)

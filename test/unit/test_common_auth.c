@@ -15,6 +15,7 @@
 
 #include "common/auth.h"
 #include "harness/harness.h"
+#include "harness/test_main.h"
 
 static const uint8_t KEY[AUTH_KEY_BYTES] = "0123456789abcdef0123456789abcde";
 
@@ -135,13 +136,9 @@ static void test_key_files(void **st)
     assert_non_null(strstr(err, "64 hex digits"));
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_round_trip_and_tag),
-        cmocka_unit_test(test_refusals),
-        cmocka_unit_test(test_channel_senders),
-        cmocka_unit_test(test_key_files),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)               \
+    X(test_round_trip_and_tag) \
+    X(test_refusals)           \
+    X(test_channel_senders)    \
+    X(test_key_files)
+DUET_TEST_MAIN(TESTS)

@@ -17,6 +17,7 @@
 #include "common/clock.h"
 #include "common/log.h"
 #include "duet_gripper_cmd_t.h"
+#include "harness/test_main.h"
 
 /* Captures what the code under test writes to stderr. */
 static char g_cap[8192];
@@ -215,14 +216,13 @@ static void test_channels(void **state)
     assert_string_equal(bus_arm_name(0), "left");
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_log_lines),    cmocka_unit_test(test_log_every),
-        cmocka_unit_test(test_clock),        cmocka_unit_test(test_urls),
-        cmocka_unit_test(test_open_failure_names_fix),
-        cmocka_unit_test(test_heartbeat_memq), cmocka_unit_test(test_channels),
-        cmocka_unit_test(test_typed_subscribe_counts_malformed),
-    };
-    return cmocka_run_group_tests_name("bus_log", tests, NULL, NULL);
-}
+#define TESTS(X)                             \
+    X(test_log_lines)                        \
+    X(test_log_every)                        \
+    X(test_clock)                            \
+    X(test_urls)                             \
+    X(test_open_failure_names_fix)           \
+    X(test_heartbeat_memq)                   \
+    X(test_channels)                         \
+    X(test_typed_subscribe_counts_malformed)
+DUET_TEST_MAIN(TESTS)

@@ -14,6 +14,7 @@
 
 #include "common/config.h"
 #include "harness/harness.h"
+#include "harness/test_main.h"
 
 static char *slurp(const char *path)
 {
@@ -240,16 +241,12 @@ static void test_value_text(void **state)
     assert_int_equal(config_value_text(&cfg, "camera", v, sizeof v), -1);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_calibration_overrides_nominal),
-        cmocka_unit_test(test_shipped_files_load),
-        cmocka_unit_test(test_broken_files_are_rejected),
-        cmocka_unit_test(test_missing_file),
-        cmocka_unit_test(test_probe_exits_2),
-        cmocka_unit_test(test_world_from_base),
-        cmocka_unit_test(test_value_text),
-    };
-    return cmocka_run_group_tests_name("config", tests, NULL, NULL);
-}
+#define TESTS(X)                          \
+    X(test_calibration_overrides_nominal) \
+    X(test_shipped_files_load)            \
+    X(test_broken_files_are_rejected)     \
+    X(test_missing_file)                  \
+    X(test_probe_exits_2)                 \
+    X(test_world_from_base)               \
+    X(test_value_text)
+DUET_TEST_MAIN(TESTS)

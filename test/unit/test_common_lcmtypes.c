@@ -9,6 +9,7 @@
 #include <stdlib.h>
 
 #include "lcm_fill.h"
+#include "harness/test_main.h"
 
 #define ROUND_TRIP(T, FILL, CHECK)                                                  \
     static void test_##T(void **state)                                              \
@@ -66,16 +67,18 @@ ROUND_TRIP(sim_object_t, fill_sim_object, { assert_true(a.xyz[2] == b.xyz[2]); }
 ROUND_TRIP(sim_truth_t, fill_sim_truth,
            { assert_int_equal(a.num_objects, b.num_objects); duet_sim_truth_t_decode_cleanup(&b); })
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_heartbeat_t),     cmocka_unit_test(test_arm_state_t),
-        cmocka_unit_test(test_twist_cmd_t),     cmocka_unit_test(test_gripper_cmd_t),
-        cmocka_unit_test(test_arm_action_t),    cmocka_unit_test(test_image_t),
-        cmocka_unit_test(test_operator_cmd_t),
-        cmocka_unit_test(test_detection_t),     cmocka_unit_test(test_detection_list_t),
-        cmocka_unit_test(test_arm_plan_t),      cmocka_unit_test(test_planner_status_t),
-        cmocka_unit_test(test_sim_object_t),    cmocka_unit_test(test_sim_truth_t),
-    };
-    return cmocka_run_group_tests_name("lcmtypes", tests, NULL, NULL);
-}
+#define TESTS(X)             \
+    X(test_heartbeat_t)      \
+    X(test_arm_state_t)      \
+    X(test_twist_cmd_t)      \
+    X(test_gripper_cmd_t)    \
+    X(test_arm_action_t)     \
+    X(test_image_t)          \
+    X(test_operator_cmd_t)   \
+    X(test_detection_t)      \
+    X(test_detection_list_t) \
+    X(test_arm_plan_t)       \
+    X(test_planner_status_t) \
+    X(test_sim_object_t)     \
+    X(test_sim_truth_t)
+DUET_TEST_MAIN(TESTS)

@@ -18,6 +18,7 @@
 #include <string.h>
 
 #include "harness/harness.h"
+#include "harness/test_main.h"
 
 #define GOLDEN "test/data/control-golden.journal"
 #define GOLDEN_SCOPED "test/data/control-golden-scoped.journal"
@@ -96,13 +97,9 @@ static void test_golden_scoped_replays(void **state)
     assert_replay_differs(argv_paper, "replay differs from the recorded");
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_golden_journal_replays),
-        cmocka_unit_test(test_golden_differs_under_apf),
-        cmocka_unit_test(test_golden_differs_under_defaults),
-        cmocka_unit_test(test_golden_scoped_replays),
-    };
-    return cmocka_run_group_tests_name("control_golden", tests, NULL, NULL);
-}
+#define TESTS(X)                          \
+    X(test_golden_journal_replays)        \
+    X(test_golden_differs_under_apf)      \
+    X(test_golden_differs_under_defaults) \
+    X(test_golden_scoped_replays)
+DUET_TEST_MAIN(TESTS)

@@ -15,6 +15,7 @@
 #include "control/control.h"
 #include "core/kin.h"
 #include "harness/fixture.h"
+#include "harness/test_main.h"
 
 typedef struct {
     control_t *ctl;
@@ -224,16 +225,12 @@ static void test_arm_not_ready(void **st)
     }
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test_setup_teardown(test_driver_restart_taken_at_once, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_forged_huge_seq_cannot_lock_out, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_exact_repeat_dropped, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_implausible_detections_rejected, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_each_field_checked, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_one_stale_arm_stops_both, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_arm_not_ready, setup, teardown),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                            \
+    X(test_driver_restart_taken_at_once)    \
+    X(test_forged_huge_seq_cannot_lock_out) \
+    X(test_exact_repeat_dropped)            \
+    X(test_implausible_detections_rejected) \
+    X(test_each_field_checked)              \
+    X(test_one_stale_arm_stops_both)        \
+    X(test_arm_not_ready)
+DUET_TEST_MAIN_FIXTURES(TESTS, NULL, NULL, setup, teardown)

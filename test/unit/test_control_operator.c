@@ -10,6 +10,7 @@
 #include <math.h>
 
 #include "control/operator.h"
+#include "harness/test_main.h"
 
 static const op_params_t P = { .max_age_s = 1.0, .clock_skew_s = 0.05, .speed_min = 0.1 };
 
@@ -122,13 +123,9 @@ static void test_many_senders(void **st)
     assert_int_equal(op_command(&g, name, 0, OP_CMD_SPEED, 0.5, 0.0), OP_REJ_REPEAT);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_real_cell_starts_disabled),
-        cmocka_unit_test(test_mode_table),
-        cmocka_unit_test(test_stale_repeat_invalid_never_act),
-        cmocka_unit_test(test_many_senders),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                           \
+    X(test_real_cell_starts_disabled)      \
+    X(test_mode_table)                     \
+    X(test_stale_repeat_invalid_never_act) \
+    X(test_many_senders)
+DUET_TEST_MAIN(TESTS)

@@ -22,6 +22,7 @@
 #include "control/control.h"
 #include "simloop.h"
 #include "harness/fixture.h"
+#include "harness/test_main.h"
 
 static duet_config_t g_cfg;
 static control_t *g_c;
@@ -234,12 +235,8 @@ static void test_placements_are_progress(void **st)
     simloop_free(&s);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_scripted_time_line),
-        cmocka_unit_test(test_given_up_counts),
-        cmocka_unit_test(test_placements_are_progress),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                    \
+    X(test_scripted_time_line)      \
+    X(test_given_up_counts)         \
+    X(test_placements_are_progress)
+DUET_TEST_MAIN(TESTS)

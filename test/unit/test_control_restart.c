@@ -33,6 +33,7 @@
 #include "control/control.h"
 #include "simloop.h"
 #include "harness/lockstep/lockstep.h"
+#include "harness/test_main.h"
 
 static duet_config_t g_cfg;
 static simloop_t g_sim;
@@ -348,15 +349,11 @@ static void test_adopt_waits_for_a_healthy_state(void **st)
     control_destroy(c);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_restart_mid_transport),
-        cmocka_unit_test(test_restart_after_grasp),
-        cmocka_unit_test(test_restart_disabled_at_start),
-        cmocka_unit_test(test_restart_empty_closed),
-        cmocka_unit_test(test_adopt_waits_for_a_healthy_state),
-        cmocka_unit_test(test_dropped_part_picked_once),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                            \
+    X(test_restart_mid_transport)           \
+    X(test_restart_after_grasp)             \
+    X(test_restart_disabled_at_start)       \
+    X(test_restart_empty_closed)            \
+    X(test_adopt_waits_for_a_healthy_state) \
+    X(test_dropped_part_picked_once)
+DUET_TEST_MAIN(TESTS)

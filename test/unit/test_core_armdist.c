@@ -10,6 +10,7 @@
 #include <stdlib.h>
 
 #include "core/armdist.h"
+#include "harness/test_main.h"
 
 static uint64_t rng = 0x13198A2E03707344ull;
 static double urand(double lo, double hi)
@@ -144,11 +145,7 @@ static void test_known_geometry_and_fallbacks(void **state)
     assert_true(a.dist[0][0] >= 0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_cell_configurations),
-        cmocka_unit_test(test_known_geometry_and_fallbacks),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                         \
+    X(test_cell_configurations)          \
+    X(test_known_geometry_and_fallbacks)
+DUET_TEST_MAIN(TESTS)

@@ -10,6 +10,7 @@
 #include <stdlib.h>
 
 #include "core/kin.h"
+#include "harness/test_main.h"
 
 /* Small deterministic generator (xorshift64*) so the test does not depend on rand(). */
 static uint64_t rng_state = 0x9E3779B97F4A7C15ull;
@@ -284,16 +285,12 @@ static void test_limits(void **state)
     assert_true(kin_d6(KIN_TOOL_GRIPPER) == 0.235 && kin_d6(KIN_TOOL_FLANGE) == 0.105);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_fk_matches_urdf),
-        cmocka_unit_test(test_fk_flange_and_home),
-        cmocka_unit_test(test_chain_points_base_transform),
-        cmocka_unit_test(test_jacobian_finite_differences),
-        cmocka_unit_test(test_manipulability),
-        cmocka_unit_test(test_dls),
-        cmocka_unit_test(test_limits),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                        \
+    X(test_fk_matches_urdf)             \
+    X(test_fk_flange_and_home)          \
+    X(test_chain_points_base_transform) \
+    X(test_jacobian_finite_differences) \
+    X(test_manipulability)              \
+    X(test_dls)                         \
+    X(test_limits)
+DUET_TEST_MAIN(TESTS)

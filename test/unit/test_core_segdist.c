@@ -17,6 +17,7 @@
 #include <unistd.h>
 
 #include "core/segdist.h"
+#include "harness/test_main.h"
 
 /* ---- deterministic random numbers (xorshift64*) */
 static uint64_t rng = 0x243F6A8885A308D3ull;
@@ -679,19 +680,15 @@ static void test_asserts_active(void **state)
 #endif
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_edge_cases),
-        cmocka_unit_test(test_random_vs_oracle),
-        cmocka_unit_test(test_oracle_vs_brute_force),
-        cmocka_unit_test(test_properties),
-        cmocka_unit_test(test_huge_and_extreme_inputs),
-        cmocka_unit_test(test_polylines),
-        cmocka_unit_test(test_fx_vs_double),
-        cmocka_unit_test(test_fx_edges_and_extremes),
-        cmocka_unit_test(test_fx_near_parallel_extremes),
-        cmocka_unit_test(test_asserts_active),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                      \
+    X(test_edge_cases)                \
+    X(test_random_vs_oracle)          \
+    X(test_oracle_vs_brute_force)     \
+    X(test_properties)                \
+    X(test_huge_and_extreme_inputs)   \
+    X(test_polylines)                 \
+    X(test_fx_vs_double)              \
+    X(test_fx_edges_and_extremes)     \
+    X(test_fx_near_parallel_extremes) \
+    X(test_asserts_active)
+DUET_TEST_MAIN(TESTS)

@@ -19,6 +19,7 @@
 #include "driver/drv_core.h"
 #include "harness/harness.h"
 #include "kortex/kortex_client.h"
+#include "harness/test_main.h"
 
 #define WALL0 1.7e9 /* s: the wall clock at t = 0 */
 
@@ -665,22 +666,18 @@ static void test_config_bounds(void **state)
     assert_non_null(strstr(err, "kortex.keepalive_s"));
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_create_checks),
-        cmocka_unit_test(test_deadman),
-        cmocka_unit_test(test_twist_age),
-        cmocka_unit_test(test_twist_slot_and_clamp),
-        cmocka_unit_test(test_link_down),
-        cmocka_unit_test(test_fault_latch_follows_feedback),
-        cmocka_unit_test(test_home_own_notification),
-        cmocka_unit_test(test_home_failures),
-        cmocka_unit_test(test_state_rate_when_feedback_fails),
-        cmocka_unit_test(test_stale_told_promptly),
-        cmocka_unit_test(test_feedback_aged_from_request),
-        cmocka_unit_test(test_stop_and_estop),
-        cmocka_unit_test(test_config_bounds),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                           \
+    X(test_create_checks)                  \
+    X(test_deadman)                        \
+    X(test_twist_age)                      \
+    X(test_twist_slot_and_clamp)           \
+    X(test_link_down)                      \
+    X(test_fault_latch_follows_feedback)   \
+    X(test_home_own_notification)          \
+    X(test_home_failures)                  \
+    X(test_state_rate_when_feedback_fails) \
+    X(test_stale_told_promptly)            \
+    X(test_feedback_aged_from_request)     \
+    X(test_stop_and_estop)                 \
+    X(test_config_bounds)
+DUET_TEST_MAIN(TESTS)

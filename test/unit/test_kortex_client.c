@@ -22,6 +22,7 @@
 #include "kortex/kortex_client.h"
 #include "kortex/kortex_server.h"
 #include "unit/test_kortex_arm.h"
+#include "harness/test_main.h"
 
 typedef struct {
     int calls, status;
@@ -594,19 +595,15 @@ static void test_credentials_file(void **state)
     rmdir(dir);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_login_good_and_bad),
-        cmocka_unit_test(test_twist_gripper_feedback_fault),
-        cmocka_unit_test(test_keepalive_and_inactivity),
-        cmocka_unit_test(test_server_restart_reconnects),
-        cmocka_unit_test(test_hung_arm),
-        cmocka_unit_test(test_session_timeouts_sent),
-        cmocka_unit_test(test_session_expiry_relogin),
-        cmocka_unit_test(test_session_lost_backoff),
-        cmocka_unit_test(test_hostile_input),
-        cmocka_unit_test(test_credentials_file),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                         \
+    X(test_login_good_and_bad)           \
+    X(test_twist_gripper_feedback_fault) \
+    X(test_keepalive_and_inactivity)     \
+    X(test_server_restart_reconnects)    \
+    X(test_hung_arm)                     \
+    X(test_session_timeouts_sent)        \
+    X(test_session_expiry_relogin)       \
+    X(test_session_lost_backoff)         \
+    X(test_hostile_input)                \
+    X(test_credentials_file)
+DUET_TEST_MAIN(TESTS)

@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "kortex/kortex_codec.h"
+#include "harness/test_main.h"
 
 /* kortex-protocol.md, "Worked example": CreateSession(admin, admin, 10000, 2000). */
 static const char *const k_golden_hex =
@@ -493,19 +494,15 @@ static void test_names(void **state)
     assert_null(kortex_uid_name(0x7FFFFFFF));
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_golden_create_session),
-        cmocka_unit_test(test_header_bits),
-        cmocka_unit_test(test_message_round_trips),
-        cmocka_unit_test(test_message_round_trips_readings),
-        cmocka_unit_test(test_message_round_trips_feedback),
-        cmocka_unit_test(test_malformed_payloads),
-        cmocka_unit_test(test_truncated_fixed_fields),
-        cmocka_unit_test(test_too_many_fingers),
-        cmocka_unit_test(test_stream),
-        cmocka_unit_test(test_names),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                         \
+    X(test_golden_create_session)        \
+    X(test_header_bits)                  \
+    X(test_message_round_trips)          \
+    X(test_message_round_trips_readings) \
+    X(test_message_round_trips_feedback) \
+    X(test_malformed_payloads)           \
+    X(test_truncated_fixed_fields)       \
+    X(test_too_many_fingers)             \
+    X(test_stream)                       \
+    X(test_names)
+DUET_TEST_MAIN(TESTS)

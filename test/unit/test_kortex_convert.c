@@ -12,6 +12,7 @@
 
 #include "core/math3d.h"
 #include "kortex/kortex_convert.h"
+#include "harness/test_main.h"
 
 static void test_twist(void **state)
 {
@@ -112,12 +113,8 @@ static void test_feedback(void **state)
     assert_true(s.q[0] == 0.0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_twist),
-        cmocka_unit_test(test_gripper),
-        cmocka_unit_test(test_feedback),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)     \
+    X(test_twist)    \
+    X(test_gripper)  \
+    X(test_feedback)
+DUET_TEST_MAIN(TESTS)

@@ -27,6 +27,7 @@
 
 #include "harness/harness.h"
 #include "unit/test_kortex_arm.h"
+#include "harness/test_main.h"
 
 static karm_t g_arm;
 
@@ -340,14 +341,10 @@ static void test_session_timeout_closes_the_session(void **state)
     raw_close(&a);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test_setup_teardown(test_refused_connection_gets_an_error, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_socket_without_session_times_out, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_every_readable_header_is_answered, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_dispatch_table_routes, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_session_timeout_closes_the_session, setup, teardown),
-    };
-    return cmocka_run_group_tests_name("kortex_server", tests, NULL, NULL);
-}
+#define TESTS(X)                               \
+    X(test_refused_connection_gets_an_error)   \
+    X(test_socket_without_session_times_out)   \
+    X(test_every_readable_header_is_answered)  \
+    X(test_dispatch_table_routes)              \
+    X(test_session_timeout_closes_the_session)
+DUET_TEST_MAIN_FIXTURES(TESTS, NULL, NULL, setup, teardown)

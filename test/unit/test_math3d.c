@@ -9,6 +9,7 @@
 #include <stdlib.h>
 
 #include "core/math3d.h"
+#include "harness/test_main.h"
 
 static double frand(double lo, double hi) { return lo + (hi - lo) * (rand() / (double)RAND_MAX); }
 
@@ -177,18 +178,14 @@ static void test_vector_helpers(void **state)
     assert_true(!v3_isfinite(v3(INFINITY, 0, 0)));
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_orthonormal_rotations),
-        cmocka_unit_test(test_z_along),
-        cmocka_unit_test(test_euler_round_trip),
-        cmocka_unit_test(test_rotvec_round_trip),
-        cmocka_unit_test(test_rotvec_small_and_pi),
-        cmocka_unit_test(test_quaternion_round_trip),
-        cmocka_unit_test(test_transforms),
-        cmocka_unit_test(test_angles),
-        cmocka_unit_test(test_vector_helpers),
-    };
-    return cmocka_run_group_tests_name("math3d", tests, NULL, NULL);
-}
+#define TESTS(X)                  \
+    X(test_orthonormal_rotations) \
+    X(test_z_along)               \
+    X(test_euler_round_trip)      \
+    X(test_rotvec_round_trip)     \
+    X(test_rotvec_small_and_pi)   \
+    X(test_quaternion_round_trip) \
+    X(test_transforms)            \
+    X(test_angles)                \
+    X(test_vector_helpers)
+DUET_TEST_MAIN(TESTS)

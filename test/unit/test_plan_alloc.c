@@ -14,6 +14,7 @@
 #include "plan/alloc.h"
 
 #include "plan_fixture.h"
+#include "harness/test_main.h"
 
 #define BOLT 0
 #define NUT 1
@@ -394,18 +395,14 @@ static void test_adopt_and_pending(void **st)
     assert_true(A.sorted == 1);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_confirm_then_class_claims),
-        cmocka_unit_test(test_nearest_free_arm),
-        cmocka_unit_test(test_tracking_and_flicker),
-        cmocka_unit_test(test_retries_bounded),
-        cmocka_unit_test(test_hold_and_done),
-        cmocka_unit_test(test_region_reach_capacity),
-        cmocka_unit_test(test_from_config),
-        cmocka_unit_test(test_bin_footprint),
-        cmocka_unit_test(test_adopt_and_pending),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                      \
+    X(test_confirm_then_class_claims) \
+    X(test_nearest_free_arm)          \
+    X(test_tracking_and_flicker)      \
+    X(test_retries_bounded)           \
+    X(test_hold_and_done)             \
+    X(test_region_reach_capacity)     \
+    X(test_from_config)               \
+    X(test_bin_footprint)             \
+    X(test_adopt_and_pending)
+DUET_TEST_MAIN(TESTS)

@@ -19,7 +19,9 @@
 #include "plan/fsm.h"
 #include "common/config.h"
 
+#define PLAN_FIXTURE_SEED 0xD1B54A32D192ED03ull /* this test's own sequence */
 #include "plan_fixture.h"
+#include "harness/test_main.h"
 
 
 /* Oracle written from docs/paper.md section 6, independently of fsm.c. */
@@ -723,25 +725,20 @@ static void test_scoped_ungrip(void **st)
     assert_int_equal(ungrip_ticks(1, 0.05), 2);
 }
 
-int main(void)
-{
-    rng = 0xD1B54A32D192ED03ull; /* this test's own sequence */
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_upgrade_table),
-        cmocka_unit_test(test_shared_region),
-        cmocka_unit_test(test_pick_sequence_and_gripper),
-        cmocka_unit_test(test_failed_grasp),
-        cmocka_unit_test(test_vanish_mid_pick),
-        cmocka_unit_test(test_nan_targets),
-        cmocka_unit_test(test_both_place_together),
-        cmocka_unit_test(test_transition_point),
-        cmocka_unit_test(test_randomized),
-        cmocka_unit_test(test_durations_in_seconds),
-        cmocka_unit_test(test_adopt_holding),
-        cmocka_unit_test(test_adopt_empty_or_open),
-        cmocka_unit_test(test_scoped_hull_distance),
-        cmocka_unit_test(test_scoped_randomized),
-        cmocka_unit_test(test_scoped_ungrip),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                      \
+    X(test_upgrade_table)             \
+    X(test_shared_region)             \
+    X(test_pick_sequence_and_gripper) \
+    X(test_failed_grasp)              \
+    X(test_vanish_mid_pick)           \
+    X(test_nan_targets)               \
+    X(test_both_place_together)       \
+    X(test_transition_point)          \
+    X(test_randomized)                \
+    X(test_durations_in_seconds)      \
+    X(test_adopt_holding)             \
+    X(test_adopt_empty_or_open)       \
+    X(test_scoped_hull_distance)      \
+    X(test_scoped_randomized)         \
+    X(test_scoped_ungrip)
+DUET_TEST_MAIN(TESTS)

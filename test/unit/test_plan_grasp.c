@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "plan/grasp.h"
+#include "harness/test_main.h"
 
 static void test_grasp_point(void **st)
 {
@@ -81,13 +82,9 @@ static void test_wrist_yaw(void **st)
     assert_true(grasp_wrist_yaw(0.5, 0.0, NAN, 1.0, q6_max) == 0.5);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_grasp_point),
-        cmocka_unit_test(test_pregrasp),
-        cmocka_unit_test(test_neighbours),
-        cmocka_unit_test(test_wrist_yaw),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)        \
+    X(test_grasp_point) \
+    X(test_pregrasp)    \
+    X(test_neighbours)  \
+    X(test_wrist_yaw)
+DUET_TEST_MAIN(TESTS)

@@ -14,7 +14,9 @@
 #include "common/config.h"
 #include "plan/iapf.h"
 
+#define PLAN_FIXTURE_SEED 0x9E3779B97F4A7C15ull /* this test's own sequence */
 #include "plan_fixture.h"
+#include "harness/test_main.h"
 
 
 #define EPS 1e-9
@@ -419,24 +421,19 @@ static void test_horizontal_repulsion(void **st)
     near3(f.f_rep, v3(0, 0, 0), 0);
 }
 
-int main(void)
-{
-    rng = 0x9E3779B97F4A7C15ull; /* this test's own sequence */
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_terms_exact),
-        cmocka_unit_test(test_charges_and_holder),
-        cmocka_unit_test(test_apf_mode),
-        cmocka_unit_test(test_potentials),
-        cmocka_unit_test(test_nonfinite_inputs),
-        cmocka_unit_test(test_saturation_rate),
-        cmocka_unit_test(test_zconstraints),
-        cmocka_unit_test(test_velocity_estimator),
-        cmocka_unit_test(test_from_config),
-        cmocka_unit_test(test_lyapunov_iapf),
-        cmocka_unit_test(test_lyapunov_apf),
-        cmocka_unit_test(test_three_way_equilibrium),
-        cmocka_unit_test(test_braking_floor),
-        cmocka_unit_test(test_horizontal_repulsion),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                  \
+    X(test_terms_exact)           \
+    X(test_charges_and_holder)    \
+    X(test_apf_mode)              \
+    X(test_potentials)            \
+    X(test_nonfinite_inputs)      \
+    X(test_saturation_rate)       \
+    X(test_zconstraints)          \
+    X(test_velocity_estimator)    \
+    X(test_from_config)           \
+    X(test_lyapunov_iapf)         \
+    X(test_lyapunov_apf)          \
+    X(test_three_way_equilibrium) \
+    X(test_braking_floor)         \
+    X(test_horizontal_repulsion)
+DUET_TEST_MAIN(TESTS)

@@ -13,7 +13,9 @@
 #include "core/kin.h"
 #include "plan/pd.h"
 
+#define PLAN_FIXTURE_SEED 0x243F6A8885A308D3ull /* this test's own sequence */
 #include "plan_fixture.h"
+#include "harness/test_main.h"
 
 
 static void test_proportional_exact(void **st)
@@ -225,20 +227,15 @@ static void test_from_config(void **st)
     assert_true(p.d_lpf > 0.0 && p.d_lpf <= 1.0);
 }
 
-int main(void)
-{
-    rng = 0x243F6A8885A308D3ull; /* this test's own sequence */
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_proportional_exact),
-        cmocka_unit_test(test_derivative),
-        cmocka_unit_test(test_derivative_pi_flip),
-        cmocka_unit_test(test_closed_loop_converges),
-        cmocka_unit_test(test_tool_down_yaw),
-        cmocka_unit_test(test_q6_sign),
-        cmocka_unit_test(test_grasp_yaw_symmetry),
-        cmocka_unit_test(test_grasp_yaw_joint_limits),
-        cmocka_unit_test(test_grasp_yaw_clear),
-        cmocka_unit_test(test_from_config),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                   \
+    X(test_proportional_exact)     \
+    X(test_derivative)             \
+    X(test_derivative_pi_flip)     \
+    X(test_closed_loop_converges)  \
+    X(test_tool_down_yaw)          \
+    X(test_q6_sign)                \
+    X(test_grasp_yaw_symmetry)     \
+    X(test_grasp_yaw_joint_limits) \
+    X(test_grasp_yaw_clear)        \
+    X(test_from_config)
+DUET_TEST_MAIN(TESTS)

@@ -13,6 +13,7 @@
 #include "plan/safety.h"
 
 #include "plan_fixture.h"
+#include "harness/test_main.h"
 
 static const double q_ok[6] = { 0.0, 0.2347, 2.1408, -1.5708, -1.2355, 0.3 };
 
@@ -373,20 +374,16 @@ static void test_separation_off_bench_only(void **st)
     assert_true(v3_norm(o.v) == 0.0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_protective_separation),
-        cmocka_unit_test(test_stop_below_dstop),
-        cmocka_unit_test(test_unknown_separation_no_retreat),
-        cmocka_unit_test(test_nan_ages),
-        cmocka_unit_test(test_slow_between),
-        cmocka_unit_test(test_stale_and_link),
-        cmocka_unit_test(test_workspace),
-        cmocka_unit_test(test_joint_limit),
-        cmocka_unit_test(test_singularity),
-        cmocka_unit_test(test_from_config),
-        cmocka_unit_test(test_separation_off_bench_only),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                          \
+    X(test_protective_separation)         \
+    X(test_stop_below_dstop)              \
+    X(test_unknown_separation_no_retreat) \
+    X(test_nan_ages)                      \
+    X(test_slow_between)                  \
+    X(test_stale_and_link)                \
+    X(test_workspace)                     \
+    X(test_joint_limit)                   \
+    X(test_singularity)                   \
+    X(test_from_config)                   \
+    X(test_separation_off_bench_only)
+DUET_TEST_MAIN(TESTS)

@@ -16,6 +16,7 @@
 #include "common/config.h"
 #include "render/dataset.h"
 #include "render/render.h"
+#include "harness/test_main.h"
 
 #define W 640
 #define H 480
@@ -398,23 +399,30 @@ static void test_washer_and_shadow(void **state)
     assert_int_equal(B->rgb[3 * lit], plain_lit);
 }
 
-int main(void)
+static int alloc_bufs(void **state)
 {
+    (void)state;
     B = malloc(sizeof *B);
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_projection_and_depth),
-        cmocka_unit_test(test_occlusion_and_background),
-        cmocka_unit_test(test_near_clipping_and_behind),
-        cmocka_unit_test(test_bad_input),
-        cmocka_unit_test(test_nut_hole_and_bolt),
-        cmocka_unit_test(test_frame_over_matches_full),
-        cmocka_unit_test(test_dataset_scene_labels),
-        cmocka_unit_test(test_depth_d415_noise),
-        cmocka_unit_test(test_depth_d415_holes),
-        cmocka_unit_test(test_dataset_realistic),
-        cmocka_unit_test(test_washer_and_shadow),
-    };
-    int r = cmocka_run_group_tests(tests, NULL, NULL);
-    free(B);
-    return r;
+    return B ? 0 : -1;
 }
+
+static int free_bufs(void **state)
+{
+    (void)state;
+    free(B);
+    return 0;
+}
+
+#define TESTS(X)                     \
+    X(test_projection_and_depth)     \
+    X(test_occlusion_and_background) \
+    X(test_near_clipping_and_behind) \
+    X(test_bad_input)                \
+    X(test_nut_hole_and_bolt)        \
+    X(test_frame_over_matches_full)  \
+    X(test_dataset_scene_labels)     \
+    X(test_depth_d415_noise)         \
+    X(test_depth_d415_holes)         \
+    X(test_dataset_realistic)        \
+    X(test_washer_and_shadow)
+DUET_TEST_MAIN_FIXTURES(TESTS, alloc_bufs, free_bufs, NULL, NULL)

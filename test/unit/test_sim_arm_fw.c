@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "arm_fw.h"
+#include "harness/test_main.h"
 
 /* The cell's left home pose (config/common.conf) found by IK. */
 static void home_q(double q[KIN_NJ])
@@ -214,15 +215,11 @@ static void test_wrap(void **state)
     assert_true(arm_fw_deg_wrapped(NAN) == 0.0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_twist_tracking),
-        cmocka_unit_test(test_limits),
-        cmocka_unit_test(test_joint_limits),
-        cmocka_unit_test(test_faults_and_estop),
-        cmocka_unit_test(test_home_action),
-        cmocka_unit_test(test_wrap),
-    };
-    return cmocka_run_group_tests_name("sim_arm_fw", tests, NULL, NULL);
-}
+#define TESTS(X)             \
+    X(test_twist_tracking)   \
+    X(test_limits)           \
+    X(test_joint_limits)     \
+    X(test_faults_and_estop) \
+    X(test_home_action)      \
+    X(test_wrap)
+DUET_TEST_MAIN(TESTS)

@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "simloop.h"
+#include "harness/test_main.h"
 
 static duet_config_t cfg;
 
@@ -266,14 +267,10 @@ static void test_jpeg_keeps_small_colours(void **state)
     assert_true(worst_out <= 50);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_projection),
-        cmocka_unit_test(test_encodings),
-        cmocka_unit_test(test_jpeg_keeps_small_colours),
-        cmocka_unit_test(test_determinism),
-        cmocka_unit_test(test_scenario_files),
-    };
-    return cmocka_run_group_tests_name("sim_camera", tests, setup, NULL);
-}
+#define TESTS(X)                     \
+    X(test_projection)               \
+    X(test_encodings)                \
+    X(test_jpeg_keeps_small_colours) \
+    X(test_determinism)              \
+    X(test_scenario_files)
+DUET_TEST_MAIN_FIXTURES(TESTS, setup, NULL, NULL, NULL)

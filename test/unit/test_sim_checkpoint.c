@@ -16,6 +16,7 @@
 #include "harness/harness.h"
 #include "scenario.h"
 #include "simloop.h"
+#include "harness/test_main.h"
 
 static duet_config_t g_cfg;
 static simloop_t g_a, g_b;
@@ -143,12 +144,8 @@ static void test_held_part_stays_held(void **state)
     simloop_free(&g_b);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_round_trip),
-        cmocka_unit_test(test_grasp_count_and_bins),
-        cmocka_unit_test(test_held_part_stays_held),
-    };
-    return cmocka_run_group_tests_name("sim_checkpoint", tests, NULL, NULL);
-}
+#define TESTS(X)                 \
+    X(test_round_trip)           \
+    X(test_grasp_count_and_bins) \
+    X(test_held_part_stays_held)
+DUET_TEST_MAIN(TESTS)

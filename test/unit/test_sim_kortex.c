@@ -26,6 +26,7 @@
 #include "harness/harness.h"
 #include "sim_kortex.h"
 #include "simloop.h"
+#include "harness/test_main.h"
 
 static simloop_t sim;
 static sim_kortex_t kx;
@@ -605,21 +606,17 @@ static void test_session_stops_only_its_own_motion(void **state)
     wait_link();
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_login),
-        cmocka_unit_test(test_twist_and_feedback),
-        cmocka_unit_test(test_gripper),
-        cmocka_unit_test(test_fault_refuses),
-        cmocka_unit_test(test_home),
-        cmocka_unit_test(test_inactivity_stop),
-        cmocka_unit_test(test_collision_faults),
-        /* After the collision test (which starts from test_inactivity_stop's pose),
-         * moving up only: away from the table and the other arm. */
-        cmocka_unit_test(test_timeouts_honoured_and_clamped),
-        cmocka_unit_test(test_quiet_session_stops_within_its_timeout),
-        cmocka_unit_test(test_session_stops_only_its_own_motion),
-    };
-    return cmocka_run_group_tests_name("sim_kortex", tests, setup, teardown);
-}
+/* In this order: test_collision_faults starts from test_inactivity_stop's pose; the
+ * three after it move up only, away from the table and the other arm. */
+#define TESTS(X)                                   \
+    X(test_login)                                  \
+    X(test_twist_and_feedback)                     \
+    X(test_gripper)                                \
+    X(test_fault_refuses)                          \
+    X(test_home)                                   \
+    X(test_inactivity_stop)                        \
+    X(test_collision_faults)                       \
+    X(test_timeouts_honoured_and_clamped)          \
+    X(test_quiet_session_stops_within_its_timeout) \
+    X(test_session_stops_only_its_own_motion)
+DUET_TEST_MAIN_FIXTURES(TESTS, setup, teardown, NULL, NULL)

@@ -14,6 +14,7 @@
 #include <stdlib.h>
 
 #include "simloop.h"
+#include "harness/test_main.h"
 
 static simloop_t sim;
 
@@ -155,10 +156,6 @@ static void test_sort_two(void **state)
     simloop_free(&sim);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_sort_two),
-    };
-    return cmocka_run_group_tests_name("sim_sort", tests, NULL, NULL);
-}
+#define TESTS(X)     \
+    X(test_sort_two)
+DUET_TEST_MAIN(TESTS)

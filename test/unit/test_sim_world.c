@@ -12,6 +12,7 @@
 
 #include "arm_fw.h"
 #include "world.h"
+#include "harness/test_main.h"
 
 static world_t *make_world(void)
 {
@@ -345,16 +346,12 @@ static void test_arm_contact(void **state)
     world_destroy(w);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_joints_track),
-        cmocka_unit_test(test_rest_drift),
-        cmocka_unit_test(test_bins),
-        cmocka_unit_test(test_ik_tracking_ode),
-        cmocka_unit_test(test_grasp_lift_release),
-        cmocka_unit_test(test_grasp_sizes),
-        cmocka_unit_test(test_arm_contact),
-    };
-    return cmocka_run_group_tests_name("sim_world", tests, NULL, NULL);
-}
+#define TESTS(X)               \
+    X(test_joints_track)       \
+    X(test_rest_drift)         \
+    X(test_bins)               \
+    X(test_ik_tracking_ode)    \
+    X(test_grasp_lift_release) \
+    X(test_grasp_sizes)        \
+    X(test_arm_contact)
+DUET_TEST_MAIN(TESTS)

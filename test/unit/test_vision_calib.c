@@ -20,6 +20,7 @@
 #include "common/config.h"
 #include "render/render.h"
 #include "render/target.h"
+#include "harness/test_main.h"
 
 #define W 640
 #define H 480
@@ -210,13 +211,9 @@ static void test_twist_respects_caps(void **state)
     assert_true(dp < 1e-3 && dr < 0.3 * DEG);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_solver_recovers_truth),
-        cmocka_unit_test(test_rendered_board_is_found_where_it_is),
-        cmocka_unit_test(test_plan_is_reachable_and_far_is_refused),
-        cmocka_unit_test(test_twist_respects_caps),
-    };
-    return cmocka_run_group_tests(tests, setup, NULL);
-}
+#define TESTS(X)                                 \
+    X(test_solver_recovers_truth)                \
+    X(test_rendered_board_is_found_where_it_is)  \
+    X(test_plan_is_reachable_and_far_is_refused) \
+    X(test_twist_respects_caps)
+DUET_TEST_MAIN_FIXTURES(TESTS, setup, NULL, NULL, NULL)

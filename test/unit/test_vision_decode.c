@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "detector.h"
+#include "harness/test_main.h"
 
 #define NC 3
 #define ROWS (4 + NC + 1)
@@ -174,14 +175,10 @@ static void test_rotated_nms(void **state)
     assert_int_equal(detector_nms(c, 0, 0.3f, 2), 0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_letterbox),
-        cmocka_unit_test(test_decode_thresholds_and_mapping),
-        cmocka_unit_test(test_decode_angles_full_range),
-        cmocka_unit_test(test_decode_rejects_nonfinite),
-        cmocka_unit_test(test_rotated_nms),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                          \
+    X(test_letterbox)                     \
+    X(test_decode_thresholds_and_mapping) \
+    X(test_decode_angles_full_range)      \
+    X(test_decode_rejects_nonfinite)      \
+    X(test_rotated_nms)
+DUET_TEST_MAIN(TESTS)

@@ -18,6 +18,7 @@
 #include "detector.h"
 #include "render/render.h"
 #include "vgeom.h"
+#include "harness/test_main.h"
 
 #define W 640
 #define H 480
@@ -487,25 +488,27 @@ static void test_box_to_3d_rendered(void **state)
     assert_int_equal(d.has_3d, 0);
 }
 
-int main(void)
+static int load_config(void **state)
 {
     char err[256];
+    (void)state;
     if (config_load("config/sim.conf", &cfg, err, sizeof err) != 0) {
         fprintf(stderr, "%s\n", err);
-        return 1;
+        return -1;
     }
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_wrap_and_symmetry),
-        cmocka_unit_test(test_deproject_roundtrip),
-        cmocka_unit_test(test_yaw_base_frame),
-        cmocka_unit_test(test_depth_robust),
-        cmocka_unit_test(test_nut_angle_rendered),
-        cmocka_unit_test(test_bolt_axis_rendered),
-        cmocka_unit_test(test_end_step_bolt_vs_pin),
-        cmocka_unit_test(test_end_step_tilted_bolts),
-        cmocka_unit_test(test_centre_dome),
-        cmocka_unit_test(test_box_to_3d_depth_settles_class),
-        cmocka_unit_test(test_box_to_3d_rendered),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
+    return 0;
 }
+
+#define TESTS(X)                          \
+    X(test_wrap_and_symmetry)             \
+    X(test_deproject_roundtrip)           \
+    X(test_yaw_base_frame)                \
+    X(test_depth_robust)                  \
+    X(test_nut_angle_rendered)            \
+    X(test_bolt_axis_rendered)            \
+    X(test_end_step_bolt_vs_pin)          \
+    X(test_end_step_tilted_bolts)         \
+    X(test_centre_dome)                   \
+    X(test_box_to_3d_depth_settles_class) \
+    X(test_box_to_3d_rendered)
+DUET_TEST_MAIN_FIXTURES(TESTS, load_config, NULL, NULL, NULL)

@@ -19,6 +19,7 @@
 #include "imgcodec.h"
 #include "vgeom.h"
 #include "harness/harness.h"
+#include "harness/test_main.h"
 
 #define W 640
 #define H 480
@@ -247,12 +248,8 @@ static void test_rendered_frames(void **state)
     assert_true(worst_yb < 6.0 * M3D_PI / 180);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_missing_model_is_one_line),
-        cmocka_unit_test(test_matches_onnxruntime),
-        cmocka_unit_test(test_rendered_frames),
-    };
-    return cmocka_run_group_tests(tests, setup, teardown);
-}
+#define TESTS(X)                      \
+    X(test_missing_model_is_one_line) \
+    X(test_matches_onnxruntime)       \
+    X(test_rendered_frames)
+DUET_TEST_MAIN_FIXTURES(TESTS, setup, teardown, NULL, NULL)
