@@ -28,9 +28,11 @@ CPPFLAGS    := -MMD -MP
 # The default, for src/ (production) and for any fragment that says nothing: src/ and
 # the generated headers only, so production code cannot reach sim/, vision/ or test/
 # (a quoted include still finds its own folder first: sim/ includes "world.h").
-# Wider paths are granted by the fragments: vision/ adds -Ivision, the benches under
-# tools/ add -Isim -Ivision, test/ adds -Isim -Ivision -Itest (the harness as
-# "harness/harness.h", the fake arm as "unit/test_kortex_arm.h").
+# Wider paths are granted by the fragments: vision/ adds -Ivision (its own folder, for
+# vision/tools/), the benches under tools/ add the repository's root (-I.: "sim/simloop.h",
+# "vision/detector.h"), test/ adds the root and -Itest (the harness as
+# "harness/harness.h", the fake arm as "unit/test_kortex_arm.h"). A sim/ or vision/
+# header is never found by its bare name outside its own folder (test_repo_hygiene).
 GEN_INC     := -I$(B)/lcmtypes/c -I$(B)/gen
 SRC_INC     := -Isrc $(GEN_INC)
 $(B)/obj/%.o $(B)/debug/obj/%.o: INC = $(SRC_INC)

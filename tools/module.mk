@@ -5,8 +5,9 @@
 # render fragments.
 
 # The benchmarks under tools/bench/ drive the simulated cell and the detector: they see
-# src/, sim/ and vision/, never test/ (the shared fake arm and harness are test code).
-$(B)/obj/tools/%.o: INC = -Isrc -Ivision -Isim $(GEN_INC)
+# src/, and sim/ and vision/ by qualified names ("sim/simloop.h", from the repository's
+# root), never test/ (the shared fake arm and harness are test code: test_repo_hygiene).
+$(B)/obj/tools/%.o: INC = -Isrc -I. $(GEN_INC)
 BENCH_CELL := $(B)/bench/bench_cell
 $(BENCH_CELL): $(call objs_of,test/bench/bench_cell.c tools/bench/cell_bound.c test/harness/lockstep/lockstep.c) \
                $(CONTROL_OBJS) $(LIB_SIM) $(LIB_RENDER) $(C_LIBS)

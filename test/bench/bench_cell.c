@@ -74,9 +74,9 @@
 #include "plan/safety.h"
 #include "core/kin.h"
 #include "core/segdist.h"
-#include "../../tools/bench/cell_bound.h"
-#include "scenario.h"
-#include "simloop.h"
+#include "tools/bench/cell_bound.h"
+#include "sim/scenario.h"
+#include "sim/simloop.h"
 #include "harness/lockstep/lockstep.h"
 
 /* Where the time goes (see the top). */

@@ -25,7 +25,7 @@
 #include "harness/fixture.h"
 #include "harness/test_main.h"
 #ifdef CYCLE_USE_FW
-#include "arm_fw.h"
+#include "sim/arm_fw.h"
 #endif
 
 static uint64_t rng = 0x1234567887654321ull;

@@ -10,7 +10,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "../../tools/bench/cell_bound.h"
+#include "tools/bench/cell_bound.h"
 #include "harness/test_main.h"
 
 /* The shipped values: limits 0.3 m/s and 0.4 m/s^2, approach 0.095 m, lift 0.15 m, the

@@ -20,7 +20,7 @@
 
 #include "common/config.h"
 #include "control/control.h"
-#include "simloop.h"
+#include "sim/simloop.h"
 #include "harness/fixture.h"
 #include "harness/test_main.h"
 

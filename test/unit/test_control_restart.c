@@ -31,7 +31,7 @@
 
 #include "common/config.h"
 #include "control/control.h"
-#include "simloop.h"
+#include "sim/simloop.h"
 #include "harness/lockstep/lockstep.h"
 #include "harness/test_main.h"
 

@@ -12,7 +12,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "arm_fw.h"
+#include "sim/arm_fw.h"
 #include "harness/test_main.h"
 
 /* The cell's left home pose (config/common.conf) found by IK. */

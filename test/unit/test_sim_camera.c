@@ -14,7 +14,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "simloop.h"
+#include "sim/simloop.h"
 #include "harness/test_main.h"
 
 static duet_config_t cfg;

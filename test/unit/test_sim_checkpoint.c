@@ -14,8 +14,8 @@
 
 #include "common/config.h"
 #include "harness/harness.h"
-#include "scenario.h"
-#include "simloop.h"
+#include "sim/scenario.h"
+#include "sim/simloop.h"
 #include "harness/test_main.h"
 
 static duet_config_t g_cfg;

@@ -24,8 +24,8 @@
 #include "common/clock.h"
 #include "kortex/kortex_client.h"
 #include "harness/harness.h"
-#include "sim_kortex.h"
-#include "simloop.h"
+#include "sim/sim_kortex.h"
+#include "sim/simloop.h"
 #include "harness/test_main.h"
 
 static simloop_t sim;

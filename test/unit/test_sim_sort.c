@@ -13,7 +13,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
-#include "simloop.h"
+#include "sim/simloop.h"
 #include "harness/test_main.h"
 
 static simloop_t sim;

@@ -10,8 +10,8 @@
 #include <math.h>
 #include <stdio.h>
 
-#include "arm_fw.h"
-#include "world.h"
+#include "sim/arm_fw.h"
+#include "sim/world.h"
 #include "harness/test_main.h"
 
 static world_t *make_world(void)

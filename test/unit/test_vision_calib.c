@@ -15,8 +15,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "calib.h"
-#include "calib_plan.h"
+#include "vision/calib.h"
+#include "vision/calib_plan.h"
 #include "common/config.h"
 #include "render/render.h"
 #include "render/target.h"

@@ -12,7 +12,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "detector.h"
+#include "vision/detector.h"
 #include "harness/test_main.h"
 
 #define NC 3

@@ -15,9 +15,9 @@
 #include <string.h>
 
 #include "common/config.h"
-#include "detector.h"
+#include "vision/detector.h"
 #include "render/render.h"
-#include "vgeom.h"
+#include "vision/vgeom.h"
 #include "harness/test_main.h"
 
 #define W 640

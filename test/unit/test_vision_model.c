@@ -15,9 +15,9 @@
 #include <string.h>
 
 #include "common/config.h"
-#include "detector.h"
-#include "imgcodec.h"
-#include "vgeom.h"
+#include "vision/detector.h"
+#include "vision/imgcodec.h"
+#include "vision/vgeom.h"
 #include "harness/harness.h"
 #include "harness/test_main.h"
 

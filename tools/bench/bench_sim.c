@@ -14,7 +14,7 @@
 
 #include "common/clock.h"
 #include "common/config.h"
-#include "simloop.h"
+#include "sim/simloop.h"
 
 typedef struct {
     int64_t frames, bytes;

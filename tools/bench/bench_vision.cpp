@@ -28,9 +28,9 @@
 #include <opencv2/imgproc.hpp>
 
 #include "render/codec.h"
-#include "detector.h"
-#include "imgcodec.h"
-#include "pipeline.h"
+#include "vision/detector.h"
+#include "vision/imgcodec.h"
+#include "vision/pipeline.h"
 
 extern "C" {
 #include "common/config.h"

@@ -18,7 +18,7 @@
 
 #include "common/config.h"
 #include "control/control.h"
-#include "simloop.h"
+#include "sim/simloop.h"
 
 typedef struct {
     simloop_t           *sim;
