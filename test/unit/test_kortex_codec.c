@@ -14,6 +14,18 @@
 #include "kortex/kortex_codec.h"
 #include "harness/test_main.h"
 
+/* Encodes *in as the message kortex_<msg>_t, decodes the bytes into *out (of the same
+ * type) and checks that the encoder wrote something that fits a frame and the two
+ * structs are equal byte for byte. */
+#define ROUND_TRIP(msg, in, out)                                                    \
+    do {                                                                            \
+        uint8_t rt_buf_[KORTEX_MSG_MAX];                                            \
+        int rt_n_ = kortex_enc_##msg((in), rt_buf_, sizeof rt_buf_);                \
+        assert_true(rt_n_ > 0 && rt_n_ < KORTEX_MSG_MAX);                           \
+        assert_int_equal(kortex_dec_##msg(rt_buf_, (size_t)rt_n_, (out)), 0);       \
+        assert_memory_equal((in), (out), sizeof *(in));                             \
+    } while (0)
+
 /* kortex-protocol.md, "Worked example": CreateSession(admin, admin, 10000, 2000). */
 static const char *const k_golden_hex =
     "07784574526F4B07" "0000002C"
@@ -111,7 +123,7 @@ static void test_header_bits(void **state)
 static void test_message_round_trips(void **state)
 {
     uint8_t buf[KORTEX_MSG_MAX];
-    int n, i;
+    int i;
     (void)state;
     {
         kortex_twist_command_t a, b;
@@ -119,10 +131,7 @@ static void test_message_round_trips(void **state)
         a.reference_frame = KORTEX_REF_FRAME_BASE;
         a.linear[0] = 0.1f; a.linear[1] = -0.2f; a.linear[2] = 0.3f;
         a.angular[0] = 10.f; a.angular[1] = -20.f; a.angular[2] = 45.f;
-        n = kortex_enc_twist_command(&a, buf, sizeof buf);
-        assert_true(n > 0);
-        assert_int_equal(kortex_dec_twist_command(buf, (size_t)n, &b), 0);
-        assert_memory_equal(&a, &b, sizeof a);
+        ROUND_TRIP(twist_command, &a, &b);
     }
     {
         kortex_gripper_command_t a, b;
@@ -131,19 +140,14 @@ static void test_message_round_trips(void **state)
         a.gripper.n = 1;
         a.gripper.finger[0].finger_identifier = 1;
         a.gripper.finger[0].value = 0.75f;
-        n = kortex_enc_gripper_command(&a, buf, sizeof buf);
-        assert_true(n > 0);
-        assert_int_equal(kortex_dec_gripper_command(buf, (size_t)n, &b), 0);
-        assert_memory_equal(&a, &b, sizeof a);
+        ROUND_TRIP(gripper_command, &a, &b);
     }
     {
         kortex_joint_angles_t a, b;
         memset(&a, 0, sizeof a);
         a.n = 6;
         for (i = 0; i < 6; i++) { a.joint[i].joint_identifier = (uint32_t)i; a.joint[i].value = 30.f * (float)i; }
-        n = kortex_enc_joint_angles(&a, buf, sizeof buf);
-        assert_int_equal(kortex_dec_joint_angles(buf, (size_t)n, &b), 0);
-        assert_memory_equal(&a, &b, sizeof a);
+        ROUND_TRIP(joint_angles, &a, &b);
         a.n = KORTEX_MAX_JOINTS + 1;
         assert_int_equal(kortex_enc_joint_angles(&a, buf, sizeof buf), KORTEX_E_ARG);
     }
@@ -152,23 +156,17 @@ static void test_message_round_trips(void **state)
         memset(&a, 0, sizeof a);
         a.n = 6;
         for (i = 0; i < 6; i++) { a.joint[i].joint_identifier = (uint32_t)i; a.joint[i].value = -5.f * (float)(i + 1); }
-        n = kortex_enc_joint_speeds(&a, buf, sizeof buf);
-        assert_int_equal(kortex_dec_joint_speeds(buf, (size_t)n, &b), 0);
-        assert_memory_equal(&a, &b, sizeof a);
+        ROUND_TRIP(joint_speeds, &a, &b);
     }
 }
 
 /* Readings and events: pose, actions, notifications, errors. */
 static void test_message_round_trips_readings(void **state)
 {
-    uint8_t buf[KORTEX_MSG_MAX];
-    int n;
     (void)state;
     {
         kortex_pose_t a = { 0.4f, 0.2f, 0.45f, 90.5f, -0.9f, 150.f }, b;
-        n = kortex_enc_pose(&a, buf, sizeof buf);
-        assert_int_equal(kortex_dec_pose(buf, (size_t)n, &b), 0);
-        assert_memory_equal(&a, &b, sizeof a);
+        ROUND_TRIP(pose, &a, &b);
     }
     {
         kortex_action_list_t *a = calloc(1, sizeof *a), *b = calloc(1, sizeof *b);
@@ -179,10 +177,7 @@ static void test_message_round_trips_readings(void **state)
         a->action[0].handle.permission = 7;
         strcpy(a->action[1].name, "Retract");
         strcpy(a->action[2].name, "Zero");
-        n = kortex_enc_action_list(a, buf, sizeof buf);
-        assert_true(n > 0);
-        assert_int_equal(kortex_dec_action_list(buf, (size_t)n, b), 0);
-        assert_memory_equal(a, b, sizeof *a);
+        ROUND_TRIP(action_list, a, b);
         free(a);
         free(b);
     }
@@ -191,9 +186,7 @@ static void test_message_round_trips_readings(void **state)
         memset(&a, 0, sizeof a);
         a.action_event = KORTEX_ACTION_END;
         a.handle.identifier = 2;
-        n = kortex_enc_action_notification(&a, buf, sizeof buf);
-        assert_int_equal(kortex_dec_action_notification(buf, (size_t)n, &b), 0);
-        assert_memory_equal(&a, &b, sizeof a);
+        ROUND_TRIP(action_notification, &a, &b);
     }
     {
         kortex_error_t a, b;
@@ -201,9 +194,7 @@ static void test_message_round_trips_readings(void **state)
         a.code = KORTEX_ERR_DEVICE;
         a.sub_code = KORTEX_SUB_ROBOT_IN_FAULT;
         strcpy(a.text, "robot in fault");
-        n = kortex_enc_error(&a, buf, sizeof buf);
-        assert_int_equal(kortex_dec_error(buf, (size_t)n, &b), 0);
-        assert_memory_equal(&a, &b, sizeof a);
+        ROUND_TRIP(error, &a, &b);
     }
 }
 
@@ -232,10 +223,7 @@ static void test_message_round_trips_feedback(void **state)
         }
         a->has_gripper = 1;
         a->gripper_position = 55.f;
-        n = kortex_enc_feedback(a, buf, sizeof buf);
-        assert_true(n > 0 && n < KORTEX_MSG_MAX);
-        assert_int_equal(kortex_dec_feedback(buf, (size_t)n, b), 0);
-        assert_memory_equal(a, b, sizeof *a);
+        ROUND_TRIP(feedback, a, b);
         free(a);
         free(b);
     }
