@@ -21,6 +21,8 @@
 
 #include "kortex/kortex_client.h"
 #include "kortex/kortex_server.h"
+#include "harness/harness.h"
+#include "harness/kraw.h"
 #include "unit/test_kortex_arm.h"
 #include "harness/test_main.h"
 
@@ -439,34 +441,17 @@ static void test_session_lost_backoff(void **state)
     karm_stop_server(&a);
 }
 
-/* A raw TCP peer for hostile input. */
-static int raw_connect(int port)
+/* Sends one request (message id 5) on the raw peer r and serves until a frame comes
+ * back: kraw_poll's 1 (the frame in *f) or error, or 0 after 200 steps without one. */
+static int raw_rpc(karm_t *a, kraw_t *r, uint16_t session, uint32_t uid, const uint8_t *pl, size_t n,
+                   kortex_frame_t *f)
 {
-    struct sockaddr_in sa;
-    int fd = socket(AF_INET, SOCK_STREAM, 0);
-    memset(&sa, 0, sizeof sa);
-    sa.sin_family = AF_INET;
-    sa.sin_port = htons((uint16_t)port);
-    inet_pton(AF_INET, "127.0.0.1", &sa.sin_addr);
-    assert_int_equal(connect(fd, (struct sockaddr *)&sa, sizeof sa), 0);
-    fcntl(fd, F_SETFL, fcntl(fd, F_GETFL, 0) | O_NONBLOCK);
-    return fd;
-}
-
-/* Sends one request and returns the answer's header (error bits) via the stream. */
-static int raw_rpc(karm_t *a, int fd, kortex_stream_t *s, uint16_t session, uint32_t uid,
-                   const uint8_t *pl, size_t n, kortex_frame_t *f)
-{
-    uint8_t fr[4096];
-    kortex_header_t h = kortex_header_make(KORTEX_FRAME_REQUEST, session, 5, uid);
-    int m = kortex_frame_encode(&h, pl, n, fr, sizeof fr), i;
-    assert_true(m > 0);
-    assert_int_equal(send(fd, fr, (size_t)m, 0), m);
+    int i;
+    assert_int_equal(kraw_request(r, session, 5, uid, pl, (int)n), 0);
     for (i = 0; i < 200; i++) {
         int rc;
         karm_step(a, 2);
-        kortex_stream_read_fd(s, fd);
-        rc = kortex_stream_next(s, f);
+        rc = kraw_poll(r, f);
         if (rc != 0) return rc;
     }
     return 0;
@@ -475,7 +460,7 @@ static int raw_rpc(karm_t *a, int fd, kortex_stream_t *s, uint16_t session, uint
 static void test_hostile_input(void **state)
 {
     karm_t a;
-    kortex_stream_t *s = kortex_stream_create();
+    kraw_t r;
     kortex_frame_t f;
     kortex_server_stats_t st;
     uint8_t pl[256];
@@ -487,13 +472,13 @@ static void test_hostile_input(void **state)
     port = karm_start(&a, 0, "admin", "admin");
 
     /* No session yet: INVALID_SESSION (answered, not ignored). */
-    fd = raw_connect(port);
-    assert_int_equal(raw_rpc(&a, fd, s, 0, KORTEX_UID_STOP, NULL, 0, &f), 1);
+    assert_int_equal(kraw_open(&r, port), 0);
+    assert_int_equal(raw_rpc(&a, &r, 0, KORTEX_UID_STOP, NULL, 0, &f), 1);
     assert_int_equal(f.h.frame_type, KORTEX_FRAME_RESPONSE);
     assert_int_equal(f.h.error_code, KORTEX_ERR_PROTOCOL_CLIENT);
     assert_int_equal(f.h.sub_error, KORTEX_SUB_INVALID_SESSION);
     /* Malformed CreateSessionInfo. */
-    assert_int_equal(raw_rpc(&a, fd, s, 0, KORTEX_UID_CREATE_SESSION, (const uint8_t *)"\x0A\x7F", 2, &f), 1);
+    assert_int_equal(raw_rpc(&a, &r, 0, KORTEX_UID_CREATE_SESSION, (const uint8_t *)"\x0A\x7F", 2, &f), 1);
     assert_int_equal(f.h.sub_error, KORTEX_SUB_FRAME_DECODING_ERR);
     /* Log in. */
     memset(&si, 0, sizeof si);
@@ -501,36 +486,38 @@ static void test_hostile_input(void **state)
     strcpy(si.password, "admin");
     si.connection_inactivity_timeout_ms = 5000;
     n = kortex_enc_session_info(&si, pl, sizeof pl);
-    assert_int_equal(raw_rpc(&a, fd, s, 0, KORTEX_UID_CREATE_SESSION, pl, (size_t)n, &f), 1);
+    assert_int_equal(raw_rpc(&a, &r, 0, KORTEX_UID_CREATE_SESSION, pl, (size_t)n, &f), 1);
     assert_int_equal(f.h.error_code, 0);
     session = f.h.session_id;
     assert_true(session != 0);
     /* Wrong session id. */
-    assert_int_equal(raw_rpc(&a, fd, s, (uint16_t)(session + 1), KORTEX_UID_STOP, NULL, 0, &f), 1);
+    assert_int_equal(raw_rpc(&a, &r, (uint16_t)(session + 1), KORTEX_UID_STOP, NULL, 0, &f), 1);
     assert_int_equal(f.h.sub_error, KORTEX_SUB_INVALID_SESSION);
     /* Unknown function and unknown service. */
-    assert_int_equal(raw_rpc(&a, fd, s, session, 0x20FFF, NULL, 0, &f), 1);
+    assert_int_equal(raw_rpc(&a, &r, session, 0x20FFF, NULL, 0, &f), 1);
     assert_int_equal(f.h.sub_error, KORTEX_SUB_UNSUPPORTED_METHOD);
-    assert_int_equal(raw_rpc(&a, fd, s, session, 0x7770001, NULL, 0, &f), 1);
+    assert_int_equal(raw_rpc(&a, &r, session, 0x7770001, NULL, 0, &f), 1);
     assert_int_equal(f.h.sub_error, KORTEX_SUB_UNSUPPORTED_SERVICE);
     /* Malformed TwistCommand payload. */
-    assert_int_equal(raw_rpc(&a, fd, s, session, KORTEX_UID_SEND_TWIST_COMMAND, (const uint8_t *)"\x12\x09\x0D", 3, &f), 1);
+    assert_int_equal(raw_rpc(&a, &r, session, KORTEX_UID_SEND_TWIST_COMMAND, (const uint8_t *)"\x12\x09\x0D", 3, &f), 1);
     assert_int_equal(f.h.error_code, KORTEX_ERR_PROTOCOL_CLIENT);
     assert_int_equal(f.h.sub_error, KORTEX_SUB_FRAME_DECODING_ERR);
     assert_int_equal(a.n_twist, 0);
     /* Still serving on the same connection. */
-    assert_int_equal(raw_rpc(&a, fd, s, session, KORTEX_UID_KEEP_ALIVE, NULL, 0, &f), 1);
+    assert_int_equal(raw_rpc(&a, &r, session, KORTEX_UID_KEEP_ALIVE, NULL, 0, &f), 1);
     assert_int_equal(f.h.error_code, 0);
-    close(fd);
+    kraw_close(&r);
 
     /* Bad magic: that connection is closed; the server goes on. */
-    fd = raw_connect(port);
+    fd = harness_tcp_connect(port, 1);
+    assert_true(fd >= 0);
     assert_int_equal(send(fd, "GET / HTTP/1.0\r\n\r\n", 18, 0), 18);
     for (i = 0; i < 50; i++) karm_step(&a, 2);
     assert_int_equal(read(fd, pl, sizeof pl), 0); /* EOF */
     close(fd);
     /* Length over 1 MiB: closed too. */
-    fd = raw_connect(port);
+    fd = harness_tcp_connect(port, 1);
+    assert_true(fd >= 0);
     memcpy(pl, kortex_magic, 8);
     pl[8] = 0x7F; pl[9] = 0; pl[10] = 0; pl[11] = 0;
     assert_int_equal(send(fd, pl, 12, 0), 12);
@@ -538,7 +525,8 @@ static void test_hostile_input(void **state)
     assert_int_equal(read(fd, pl, sizeof pl), 0);
     close(fd);
     /* A truncated frame, then the peer goes: nothing dispatched, no crash. */
-    fd = raw_connect(port);
+    fd = harness_tcp_connect(port, 1);
+    assert_true(fd >= 0);
     n = kortex_enc_session_info(&si, pl + 100, 100);
     {
         kortex_header_t h = kortex_header_make(KORTEX_FRAME_REQUEST, 0, 1, KORTEX_UID_CREATE_SESSION);
@@ -554,7 +542,6 @@ static void test_hostile_input(void **state)
     assert_true(st.rejected >= 4);
     assert_int_equal(st.sessions, 0);
     assert_int_equal(st.logins_ok, 1);
-    kortex_stream_destroy(s);
     karm_stop_server(&a);
 }
 

@@ -26,78 +26,47 @@
 #include <unistd.h>
 
 #include "harness/harness.h"
+#include "harness/kraw.h"
 #include "unit/test_kortex_arm.h"
 #include "harness/test_main.h"
 
 static karm_t g_arm;
 
-typedef struct {
-    int fd;
-    kortex_stream_t *rx;
-    int eof;
-} raw_t;
-
-static void raw_open(raw_t *r, int port)
-{
-    memset(r, 0, sizeof *r);
-    r->fd = harness_tcp_connect(port, 1);
-    assert_true(r->fd >= 0);
-    r->rx = kortex_stream_create();
-    assert_non_null(r->rx);
-}
-
-static void raw_close(raw_t *r)
-{
-    close(r->fd);
-    kortex_stream_destroy(r->rx);
-}
-
-static void raw_write(raw_t *r, const uint8_t *p, size_t n)
+/* Bytes as given (a frame broken on purpose), in one send. */
+static void raw_write(kraw_t *r, const uint8_t *p, size_t n)
 {
     assert_int_equal(send(r->fd, p, n, MSG_NOSIGNAL), (ssize_t)n);
 }
 
-/* A request frame (header fields as given), written in one send. */
-static void raw_request(raw_t *r, uint16_t session, uint16_t msg, uint32_t uid, const uint8_t *p, int n)
-{
-    uint8_t fr[1024];
-    kortex_header_t h = kortex_header_make(KORTEX_FRAME_REQUEST, session, msg, uid);
-    int m = kortex_frame_encode(&h, p, n > 0 ? (size_t)n : 0, fr, sizeof fr);
-    assert_true(m > 0);
-    raw_write(r, fr, (size_t)m);
-}
-
 /* Serves until a frame arrives (1, *h and the Error payload if any in *e), the
  * server closes the socket (0), or timeout_ms pass (-1). */
-static int raw_next(raw_t *r, int timeout_ms, kortex_header_t *h, kortex_error_t *e)
+static int raw_next(kraw_t *r, int timeout_ms, kortex_header_t *h, kortex_error_t *e)
 {
     int64_t t0 = karm_now_us();
     memset(e, 0, sizeof *e);
     while (karm_now_us() - t0 < (int64_t)timeout_ms * 1000) {
         kortex_frame_t f;
-        int rc = kortex_stream_next(r->rx, &f);
-        assert_true(rc >= 0);
+        int rc = kraw_poll(r, &f);
         if (rc == 1) {
             *h = f.h;
             if (f.h.error_code) assert_int_equal(kortex_dec_error(f.payload, f.payload_len, e), 0);
             return 1;
         }
-        if (r->eof) return 0;
+        if (rc == KORTEX_E_CLOSED) return 0;
+        assert_int_equal(rc, 0);
         karm_step(&g_arm, 1);
-        rc = kortex_stream_read_fd(r->rx, r->fd);
-        if (rc == KORTEX_E_CLOSED || (rc == KORTEX_E_IO && errno == ECONNRESET)) r->eof = 1;
-        else assert_true(rc >= 0);
     }
     return -1;
 }
 
-static uint16_t raw_login(raw_t *r, uint16_t msg)
+static uint16_t raw_login(kraw_t *r, uint16_t msg)
 {
     kortex_session_info_t si = { "admin", "admin", 10000, 2000 };
     uint8_t pl[256];
     kortex_header_t h;
     kortex_error_t e;
-    raw_request(r, 0, msg, KORTEX_UID_CREATE_SESSION, pl, kortex_enc_session_info(&si, pl, sizeof pl));
+    int n = kortex_enc_session_info(&si, pl, sizeof pl);
+    assert_int_equal(kraw_request(r, 0, msg, KORTEX_UID_CREATE_SESSION, pl, n), 0);
     assert_int_equal(raw_next(r, 2000, &h, &e), 1);
     assert_int_equal(h.message_id, msg);
     assert_int_equal(h.error_code, 0);
@@ -122,18 +91,18 @@ static int teardown(void **state)
 
 static void test_refused_connection_gets_an_error(void **state)
 {
-    raw_t a, b, c;
+    kraw_t a, b, c;
     kortex_header_t h;
     kortex_error_t e;
     kortex_server_stats_t st;
     int port = kortex_server_port(g_arm.srv);
     (void)state;
-    raw_open(&a, port);
+    assert_int_equal(kraw_open(&a, port), 0);
     raw_login(&a, 1);
-    raw_open(&b, port);
+    assert_int_equal(kraw_open(&b, port), 0);
     raw_login(&b, 1);
     /* Third connection, max_conn 2: an error frame first, unasked... */
-    raw_open(&c, port);
+    assert_int_equal(kraw_open(&c, port), 0);
     assert_int_equal(raw_next(&c, 2000, &h, &e), 1);
     assert_int_equal(h.frame_type, KORTEX_FRAME_RESPONSE);
     assert_int_equal(h.error_code, KORTEX_ERR_PROTOCOL_SERVER);
@@ -143,7 +112,8 @@ static void test_refused_connection_gets_an_error(void **state)
     {
         kortex_session_info_t si = { "admin", "admin", 10000, 2000 };
         uint8_t pl[256];
-        raw_request(&c, 0, 7, KORTEX_UID_CREATE_SESSION, pl, kortex_enc_session_info(&si, pl, sizeof pl));
+        int n = kortex_enc_session_info(&si, pl, sizeof pl);
+        assert_int_equal(kraw_request(&c, 0, 7, KORTEX_UID_CREATE_SESSION, pl, n), 0);
     }
     assert_int_equal(raw_next(&c, 2000, &h, &e), 1);
     assert_int_equal(h.message_id, 7);
@@ -153,23 +123,23 @@ static void test_refused_connection_gets_an_error(void **state)
     kortex_server_stats(g_arm.srv, &st);
     assert_int_equal(st.refused, 1);
     assert_int_equal(st.sessions, 2);
-    raw_close(&c);
-    raw_close(&a);
-    raw_close(&b);
+    kraw_close(&c);
+    kraw_close(&a);
+    kraw_close(&b);
     for (int i = 0; i < 5; i++) karm_step(&g_arm, 1);
 }
 
 static void test_socket_without_session_times_out(void **state)
 {
-    raw_t a, b, c;
+    kraw_t a, b, c;
     kortex_header_t h;
     kortex_error_t e;
     int port = kortex_server_port(g_arm.srv);
     (void)state;
-    raw_open(&a, port);
+    assert_int_equal(kraw_open(&a, port), 0);
     uint16_t session = raw_login(&a, 1);
     /* b takes the last slot and never logs in. */
-    raw_open(&b, port);
+    assert_int_equal(kraw_open(&b, port), 0);
     int64_t t0 = karm_now_us();
     assert_int_equal(raw_next(&b, 3000, &h, &e), 1);
     double waited = (double)(karm_now_us() - t0) * 1e-6;
@@ -179,17 +149,17 @@ static void test_socket_without_session_times_out(void **state)
     assert_true(waited > KORTEX_SERVER_LOGIN_TIMEOUT_MS * 1e-3 - 0.01);
     assert_true(waited < KORTEX_SERVER_LOGIN_TIMEOUT_MS * 1e-3 + 0.2);
     assert_int_equal(raw_next(&b, 1000, &h, &e), 0); /* closed */
-    raw_close(&b);
+    kraw_close(&b);
     /* Its slot serves the next client at once. */
-    raw_open(&c, port);
+    assert_int_equal(kraw_open(&c, port), 0);
     raw_login(&c, 1);
     /* a, logged in and quiet for longer than that, keeps its session (2 s timeout,
      * session 10 s): the login timeout applies only without a session. */
-    raw_request(&a, session, 2, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+    assert_int_equal(kraw_request(&a, session, 2, KORTEX_UID_KEEP_ALIVE, NULL, 0), 0);
     assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
     assert_int_equal(h.error_code, 0);
-    raw_close(&a);
-    raw_close(&c);
+    kraw_close(&a);
+    kraw_close(&c);
     for (int i = 0; i < 5; i++) karm_step(&g_arm, 1);
 }
 
@@ -202,7 +172,7 @@ static int encoded_request(uint8_t *fr, size_t cap, uint8_t type, uint16_t sessi
 }
 
 /* Sends frame fr (n bytes) and expects the answer to msg: a response with sub_error. */
-static void answered_with(raw_t *a, const uint8_t *fr, int n, uint16_t msg, uint32_t sub_error)
+static void answered_with(kraw_t *a, const uint8_t *fr, int n, uint16_t msg, uint32_t sub_error)
 {
     kortex_header_t h;
     kortex_error_t e;
@@ -215,13 +185,13 @@ static void answered_with(raw_t *a, const uint8_t *fr, int n, uint16_t msg, uint
 
 static void test_every_readable_header_is_answered(void **state)
 {
-    raw_t a;
+    kraw_t a;
     kortex_header_t h;
     kortex_error_t e;
     uint8_t fr[256];
     int n;
     (void)state;
-    raw_open(&a, kortex_server_port(g_arm.srv));
+    assert_int_equal(kraw_open(&a, kortex_server_port(g_arm.srv)), 0);
     uint16_t session = raw_login(&a, 1);
     /* Header version 2 (frame_info's top nibble, the fixed32's last byte at 12+2+4). */
     n = encoded_request(fr, sizeof fr, KORTEX_FRAME_REQUEST, session, 10);
@@ -245,7 +215,7 @@ static void test_every_readable_header_is_answered(void **state)
     /* A RESPONSE is dropped; the next request is answered in order. */
     n = encoded_request(fr, sizeof fr, KORTEX_FRAME_RESPONSE, session, 30);
     raw_write(&a, fr, (size_t)n);
-    raw_request(&a, session, 31, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+    assert_int_equal(kraw_request(&a, session, 31, KORTEX_UID_KEEP_ALIVE, NULL, 0), 0);
     assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
     assert_int_equal(h.message_id, 31);
     assert_int_equal(h.error_code, 0);
@@ -254,11 +224,11 @@ static void test_every_readable_header_is_answered(void **state)
     {
         uint8_t bad[] = { 0x07, 0x78, 0x45, 0x74, 0x52, 0x6F, 0x4B, 0x07, 0, 0, 0, 3, 0x0D, 0x01, 0x02 };
         raw_write(&a, bad, sizeof bad);
-        raw_request(&a, session, 32, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+        assert_int_equal(kraw_request(&a, session, 32, KORTEX_UID_KEEP_ALIVE, NULL, 0), 0);
         assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
         assert_int_equal(h.message_id, 32);
     }
-    raw_close(&a);
+    kraw_close(&a);
     for (int i = 0; i < 5; i++) karm_step(&g_arm, 1);
 }
 
@@ -281,15 +251,15 @@ static void test_dispatch_table_routes(void **state)
         { KORTEX_UID_GET_MEASURED_GRIPPER_MOVEMENT, KORTEX_SUB_UNSUPPORTED_METHOD },
         { KORTEX_UID_REFRESH, KORTEX_SUB_UNSUPPORTED_METHOD },
     };
-    raw_t a;
+    kraw_t a;
     kortex_header_t h;
     kortex_error_t e;
     (void)state;
-    raw_open(&a, kortex_server_port(g_arm.srv));
+    assert_int_equal(kraw_open(&a, kortex_server_port(g_arm.srv)), 0);
     uint16_t session = raw_login(&a, 1);
     int stops = g_arm.n_stop;
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
-        raw_request(&a, session, (uint16_t)(100 + k), cases[k].uid, NULL, 0);
+        assert_int_equal(kraw_request(&a, session, (uint16_t)(100 + k), cases[k].uid, NULL, 0), 0);
         assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
         assert_int_equal(h.message_id, 100 + k);
         assert_int_equal(kortex_header_uid(&h), cases[k].uid);
@@ -298,20 +268,20 @@ static void test_dispatch_table_routes(void **state)
     }
     assert_int_equal(g_arm.n_stop, stops + 1);
     /* CloseSession: answered, then the session is gone (INVALID_SESSION). */
-    raw_request(&a, session, 200, KORTEX_UID_CLOSE_SESSION, NULL, 0);
+    assert_int_equal(kraw_request(&a, session, 200, KORTEX_UID_CLOSE_SESSION, NULL, 0), 0);
     assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
     assert_int_equal(h.error_code, 0);
-    raw_request(&a, session, 201, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+    assert_int_equal(kraw_request(&a, session, 201, KORTEX_UID_KEEP_ALIVE, NULL, 0), 0);
     assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
     assert_int_equal(h.sub_error, KORTEX_SUB_INVALID_SESSION);
     /* The connection stays open past the login timeout (as on the arm: the client
      * gets INVALID_SESSION, not a closed socket), and logs in again on it. */
     assert_int_equal(raw_next(&a, (int)KORTEX_SERVER_LOGIN_TIMEOUT_MS + 200, &h, &e), -1);
-    raw_request(&a, session, 202, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+    assert_int_equal(kraw_request(&a, session, 202, KORTEX_UID_KEEP_ALIVE, NULL, 0), 0);
     assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
     assert_int_equal(h.sub_error, KORTEX_SUB_INVALID_SESSION);
     assert_true(raw_login(&a, 203) != session);
-    raw_close(&a);
+    kraw_close(&a);
     for (int i = 0; i < 5; i++) karm_step(&g_arm, 1);
 }
 
@@ -319,14 +289,15 @@ static void test_dispatch_table_routes(void **state)
  * motion stopped: on_inactivity), the connection stays and answers INVALID_SESSION. */
 static void test_session_timeout_closes_the_session(void **state)
 {
-    raw_t a;
+    kraw_t a;
     kortex_header_t h;
     kortex_error_t e;
     kortex_session_info_t si = { "admin", "admin", 1000, 5000 };
     uint8_t pl[256];
     (void)state;
-    raw_open(&a, kortex_server_port(g_arm.srv));
-    raw_request(&a, 0, 1, KORTEX_UID_CREATE_SESSION, pl, kortex_enc_session_info(&si, pl, sizeof pl));
+    assert_int_equal(kraw_open(&a, kortex_server_port(g_arm.srv)), 0);
+    int n = kortex_enc_session_info(&si, pl, sizeof pl);
+    assert_int_equal(kraw_request(&a, 0, 1, KORTEX_UID_CREATE_SESSION, pl, n), 0);
     assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
     assert_int_equal(h.error_code, 0);
     uint16_t session = h.session_id;
@@ -335,10 +306,10 @@ static void test_session_timeout_closes_the_session(void **state)
     assert_int_equal(raw_next(&a, 1300, &h, &e), -1); /* nothing sent to a quiet client */
     assert_int_equal(g_arm.n_inactivity, n0 + 1);
     assert_true(g_arm.inactivity_us - t0 >= 950000 && g_arm.inactivity_us - t0 < 1250000);
-    raw_request(&a, session, 2, KORTEX_UID_KEEP_ALIVE, NULL, 0);
+    assert_int_equal(kraw_request(&a, session, 2, KORTEX_UID_KEEP_ALIVE, NULL, 0), 0);
     assert_int_equal(raw_next(&a, 1000, &h, &e), 1);
     assert_int_equal(h.sub_error, KORTEX_SUB_INVALID_SESSION);
-    raw_close(&a);
+    kraw_close(&a);
 }
 
 #define TESTS(X)                               \

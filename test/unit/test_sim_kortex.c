@@ -24,6 +24,7 @@
 #include "common/clock.h"
 #include "kortex/kortex_client.h"
 #include "harness/harness.h"
+#include "harness/kraw.h"
 #include "sim/sim_kortex.h"
 #include "sim/simloop.h"
 #include "harness/test_main.h"
@@ -360,62 +361,34 @@ static void test_collision_faults(void **state)
 /* ---- Raw clients: one socket, frames by hand, no keepalives of their own. ---- */
 static int g_cli_alive = 1; /* whether waiting on a raw client also serves `cli` */
 
-typedef struct {
-    int fd;
-    kortex_stream_t *rx;
-    uint16_t session, msg;
-    int64_t last_tx_us;
-} raw_t;
-
-static void raw_open(raw_t *r)
+/* A request in r's session with the next message id: that id. */
+static uint16_t raw_send(kraw_t *r, uint32_t uid, const uint8_t *p, int n)
 {
-    memset(r, 0, sizeof *r);
-    r->fd = harness_tcp_connect(kortex_server_port(kx.srv), 1);
-    assert_true(r->fd >= 0);
-    r->rx = kortex_stream_create();
-    assert_non_null(r->rx);
-}
-
-static void raw_close(raw_t *r)
-{
-    close(r->fd);
-    kortex_stream_destroy(r->rx);
-    r->fd = -1;
-}
-
-static uint16_t raw_send(raw_t *r, uint32_t uid, const uint8_t *p, int n)
-{
-    uint8_t fr[KORTEX_MSG_MAX + 64];
-    kortex_header_t h = kortex_header_make(KORTEX_FRAME_REQUEST, r->session, ++r->msg, uid);
-    int m = kortex_frame_encode(&h, p, n > 0 ? (size_t)n : 0, fr, sizeof fr);
-    assert_true(m > 0);
-    assert_int_equal(send(r->fd, fr, (size_t)m, MSG_NOSIGNAL), m);
-    r->last_tx_us = clock_mono_us();
-    return r->msg;
+    int msg = kraw_send(r, uid, p, n);
+    assert_true(msg > 0);
+    return (uint16_t)msg;
 }
 
 /* Steps the sim (and serves `cli` if g_cli_alive) until the answer to msg arrives:
  * its header. */
-static kortex_header_t raw_answer(raw_t *r, uint16_t msg)
+static kortex_header_t raw_answer(kraw_t *r, uint16_t msg)
 {
     int64_t t0 = clock_mono_us();
     while (clock_mono_us() - t0 < 3000000) {
         kortex_frame_t f;
         int rc;
         pump(1, g_cli_alive);
-        if (kortex_stream_read_fd(r->rx, r->fd) < 0)
-            break;
-        while ((rc = kortex_stream_next(r->rx, &f)) != 0) {
-            assert_true(rc > 0);
+        while ((rc = kraw_poll(r, &f)) == 1)
             if (f.h.message_id == msg)
                 return f.h;
-        }
+        if (rc < 0)
+            break;
     }
     fail_msg("no answer to message %u", (unsigned)msg);
     return kortex_header_make(0, 0, 0, 0);
 }
 
-static void raw_login(raw_t *r, uint32_t conn_ms, uint32_t session_ms)
+static void raw_login(kraw_t *r, uint32_t conn_ms, uint32_t session_ms)
 {
     kortex_session_info_t si = { "admin", "s3cret", session_ms, conn_ms };
     uint8_t pl[256];
@@ -426,13 +399,13 @@ static void raw_login(raw_t *r, uint32_t conn_ms, uint32_t session_ms)
     r->session = h.session_id;
 }
 
-static void raw_call(raw_t *r, uint32_t uid, const uint8_t *p, int n)
+static void raw_call(kraw_t *r, uint32_t uid, const uint8_t *p, int n)
 {
     kortex_header_t h = raw_answer(r, raw_send(r, uid, p, n));
     assert_int_equal(h.error_code, 0);
 }
 
-static void raw_twist(raw_t *r, double vz)
+static void raw_twist(kraw_t *r, double vz)
 {
     kortex_twist_command_t t;
     uint8_t pl[128];
@@ -460,14 +433,14 @@ static void test_timeouts_honoured_and_clamped(void **state)
         { 0, 0, 2000, 60000 }, /* not set: Kinova's example values */
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
-        raw_t r;
+        kraw_t r;
         uint32_t c = 0, s = 0;
-        raw_open(&r);
+        assert_int_equal(kraw_open(&r, kortex_server_port(kx.srv)), 0);
         raw_login(&r, cases[i].conn, cases[i].sess);
         assert_int_equal(kortex_server_timeouts(kx.srv, r.session, &c, &s), 0);
         assert_int_equal(c, cases[i].want_conn);
         assert_int_equal(s, cases[i].want_sess);
-        raw_close(&r);
+        kraw_close(&r);
         pump(5, 1);
     }
 }
@@ -475,7 +448,7 @@ static void test_timeouts_honoured_and_clamped(void **state)
 /* Pumps for `us` of wall time keeping r alive every 40 ms; returns the longest gap
  * between two of r's frames (a stall of this test process, not of the firmware,
  * when it comes near r's timeout). */
-static int64_t keep_alive_for(raw_t *r, int64_t us)
+static int64_t keep_alive_for(kraw_t *r, int64_t us)
 {
     int64_t t0 = clock_mono_us(), gap = 0;
     while (clock_mono_us() - t0 < us) {
@@ -494,9 +467,9 @@ static int64_t keep_alive_for(raw_t *r, int64_t us)
  * timing says nothing about the firmware (then the test tries again). */
 static int quiet_session_try(double vz)
 {
-    raw_t r;
+    kraw_t r;
     const int64_t timeout_us = 100000, period_us = (int64_t)llround(sim.fw[0].p.cmd_period * 1e6);
-    raw_open(&r);
+    assert_int_equal(kraw_open(&r, kortex_server_port(kx.srv)), 0);
     raw_login(&r, (uint32_t)(timeout_us / 1000), 10000);
     raw_twist(&r, vz);
     int64_t n0 = inactivity_count();
@@ -504,7 +477,7 @@ static int quiet_session_try(double vz)
     int64_t gap = keep_alive_for(&r, 500000);
     if (gap > timeout_us - 10000) {
         fprintf(stderr, "keepalive gap %.1f ms (this process stalled): again\n", gap * 1e-3);
-        raw_close(&r);
+        kraw_close(&r);
         return 0;
     }
     assert_int_equal(sim.fw[0].mode, ARM_FW_TWIST);
@@ -525,7 +498,7 @@ static int quiet_session_try(double vz)
     assert_int_equal(inactivity_count(), n0 + 1);
     assert_true(waited >= timeout_us - 1000);
     if (stall > period_us / 2) {
-        raw_close(&r);
+        kraw_close(&r);
         return 0;
     }
     assert_true(waited <= timeout_us + period_us);
@@ -543,7 +516,7 @@ static int quiet_session_try(double vz)
     assert_true(v3_norm(sim.fw[0].cur_v) < 1e-9);
     for (int j = 0; j < KIN_NJ; j++)
         assert_true(fabs(sim.fw[0].out_qd[j]) < 1e-9);
-    raw_close(&r);
+    kraw_close(&r);
     pump(5, 1);
     return 1;
 }
@@ -566,12 +539,12 @@ static void test_quiet_session_stops_within_its_timeout(void **state)
 static void test_session_stops_only_its_own_motion(void **state)
 {
     (void)state;
-    raw_t drv, viewer;
+    kraw_t drv, viewer;
     /* The driver's timeout is long (1 s) so that only a stall of a second could
      * stop it here; the viewer's is short. */
-    raw_open(&drv);
+    assert_int_equal(kraw_open(&drv, kortex_server_port(kx.srv)), 0);
     raw_login(&drv, 1000, 10000);
-    raw_open(&viewer);
+    assert_int_equal(kraw_open(&viewer, kortex_server_port(kx.srv)), 0);
     raw_login(&viewer, 50, 10000);
     raw_twist(&drv, 0.03);
     int64_t n0 = inactivity_count();
@@ -581,7 +554,7 @@ static void test_session_stops_only_its_own_motion(void **state)
     assert_int_equal(sim.fw[0].mode, ARM_FW_TWIST); /* ...and the driver's twist runs on */
     /* The viewer closes its session, then its socket: still moving. */
     raw_call(&viewer, KORTEX_UID_CLOSE_SESSION, NULL, 0);
-    raw_close(&viewer);
+    kraw_close(&viewer);
     raw_call(&drv, KORTEX_UID_KEEP_ALIVE, NULL, 0);
     pump(20, 1);
     assert_int_equal(sim.fw[0].mode, ARM_FW_TWIST);
@@ -602,7 +575,7 @@ static void test_session_stops_only_its_own_motion(void **state)
     raw_call(&drv, KORTEX_UID_CLOSE_SESSION, NULL, 0);
     pump(2, 1);
     assert_int_equal(sim.fw[0].mode, ARM_FW_IDLE);
-    raw_close(&drv);
+    kraw_close(&drv);
     wait_link();
 }
 
