@@ -83,11 +83,11 @@
 #include "plan/safety.h"
 #include "core/kin.h"
 #include "core/segdist.h"
-#include "../../tools/bench/cell_bound.h"
-#include "scenario.h"
-#include "simloop.h"
+#include "tools/bench/cell_bound.h"
+#include "sim/scenario.h"
+#include "sim/simloop.h"
 #include "harness/lockstep/lockstep.h"
-#include "osc_count.h"
+#include "bench/osc_count.h"
 
 /* Where the time goes (see the top). */
 enum { PH_TRAVEL, PH_FINE, PH_GRASP, PH_LIFT, PH_PLACE, PH_WAIT, PH_IDLE, PH_SLOW, PH_STOP, PH_N };

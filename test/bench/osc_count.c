@@ -1,5 +1,5 @@
 /* osc_count: see osc_count.h. */
-#include "osc_count.h"
+#include "bench/osc_count.h"
 
 int osc_axis_step(osc_axis_t *a, double v, double dt, double v_dead, double still_max, int *raw)
 {

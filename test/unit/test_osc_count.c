@@ -12,6 +12,7 @@
 #include <math.h>
 
 #include "bench/osc_count.h"
+#include "harness/test_main.h"
 
 #define DT 0.01      /* s, bench-cell's control period */
 #define DEAD 0.005   /* m/s */
@@ -67,11 +68,7 @@ static void test_stop_and_go_is_not_an_oscillation(void **state)
     assert_int_equal(raw, 0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_to_and_fro_counts),
-        cmocka_unit_test(test_stop_and_go_is_not_an_oscillation),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+#define TESTS(X)                  \
+    X(test_to_and_fro_counts)     \
+    X(test_stop_and_go_is_not_an_oscillation)
+DUET_TEST_MAIN(TESTS)
