@@ -174,7 +174,10 @@ static void test_process(void **st)
     feed_for(1500, &bolt, 1);
     assert_int_equal(RX.status.arms[0].state, DUET_ARM_PLAN_T_STATE_IDLE);
     assert_int_equal(RX.status.arms[1].state, DUET_ARM_PLAN_T_STATE_PICK_LOCK);
-    assert_true(RX.status.arms[1].lock && !RX.status.arms[0].lock);
+    /* The scoped lock (default): with link sweeps and the d_stop clearance (issue 13) the
+     * right arm's pick may go without the lock when its sweep clears the idle left arm's
+     * (else it takes it); the left never holds it. */
+    assert_true(!RX.status.arms[0].lock);
     assert_true(RX.status.arms[1].object_id >= 0);
     assert_true(RX.status.d_min > 0.2 && RX.status.d_min < 1.0);
     assert_true(RX.status.d_stop > 0.1 && RX.status.d_slow > RX.status.d_stop);
