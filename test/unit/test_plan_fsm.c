@@ -647,8 +647,11 @@ static double sweep_gap(const fsm_params_t *p, const fsm_arm_t a[2], const fsm_a
 }
 
 /* A link chain for the randomized runs: base, shoulder above it, an elbow bent up to
- * 0.1 m beside the base-tool line (the side drifting with the tool's y), the tool last. */
-static void fake_links(fsm_arm_in_t *in)
+ * 0.1 m beside the base-tool line (the side drifting with the tool's y), the tool last.
+ * With elbow_out the points after the shoulder start halfway out along base -> tool, as
+ * the Gen3 Lite's frame 2 origin is its elbow, 0.28 m from the shoulder
+ * (docs/gen3-lite.md): near the base only the base and the shoulder are left. */
+static void fake_links_at(fsm_arm_in_t *in, int elbow_out)
 {
     v3_t b = in->base, t = in->tool;
     v3_t d = v3(t.x - b.x, t.y - b.y, 0.0);
@@ -658,16 +661,19 @@ static void fake_links(fsm_arm_in_t *in)
     in->links[0] = b;
     in->links[1] = v3(b.x, b.y, b.z + 0.24);
     for (int j = 2; j < KIN_NPTS - 1; j++) {
-        double f = (j - 1.0) / (KIN_NPTS - 1.0);
+        double f = elbow_out ? 0.5 + 0.5 * (j - 2.0) / (KIN_NPTS - 2.0) : (j - 1.0) / (KIN_NPTS - 1.0);
         in->links[j] = v3_add(v3_add(b, v3_scale(v3_sub(t, b), f)), v3_scale(side, bend * sin(3.14159 * f)));
         in->links[j].z = 0.3;
     }
     in->links[KIN_NPTS - 1] = t;
 }
 
+static void fake_links(fsm_arm_in_t *in) { fake_links_at(in, 0); }
+
 /* Scoped lock, randomized: a wide cell (bases 1.6 m apart) with targets anywhere between,
  * tools moving at most 0.3 m/s toward their goals, 10^5 ticks; the base-square sweeps
- * with the d_slow clearance, or (links) the link chains' with d_stop's. */
+ * with the d_slow clearance, or (links) the link chains' with d_stop's. Here the tools
+ * are the nearest features (test_scoped_links_base for the bases and shoulders). */
 static void scoped_randomized(int links)
 {
     fsm_arm_t a[2];
@@ -728,6 +734,86 @@ static void scoped_randomized(int links)
     /* Both arms place parts, and they worked at once both with and without the lock. */
     assert_true(placed[0] > 100 && placed[1] > 100);
     assert_true(both_free > 1000 && both_work > both_free && locked > 1000);
+}
+
+/* The link sweep keeps the base and shoulder (fsm.h): the left arm picks behind its base
+ * (its tool and elbow 0.35 m and more behind it), the right arm works near the left base;
+ * only the left base and shoulder are nearer the right's sweep than scope_clear, so the
+ * left arm must wait for the lock rather than start working without it. */
+static void test_scoped_links_base(void **st)
+{
+    (void)st;
+    fsm_arm_t a[2];
+    fsm_arm_in_t in[2];
+    begin(a, in);
+    P.scoped = 1;
+    P.sweep_links = 1;
+    /* Off the bases' line y = 0: fsm_hull_distance counts a degenerate triangle's whole
+     * line as inside (conservative), and a base and shoulder are one point from above. */
+    fake_links(&in[0]);
+    in[1].tool = v3(0.22, 0.03, 0.10);              /* right arm reaching toward the left base */
+    fake_links(&in[1]);
+    claim(&in[1], 11, v3(0.22, 0.03, 0.01));
+    fsm_step(&P, a, in, DT);
+    assert_int_equal(a[1].state, FSM_PICK_LOCK);    /* near the idle left: it takes the lock */
+    in[0].tool = v3(-0.35, -0.05, 0.20);
+    fake_links(&in[0]);
+    for (int j = 2; j < KIN_NPTS - 1; j++)          /* the chain folded back: elbow on */
+        in[0].links[j] = v3(-0.35 - 0.01 * j, -0.05 - 0.003 * j * j, 0.3);
+    claim(&in[0], 10, v3(-0.40, -0.08, 0.01));
+    fsm_step(&P, a, in, DT);
+    /* The chain without base and shoulder (x <= -0.35) would be 0.57 m clear of the right's
+     * sweep (x >= 0.22); with them it is 0.22 m, less than scope_clear. */
+    assert_true(P.scope_clear > 0.23 && P.scope_clear < 0.56);
+    assert_int_equal(a[0].state, FSM_PICK);
+    assert_false(a[0].lock);
+    assert_true(a[1].lock);
+}
+
+/* A point around base b: 0.15 .. rmax m from it (xy), any bearing, at height z. */
+static v3_t around(v3_t b, double rmax, double z)
+{
+    double r = urand(0.15, rmax), th = urand(-3.14159, 3.14159);
+    return v3(b.x + r * cos(th), b.y + r * sin(th), z);
+}
+
+/* The real cell (config/common.conf: bases 0.761 m apart, facing each other), 4000 random
+ * decisions: the right arm starts a pick anywhere within 0.6 m of its base, then the left
+ * asks for one anywhere around its own (behind and beside it too), its elbow halfway out
+ * (fake_links_at), the tools anywhere on their way. Whenever the left starts working
+ * without the lock while the right works (with it or without), the test's own sweeps
+ * (sweep_gap: the whole chain) are scope_clear apart. Here a base or shoulder can be the
+ * nearest feature: a sweep without them fails this (planted: it did, at the first such
+ * start), as it fails test_scoped_links_base. */
+static void test_scoped_real_decisions(void **st)
+{
+    (void)st;
+    long free_starts = 0, waits = 0;
+    for (int trial = 0; trial < 4000; trial++) {
+        fsm_arm_t a[2];
+        fsm_arm_in_t in[2];
+        begin(a, in);
+        P.scoped = 1;
+        P.sweep_links = 1;
+        fake_links_at(&in[0], 1);
+        in[1].tool = around(in[1].base, 0.6, urand(0.05, 0.3));
+        fake_links_at(&in[1], 1);
+        claim(&in[1], 11, around(in[1].base, 0.6, 0.01));
+        fsm_step(&P, a, in, DT);
+        in[0].tool = around(in[0].base, 0.6, urand(0.05, 0.3));
+        fake_links_at(&in[0], 1);
+        claim(&in[0], 10, around(in[0].base, 0.6, 0.01));
+        fsm_step(&P, a, in, DT);
+        if (a[0].state != FSM_PICK_LOCK || !fsm_is_critical(a[1].state)) {
+            waits += a[0].state == FSM_PICK;
+            continue;
+        }
+        if (!a[0].lock) {           /* the right works, with the lock or without */
+            free_starts++;
+            assert_true(sweep_gap(&P, a, in) >= P.scope_clear - 1e-9);
+        }
+    }
+    assert_true(free_starts > 500 && waits > 300);
 }
 
 static void test_scoped_randomized(void **st) { (void)st; scoped_randomized(0); }
@@ -821,6 +907,8 @@ static void test_scoped_ungrip(void **st)
     X(test_scoped_hull_distance)      \
     X(test_scoped_randomized)         \
     X(test_scoped_randomized_links) \
+    X(test_scoped_real_decisions)   \
+    X(test_scoped_links_base)       \
     X(test_scoped_close) \
     X(test_scoped_ungrip)
 DUET_TEST_MAIN(TESTS)
