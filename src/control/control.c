@@ -117,6 +117,11 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
     alloc_init(&c->alloc, &ap);
 
     fsm_init(c->fsm);
+    /* The arms are found standing (at start, or halted by the deadman after a restart):
+     * they start at rest (iapf.h) and move when the field asks more than rest_release.
+     * Not resting, two idle arms at home were pushed apart by their repulsion from the
+     * first tick and turned back by the first pick (bench-cell, issue 13). */
+    c->resting[0] = c->resting[1] = 1;
     for (int i = 0; i < 2; i++) {
         pd_reset(&c->pd[i]);
         iapf_vel_reset(&c->in[i].vel);

@@ -160,8 +160,8 @@ v3_t iapf_saturate(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt);
  * nearer home. Otherwise (APF, no home charge, q at home, p->aim = 0) q itself. */
 v3_t iapf_aim(const iapf_params_t *p, const iapf_charges_t *c, v3_t home, v3_t q);
 
-/* Rest (see the top) of a field velocity v (m/s): *resting (caller-owned, per arm, 0 at
- * the start) is updated; returns v, or zero while resting. With p->rest == 0 it returns
+/* Rest (see the top) of a field velocity v (m/s): *resting (caller-owned, per arm; 1 at
+ * the start for an arm found standing, as duet-control's) is updated; returns v, or zero while resting. With p->rest == 0 it returns
  * v and clears *resting. */
 v3_t iapf_rest(const iapf_params_t *p, int *resting, v3_t v);
 

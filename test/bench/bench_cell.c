@@ -141,7 +141,8 @@ typedef struct {
 } arm_track_t;
 
 /* --osc-log FILE: one line per sign change of `oscillations`, to see where they come
- * from (which arm, state, term). */
+ * from (which arm, state, term); lines "goal ..." for each osc_goal count (goal_log) and
+ * "start ..." for how each working phase begins (track_arm). */
 static FILE *g_osc_log;
 typedef struct {
     const char *mode;
@@ -191,8 +192,18 @@ static void track_arm(arm_track_t *t, v3_t pos, v3_t v, double dt, int state, mo
         if (!t->has_pos || v3_dist(g, t->last_goal) > OSC_SAME_GOAL)
             t->goal_t = x->t;
         t->last_goal = g;
-        if (!t->has_pos || state != t->last_state)
+        if (!t->has_pos || state != t->last_state) {
             t->state_t = x->t;
+            /* --osc-log: "start", how each working phase begins: the speed (m/s) and the
+             * cosine between the velocity and the way to the new goal (-1: straight back). */
+            if (g_osc_log && t->has_pos && (state == FSM_PICK_LOCK || state == FSM_PLACE_LOCK)) {
+                v3_t to = v3_sub(g, pos);
+                double sp = v3_norm(v), cs = sp > 1e-9 && v3_norm(to) > 1e-9 ? v3_dot(v, to) / (sp * v3_norm(to)) : 0.0;
+                fprintf(g_osc_log, "start %s %llu %d %.2f %s %s %.4f %.3f %.4f\n", x->mode, x->seed, x->arm, x->t,
+                        fsm_state_name((fsm_state_t)t->last_state), fsm_state_name((fsm_state_t)state), sp, cs,
+                        v3_norm(to));
+            }
+        }
         t->last_state = state;
     }
     if (t->has_pos)
@@ -226,8 +237,22 @@ static void track_arm(arm_track_t *t, v3_t pos, v3_t v, double dt, int state, mo
     }
 }
 
+/* --osc-log: one line per osc_goal count, "goal" first (the other columns as osc_log's,
+ * with the grip phase after the state and the goal's distance for pos_err). */
+static void goal_log(const osc_ctx_t *x, const arm_track_t *t, int phase, int axis, int old, double v,
+                     double err)
+{
+    if (!g_osc_log || !x)
+        return;
+    const duet_arm_plan_t *P = x->P;
+    fprintf(g_osc_log, "goal %s %llu %d %.2f %s %d %d %d %.4f %.2f %.2f %.1f %.1f %.1f %.1f %d %.4f\n", x->mode,
+            x->seed, x->arm, x->t, fsm_state_name((fsm_state_t)P->state), phase, axis, old, v, x->t - t->goal_t,
+            x->t - t->state_t, P->f_att[axis], P->f_home[axis], P->f_rep[axis], P->f_damp[axis], P->safety, err);
+}
+
 /* osc_goal (see the top): sign changes while heading for one goal, towards it. */
-static void track_goal(arm_track_t *t, v3_t pos, v3_t v, v3_t goal, int state, int phase, mode_stats_t *st)
+static void track_goal(arm_track_t *t, v3_t pos, v3_t v, v3_t goal, int state, int phase, mode_stats_t *st,
+                       const osc_ctx_t *x)
 {
     int same = t->has_seg && state == t->seg_state && phase == t->seg_phase &&
                v3_dist(goal, t->seg_goal) < OSC_SAME_GOAL;
@@ -246,6 +271,7 @@ static void track_goal(arm_track_t *t, v3_t pos, v3_t v, v3_t goal, int state, i
             if (t->gsign[k] != 0 && sg != t->gsign[k]) {
                 st->osc_goal++;
                 st->osc_goal_role[role_of(state)]++;
+                goal_log(x, t, phase, k, t->gsign[k], c[k], v3_dist(goal, pos));
             }
             t->gsign[k] = sg;
         }
@@ -403,7 +429,7 @@ static int run_one(const duet_config_t *base_cfg, const bench_mode_t *bm, uint64
                 osc_ctx_t x = { bm->name, (unsigned long long)seed, a, simloop_time(&s), P };
                 track_arm(&track[a], tool_w, v_w, period_us * 1e-6, P->state, st, &x);
                 int gph = control_grip_phase(c, a);
-                track_goal(&track[a], tool_w, v_w, v3_from_array(P->goal_xyz), P->state, gph, st);
+                track_goal(&track[a], tool_w, v_w, v3_from_array(P->goal_xyz), P->state, gph, st, &x);
                 phase_s[phase_of(P, gph)] += period_us * 1e-6;
                 if (P->safety == DUET_ARM_PLAN_T_SAFETY_STOP)
                     stop_s += period_us * 1e-6;

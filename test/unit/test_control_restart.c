@@ -349,11 +349,55 @@ static void test_adopt_waits_for_a_healthy_state(void **st)
     control_destroy(c);
 }
 
+/* Not a restart but the first start: two idle arms standing at home (iAPF, control.rest
+ * = "hold") start at rest (iapf.h) and stay still until the field asks more than
+ * rest_release. Under rest = "paper" the field's repulsion between them pushes them
+ * apart from the first tick (to 0.03 m/s in 70 ms), and a pick that came then turned
+ * the arm straight back: bench-cell counted that as an oscillation in nearly every
+ * scene (issue 13). Oracle: the commands, and the firmware's tool positions. */
+static void test_idle_arms_start_at_rest(void **st)
+{
+    (void)st;
+    for (int rest = 0; rest < 2; rest++) {
+        start("name = \"empty\";\nobjects = ();\n");
+        g_cfg.control.rest = rest ? CONFIG_REST_HOLD : CONFIG_REST_PAPER;
+        control_t *c = planner();
+        v3_t p0[2], eul;
+        for (int a = 0; a < 2; a++)
+            arm_fw_pose(&g_sim.fw[a], &p0[a], &eul);
+        double top = 0.0, moved = 0.0;
+        for (int k = 0, ticks = 0; ticks < 100; k++) {
+            if (!step(c))
+                continue;
+            ticks++;
+            for (int a = 0; a < 2; a++) {
+                const double *l = g_ls.out.twist[a].linear;
+                top = fmax(top, sqrt(l[0] * l[0] + l[1] * l[1] + l[2] * l[2]));
+            }
+        }
+        for (int a = 0; a < 2; a++) {
+            v3_t p;
+            arm_fw_pose(&g_sim.fw[a], &p, &eul);
+            moved = fmax(moved, v3_dist(p, p0[a]));
+        }
+        if (rest) {
+            assert_true(top == 0.0);
+            assert_true(moved < 1e-3);
+        } else {
+            assert_true(top > 0.02);
+            assert_true(moved > 5e-3);
+        }
+        control_destroy(c);
+        simloop_free(&g_sim);
+    }
+}
+
 #define TESTS(X)                            \
     X(test_restart_mid_transport)           \
     X(test_restart_after_grasp)             \
     X(test_restart_disabled_at_start)       \
     X(test_restart_empty_closed)            \
     X(test_adopt_waits_for_a_healthy_state) \
-    X(test_dropped_part_picked_once)
+    X(test_dropped_part_picked_once)         \
+    X(test_idle_arms_start_at_rest)
 DUET_TEST_MAIN(TESTS)
