@@ -40,6 +40,27 @@ static iapf_input_t input(void)
     return in;
 }
 
+/* A lone arm (no other arm: d_min < 0) starting at rest at home, after 30 s of the
+ * closed loop at 100 Hz (the command integrated as the arm's velocity). */
+static iapf_input_t settle(const iapf_params_t *p, const iapf_charges_t *c, v3_t home, v3_t goal)
+{
+    iapf_input_t in;
+    in.r = home;
+    in.home = home;
+    in.goal = goal;
+    in.v = v3(0, 0, 0);
+    in.d_min = -1;
+    in.away = v3(0, 0, 0);
+    v3_t vcmd = v3(0, 0, 0);
+    for (int k = 0; k < 3000; k++) {
+        vcmd = iapf_command(p, c, &in, NULL, vcmd, 0.01, NULL, NULL);
+        in.r = v3_axpy(0.01, vcmd, in.r);
+        in.v = vcmd;
+    }
+    return in;
+}
+
+
 /* The paper's force law alone: no braking floor, repulsion along `away` as it is. */
 static void paper_terms(iapf_params_t *p)
 {
@@ -330,19 +351,7 @@ static void test_three_way_equilibrium(void **st)
     iapf_params_t p;
     iapf_from_config(sim_cfg(), &p);
     iapf_charges_t c = { 0.1, 0.0, 0.01, 1.0, 0 };
-    iapf_input_t in;
-    in.r = v3(0.0, 0.0, 0.2);
-    in.home = v3(0.0, 0.0, 0.2);
-    in.goal = v3(0.4, 0.0, 0.2);
-    in.v = v3(0, 0, 0);
-    in.d_min = -1;
-    in.away = v3(0, 0, 0);
-    v3_t vcmd = v3(0, 0, 0);
-    for (int k = 0; k < 3000; k++) {
-        vcmd = iapf_command(&p, &c, &in, NULL, vcmd, 0.01, NULL, NULL);
-        in.r = v3_axpy(0.01, vcmd, in.r);
-        in.v = vcmd;
-    }
+    iapf_input_t in = settle(&p, &c, v3(0.0, 0.0, 0.2), v3(0.4, 0.0, 0.2));
     double a = 0.4 - in.r.x, b = in.r.x;
     assert_true(fabs(5000 * expm1(a) - 6000 * expm1(b) - 100 * v3_norm(in.v)) < 1.0);
     assert_true(b > 0.17 && b < 0.2);     /* home slightly stronger: nearer home */
@@ -511,19 +520,7 @@ static void test_aim_equilibrium(void **st)
     double a = v3_dist(g, q);
     assert_true(fabs(0.1 * 50000.0 * expm1(a) - 0.01 * 600000.0 * expm1(0.2)) < 1e-6);
     assert_true(fabs(v3_dot(v3_sub(g, q), v3(0.8, 0.6, 0.0)) - a) < 1e-12);   /* on the ray */
-    iapf_input_t in;
-    in.r = home;
-    in.home = home;
-    in.goal = g;
-    in.v = v3(0, 0, 0);
-    in.d_min = -1;
-    in.away = v3(0, 0, 0);
-    v3_t vcmd = v3(0, 0, 0);
-    for (int k = 0; k < 3000; k++) {
-        vcmd = iapf_command(&p, &c, &in, NULL, vcmd, 0.01, NULL, NULL);
-        in.r = v3_axpy(0.01, vcmd, in.r);
-        in.v = vcmd;
-    }
+    iapf_input_t in = settle(&p, &c, home, g);
     assert_true(v3_dist(in.r, q) < 1e-4);
     p.aim = 0;
     near3(iapf_aim(&p, &c, home, q), q, 0);
