@@ -90,25 +90,6 @@ struct App {
     std::atomic<int64_t> last_frame_mono{0};
 };
 
-void to_message(const detector_det_t &d, duet_detection_t &o)
-{
-    std::memset(&o, 0, sizeof o);
-    o.cls = (int8_t)d.box.cls;
-    o.score = d.box.score;
-    o.px_cx = d.box.cx;
-    o.px_cy = d.box.cy;
-    o.px_w = d.box.w;
-    o.px_h = d.box.h;
-    o.px_angle = d.box.angle;
-    for (int k = 0; k < 3; k++) {
-        o.xyz_cam[k] = d.xyz_cam[k];
-        o.xyz_base_left[k] = d.xyz_base_left[k];
-    }
-    o.yaw = d.yaw;
-    o.size = d.size;
-    o.depth_m = d.depth_m;
-}
-
 void print_frame(const Frame &fr, const detector_det_t *dets, int n, const detector_timing_t &tm)
 {
     std::printf("frame %lld: %d detections (pre %.1f infer %.1f post %.1f ms)\n", (long long)fr.seq, n, tm.pre_ms,
@@ -129,7 +110,7 @@ void publish(App &a, const Frame &fr, const detector_det_t *dets, int n, const d
     duet_detection_list_t msg;
     std::memset(&msg, 0, sizeof msg);
     for (int i = 0; i < n; i++)
-        to_message(dets[i], a.out[(size_t)i]);
+        vision_detection_message(dets[i], a.out[(size_t)i]);
     msg.frame_utime = fr.utime;
     msg.frame_seq = fr.seq;
     msg.num = n;

@@ -1,4 +1,6 @@
 // pipeline: see pipeline.h.
+#include <cstring>
+
 #include "pipeline.h"
 
 #include <utility>
@@ -80,4 +82,23 @@ void VisionPipeline::run()
         }
         cb_(cur, dets_.data(), n, tm);
     }
+}
+
+void vision_detection_message(const detector_det_t &d, duet_detection_t &o)
+{
+    std::memset(&o, 0, sizeof o);
+    o.cls = (int8_t)d.box.cls;
+    o.score = d.box.score;
+    o.px_cx = d.box.cx;
+    o.px_cy = d.box.cy;
+    o.px_w = d.box.w;
+    o.px_h = d.box.h;
+    o.px_angle = d.box.angle;
+    for (int k = 0; k < 3; k++) {
+        o.xyz_cam[k] = d.xyz_cam[k];
+        o.xyz_base_left[k] = d.xyz_base_left[k];
+    }
+    o.yaw = d.yaw;
+    o.size = d.size;
+    o.depth_m = d.depth_m;
 }

@@ -17,6 +17,14 @@
 
 #include "detector.h"
 
+extern "C" {
+#include "duet_detection_t.h"
+}
+
+// One detection as DETECTIONS carries it (lcmtypes/duet_detection_t.lcm): every field
+// set, the rest zero. What duet-detector publishes and bench_vision times.
+void vision_detection_message(const detector_det_t &d, duet_detection_t &o);
+
 struct VisionFrame {
     cv::Mat bgr;
     cv::Mat depth;          // CV_16UC1 or empty
