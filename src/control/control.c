@@ -455,8 +455,8 @@ static void stage_grasp(control_t *c, tick_t *k)
 
 /* adopt: a (re)started planner takes each arm as it finds it, once, at its first
  * healthy state (connected, fresh, not faulted: a gripper reading to go by): a gripper
- * that may hold a part is closed, never opened (fsm_adopt). Until then the arm gets no
- * gripper command and no task. */
+ * that may hold a part is never opened, and closed only in the air (fsm_adopt). Until
+ * then the arm gets no gripper command and no task. */
 static void stage_adopt(control_t *c, const tick_t *k)
 {
     for (int i = 0; i < 2; i++) {
@@ -554,8 +554,9 @@ static void stage_motion(control_t *c, tick_t *k)
             c->resting[i] = 0;
         k->v[i] = iapf_command(&c->ip, &ch, &ii, &a->zcon, c->v_plan[i], dt, holder ? NULL : &c->resting[i],
                                &k->F[i]);
-        if (a->adopt == FSM_ADOPT_CHECK)
-            k->v[i] = v3(0, 0, 0);   /* stands still while the fingers close */
+        const int adopt_still = a->adopt == FSM_ADOPT_SETTLE || a->adopt == FSM_ADOPT_CHECK;
+        if (adopt_still)
+            k->v[i] = v3(0, 0, 0);   /* stands still while the fingers settle or close */
         c->v_plan[i] = k->v[i];
 
         double tilt = acos(fmax(-1.0, fmin(1.0, -tool->R.m[2][2])));
@@ -564,7 +565,7 @@ static void stage_motion(control_t *c, tick_t *k)
         v3_t w = pd_omega(&c->pp, &c->pd[i], pd_tool_down(k->goal_yaw[i]), tool->R, dt, &yaw_err_v);
         v3_t dw = v3_clamp_norm(v3_sub(w, c->w_plan[i]), cfg->limits.angular_accel * dt);
         k->w[i] = v3_clamp_norm(v3_add(c->w_plan[i], dw), cfg->limits.angular);
-        if (a->adopt == FSM_ADOPT_CHECK)
+        if (adopt_still)
             k->w[i] = v3(0, 0, 0);
         c->w_plan[i] = k->w[i];
     }
@@ -641,7 +642,9 @@ static void emit_commands(control_t *c, int i, const tick_t *k, int64_t utime, c
     /* On change, and every GRIPPER_REFRESH_S (to the nearest tick). */
     double since = (double)(c->st.ticks - c->grip_sent_tick[i]) * k->dt;
     if (a->gripper_cmd != c->grip_sent[i] || since + 0.5 * k->dt > GRIPPER_REFRESH_S) {
-        const int found = c->in[i].have && c->adopt_seen[i];   /* stage_adopt */
+        /* Not before stage_adopt has seen the arm, nor while the adoption holds the
+         * gripper as the last planner left it (fsm.h, FSM_ADOPT_SETTLE). */
+        const int found = c->in[i].have && c->adopt_seen[i] && !a->gripper_hold;
         out->send_gripper[i] = found;
         if (found) {
             c->grip_sent[i] = a->gripper_cmd;

@@ -72,6 +72,7 @@ void fsm_init(fsm_arm_t arms[2])
         a->pregrasp = 0.0;
         a->waiting = a->uses_vision = 0;
         a->adopt = FSM_ADOPT_NONE;
+        a->gripper_hold = 0;
         a->event = FSM_EV_NONE;
         a->lock = 0;
         a->cmd_age = 0.0;
@@ -322,32 +323,74 @@ int fsm_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in)
     if (a->state != FSM_IDLE || !v3_isfinite(in->tool) || !isfinite(in->gripper) ||
         !(in->gripper > p->gripper_open_tol))
         return 0;
-    a->adopt = FSM_ADOPT_CHECK;
+    a->adopt = FSM_ADOPT_SETTLE;
     a->timer = a->dwell = 0.0;
     a->grip_prev = in->gripper;
-    a->target = in->tool;           /* stands still here while checking */
+    a->target = in->tool;           /* stands still here while the fingers settle */
     a->goal = a->task_goal = in->tool;
-    a->gripper_cmd = 1.0;           /* closing never drops what the fingers hold */
+    a->gripper_hold = 1;            /* the last planner's gripper command goes on */
+    a->gripper_cmd = in->gripper;
     a->zcon.kind = IAPF_Z_NONE;
     return 1;
 }
 
-/* FSM_ADOPT_CHECK: the closing rule of GRIP_CLOSE (fingers still, or gripper_max). */
-static void progress_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in, double dt)
+/* The fingers have been still for a dwell after gripper_settle, or gripper_max passed
+ * (the closing rule of GRIP_CLOSE). */
+static int fingers_settled(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in, double dt)
 {
     int still = fabs(in->gripper - a->grip_prev) < FSM_GRIP_STILL;
     a->grip_prev = in->gripper;
-    if (!(reached(a->timer, p->gripper_max, dt) ||
-          (reached(a->timer, p->gripper_settle, dt) && dwell(a, still, p->dwell, dt))))
+    return reached(a->timer, p->gripper_max, dt) ||
+           (reached(a->timer, p->gripper_settle, dt) && dwell(a, still, p->dwell, dt));
+}
+
+static void begin_check(fsm_arm_t *a, const fsm_arm_in_t *in)
+{
+    a->adopt = FSM_ADOPT_CHECK;
+    a->gripper_hold = 0;
+    a->timer = a->dwell = 0.0;
+    a->grip_prev = in->gripper;
+    a->target = in->tool;           /* stands still here while the fingers close */
+}
+
+/* FSM_ADOPT_SETTLE, RAISE and CHECK (fsm_adopt_t). */
+static void progress_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in, double dt)
+{
+    int between = in->gripper > p->gripper_open_tol && in->gripper < p->gripper_empty;
+    switch (a->adopt) {
+    case FSM_ADOPT_SETTLE:
+        if (!fingers_settled(p, a, in, dt))
+            return;
+        if (!between) {
+            a->adopt = FSM_ADOPT_NONE;   /* open, or closed on nothing: IDLE opens it */
+            a->gripper_hold = 0;
+        } else if (in->tool.z >= carry_z(in) - p->lift_tol) {
+            begin_check(a, in);
+        } else {
+            a->adopt = FSM_ADOPT_RAISE;
+            a->timer = a->dwell = 0.0;
+            a->target = in->tool;       /* the raise starts here */
+        }
         return;
-    if (in->gripper > p->gripper_open_tol && in->gripper < p->gripper_empty) {
-        set_state(a, FSM_PLACE);
-        a->adopt = FSM_ADOPT_LIFT;
-        a->grasped = 1;
-        a->target = in->tool;       /* the lift starts here */
-        a->event = FSM_EV_ADOPTED;
-    } else {
-        a->adopt = FSM_ADOPT_NONE;  /* closed on nothing: IDLE opens it */
+    case FSM_ADOPT_RAISE:
+        if (in->tool.z >= carry_z(in) - p->lift_tol || reached(a->timer, p->pick_timeout, dt))
+            begin_check(a, in);
+        return;
+    case FSM_ADOPT_CHECK:
+        if (!fingers_settled(p, a, in, dt))
+            return;
+        if (between) {
+            set_state(a, FSM_PLACE);
+            a->adopt = FSM_ADOPT_LIFT;  /* at the carrying height already, but for a timeout */
+            a->grasped = 1;
+            a->target = in->tool;
+            a->event = FSM_EV_ADOPTED;
+        } else {
+            a->adopt = FSM_ADOPT_NONE;  /* closed on nothing: IDLE opens it */
+        }
+        return;
+    default:
+        return;
     }
 }
 
@@ -360,7 +403,7 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
     int target_ok = in->target_valid && v3_isfinite(in->target) && in->object_id == a->object_id;
     switch (a->state) {
     case FSM_IDLE:
-        if (a->adopt == FSM_ADOPT_CHECK) {
+        if (a->adopt != FSM_ADOPT_NONE) {
             progress_adopt(p, a, in, dt);
         } else if (in->target_valid && v3_isfinite(in->target)) {
             a->object_id = in->object_id;
@@ -441,6 +484,14 @@ static void grip_outputs(const fsm_params_t *p, fsm_arm_t *a)
     }
 }
 
+/* Straight up from the adoption's start (a->target) to the carrying height. */
+static void lift_zcon(fsm_arm_t *a, const fsm_arm_in_t *in)
+{
+    a->zcon.kind = IAPF_Z_LIFT;
+    a->zcon.z_lo = a->target.z;
+    a->zcon.z_hi = carry_z(in);
+}
+
 static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
                     const fsm_arm_t *other, const fsm_arm_in_t *oin)
 {
@@ -456,8 +507,12 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
     switch (a->state) {
     case FSM_IDLE:
     case FSM_DONE:
-        if (a->adopt == FSM_ADOPT_CHECK) {
-            a->gripper_cmd = 1.0;
+        if (a->adopt == FSM_ADOPT_RAISE) {
+            a->gripper_cmd = in->gripper;   /* held: not sent (gripper_hold) */
+            a->goal = a->task_goal = v3(a->target.x, a->target.y, carry_z(in));
+            lift_zcon(a, in);
+        } else if (a->adopt == FSM_ADOPT_SETTLE || a->adopt == FSM_ADOPT_CHECK) {
+            a->gripper_cmd = a->adopt == FSM_ADOPT_CHECK ? 1.0 : in->gripper;
             a->goal = a->task_goal = a->target;
         } else {
             a->gripper_cmd = 0.0;
@@ -467,9 +522,7 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
         if (a->adopt == FSM_ADOPT_LIFT) {
             a->gripper_cmd = 1.0;
             a->goal = v3(a->target.x, a->target.y, carry_z(in));
-            a->zcon.kind = IAPF_Z_LIFT;
-            a->zcon.z_lo = a->target.z;
-            a->zcon.z_hi = carry_z(in);
+            lift_zcon(a, in);
             break;
         }
         /* fall through */

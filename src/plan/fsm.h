@@ -77,14 +77,28 @@ enum {
                                  now carried to the bin (PLACE) */
 };
 
-/* Adoption of an arm found after a (re)start of the planner (fsm_adopt). */
+/* Adoption of an arm found after a (re)start of the planner (fsm_adopt). The gripper's
+ * reading alone cannot tell a part between the fingers from a pre-grasp opening (the
+ * part's size + pregrasp_margin, commanded before a descent): the fingers are at rest
+ * at a width between open and empty either way. Closing low over the table to find out
+ * catches the part the open fingers straddle (a second grasp of it, or a knocked part),
+ * so the question is asked only in the air. */
 typedef enum {
     FSM_ADOPT_NONE = 0,
-    FSM_ADOPT_CHECK = 1,      /* IDLE: the gripper is closed (never opened) and the arm
-                                 stands still until the fingers stop, then the reading
-                                 decides as in GRIP: part held -> PLACE, empty -> open */
-    FSM_ADOPT_LIFT = 2        /* PLACE: straight up to the carrying height first (the
+    FSM_ADOPT_CHECK = 1,      /* IDLE, at the carrying height: the gripper commanded
+                                 closed, the arm still until the fingers stop, then the
+                                 reading decides as in GRIP: part held -> PLACE, empty ->
+                                 open */
+    FSM_ADOPT_LIFT = 2,       /* PLACE: straight up to the carrying height first (the
                                  higher of home and drop), no lock asked until there */
+    FSM_ADOPT_SETTLE = 3,     /* IDLE: no gripper command at all (gripper_hold: the
+                                 gripper finishes the last planner's command: a close
+                                 holds, an open at the drop releases into the bin, a
+                                 pre-grasp width stays), the arm still until the fingers
+                                 stop: open or empty -> NONE (IDLE opens it), between ->
+                                 RAISE, or CHECK when already at the carrying height */
+    FSM_ADOPT_RAISE = 4       /* IDLE: straight up to the carrying height, the gripper
+                                 still held as it is, then CHECK */
 } fsm_adopt_t;
 
 typedef struct {
@@ -149,6 +163,8 @@ typedef struct {
     int    adopt;            /* fsm_adopt_t */
     int    lock;             /* 1: holds the priority lock (paper: every critical state) */
     double cmd_age;          /* s since gripper_cmd last changed (by > gripper_open_tol) */
+    int    gripper_hold;     /* 1: no gripper command goes out (adoption: SETTLE, RAISE);
+                                gripper_cmd then mirrors the reading */
     /* outputs */
     v3_t   goal;             /* m, world: what the force field attracts to */
     v3_t   task_goal;        /* m: the goal of the task (not the transition point) */
@@ -170,10 +186,12 @@ const char *fsm_state_name(fsm_state_t s);
 
 /* A planner that (re)starts finds the arm as it is: call once per arm, with that arm's
  * first inputs, before its first fsm_step. An IDLE arm whose gripper is not open
- * (reading > gripper_open_tol) may hold a part: it is commanded closed at once (a
- * restart never opens a gripper) and checked (FSM_ADOPT_CHECK), then carried to its
+ * (reading > gripper_open_tol) may hold a part: no gripper command goes out until the
+ * fingers have stopped (FSM_ADOPT_SETTLE: a restart never opens a gripper, nor closes
+ * one low over the table), then one at rest between open and empty is raised to the
+ * carrying height and checked there (FSM_ADOPT_RAISE, FSM_ADOPT_CHECK): carried to its
  * bin (event FSM_EV_ADOPTED, PLACE) or, closed on nothing, opened. Returns 1 when the
- * check began, 0 when the arm is taken as it is (open gripper, or not IDLE). */
+ * adoption began, 0 when the arm is taken as it is (open gripper, or not IDLE). */
 int  fsm_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in);
 
 /* One tick of dt seconds (> 0, the control period): progress of each arm, then

@@ -9,10 +9,12 @@
  *   - killed just after the grasp closed (GRIP, part at the table): the same, lifted
  *     first; the part is grasped once in all (never dropped and picked again);
  *   - the same with the cell disabled at start (the real cell's operator.start_enabled
- *     = false): the gripper is commanded closed from the first command, nothing moves
- *     until the operator enables the cell, then the part is carried on;
- *   - a gripper found closed on nothing: closed (not opened) while checked, then
- *     opened, and the cell sorts everything.
+ *     = false): no gripper command goes out (the gripper stays closed as it was left),
+ *     nothing moves until the operator enables the cell, then the part is carried on;
+ *   - a gripper found closed on nothing: opened once its fingers are seen still, and
+ *     the cell sorts everything;
+ *   - killed in the descent with the fingers open at the pre-grasp width just above the
+ *     part: no gripper command until the arm has risen; the part is grasped once.
  *   - a gripper is judged only by a healthy state (no command while the link is down);
  *   - a part lying 0.10 m from a drop pose, outside the bin, is picked once; one inside
  *     the bin never.
@@ -127,21 +129,19 @@ static void restart_while_holding(int when)
 
     if (when == KILL_IN_TRANSPORT_DISABLED) {
         /* The real cell starts disabled (operator.start_enabled = false), after a
-         * restart too: 5 s with nobody enabling it. The gripper is commanded closed
-         * from the first command on, the arm does not move, the part stays. */
+         * restart too: 5 s with nobody enabling it. No gripper command goes out (the
+         * gripper goes on closed as the killed planner left it), the arm does not
+         * move, the part stays. */
         c = planner_enabled(0);
         int grip_cmds = 0;
         for (int k = 0; k < 5000; k++) {
             if (!step(c))
                 continue;
-            if (g_ls.out.send_gripper[0]) {
-                assert_true(g_ls.out.gripper[0].position == 1.0);
-                grip_cmds++;
-            }
+            grip_cmds += g_ls.out.send_gripper[0];
             for (int j = 0; j < 3; j++)
                 assert_true(g_ls.out.twist[0].linear[j] == 0.0 && g_ls.out.twist[0].angular[j] == 0.0);
         }
-        assert_true(grip_cmds >= 5);   /* the first tick, then the 0.5 s refresh */
+        assert_int_equal(grip_cmds, 0);
         assert_int_equal(world_grasped_object(g_sim.world, 0), part);
         duet_operator_cmd_t m;
         memset(&m, 0, sizeof m);
@@ -229,9 +229,9 @@ static void test_restart_after_grasp(void **st)
     restart_while_holding(KILL_AFTER_GRASP);
 }
 
-/* The left gripper is closed on nothing when the planner starts: it is not opened at
- * once (it might hold a part) but kept closed while checked, then opened, and the cell
- * sorts both parts. */
+/* The left gripper is closed on nothing when the planner starts (at gripper_empty or
+ * more: it holds nothing): no command until the fingers have been still for
+ * gripper_settle, then it opens, and the cell sorts the part. */
 static void test_restart_empty_closed(void **st)
 {
     (void)st;
@@ -246,16 +246,75 @@ static void test_restart_empty_closed(void **st)
     for (k = 0; k < 60000 && !simloop_all_sorted(&g_sim); k++) {
         if (!step(c) || !g_ls.out.send_gripper[0])
             continue;
-        if (sent++ == 0)
-            assert_true(g_ls.out.gripper[0].position == 1.0);   /* first command: closed */
-        if (opened_at < 0 && g_ls.out.gripper[0].position < 1.0)
+        if (sent++ == 0) {
+            assert_true(g_ls.out.gripper[0].position == 0.0);   /* first command: open */
             opened_at = (int)control_stats(c)->ticks;
+        }
     }
     assert_true(opened_at > 0);
-    /* Opened after the check (gripper_settle at least), not at the first tick. */
+    /* Opened once the fingers were seen still (gripper_settle at least), not at once. */
     assert_true(opened_at * 0.01 + 1e-9 >= g_cfg.control.gripper_settle);
     assert_true(simloop_all_sorted(&g_sim));
     assert_true(control_stats(c)->adopted[0] == 0);
+    control_destroy(c);
+    simloop_free(&g_sim);
+}
+
+/* Killed in the descent to a part, the fingers open at the pre-grasp width just above
+ * it (the integration test's kill that re-picked a part: the restarted planner closed
+ * the gripper there, the fingers caught the part's top, it slipped out, and it was
+ * picked again). The new planner sends no gripper command until the arm has risen to
+ * the carrying height, closes on nothing there, opens, and picks the part: grasped once,
+ * in its bin. Oracles: the simulator's grasp count and the tool height at each gripper
+ * command. */
+static void test_restart_in_descent(void **st)
+{
+    (void)st;
+    start("name = \"restart-descent\";\n"
+          "objects = ( { class = \"nut\"; size = 10; pose = [0.30, 0.12, 20.0]; } );\n");
+    control_t *c = planner();
+    int killed = 0;
+    for (int k = 0; k < 60000 && !killed; k++) {
+        if (!step(c))
+            continue;
+        const duet_arm_plan_t *L = &g_ls.out.status.arms[0];
+        world_object_t o;
+        world_object(g_sim.world, 0, &o);
+        killed = L->state == DUET_ARM_PLAN_T_STATE_GRIP && L->gripper_cmd > g_cfg.control.gripper_open_tol &&
+                 L->gripper_cmd < 0.99 && L->tool_xyz[2] < o.pose.t.z + 0.03;
+    }
+    assert_true(killed);
+    control_destroy(c);
+    for (int k = 0; k < 300; k++)
+        step(NULL);   /* the gap: deadman stop, no gripper command */
+    assert_int_equal(world_grasped_object(g_sim.world, 0), -1);
+    const double reading = world_gripper_position(g_sim.world, 0);
+    assert_true(reading > g_cfg.control.gripper_open_tol && reading < g_cfg.control.gripper_empty);
+    const double carry = g_cfg.arm[0].home.z - 0.02;   /* fsm.c lift_tol (0.01) + 1 cm */
+    c = planner();
+    int cmds = 0;
+    double lowest_cmd_z = 1.0;
+    for (int k = 0; k < 120000 && !simloop_all_sorted(&g_sim); k++) {
+        if (!step(c) || !g_ls.out.send_gripper[0])
+            continue;
+        const duet_arm_plan_t *L = &g_ls.out.status.arms[0];
+        if (cmds++ == 0) {
+            fprintf(stderr, "descent kill: gripper %.3f; first command %.2f at z %.3f m\n", reading,
+                    g_ls.out.gripper[0].position, L->tool_xyz[2]);
+            assert_true(L->tool_xyz[2] >= carry);   /* in the air, not over the part */
+        }
+        if (L->state == DUET_ARM_PLAN_T_STATE_IDLE && L->tool_xyz[2] < lowest_cmd_z)
+            lowest_cmd_z = L->tool_xyz[2];
+    }
+    assert_true(cmds >= 1);
+    assert_true(lowest_cmd_z >= carry);      /* no command low while adopting (IDLE) */
+    assert_true(simloop_all_sorted(&g_sim));
+    world_object_t o;
+    world_object(g_sim.world, 0, &o);
+    assert_int_equal(o.state, WORLD_IN_BIN);
+    assert_int_equal(o.times_grasped, 1);
+    assert_true(control_stats(c)->adopted[0] == 0);
+    assert_int_equal(simloop_contacts(&g_sim), 0);
     control_destroy(c);
     simloop_free(&g_sim);
 }
@@ -345,7 +404,7 @@ static void test_adopt_waits_for_a_healthy_state(void **st)
             }
         }
     }
-    assert_true(sent >= 2);   /* both arms, at the first healthy tick */
+    assert_true(sent >= 2);   /* both arms, once their fingers were seen still */
     control_destroy(c);
 }
 
@@ -398,6 +457,7 @@ static void test_idle_arms_start_at_rest(void **st)
     X(test_restart_disabled_at_start)       \
     X(test_restart_empty_closed)            \
     X(test_adopt_waits_for_a_healthy_state) \
+    X(test_restart_in_descent)               \
     X(test_dropped_part_picked_once)         \
     X(test_idle_arms_start_at_rest)
 DUET_TEST_MAIN(TESTS)

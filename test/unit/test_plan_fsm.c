@@ -459,19 +459,54 @@ static void test_durations_in_seconds(void **st)
 }
 
 /* Ideal arm for the adoption tests: the tool moves toward the goal at most 1 cm a tick;
- * the gripper follows its command at half the gap a tick but stops at `part` (0.8: a
- * part between the fingers; > 1: nothing, it closes fully). */
-static void ideal_arm(const fsm_arm_t *a, fsm_arm_in_t *in, double part)
+ * the gripper follows *grip_goal, the last command that went out (none goes out while
+ * the FSM holds the gripper: it goes on with the previous planner's), at half the gap
+ * a tick, but stops at `part` (0.8: a part between the fingers; > 1: nothing, it closes
+ * fully). */
+static void ideal_arm(const fsm_arm_t *a, fsm_arm_in_t *in, double part, double *grip_goal)
 {
     in->tool = v3_add(in->tool, v3_clamp_norm(v3_sub(a->goal, in->tool), 0.01));
-    double g = in->gripper + (a->gripper_cmd - in->gripper) * 0.5;
+    if (!a->gripper_hold)
+        *grip_goal = a->gripper_cmd;
+    double g = in->gripper + (*grip_goal - in->gripper) * 0.5;
     in->gripper = g > part ? part : g;
 }
 
+/* What every adoption keeps (fsm.h, fsm_adopt_t): no gripper command at all until the
+ * fingers have settled, never an open one while a part may be held, and a close only at
+ * the carrying height (0.20 here); the arm stands still while its fingers settle or
+ * close, and rises straight up. */
+static void assert_adoption_rules(const fsm_arm_t *a, const fsm_arm_in_t *in, v3_t start)
+{
+    switch (a->adopt) {
+    case FSM_ADOPT_SETTLE:
+        assert_true(a->gripper_hold && v3_dist(a->goal, start) < 1e-12);
+        break;
+    case FSM_ADOPT_RAISE:
+        assert_true(a->gripper_hold);
+        assert_true(fabs(a->goal.x - start.x) < 1e-12 && fabs(a->goal.y - start.y) < 1e-12);
+        assert_true(a->goal.z == 0.20 && a->zcon.kind == IAPF_Z_LIFT);
+        break;
+    case FSM_ADOPT_CHECK:
+        assert_true(!a->gripper_hold && a->gripper_cmd == 1.0);
+        assert_true(in->tool.z >= 0.20 - P.lift_tol - 0.01);
+        assert_true(v3_dist(a->goal, a->target) < 1e-12);   /* stands still */
+        break;
+    case FSM_ADOPT_LIFT:
+        assert_int_equal(a->state, FSM_PLACE);
+        assert_true(a->goal.z == 0.20 && a->zcon.kind == IAPF_Z_LIFT);
+        break;
+    default:
+        assert_false(a->gripper_hold);
+        break;
+    }
+}
+
 /* A restarted planner finds arm 0 low over the table with its gripper closed on a part
- * (0.8, between open and empty): it never opens the gripper until UNGRIP at the drop,
- * stands still while checking, then lifts straight up to the carrying height before it
- * asks for the lock, and places the part (ADOPTED once, PLACED once). A claim offered
+ * (0.8, between open and empty): no gripper command goes out until the fingers have
+ * settled, it rises straight up with the gripper as the last planner left it, closes at
+ * the carrying height, asks for the lock only there, never opens the gripper before
+ * UNGRIP at the drop, and places the part (ADOPTED once, PLACED once). A claim offered
  * meanwhile is not taken. Both arms adopting at once never hold the lock together. */
 static void test_adopt_holding(void **st)
 {
@@ -483,17 +518,17 @@ static void test_adopt_holding(void **st)
         fsm_arm_in_t in[2];
         inputs(in);
         const v3_t start[2] = { v3(0.36, 0.02, 0.012), v3(0.42, 0.05, 0.03) };
+        double grip_goal[2] = { 1.0, 1.0 };   /* the killed planner had closed them */
         int narms = both_arms ? 2 : 1;
         for (int i = 0; i < narms; i++) {
             in[i].tool = start[i];
             in[i].gripper = 0.8;
             assert_int_equal(fsm_adopt(&P, &a[i], &in[i]), 1);
-            assert_true(a[i].gripper_cmd == 1.0);        /* closed before any step */
-            assert_int_equal(a[i].adopt, FSM_ADOPT_CHECK);
-            assert_true(v3_dist(a[i].goal, start[i]) < 1e-12);
+            assert_int_equal(a[i].adopt, FSM_ADOPT_SETTLE);
+            assert_adoption_rules(&a[i], &in[i], start[i]);
         }
         claim(&in[0], 9, v3(0.30, -0.10, 0.01));   /* a claim offered at once */
-        int adopted[2] = { 0, 0 }, placed[2] = { 0, 0 }, lock_while_low = 0;
+        int adopted[2] = { 0, 0 }, placed[2] = { 0, 0 }, raised[2] = { 0, 0 }, lock_while_low = 0;
         for (int k = 0; k < 600 && !(placed[0] && (!both_arms || placed[1])); k++) {
             fsm_step(&P, a, in, DT);
             for (int i = 0; i < narms; i++) {
@@ -503,23 +538,19 @@ static void test_adopt_holding(void **st)
                 }
                 if (a[i].event == FSM_EV_PLACED)
                     placed[i]++;
+                raised[i] |= a[i].adopt == FSM_ADOPT_RAISE;
                 assert_true(a[i].state != FSM_PICK && a[i].state != FSM_GRIP);
                 if (a[i].state != FSM_UNGRIP && !placed[i] && a[i].state != FSM_DONE)
-                    assert_true(a[i].gripper_cmd == 1.0);
-                if (a[i].adopt == FSM_ADOPT_CHECK)
-                    assert_true(v3_dist(a[i].goal, start[i]) < 1e-12);   /* stands still */
-                if (a[i].adopt == FSM_ADOPT_LIFT) {
-                    assert_int_equal(a[i].state, FSM_PLACE);
-                    assert_true(fabs(a[i].goal.x - start[i].x) < 1e-12 && fabs(a[i].goal.y - start[i].y) < 1e-12);
-                    assert_true(a[i].goal.z == 0.20 && a[i].zcon.kind == IAPF_Z_LIFT);
-                }
+                    assert_true(a[i].gripper_hold || a[i].gripper_cmd == 1.0);
+                assert_adoption_rules(&a[i], &in[i], start[i]);
                 if (fsm_is_critical(a[i].state) && in[i].tool.z < 0.20 - P.lift_tol - 0.01 && !placed[i])
                     lock_while_low = 1;
-                ideal_arm(&a[i], &in[i], a[i].state == FSM_UNGRIP ? 0.0 : 0.8);
+                ideal_arm(&a[i], &in[i], a[i].state == FSM_UNGRIP ? 0.0 : 0.8, &grip_goal[i]);
             }
             assert_false(fsm_is_critical(a[0].state) && fsm_is_critical(a[1].state));
         }
         for (int i = 0; i < narms; i++) {
+            assert_true(raised[i]);
             assert_int_equal(adopted[i], 1);
             assert_int_equal(placed[i], 1);
         }
@@ -527,10 +558,67 @@ static void test_adopt_holding(void **st)
     }
 }
 
-/* Closed on nothing (the reading reaches gripper_empty): after the check the gripper
- * opens and the arm goes on with a claim. An open gripper, or an arm already working,
- * is taken as it is. The decision waits for the fingers to stop: a gripper still
- * closing when the planner starts is not judged on its first reading. */
+/* Found low over the table at rest at a pre-grasp opening (0.6: a descent cut short)
+ * with nothing between the fingers: closing there would catch the part they straddle,
+ * so nothing is commanded until the arm has risen; closed in the air it reaches
+ * gripper_empty, opens, and the arm takes a claim. Found at its drop with the fingers
+ * opening (UNGRIP cut short: the part falls into the bin), the gripper is left to open
+ * and never closed again. */
+static void test_adopt_pregrasp_or_releasing(void **st)
+{
+    (void)st;
+    fsm_arm_t a[2];
+    fsm_arm_in_t in[2];
+    begin(a, in);
+    const v3_t start = v3(0.33, 0.05, 0.03);
+    in[0].tool = start;
+    in[0].gripper = 0.6;
+    double grip_goal = 0.6;   /* the killed planner's pre-grasp command */
+    assert_int_equal(fsm_adopt(&P, &a[0], &in[0]), 1);
+    int k, opened = 0, raised = 0, checked = 0;
+    for (k = 0; k < 300 && !opened; k++) {
+        fsm_step(&P, a, in, DT);
+        assert_true(a[0].event != FSM_EV_ADOPTED);
+        assert_int_equal(a[0].state, FSM_IDLE);
+        assert_adoption_rules(&a[0], &in[0], start);
+        raised |= a[0].adopt == FSM_ADOPT_RAISE;
+        checked |= a[0].adopt == FSM_ADOPT_CHECK;
+        if (!a[0].gripper_hold && a[0].gripper_cmd > 0.6)
+            assert_true(in[0].tool.z >= 0.20 - P.lift_tol - 0.01);   /* closes only in the air */
+        if (a[0].adopt == FSM_ADOPT_NONE) {
+            assert_true(in[0].gripper >= P.gripper_empty);   /* judged closed, in the air */
+            assert_true(a[0].gripper_cmd == 0.0);
+            opened = 1;
+        }
+        ideal_arm(&a[0], &in[0], 2.0, &grip_goal);
+    }
+    assert_true(opened && raised && checked);
+    claim(&in[0], 4, v3(0.30, -0.10, 0.01));
+    fsm_step(&P, a, in, DT);
+    assert_int_equal(a[0].event, FSM_EV_STARTED);
+
+    /* At the drop, opening. */
+    begin(a, in);
+    in[1].tool = in[1].drop;
+    in[1].gripper = 0.7;
+    grip_goal = 0.0;          /* UNGRIP's command */
+    assert_int_equal(fsm_adopt(&P, &a[1], &in[1]), 1);
+    for (k = 0; k < 100 && a[1].adopt != FSM_ADOPT_NONE; k++) {
+        fsm_step(&P, a, in, DT);
+        assert_true(a[1].adopt == FSM_ADOPT_SETTLE || a[1].adopt == FSM_ADOPT_NONE);
+        assert_true(a[1].gripper_hold == (a[1].adopt == FSM_ADOPT_SETTLE));
+        ideal_arm(&a[1], &in[1], 2.0, &grip_goal);
+    }
+    assert_int_equal(a[1].adopt, FSM_ADOPT_NONE);
+    assert_true(in[1].gripper <= P.gripper_open_tol && a[1].gripper_cmd == 0.0);
+    assert_true(a[1].event != FSM_EV_ADOPTED && !a[1].grasped);
+}
+
+/* Closed on nothing (the reading reaches gripper_empty): once the fingers have stopped
+ * the gripper opens and the arm goes on with a claim, never closed again by the new
+ * planner. An open gripper, or an arm already working, is taken as it is. The decision
+ * waits for the fingers to stop: a gripper still closing when the planner starts is not
+ * judged on its first reading. */
 static void test_adopt_empty_or_open(void **st)
 {
     (void)st;
@@ -538,6 +626,7 @@ static void test_adopt_empty_or_open(void **st)
     fsm_arm_in_t in[2];
     begin(a, in);
     in[0].gripper = 0.5;                 /* still closing, on nothing */
+    double grip_goal = 1.0;
     assert_int_equal(fsm_adopt(&P, &a[0], &in[0]), 1);
     int k, opened = 0;
     for (k = 0; k < 100 && !opened; k++) {
@@ -549,9 +638,10 @@ static void test_adopt_empty_or_open(void **st)
             assert_true(a[0].gripper_cmd == 0.0);
             opened = 1;
         } else {
-            assert_true(a[0].gripper_cmd == 1.0);
+            assert_int_equal(a[0].adopt, FSM_ADOPT_SETTLE);
+            assert_true(a[0].gripper_hold);
         }
-        ideal_arm(&a[0], &in[0], 2.0);
+        ideal_arm(&a[0], &in[0], 2.0, &grip_goal);
     }
     assert_true(opened);
     claim(&in[0], 4, v3(0.30, -0.10, 0.01));
@@ -904,6 +994,7 @@ static void test_scoped_ungrip(void **st)
     X(test_durations_in_seconds)      \
     X(test_adopt_holding)             \
     X(test_adopt_empty_or_open)       \
+    X(test_adopt_pregrasp_or_releasing) \
     X(test_scoped_hull_distance)      \
     X(test_scoped_randomized)         \
     X(test_scoped_randomized_links) \
