@@ -148,12 +148,23 @@ def prepare_photos(src, dst, max_w=640, max_h=480):
     return n
 
 
+def tile_origins(size, tile):
+    """Crop origins along one side of `size` px: every tile/2 px, and the far edge.
+    An object at most tile/2 px across lies wholly inside at least one crop (the four
+    corners alone left a 640 px side without any overlap: a part straddling x = 320
+    was cut in both crops and never labelled whole)."""
+    if size <= tile:
+        return [0]
+    step = max(1, tile // 2)
+    return sorted(set(list(range(0, size - tile + 1, step)) + [size - tile]))
+
+
 def make_tiles(src_dirs, dst, tile, seed, repeat=None):
-    """Cuts every frame into tile x tile crops at scale 1 (4 per 640x480 frame: the
-    corners, overlapping), keeping the labels of the objects wholly inside a crop.
-    Objects cut by a crop's border stay unlabelled there (every object is whole in at
-    least one crop of a 640x480 frame unless it is bigger than the overlap).
-    Training on crops costs a quarter of full frames per step at the same pixel scale."""
+    """Cuts every frame into tile x tile crops at scale 1 (tile_origins: 6 per 640x480
+    frame, overlapping by half a crop), keeping the labels of the objects wholly inside
+    a crop. Objects cut by a crop's border stay unlabelled there; every object up to
+    tile/2 px across is whole in at least one crop. Training on 320 px crops costs a
+    quarter of a full frame per step at the same pixel scale."""
     import numpy as np
     from PIL import Image
     os.makedirs(os.path.join(dst, "images"), exist_ok=True)
@@ -173,8 +184,8 @@ def make_tiles(src_dirs, dst, tile, seed, repeat=None):
                     v = line.split()
                     if len(v) == 9:
                         rows.append((int(v[0]), np.array([float(x) for x in v[1:]]).reshape(4, 2) * (W, H)))
-            xs = sorted({0, max(0, W - tile)})
-            ys = sorted({0, max(0, H - tile)})
+            xs = tile_origins(W, tile)
+            ys = tile_origins(H, tile)
             for x0 in xs:
                 for y0 in ys:
                     crop = im.crop((x0, y0, x0 + tile, y0 + tile))
