@@ -42,13 +42,21 @@ std::string first_line(const std::string &s)
 
 } // namespace
 
-struct detector {
-    detector_params_t p;
+// One network pass: a model at its static input size.
+struct pass_t {
     cv::dnn::Net net;
-    int nc = 0;
+    std::string model;
+    int in_w = 0, in_h = 0;
     int rows = 0, n = 0;
     cv::Mat canvas;     // letterboxed input (only when the crop is scaled or padded)
     cv::Mat blob;
+};
+
+struct detector {
+    detector_params_t p;
+    pass_t pass[2];     // the main pass and the optional second (params.model2)
+    int npass = 1;
+    int nc = 0;
     cv::Mat gray;
     std::vector<detector_box_t> boxes;
     std::vector<char> changed;   // per kept result: its class was changed by the depth
@@ -60,6 +68,10 @@ extern "C" void detector_params_from_config(const duet_config_t *cfg, detector_p
     std::snprintf(p->model, sizeof p->model, "%s", cfg->detector.model);
     p->input_w = cfg->detector.input_width;
     p->input_h = cfg->detector.input_height;
+    std::snprintf(p->model2, sizeof p->model2, "%s", cfg->detector.model2);
+    p->input2_w = cfg->detector.input2_width;
+    p->input2_h = cfg->detector.input2_height;
+    p->min2_px = cfg->detector.min2_px;
     p->roi_x = cfg->detector.roi_x;
     p->roi_y = cfg->detector.roi_y;
     p->roi_w = cfg->detector.roi_w;
@@ -79,23 +91,69 @@ extern "C" void detector_params_from_config(const duet_config_t *cfg, detector_p
     p->base_left_from_cam = tf_mul(cfg->cell.left_from_right, cfg->cell.right_from_camera);
 }
 
+namespace {
+
+// Loads `path` at its static in_w x in_h input into ps; a dry run finds the output
+// layout and fails here, not on the first frame, on a graph OpenCV 4.6 cannot run (an
+// export without the stride fix). Returns false with a one-line reason in err.
+bool load_pass(pass_t &ps, const char *path, int in_w, int in_h, char *err, int err_len)
+{
+    if (in_w < 32 || in_h < 32 || in_w % 32 || in_h % 32) {
+        put_err(err, err_len, std::string("model ") + path + ": input size " + std::to_string(in_w) + "x" +
+                                  std::to_string(in_h) + " is not a multiple of 32");
+        return false;
+    }
+    FILE *f = std::fopen(path, "rb");
+    if (!f) {
+        put_err(err, err_len, std::string("model ") + path + ": cannot read the file (see models/README.md)");
+        return false;
+    }
+    std::fclose(f);
+    ps.model = path;
+    ps.in_w = in_w;
+    ps.in_h = in_h;
+    try {
+        ps.net = cv::dnn::readNetFromONNX(path);
+        ps.net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+        ps.net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+    } catch (const cv::Exception &e) {
+        put_err(err, err_len, std::string("model ") + path + ": OpenCV cannot load it: " + first_line(e.what()));
+        return false;
+    }
+    try {
+        cv::Mat zero = cv::Mat::zeros(in_h, in_w, CV_8UC3);
+        cv::Mat blob = cv::dnn::blobFromImage(zero, 1.0 / 255.0, cv::Size(in_w, in_h), cv::Scalar(), true, false);
+        ps.net.setInput(blob);
+        cv::Mat out = ps.net.forward();
+        if (out.dims != 3 || out.size[0] != 1 || out.size[1] < 6) {
+            put_err(err, err_len, std::string("model ") + path + ": output is not [1, 4 + nc + 1, N] (not a YOLOv8-OBB export)");
+            return false;
+        }
+        ps.rows = out.size[1];
+        ps.n = out.size[2];
+        if (ps.rows - 5 > DETECTOR_MAX_CLASSES) {
+            put_err(err, err_len, std::string("model ") + path + ": too many classes");
+            return false;
+        }
+    } catch (const cv::Exception &e) {
+        put_err(err, err_len, std::string("model ") + path +
+                                  ": OpenCV cannot run it at " + std::to_string(in_w) + "x" + std::to_string(in_h) +
+                                  " (input size not the model's static one, or an export without the graph fix of"
+                                  " tools/train_detector.py): " +
+                                  first_line(e.what()));
+        return false;
+    }
+    return true;
+}
+
+} // namespace
+
 extern "C" detector_t *detector_create(const detector_params_t *p, char *err, int err_len)
 {
     if (!p) {
         put_err(err, err_len, "detector: no parameters");
         return nullptr;
     }
-    if (p->input_w < 32 || p->input_h < 32 || p->input_w % 32 || p->input_h % 32) {
-        put_err(err, err_len, "detector: input size " + std::to_string(p->input_w) + "x" +
-                                  std::to_string(p->input_h) + " is not a multiple of 32");
-        return nullptr;
-    }
-    FILE *f = std::fopen(p->model, "rb");
-    if (!f) {
-        put_err(err, err_len, std::string("model ") + p->model + ": cannot read the file (see models/README.md)");
-        return nullptr;
-    }
-    std::fclose(f);
     detector *d = new detector();
     d->p = *p;
     if (d->p.max_det <= 0 || d->p.max_det > DETECTOR_MAX_DET)
@@ -103,44 +161,24 @@ extern "C" detector_t *detector_create(const detector_params_t *p, char *err, in
     cv::setNumThreads(p->threads > 0 ? p->threads : 1);
     // Errors are reported as one line by the caller, not as OpenCV's log dump.
     cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
-    try {
-        d->net = cv::dnn::readNetFromONNX(p->model);
-        d->net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
-        d->net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
-    } catch (const cv::Exception &e) {
-        put_err(err, err_len, std::string("model ") + p->model + ": OpenCV cannot load it: " + first_line(e.what()));
+    if (!load_pass(d->pass[0], p->model, p->input_w, p->input_h, err, err_len)) {
         delete d;
         return nullptr;
     }
-    // A dry run: finds the output layout and fails here, not on the first frame, on
-    // a graph OpenCV 4.6 cannot run (an export without the stride fix).
-    try {
-        cv::Mat zero = cv::Mat::zeros(p->input_h, p->input_w, CV_8UC3);
-        cv::Mat blob = cv::dnn::blobFromImage(zero, 1.0 / 255.0, cv::Size(p->input_w, p->input_h), cv::Scalar(), true, false);
-        d->net.setInput(blob);
-        cv::Mat out = d->net.forward();
-        if (out.dims != 3 || out.size[0] != 1 || out.size[1] < 6) {
-            put_err(err, err_len, std::string("model ") + p->model + ": output is not [1, 4 + nc + 1, N] (not a YOLOv8-OBB export)");
+    if (p->model2[0]) {
+        if (!load_pass(d->pass[1], p->model2, p->input2_w, p->input2_h, err, err_len)) {
             delete d;
             return nullptr;
         }
-        d->rows = out.size[1];
-        d->n = out.size[2];
-        d->nc = d->rows - 5;
-        if (d->nc > DETECTOR_MAX_CLASSES) {
-            put_err(err, err_len, std::string("model ") + p->model + ": too many classes");
+        if (d->pass[1].rows != d->pass[0].rows) {
+            put_err(err, err_len, std::string("model ") + p->model2 + ": its classes differ from " + p->model +
+                                      "'s (detector.model2 must be the same network at another input size)");
             delete d;
             return nullptr;
         }
-    } catch (const cv::Exception &e) {
-        put_err(err, err_len, std::string("model ") + p->model +
-                                  ": OpenCV cannot run it at " + std::to_string(p->input_w) + "x" + std::to_string(p->input_h) +
-                                  " (input size not the model's static one, or an export without the graph fix of"
-                                  " tools/train_detector.py): " +
-                                  first_line(e.what()));
-        delete d;
-        return nullptr;
+        d->npass = 2;
     }
+    d->nc = d->pass[0].rows - 5;
     d->boxes.reserve(4096);
     return d;
 }
@@ -432,12 +470,12 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
 
 namespace {
 
-// Crop + letterbox + blob + forward; the output Mat stays valid until the next call.
-int forward(detector *d, const uint8_t *bgr, int w, int h, int stride, detector_letterbox_t *lb, cv::Mat &o,
-            double *pre_ms = nullptr)
+// Crop + letterbox + blob + forward of one pass; the output Mat stays valid until the
+// pass runs again.
+int forward(pass_t &ps, const detector_params_t &p, const uint8_t *bgr, int w, int h, int stride,
+            detector_letterbox_t *lb, cv::Mat &o, double *pre_ms = nullptr)
 {
     auto t0 = std::chrono::steady_clock::now();
-    const detector_params_t &p = d->p;
     int rx = p.roi_x, ry = p.roi_y, rw = p.roi_w, rh = p.roi_h;
     if (rw <= 0 || rh <= 0) {
         rx = 0;
@@ -449,23 +487,23 @@ int forward(detector *d, const uint8_t *bgr, int w, int h, int stride, detector_
     ry = std::max(0, std::min(ry, h - 1));
     rw = std::min(rw, w - rx);
     rh = std::min(rh, h - ry);
-    detector_letterbox(rx, ry, rw, rh, p.input_w, p.input_h, lb);
+    detector_letterbox(rx, ry, rw, rh, ps.in_w, ps.in_h, lb);
     cv::Mat frame(h, w, CV_8UC3, const_cast<uint8_t *>(bgr), (size_t)stride);
     cv::Mat crop = frame(cv::Rect(rx, ry, rw, rh));
-    if (lb->new_w == p.input_w && lb->new_h == p.input_h && lb->scale == 1.0) {
-        cv::dnn::blobFromImage(crop, d->blob, 1.0 / 255.0, cv::Size(p.input_w, p.input_h), cv::Scalar(), true, false);
+    if (lb->new_w == ps.in_w && lb->new_h == ps.in_h && lb->scale == 1.0) {
+        cv::dnn::blobFromImage(crop, ps.blob, 1.0 / 255.0, cv::Size(ps.in_w, ps.in_h), cv::Scalar(), true, false);
     } else {
-        d->canvas.create(p.input_h, p.input_w, CV_8UC3);
-        d->canvas.setTo(cv::Scalar(114, 114, 114));
-        cv::Mat dst = d->canvas(cv::Rect((int)lb->pad_x, (int)lb->pad_y, lb->new_w, lb->new_h));
+        ps.canvas.create(ps.in_h, ps.in_w, CV_8UC3);
+        ps.canvas.setTo(cv::Scalar(114, 114, 114));
+        cv::Mat dst = ps.canvas(cv::Rect((int)lb->pad_x, (int)lb->pad_y, lb->new_w, lb->new_h));
         cv::resize(crop, dst, dst.size(), 0, 0, cv::INTER_LINEAR);
-        cv::dnn::blobFromImage(d->canvas, d->blob, 1.0 / 255.0, cv::Size(p.input_w, p.input_h), cv::Scalar(), true, false);
+        cv::dnn::blobFromImage(ps.canvas, ps.blob, 1.0 / 255.0, cv::Size(ps.in_w, ps.in_h), cv::Scalar(), true, false);
     }
     if (pre_ms)
-        *pre_ms = ms_since(t0);
-    d->net.setInput(d->blob);
-    o = d->net.forward();
-    if (o.dims != 3 || o.size[1] != d->rows || !o.isContinuous())
+        *pre_ms += ms_since(t0);
+    ps.net.setInput(ps.blob);
+    o = ps.net.forward();
+    if (o.dims != 3 || o.size[1] != ps.rows || !o.isContinuous())
         return -1;
     return 0;
 }
@@ -480,7 +518,7 @@ extern "C" int detector_forward_raw(detector_t *d, const uint8_t *bgr, int w, in
     try {
         detector_letterbox_t lb;
         cv::Mat o;
-        if (forward(d, bgr, w, h, stride, &lb, o) != 0)
+        if (forward(d->pass[0], d->p, bgr, w, h, stride, &lb, o) != 0)
             return -1;
         int total = o.size[1] * o.size[2];
         if (total > max_floats)
@@ -508,18 +546,37 @@ extern "C" int detector_run(detector_t *d, const uint8_t *bgr, int w, int h, int
     const detector_params_t &p = d->p;
     cv::Mat frame(h, w, CV_8UC3, const_cast<uint8_t *>(bgr), (size_t)stride);
     try {
-        detector_letterbox_t lb;
-        cv::Mat o;
+        // Each pass decodes into source-frame pixels; one NMS over all of them keeps the
+        // better box of a part that both passes found.
         double pre = 0.0;
-        if (forward(d, bgr, w, h, stride, &lb, o, &pre) != 0)
-            return -1;
+        int nb = 0;
+        for (int k = 0; k < d->npass; k++) {
+            pass_t &ps = d->pass[k];
+            detector_letterbox_t lb;
+            cv::Mat o;
+            if (forward(ps, p, bgr, w, h, stride, &lb, o, &pre) != 0)
+                return -1;
+            d->boxes.resize((size_t)nb + (size_t)o.size[2]);
+            int got = detector_decode(o.ptr<float>(), ps.rows, o.size[2], p.score, &lb, d->boxes.data() + nb, o.size[2]);
+            if (k == 0) {
+                nb += got;
+                continue;
+            }
+            // The second pass sees parts smaller: it answers only for those larger than
+            // the first pass was trained on (its small boxes are the first pass's parts
+            // again, found worse).
+            const size_t first = (size_t)nb;
+            for (int i = 0; i < got; i++) {
+                const detector_box_t b = d->boxes[first + (size_t)i];
+                if (std::min(b.w, b.h) >= p.min2_px)
+                    d->boxes[(size_t)nb++] = b;
+            }
+        }
         auto t2 = std::chrono::steady_clock::now();
         if (timing) {
             timing->pre_ms = pre;
             timing->infer_ms = std::chrono::duration<double, std::milli>(t2 - t0).count() - pre;
         }
-        d->boxes.resize((size_t)o.size[2]);
-        int nb = detector_decode(o.ptr<float>(), d->rows, o.size[2], p.score, &lb, d->boxes.data(), (int)d->boxes.size());
         nb = detector_nms(d->boxes.data(), nb, p.nms_iou, std::min(max, p.max_det));
         const uint8_t *gptr = nullptr;
         int gstride = 0;

@@ -2,7 +2,9 @@
  * The C interface of a C++17 implementation (vision/detector.cpp).
  *
  * Pipeline per frame: crop (params.roi) -> letterbox into the network input ->
- * forward -> decode the OBB head -> per-class score thresholds -> rotated NMS per
+ * forward -> decode the OBB head -> per-class score thresholds (and the same again
+ * for the optional second pass, params.model2: the crop at another scale, for parts
+ * larger than the cell's, as in photographs taken closer) -> rotated NMS per
  * class (cv::dnn::NMSBoxes on RotatedRect) -> for each box: robust depth, centre,
  * size, yaw (vgeom.h, paper.md section 2), into the left-arm base frame.
  *
@@ -38,6 +40,12 @@ extern "C" {
 typedef struct {
     char   model[CONFIG_STR];  /* ONNX path */
     int    input_w, input_h;   /* px, network input (static) */
+    char   model2[CONFIG_STR]; /* ONNX path of a second pass, "" none: the same network at
+                                  another static input size (input2_w x input2_h), its
+                                  boxes merged with the first pass's by the one NMS */
+    int    input2_w, input2_h; /* px */
+    double min2_px;            /* px (source frame): the second pass keeps only boxes whose
+                                  shorter side is at least this */
     int    roi_x, roi_y, roi_w, roi_h; /* px, crop of the source frame (w or h 0: whole) */
     float  score[DETECTOR_MAX_CLASSES]; /* per-class thresholds 0..1 */
     float  nms_iou;            /* 0..1 */

@@ -191,10 +191,13 @@ int connect(App &a)
         return 1;
     }
     bus_heartbeat_set(&a.hb, DUET_HEARTBEAT_T_STARTING, "waiting for frames");
-    log_info("model %s (%d classes, input %dx%d, roi %d,%d %dx%d); source %s%s%s", a.dp.model,
-             detector_num_classes(a.det), a.dp.input_w, a.dp.input_h, a.dp.roi_x, a.dp.roi_y, a.dp.roi_w,
-             a.dp.roi_h, a.source == "lcm" ? "lcm " BUS_CH_CAMERA : (a.source + " ").c_str(), a.spath.c_str(),
-             a.dpath.empty() ? "" : (" + depth " + a.dpath).c_str());
+    const std::string second = a.dp.model2[0] ? std::string(", second pass ") + a.dp.model2 + " at " +
+                                                    std::to_string(a.dp.input2_w) + "x" + std::to_string(a.dp.input2_h)
+                                              : std::string();
+    log_info("model %s (%d classes, input %dx%d%s, roi %d,%d %dx%d); source %s%s%s", a.dp.model,
+             detector_num_classes(a.det), a.dp.input_w, a.dp.input_h, second.c_str(), a.dp.roi_x, a.dp.roi_y,
+             a.dp.roi_w, a.dp.roi_h, a.source == "lcm" ? "lcm " BUS_CH_CAMERA : (a.source + " ").c_str(),
+             a.spath.c_str(), a.dpath.empty() ? "" : (" + depth " + a.dpath).c_str());
     return 0;
 }
 

@@ -241,6 +241,10 @@ typedef struct {
         char   model[CONFIG_STR];  /* ONNX file (models/duet-obb-640x480.onnx) */
         int    input_width;        /* px, network input (the model's static size) */
         int    input_height;
+        char   model2[CONFIG_STR]; /* ONNX file of a second pass at another input size, "" none */
+        int    input2_width;       /* px, its static input */
+        int    input2_height;
+        double min2_px;            /* px, the second pass keeps boxes at least this wide */
         int    roi_x, roi_y;       /* px, crop of the source frame fed to the network; */
         int    roi_w, roi_h;       /* roi_w/roi_h 0 = the whole frame */
         double score[3];           /* per class (bolt, nut, reference) score threshold 0..1 */
