@@ -65,8 +65,9 @@ def log(msg):
 class Proc:
     """One supervised process. Output goes to RUN/<name>.log; readiness is a line."""
 
-    def __init__(self, name, argv, ready, run_dir, final=False, restart=True):
+    def __init__(self, name, argv, ready, run_dir, final=False, restart=True, nice=0):
         self.name, self.argv, self.ready = name, argv, ready
+        self.nice = nice            # added to the child's niceness (tools/processes.py)
         self.final = final          # its exit ends the run (duet-sim); killed by a signal, it is restarted
         self.restart = restart
         self.log_path = os.path.join(run_dir, name + ".log")
@@ -90,9 +91,16 @@ class Proc:
         except OSError as e:
             log("cannot open %s (%s): %s output is discarded" % (self.log_path, e.strerror or e, self.name))
             logf, self.output_lost = None, True
+        nice = self.nice
+
+        def child_setup():
+            _die_with_launcher()
+            if nice:
+                os.nice(nice)
+
         self.popen = subprocess.Popen(self.argv, cwd=ROOT, stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, start_new_session=True,
-                                      preexec_fn=_die_with_launcher)
+                                      preexec_fn=child_setup)
         self.started_at = time.monotonic()
         threading.Thread(target=self._pump, args=(self.popen, logf), daemon=True).start()
 
@@ -195,7 +203,7 @@ def build_procs(args, run_dir):
                 argv += ["--time-limit", str(args.time_limit)]
         if e["name"] == "duet-control" and args.mode:
             argv += ["--mode", args.mode]
-        p = Proc(e["name"], argv, e["ready"], run_dir, final=e["final"], restart=e["restart"])
+        p = Proc(e["name"], argv, e["ready"], run_dir, final=e["final"], restart=e["restart"], nice=e["nice"])
         p.keep = e["keep"]  # duet-control's journal: a restart keeps the last one's
         procs.append(p)
     return procs

@@ -119,6 +119,11 @@ PROCESSES = [
         "name": "duet-detector", "config_error_exit": True, "where": BOTH,
         "argv": ["{bin}/duet-detector", "--config", "{config}"],
         "ready": "ready duet-detector", "restart": "on-failure", "restart_sec": "500ms",
+        # The detector takes what CPU it finds (two threads, two passes a frame); the
+        # planner and the drivers must never wait for it: a starved planner let the
+        # drivers' 100 ms deadman fire (test_cell_survives_kills on a loaded 2-core host).
+        # systemd: Nice= as well as the others' fifo policies; the launcher: os.nice.
+        "nice": 10,
         "notify": True,
         "header": ["duet-detector: YOLOv8-OBB (OpenCV DNN) on the overhead RGB-D camera."],
         "unit": [
@@ -132,6 +137,7 @@ PROCESSES = [
             "WatchdogSec=3s",
             "@RESTART@",
             "TimeoutStopSec=5s",
+            "Nice=10",
         ] + HARDENING + [
             "# The camera's V4L2 nodes (colour and Z16 depth) belong to the video group.",
             "SupplementaryGroups=video",
@@ -252,7 +258,7 @@ def launcher_name(p, inst):
 
 def launcher_entries(values):
     """The launcher's processes, in start order: dicts with name, binary (argv[0] before
-    filling, for the launcher's is-it-built test), argv, ready, final, restart, keep.
+    filling, for the launcher's is-it-built test), argv, ready, final, restart, keep, nice.
     values: the launcher's template fields (see the top; arm is set per instance)."""
     out = []
     for p in PROCESSES:
@@ -267,6 +273,7 @@ def launcher_entries(values):
                 "final": bool(p.get("final")),
                 "restart": p["restart"] != "no",
                 "keep": fill(p["keep"], v) if p.get("keep") else None,
+                "nice": int(p.get("nice", 0)),
             })
     return out
 
