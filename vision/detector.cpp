@@ -167,6 +167,8 @@ extern "C" detector_t *detector_create(const detector_params_t *p, char *err, in
     }
     if (p->model2[0]) {
         if (!load_pass(d->pass[1], p->model2, p->input2_w, p->input2_h, err, err_len)) {
+            if (err && err_len > 0)
+                put_err(err, err_len, std::string(err) + " [detector.model2, the second pass: \"\" turns it off]");
             delete d;
             return nullptr;
         }

@@ -345,6 +345,7 @@ static void test_second_pass(void **state)
     snprintf(p.model2, sizeof p.model2, "models/no-such-model.onnx");
     assert_null(detector_create(&p, err, sizeof err));
     assert_non_null(strstr(err, "no-such-model.onnx: cannot read the file"));
+    assert_non_null(strstr(err, "detector.model2"));   /* names the key and the way out */
     snprintf(p.model2, sizeof p.model2, "models/duet-obb-384x288.onnx");
     p.input2_w = 300;
     assert_null(detector_create(&p, err, sizeof err));
