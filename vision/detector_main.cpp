@@ -92,8 +92,11 @@ struct App {
 
 void print_frame(const Frame &fr, const detector_det_t *dets, int n, const detector_timing_t &tm)
 {
-    std::printf("frame %lld: %d detections (pre %.1f infer %.1f post %.1f ms)\n", (long long)fr.seq, n, tm.pre_ms,
-                tm.infer_ms, tm.post_ms);
+    // An image file's frame ends with its size and path (tools/prelabel_photos.py reads them).
+    std::printf("frame %lld: %d detections (pre %.1f infer %.1f post %.1f ms)%s%s\n", (long long)fr.seq, n, tm.pre_ms,
+                tm.infer_ms, tm.post_ms,
+                fr.name.empty() ? "" : (" " + std::to_string(fr.bgr.cols) + "x" + std::to_string(fr.bgr.rows) + " ").c_str(),
+                fr.name.c_str());
     for (int i = 0; i < n; i++) {
         const detector_det_t &d = dets[i];
         std::printf("  %s %.2f px (%.1f, %.1f) %.1fx%.1f %.1f deg | base (%.4f, %.4f, %.4f) m yaw %.1f deg size %.1f mm\n",

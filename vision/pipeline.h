@@ -9,6 +9,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
+#include <string>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -31,6 +32,7 @@ struct VisionFrame {
     int64_t utime = 0, seq = 0;
     int64_t rx_mono = 0;    // receipt time (monotonic us) for the latency figure
     double fx = 0, fy = 0, cx = 0, cy = 0, depth_scale = 0;  // 0: keep the detector's
+    std::string name;       // the image file it came from ("" for other sources)
 };
 
 class VisionPipeline {

@@ -192,6 +192,7 @@ public:
         stamp_local(fr);
         const std::string &f = files_[i_++];
         fr.seq = (int64_t)i_ - 1;
+        fr.name = f;
         fr.bgr = cv::imread(f, cv::IMREAD_COLOR);
         fr.depth.release();
         if (fr.bgr.empty()) {
