@@ -96,6 +96,15 @@ static int load_truth(int idx, truth_t *t, int max)
     return n;
 }
 
+/* Test frame idx and its truth (into t, MAX_TRUTH): the truth's count, -1 past the last. */
+static int load_case(int idx, truth_t *t)
+{
+    int nt = load_truth(idx, t, MAX_TRUTH);
+    if (nt >= 0)
+        assert_int_equal(load_frame(idx), 0);
+    return nt;
+}
+
 static int setup(void **state)
 {
     (void)state;
@@ -181,10 +190,9 @@ static void test_rendered_frames(void **state)
     double worst_c = 0, worst_s = 0, worst_yb = 0, sum_c = 0;
     for (int idx = 0; idx < 16; idx++) {
         truth_t t[MAX_TRUTH];
-        int nt = load_truth(idx, t, MAX_TRUTH);
+        int nt = load_case(idx, t);
         if (nt < 0)
             break;
-        assert_int_equal(load_frame(idx), 0);
         detector_det_t d[DETECTOR_MAX_DET];
         detector_timing_t tm;
         int n = detector_run(det, bgr, W, H, W * 3, depth, W, d, DETECTOR_MAX_DET, &tm);
@@ -307,10 +315,9 @@ static void test_second_pass(void **state)
     int objects1 = 0, objects2 = 0, found1 = 0, found2 = 0, same_scale_diff = 0;
     for (int idx = 0; idx < 16; idx++) {
         truth_t t[MAX_TRUTH];
-        int nt = load_truth(idx, t, MAX_TRUTH);
+        int nt = load_case(idx, t);
         if (nt < 0)
             break;
-        assert_int_equal(load_frame(idx), 0);
         /* At the cell's scale the two detectors find the same parts, box for box (the
          * second pass may add a reference: discs and balls are up to 35 px across). */
         detector_det_t a[DETECTOR_MAX_DET], b[DETECTOR_MAX_DET];
