@@ -644,7 +644,7 @@ static void emit_commands(control_t *c, int i, const tick_t *k, int64_t utime, c
     if (a->gripper_cmd != c->grip_sent[i] || since + 0.5 * k->dt > GRIPPER_REFRESH_S) {
         /* Not before stage_adopt has seen the arm, nor while the adoption holds the
          * gripper as the last planner left it (fsm.h, FSM_ADOPT_SETTLE). */
-        const int found = c->in[i].have && c->adopt_seen[i] && !a->gripper_hold;
+        const int found = c->in[i].have && c->adopt_seen[i] && !fsm_gripper_held(a);
         out->send_gripper[i] = found;
         if (found) {
             c->grip_sent[i] = a->gripper_cmd;

@@ -72,7 +72,6 @@ void fsm_init(fsm_arm_t arms[2])
         a->pregrasp = 0.0;
         a->waiting = a->uses_vision = 0;
         a->adopt = FSM_ADOPT_NONE;
-        a->gripper_hold = 0;
         a->event = FSM_EV_NONE;
         a->lock = 0;
         a->cmd_age = 0.0;
@@ -328,10 +327,14 @@ int fsm_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in)
     a->grip_prev = in->gripper;
     a->target = in->tool;           /* stands still here while the fingers settle */
     a->goal = a->task_goal = in->tool;
-    a->gripper_hold = 1;            /* the last planner's gripper command goes on */
     a->gripper_cmd = in->gripper;
     a->zcon.kind = IAPF_Z_NONE;
     return 1;
+}
+
+int fsm_gripper_held(const fsm_arm_t *a)
+{
+    return a->adopt == FSM_ADOPT_SETTLE || a->adopt == FSM_ADOPT_RAISE;
 }
 
 /* The fingers have been still for a dwell after gripper_settle, or gripper_max passed
@@ -347,7 +350,6 @@ static int fingers_settled(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in
 static void begin_check(fsm_arm_t *a, const fsm_arm_in_t *in)
 {
     a->adopt = FSM_ADOPT_CHECK;
-    a->gripper_hold = 0;
     a->timer = a->dwell = 0.0;
     a->grip_prev = in->gripper;
     a->target = in->tool;           /* stands still here while the fingers close */
@@ -363,7 +365,6 @@ static void progress_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in
             return;
         if (!between) {
             a->adopt = FSM_ADOPT_NONE;   /* open, or closed on nothing: IDLE opens it */
-            a->gripper_hold = 0;
         } else if (in->tool.z >= carry_z(in) - p->lift_tol) {
             begin_check(a, in);
         } else {
@@ -508,7 +509,7 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
     case FSM_IDLE:
     case FSM_DONE:
         if (a->adopt == FSM_ADOPT_RAISE) {
-            a->gripper_cmd = in->gripper;   /* held: not sent (gripper_hold) */
+            a->gripper_cmd = in->gripper;   /* held: not sent (fsm_gripper_held) */
             a->goal = a->task_goal = v3(a->target.x, a->target.y, carry_z(in));
             lift_zcon(a, in);
         } else if (a->adopt == FSM_ADOPT_SETTLE || a->adopt == FSM_ADOPT_CHECK) {

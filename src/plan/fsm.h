@@ -91,7 +91,7 @@ typedef enum {
                                  open */
     FSM_ADOPT_LIFT = 2,       /* PLACE: straight up to the carrying height first (the
                                  higher of home and drop), no lock asked until there */
-    FSM_ADOPT_SETTLE = 3,     /* IDLE: no gripper command at all (gripper_hold: the
+    FSM_ADOPT_SETTLE = 3,     /* IDLE: no gripper command at all (fsm_gripper_held: the
                                  gripper finishes the last planner's command: a close
                                  holds, an open at the drop releases into the bin, a
                                  pre-grasp width stays), the arm still until the fingers
@@ -163,8 +163,6 @@ typedef struct {
     int    adopt;            /* fsm_adopt_t */
     int    lock;             /* 1: holds the priority lock (paper: every critical state) */
     double cmd_age;          /* s since gripper_cmd last changed (by > gripper_open_tol) */
-    int    gripper_hold;     /* 1: no gripper command goes out (adoption: SETTLE, RAISE);
-                                gripper_cmd then mirrors the reading */
     /* outputs */
     v3_t   goal;             /* m, world: what the force field attracts to */
     v3_t   task_goal;        /* m: the goal of the task (not the transition point) */
@@ -193,6 +191,9 @@ const char *fsm_state_name(fsm_state_t s);
  * bin (event FSM_EV_ADOPTED, PLACE) or, closed on nothing, opened. Returns 1 when the
  * adoption began, 0 when the arm is taken as it is (open gripper, or not IDLE). */
 int  fsm_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in);
+/* 1 while the adoption leaves the gripper as the last planner left it (FSM_ADOPT_SETTLE,
+ * FSM_ADOPT_RAISE): no gripper command goes out; gripper_cmd then mirrors the reading. */
+int  fsm_gripper_held(const fsm_arm_t *a);
 
 /* One tick of dt seconds (> 0, the control period): progress of each arm, then
  * upgrade_lock, then goals and gripper commands. */

@@ -466,7 +466,7 @@ static void test_durations_in_seconds(void **st)
 static void ideal_arm(const fsm_arm_t *a, fsm_arm_in_t *in, double part, double *grip_goal)
 {
     in->tool = v3_add(in->tool, v3_clamp_norm(v3_sub(a->goal, in->tool), 0.01));
-    if (!a->gripper_hold)
+    if (!fsm_gripper_held(a))
         *grip_goal = a->gripper_cmd;
     double g = in->gripper + (*grip_goal - in->gripper) * 0.5;
     in->gripper = g > part ? part : g;
@@ -480,15 +480,15 @@ static void assert_adoption_rules(const fsm_arm_t *a, const fsm_arm_in_t *in, v3
 {
     switch (a->adopt) {
     case FSM_ADOPT_SETTLE:
-        assert_true(a->gripper_hold && v3_dist(a->goal, start) < 1e-12);
+        assert_true(fsm_gripper_held(a) && v3_dist(a->goal, start) < 1e-12);
         break;
     case FSM_ADOPT_RAISE:
-        assert_true(a->gripper_hold);
+        assert_true(fsm_gripper_held(a));
         assert_true(fabs(a->goal.x - start.x) < 1e-12 && fabs(a->goal.y - start.y) < 1e-12);
         assert_true(a->goal.z == 0.20 && a->zcon.kind == IAPF_Z_LIFT);
         break;
     case FSM_ADOPT_CHECK:
-        assert_true(!a->gripper_hold && a->gripper_cmd == 1.0);
+        assert_true(!fsm_gripper_held(a) && a->gripper_cmd == 1.0);
         assert_true(in->tool.z >= 0.20 - P.lift_tol - 0.01);
         assert_true(v3_dist(a->goal, a->target) < 1e-12);   /* stands still */
         break;
@@ -497,7 +497,7 @@ static void assert_adoption_rules(const fsm_arm_t *a, const fsm_arm_in_t *in, v3
         assert_true(a->goal.z == 0.20 && a->zcon.kind == IAPF_Z_LIFT);
         break;
     default:
-        assert_false(a->gripper_hold);
+        assert_false(fsm_gripper_held(a));
         break;
     }
 }
@@ -541,7 +541,7 @@ static void test_adopt_holding(void **st)
                 raised[i] |= a[i].adopt == FSM_ADOPT_RAISE;
                 assert_true(a[i].state != FSM_PICK && a[i].state != FSM_GRIP);
                 if (a[i].state != FSM_UNGRIP && !placed[i] && a[i].state != FSM_DONE)
-                    assert_true(a[i].gripper_hold || a[i].gripper_cmd == 1.0);
+                    assert_true(fsm_gripper_held(&a[i]) || a[i].gripper_cmd == 1.0);
                 assert_adoption_rules(&a[i], &in[i], start[i]);
                 if (fsm_is_critical(a[i].state) && in[i].tool.z < 0.20 - P.lift_tol - 0.01 && !placed[i])
                     lock_while_low = 1;
@@ -583,7 +583,7 @@ static void test_adopt_pregrasp_or_releasing(void **st)
         assert_adoption_rules(&a[0], &in[0], start);
         raised |= a[0].adopt == FSM_ADOPT_RAISE;
         checked |= a[0].adopt == FSM_ADOPT_CHECK;
-        if (!a[0].gripper_hold && a[0].gripper_cmd > 0.6)
+        if (!fsm_gripper_held(&a[0]) && a[0].gripper_cmd > 0.6)
             assert_true(in[0].tool.z >= 0.20 - P.lift_tol - 0.01);   /* closes only in the air */
         if (a[0].adopt == FSM_ADOPT_NONE) {
             assert_true(in[0].gripper >= P.gripper_empty);   /* judged closed, in the air */
@@ -606,7 +606,7 @@ static void test_adopt_pregrasp_or_releasing(void **st)
     for (k = 0; k < 100 && a[1].adopt != FSM_ADOPT_NONE; k++) {
         fsm_step(&P, a, in, DT);
         assert_true(a[1].adopt == FSM_ADOPT_SETTLE || a[1].adopt == FSM_ADOPT_NONE);
-        assert_true(a[1].gripper_hold == (a[1].adopt == FSM_ADOPT_SETTLE));
+        assert_true(fsm_gripper_held(&a[1]) == (a[1].adopt == FSM_ADOPT_SETTLE));
         ideal_arm(&a[1], &in[1], 2.0, &grip_goal);
     }
     assert_int_equal(a[1].adopt, FSM_ADOPT_NONE);
@@ -639,7 +639,7 @@ static void test_adopt_empty_or_open(void **st)
             opened = 1;
         } else {
             assert_int_equal(a[0].adopt, FSM_ADOPT_SETTLE);
-            assert_true(a[0].gripper_hold);
+            assert_true(fsm_gripper_held(&a[0]));
         }
         ideal_arm(&a[0], &in[0], 2.0, &grip_goal);
     }
