@@ -239,6 +239,23 @@ v3_t iapf_rest(const iapf_params_t *p, int *resting, v3_t v)
     return *resting ? zero3 : v;
 }
 
+/* The braking ceiling (iapf.h): |v| <= sqrt(a_max |v| / k), k the well's stiffness. */
+static v3_t brake_ceiling(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in, v3_t v)
+{
+    double k = c->att * p->k_att;
+    if (p->mode == IAPF_MODE_IAPF) {
+        double dg = v3_dist(in->goal, in->r), dh = v3_dist(in->home, in->r);
+        k = c->att * p->k_att * exp(dg < p->exp_arg_max ? dg : p->exp_arg_max) +
+            c->home * p->k_home * exp(dh < p->exp_arg_max ? dh : p->exp_arg_max);
+    }
+    k /= p->s;
+    double n = v3_norm(v);
+    if (!(k > 0.0) || !(n > 0.0))
+        return v;
+    double cap = sqrt(p->a_max * n / k);
+    return cap < n ? v3_scale(v, cap / n) : v;
+}
+
 v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
                   const iapf_zcon_t *zc, v3_t v_prev, double dt, int *resting, iapf_forces_t *out)
 {
@@ -248,6 +265,8 @@ v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_in
     if (out)
         *out = f;
     v3_t v = f.v_raw;
+    if (p->braking && !c->brake)
+        v = brake_ceiling(p, c, in, v);
     if (zc)
         v = iapf_zconstrain(zc, in->r.z, v);
     if (resting)

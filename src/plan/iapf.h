@@ -30,6 +30,20 @@
  * law's potential) still decreases strictly along the holder's motion: a Lyapunov
  * function, though no longer the field's exact potential.
  *
+ * Braking ceiling (attraction = braking, both modes; only where c->brake is 0: a waiting
+ * or idle arm, which keeps the paper's equilibria): the field's velocity v = f / s (before
+ * the z constraint, whose lift is not the field's) is scaled down to at most
+ *   sqrt(a_max |v| / k),   k = (c_att k_att e^|g - r| + c_home k_home e^|h - r|) / s
+ * (APF: k = c_att k_att / s), the well's stiffness (1/s) without the repulsion's part.
+ * Near an equilibrium |v| = k e (e its distance): the cap is sqrt(2 (a_max / 2) e), the
+ * speed that stops there decelerating at a_max / 2, whose linear tail k e then asks at
+ * most a_max. iAPF's well (attraction and home, k ~ 2.75/s) is stiffer than the rate
+ * limit follows (k v_max > a_max): without the cap the arm ran at v_max into the
+ * equilibrium, overshot it by ~1 cm and came back, a reversal (bench-cell: iAPF's extra
+ * oscillations were the waiting arm's). APF's well (1.25/s) hardly reaches the cap. Far
+ * from an equilibrium |v| is large and the cap is above v_max; a push by the other arm
+ * raises |v| and the cap with it.
+ *
  * Horizontal repulsion (repulsion = horizontal, both modes): f_rep acts along the
  * horizontal part of `away` (unit; none when `away` is vertical). The closest points of
  * the two arms' links move up and down as the other arm descends to a part and lifts,
@@ -165,8 +179,9 @@ v3_t iapf_aim(const iapf_params_t *p, const iapf_charges_t *c, v3_t home, v3_t q
  * v and clears *resting. */
 v3_t iapf_rest(const iapf_params_t *p, int *resting, v3_t v);
 
-/* The whole chain of one tick: forces, v = f/s, z constraint (zc may be NULL), rest
- * (resting may be NULL: never rests), saturation and rate limit. Writes the forces to
+/* The whole chain of one tick: forces, v = f/s, the braking ceiling (see the top), z
+ * constraint (zc may be NULL), rest (resting may be NULL: never rests), saturation and
+ * rate limit. Writes the forces to
  * out (may be NULL). */
 v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
                   const iapf_zcon_t *zc, v3_t v_prev, double dt, int *resting, iapf_forces_t *out);

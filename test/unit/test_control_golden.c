@@ -84,8 +84,8 @@ static void test_golden_differs_under_defaults(void **state)
 }
 
 /* The second golden, recorded under the defaults (scoped lock with link sweeps, braking
- * attraction, horizontal repulsion, resting waiter; 363 ticks, 759 commands when
- * recorded): replays byte for byte with them, and not under the paper's planner. */
+ * attraction and ceiling, horizontal repulsion, resting waiter; 376 ticks, 787 commands
+ * when recorded): replays byte for byte with them, and not under the paper's planner. */
 static void test_golden_scoped_replays(void **state)
 {
     (void)state;

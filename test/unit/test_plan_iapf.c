@@ -533,6 +533,74 @@ static void test_aim_equilibrium(void **st)
     near3(iapf_aim(&p, &c, home, q), q, 0);
 }
 
+/* The braking ceiling (iapf.h): a waiting arm released at home (goal 0.4 m away, no
+ * repulsion) comes to its three-way equilibrium x_eq (bisection on k_a (e^a - 1) =
+ * k_h (e^b - 1)) under the 0.4 m/s^2 rate limit. The paper's law overshoots and comes
+ * back (a reversal of the commanded velocity); the ceiling stops at x_eq without one and
+ * settles no later. It never speeds a command up, and leaves the lock holder's alone. */
+static void test_braking_ceiling(void **st)
+{
+    (void)st;
+    iapf_params_t p, q;
+    iapf_from_config(sim_cfg(), &p);
+    assert_true(p.braking == 1 && fabs(p.a_max - 0.4) < 1e-12);
+    q = p;
+    q.braking = 0;
+    const iapf_charges_t wait = { 0.1, 0.0, 0.01, 1.0, 0 };
+    double lo = 0.0, hi = 0.4;
+    for (int k = 0; k < 100; k++) {
+        double x = 0.5 * (lo + hi);
+        if (5000.0 * expm1(0.4 - x) > 6000.0 * expm1(x))
+            lo = x;
+        else
+            hi = x;
+    }
+    const double x_eq = lo;
+    double over[2] = { 0, 0 }, t_in[2] = { 0, 0 };
+    int reversals[2] = { 0, 0 };
+    for (int m = 0; m < 2; m++) {
+        const iapf_params_t *pp = m ? &q : &p;
+        iapf_input_t in = input();
+        in.r = in.home = v3(0.0, 0.0, 0.2);
+        in.goal = v3(0.4, 0.0, 0.2);
+        in.v = v3(0, 0, 0);
+        in.d_min = -1;
+        v3_t v = v3(0, 0, 0);
+        int sign = 0;
+        for (int k = 0; k < 1000; k++) {
+            v3_t w = iapf_command(pp, &wait, &in, NULL, v, 0.01, NULL, NULL);
+            /* never faster than the same field without the ceiling, from the same state */
+            v3_t u = iapf_command(&q, &wait, &in, NULL, v, 0.01, NULL, NULL);
+            assert_true(v3_norm(w) <= v3_norm(u) + 1e-12);
+            v = w;
+            in.r = v3_axpy(0.01, v, in.r);
+            in.v = v;
+            over[m] = fmax(over[m], in.r.x - x_eq);
+            int sg = v.x > 1e-4 ? 1 : (v.x < -1e-4 ? -1 : 0);
+            if (sg && sign && sg != sign)
+                reversals[m]++;
+            sign = sg ? sg : sign;
+            if (fabs(in.r.x - x_eq) >= 1e-3)
+                t_in[m] = (k + 1) * 0.01;   /* settled within 1 mm after this */
+        }
+        assert_true(fabs(in.r.x - x_eq) < 1e-4);
+    }
+    fprintf(stderr, "  x_eq %.4f m: overshoot %.2f / %.2f mm, reversals %d / %d, settled within 1 mm after %.2f / %.2f s "
+            "(ceiling / paper)\n", x_eq, 1e3 * over[0], 1e3 * over[1], reversals[0], reversals[1], t_in[0], t_in[1]);
+    assert_true(over[1] > 2e-3 && reversals[1] >= 1);
+    assert_true(over[0] < 0.2e-3 && reversals[0] == 0);
+    assert_true(t_in[0] < 1.1 * t_in[1]);
+    /* The holder keeps the braking floor alone: its command is its forces' v_raw,
+     * saturated and rate limited, nothing else. */
+    iapf_input_t in = input();
+    for (int k = 0; k < 6; k++) {
+        in.goal = v3(0.3, 0.002 * (1 << (2 * k)), 0.2);
+        iapf_forces_t f;
+        v3_t a = iapf_command(&p, &holder, &in, NULL, in.v, 0.01, NULL, &f);
+        near3(a, iapf_saturate(&p, f.v_raw, in.v, 0.01), 0);
+    }
+}
+
 #define TESTS(X)                  \
     X(test_terms_exact)           \
     X(test_charges_and_holder)    \
@@ -550,5 +618,6 @@ static void test_aim_equilibrium(void **st)
     X(test_horizontal_repulsion) \
     X(test_rest_hysteresis) \
     X(test_rest_in_closed_loop) \
-    X(test_aim_equilibrium)
+    X(test_aim_equilibrium) \
+    X(test_braking_ceiling)
 DUET_TEST_MAIN(TESTS)

@@ -224,11 +224,15 @@ static void test_workspace(void **st)
     make_in(&in, q_ok);
     safety_out_t o;
     in.w = v3(0, 0, 0);
-    /* 1 cm below the top face moving up at 0.2 m/s: allowed 0.01 / 0.25 s = 0.04 m/s. */
+    /* The horizon is the stop's whole time, T_r + T_s: a stop begun at the allowed speed
+     * ends before the face even with no braking until T_s is over. */
+    const double h = p.ws_horizon;
+    assert_true(fabs(h - (p.reaction_time + p.stopping_time)) < 1e-12);
+    /* 1 cm below the top face moving up at 0.2 m/s: allowed 0.01 m / h. */
     in.r = v3(0.2, 0.0, p.ws_max.z - 0.01);
     in.v = v3(0.05, 0.0, 0.2);
     safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
-    near3(o.v, v3(0.05, 0.0, 0.04), 1e-12);
+    near3(o.v, v3(0.05, 0.0, 0.01 / h), 1e-12);
     assert_int_equal(o.level, SAFETY_SLOW);
     assert_string_equal(o.reason, "workspace boundary");
     /* Outside below the floor: no further down, moving back in is allowed. */
@@ -239,17 +243,17 @@ static void test_workspace(void **st)
     in.v = v3(0.0, 0.0, 0.1);
     safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
     near3(o.v, v3(0, 0, 0.1), 1e-12);
-    /* Every axis on its own: 1 cm inside the +x face at 0.2 m/s leaves 0.04 m/s in x (y
-     * untouched); 5 mm inside the -y face at -0.1 m/s leaves -0.02 m/s in y (z untouched). */
+    /* Every axis on its own: 1 cm inside the +x face at 0.2 m/s leaves 0.01 / h in x (y
+     * untouched); 5 mm inside the -y face at -0.1 m/s leaves -0.005 / h in y (z untouched). */
     in.r = v3(p.ws_max.x - 0.01, 0.0, 0.2);
     in.v = v3(0.2, 0.05, 0.0);
     safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
-    near3(o.v, v3(0.04, 0.05, 0.0), 1e-12);
+    near3(o.v, v3(0.01 / h, 0.05, 0.0), 1e-12);
     assert_string_equal(o.reason, "workspace boundary");
     in.r = v3(0.2, p.ws_min.y + 0.005, 0.2);
     in.v = v3(0.0, -0.1, 0.03);
     safety_apply(&p, 0.5, 0.13, 0.23, &in, &o);
-    near3(o.v, v3(0.0, -0.02, 0.03), 1e-12);
+    near3(o.v, v3(0.0, -0.005 / h, 0.03), 1e-12);
     assert_string_equal(o.reason, "workspace boundary");
 }
 
