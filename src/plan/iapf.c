@@ -33,6 +33,9 @@ void iapf_from_config(const duet_config_t *cfg, iapf_params_t *p)
 
 static int fin(double x) { return isfinite(x); }
 
+/* A distance (m) as the exponentials take it: clamped at exp_arg_max (no inf). */
+static double exp_arg(const iapf_params_t *p, double x) { return x < p->exp_arg_max ? x : p->exp_arg_max; }
+
 int iapf_params_check(const iapf_params_t *p)
 {
     if (!p)
@@ -146,12 +149,12 @@ iapf_potential_t iapf_potential(const iapf_params_t *p, const iapf_charges_t *c,
             V.rep = 0.5 * c->rep * p->k_rep * e * e;
         }
     } else {
-        V.att = c->att * p->k_att * expm1(dg < p->exp_arg_max ? dg : p->exp_arg_max);
+        V.att = c->att * p->k_att * expm1(exp_arg(p, dg));
         if (c->rep > 0.0 && in->d_min >= 0.0) {
             double d = in->d_min > p->d_floor ? in->d_min : p->d_floor;
             V.rep = c->rep * p->k_rep / pow(d, p->eta);
         }
-        V.home = c->home * p->k_home * expm1(dh < p->exp_arg_max ? dh : p->exp_arg_max);
+        V.home = c->home * p->k_home * expm1(exp_arg(p, dh));
     }
     V.total = V.att + V.rep + V.home;
     return V;
@@ -222,8 +225,8 @@ v3_t iapf_aim(const iapf_params_t *p, const iapf_charges_t *c, v3_t home, v3_t q
     if (!p->aim || p->mode != IAPF_MODE_IAPF || !(c->att > 0.0) || !(c->home > 0.0) || !(d > 1e-9) ||
         !v3_isfinite(hq))
         return q;
-    double x = log1p(c->home * p->k_home / (c->att * p->k_att) * expm1(d < p->exp_arg_max ? d : p->exp_arg_max));
-    x = x < p->exp_arg_max ? x : p->exp_arg_max;
+    double x = log1p(c->home * p->k_home / (c->att * p->k_att) * expm1(exp_arg(p, d)));
+    x = exp_arg(p, x);
     return v3_add(q, v3_scale(hq, x / d));
 }
 
@@ -245,8 +248,8 @@ static v3_t brake_ceiling(const iapf_params_t *p, const iapf_charges_t *c, const
     double k = c->att * p->k_att;
     if (p->mode == IAPF_MODE_IAPF) {
         double dg = v3_dist(in->goal, in->r), dh = v3_dist(in->home, in->r);
-        k = c->att * p->k_att * exp(dg < p->exp_arg_max ? dg : p->exp_arg_max) +
-            c->home * p->k_home * exp(dh < p->exp_arg_max ? dh : p->exp_arg_max);
+        k = c->att * p->k_att * exp(exp_arg(p, dg)) +
+            c->home * p->k_home * exp(exp_arg(p, dh));
     }
     k /= p->s;
     double n = v3_norm(v);
