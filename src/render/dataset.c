@@ -162,7 +162,20 @@ static int place_part(dataset_scene_t *s, rng_t *r, int cls, double x, double y,
     o->id = id;
     o->prim_first = s->nprims;
     double rc = f.across_flats / sqrt(3.0);
-    if (cls == DATASET_NUT) {
+    if (cls == DATASET_NUT && real && rng_int(r, 0, 9) < 3) {
+        /* On its side, resting on a flat (render.h: the +x flat turned down), its axis
+         * horizontal along yaw: real photographs show about a quarter of their nuts so. */
+        tf_t T = tf_make(m3_mul(m3_rotz(yaw), m3_roty(DS_PI / 2)), v3(x, y, tz + f.across_flats / 2));
+        if (render_add_nut(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, &f, rgb, id))
+            return -1;
+        o->world_from_obj = T;
+        o->center = T.t;
+        o->yaw = atan2(sin(yaw), cos(yaw));
+        o->size = f.height;
+        o->half_extent[0] = rc;
+        o->half_extent[1] = f.height / 2;
+        o->half_extent[2] = f.across_flats / 2;
+    } else if (cls == DATASET_NUT) {
         tf_t T = tf_make(m3_rotz(yaw), v3(x, y, tz + f.height / 2));
         if (render_add_nut(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, &f, rgb, id))
             return -1;
@@ -177,6 +190,19 @@ static int place_part(dataset_scene_t *s, rng_t *r, int cls, double x, double y,
         tf_t T;
         if (place_screw(s, r, o, &f, &T, x, y, tz, yaw, rgb, id))
             return -1;
+    } else if (real && rng_int(r, 0, 9) == 0) {
+        /* Standing on its head, the shank up (render_add_bolt: the head at object -x). */
+        double L = f.height * 0.72 + f.shank_length;
+        tf_t T = tf_make(m3_mul(m3_rotz(yaw), m3_roty(-DS_PI / 2)), v3(x, y, tz + L / 2));
+        if (render_add_bolt(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, &f, rgb, id))
+            return -1;
+        o->world_from_obj = T;
+        o->center = T.t;
+        o->yaw = yaw;
+        o->size = f.hole_or_shank;
+        o->half_extent[0] = rc;
+        o->half_extent[1] = rc;
+        o->half_extent[2] = L / 2;
     } else {
         if (rng_int(r, 0, 2) == 0)
             f.shank_length = rng_uniform(r, 0.016, 0.05);
@@ -743,6 +769,8 @@ static void long_box(const dataset_scene_t *s, const dataset_object_t *o, double
                      double *half_h, double *ang)
 {
     v3_t ax = m3_col(o->world_from_obj.R, 0);
+    if (o->cls == DATASET_NUT)   /* on its side: the long axis lies across its own */
+        ax = v3_cross(v3(0, 0, 1), m3_col(o->world_from_obj.R, 2));
     if (o->cls == DATASET_REFERENCE && o->half_extent[0] == o->half_extent[1])
         ax = v3(cos(o->yaw), sin(o->yaw), 0);
     if (o->cls == DATASET_REFERENCE && s->prims[o->prim_first].kind == RENDER_CYLINDER &&
@@ -803,8 +831,9 @@ int dataset_labels(const dataset_scene_t *s, const uint16_t *id, const uint16_t 
         L->visible = vis;
         L->obj = i;
         double half_w, half_h, ang;
-        if (o->cls == DATASET_NUT) {
-            /* Square of the projected across-corners width, along the image axes. */
+        if (o->cls == DATASET_NUT && m3_col(o->world_from_obj.R, 2).z > 0.5) {
+            /* Lying flat: the square of the projected across-corners width, along the
+             * image axes. */
             double z;
             render_project(&s->cam, o->center, NULL, NULL, &z);
             half_w = half_h = s->cam.fx * o->half_extent[0] / z;

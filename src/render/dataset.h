@@ -16,7 +16,9 @@
  * - nut (1): a square, sides along the image axes, side = the projected width across
  *   corners (the circumscribed circle's diameter). A hexagon's yaw is only defined
  *   modulo 60 deg, which a rectangle cannot express; the detector measures it in the
- *   image instead;
+ *   image instead. A nut on its side (realistic scenes): the rectangle bounding its
+ *   projection, across corners by thickness, the long side across the nut's axis;
+ * - a bolt standing on its head (realistic scenes): the square bounding its projection;
  * - reference (2): bounding rectangle along the object's main axis.
  * Both are centred on the projection of the object's 3-D centre. Parts less than
  * 45 % visible (occluded by an arm or outside the frame) are not labelled.
@@ -106,6 +108,9 @@ int dataset_scene_random(const duet_config_t *cfg, uint64_t seed, dataset_scene_
  * - finishes: bright zinc, stainless, yellow zinc, black oxide, brass, galvanised,
  *   specular 0.1-0.9; threads on shanks; socket-cap and pan-head screws (class bolt)
  *   as well as hex bolts; washers (ISO 7089, unlabelled) among the distractors;
+ * - poses: 3 nuts in 10 on their sides (a flat down, truth yaw = the nut's axis, size
+ *   = its thickness), 1 hex bolt in 10 standing on its head (real photographs show
+ *   both: about a quarter of the nuts in the held-out photos lie on their sides);
  * - tables: wood, chipboard, MDF, brushed steel, rubber mat, painted;
  * - look: exposure 0.6-1.5, white balance +-15 %, blur up to 1.2 px, sensor noise
  *   up to 6 %, JPEG quality 50-95 in 70 % of the frames.

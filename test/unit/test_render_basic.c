@@ -363,6 +363,69 @@ static void test_dataset_realistic(void **state)
     assert_true(fabs(a.cam.fx - cfg.camera.fx) < 1e-12);
 }
 
+/* The realistic scenes' nuts on their sides (labelled as an oblong across the nut's
+ * axis) and bolts standing on their heads (a square), which the scenes must contain,
+ * against their masks rendered alone (the oracle): every pixel of one lies
+ * inside its label's rectangle (within 1.5 px), and the mask spans at least 70 % of the
+ * rectangle along each of its sides. */
+static void test_dataset_realistic_label_masks(void **state)
+{
+    (void)state;
+    duet_config_t cfg;
+    config_load_or_exit("config/sim.conf", &cfg);
+    static dataset_scene_t s, alone;
+    int side_nuts = 0, standing_bolts = 0, checked = 0;
+    for (uint64_t seed = 1; seed <= 40; seed++) {
+        assert_int_equal(dataset_scene_realistic(&cfg, seed, &s), 0);
+        assert_int_equal(dataset_render(&s, B->rgb, B->depth, B->id, B->id2, B->zbuf), 0);
+        dataset_label_t lab[DATASET_MAX_OBJECTS];
+        int nl = dataset_labels(&s, B->id, B->id2, lab, DATASET_MAX_OBJECTS);
+        for (int k = 0; k < nl; k++) {
+            const dataset_object_t *o = &s.obj[lab[k].obj];
+            int side_nut = o->cls == DATASET_NUT && m3_col(o->world_from_obj.R, 2).z < 0.5;
+            int standing_bolt = o->cls == DATASET_BOLT && m3_col(o->world_from_obj.R, 0).z > 0.5;
+            if (!(side_nut || standing_bolt))
+                continue;
+            /* The oracle's mask: the part rendered alone. */
+            alone = s;
+            memmove(alone.prims, &s.prims[o->prim_first], (size_t)o->prim_count * sizeof s.prims[0]);
+            alone.nprims = alone.first_occluder = o->prim_count;
+            assert_int_equal(dataset_render(&alone, B->rgb, B->depth, B->id, B->id2, B->zbuf), 0);
+            double (*c)[2] = lab[k].corners;
+            double ax[2] = {c[1][0] - c[0][0], c[1][1] - c[0][1]};
+            double ay[2] = {c[3][0] - c[0][0], c[3][1] - c[0][1]};
+            double lx = hypot(ax[0], ax[1]), ly = hypot(ay[0], ay[1]);
+            double lo[2] = {1e9, 1e9}, hi[2] = {-1e9, -1e9};
+            int n = 0, outside = 0;
+            for (int y = 0; y < H; y++)
+                for (int x = 0; x < W; x++) {
+                    if (B->id2[y * W + x] != o->id)
+                        continue;
+                    double du = x + 0.5 - c[0][0], dv = y + 0.5 - c[0][1];
+                    double e[2] = {(du * ax[0] + dv * ax[1]) / lx, (du * ay[0] + dv * ay[1]) / ly};
+                    for (int a = 0; a < 2; a++) {
+                        lo[a] = fmin(lo[a], e[a]);
+                        hi[a] = fmax(hi[a], e[a]);
+                    }
+                    outside += e[0] < -1.5 || e[0] > lx + 1.5 || e[1] < -1.5 || e[1] > ly + 1.5;
+                    n++;
+                }
+            if (n < 30)
+                continue;
+            if (outside || hi[0] - lo[0] < 0.7 * lx - 1 || hi[1] - lo[1] < 0.7 * ly - 1)
+                fail_msg("seed %d object %d (cls %d): %d of %d pixels outside its %.1f x %.1f px label, "
+                         "mask %.1f x %.1f px", (int)seed, lab[k].obj, o->cls, outside, n, lx, ly,
+                         hi[0] - lo[0], hi[1] - lo[1]);
+            checked++;
+            side_nuts += side_nut;
+            standing_bolts += standing_bolt;
+        }
+    }
+    print_message("realistic labels: %d parts checked, %d nuts on their sides, %d bolts standing\n",
+                  checked, side_nuts, standing_bolts);
+    assert_true(side_nuts >= 5 && standing_bolts >= 2);
+}
+
 /* A washer (a cylinder with a hole) shows the table through its hole; a shadow falls
  * on the table beside a box lit from the side, and only with light.shadow set. */
 static void test_washer_and_shadow(void **state)
@@ -424,5 +487,6 @@ static int free_bufs(void **state)
     X(test_depth_d415_noise)         \
     X(test_depth_d415_holes)         \
     X(test_dataset_realistic)        \
+    X(test_dataset_realistic_label_masks) \
     X(test_washer_and_shadow)
 DUET_TEST_MAIN_FIXTURES(TESTS, alloc_bufs, free_bufs, NULL, NULL)
