@@ -53,6 +53,10 @@ enum { CONFIG_REST_PAPER = 0, CONFIG_REST_HOLD = 1 };
 /* control.wait_aim: a waiting iAPF arm attracted to its transition point, or beyond it so
  * that its equilibrium with home lies there (src/plan/iapf.h, iapf_aim). */
 enum { CONFIG_AIM_PAPER = 0, CONFIG_AIM_EQUILIBRIUM = 1 };
+/* control.lift: where the scoped lock's arm lifts a grasped part: holding the lock (in
+ * GRIP), without it (in PLACE, the other arm may take the lock), or "auto": without it
+ * under iAPF only (src/plan/fsm.h). */
+enum { CONFIG_LIFT_AUTO = 0, CONFIG_LIFT_FREE = 1, CONFIG_LIFT_LOCKED = 2 };
 enum { CONFIG_SOURCE_LCM = 0, CONFIG_SOURCE_IMAGES = 1, CONFIG_SOURCE_VIDEO = 2, CONFIG_SOURCE_V4L2 = 3 };
 
 typedef struct {
@@ -142,6 +146,7 @@ typedef struct {
         double scope_margin;       /* m, body margin of the scoped lock's sweeps */
         int    scope_sweep;        /* CONFIG_SWEEP_SQUARE | CONFIG_SWEEP_LINKS */
         int    scope_clearance;    /* CONFIG_CLEAR_SLOW | CONFIG_CLEAR_STOP */
+        int    lift;               /* CONFIG_LIFT_AUTO | CONFIG_LIFT_FREE | CONFIG_LIFT_LOCKED */
         int    attraction;         /* CONFIG_ATTRACTION_PAPER | CONFIG_ATTRACTION_BRAKING */
         int    repulsion;          /* CONFIG_REPULSION_PAPER | CONFIG_REPULSION_HORIZONTAL */
         double brake_accel;        /* m/s^2, braking floor's deceleration */

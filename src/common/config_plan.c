@@ -90,6 +90,7 @@ static const cfg_key_t k_fsm[] = {
     K_DBL("control.scope_margin_m", control.scope_margin, 0.0, 0.5, "m"),
     K_ENUM("control.scope_sweep", control.scope_sweep, "square|links"),
     K_ENUM("control.scope_clear", control.scope_clearance, "slow|stop"),
+    K_ENUM("control.lift", control.lift, "auto|free|locked"),
 };
 CFG_SECTION(config_section_fsm, "plan/fsm", k_fsm, NULL);
 

@@ -108,7 +108,8 @@ int64_t control_period_us(const control_t *c);
  * stop and slow-down off (safety_params_t.separation_off), to see what the planner does
  * alone. No config key and no process calls it. */
 void control_bench_separation_off(control_t *c);
-/* Arm (0/1)'s grip phase (fsm_grip_phase_t; meaningful while in GRIP), for the bench. */
+/* Arm (0/1)'s grip phase (fsm_grip_phase_t; meaningful while in GRIP, and FSM_GRIP_LIFT
+ * while it lifts in PLACE: fsm_lifting), for the bench. */
 int  control_grip_phase(const control_t *c, int arm);
 
 #endif

@@ -3,12 +3,14 @@
  * PLANNER_STATUS. Every decision is in control.c; this file only moves bytes.
  *
  *   duet-control [--config PATH] [--mode iapf|apf] [--fsm paper|scoped] [--attraction paper|braking]
- *                [--repulsion paper|horizontal] [--rest paper|hold] [--journal FILE [--journal-max-mb N]]
+ *                [--repulsion paper|horizontal] [--rest paper|hold] [--lift auto|free|locked]
+ *                [--journal FILE [--journal-max-mb N]]
  *   duet-control [--config PATH] [--mode ..] [--fsm ..] [--attraction ..] [--repulsion ..] [--rest ..]
- *                --replay LOGFILE
+ *                [--lift ..] --replay LOGFILE
  *
- * --mode, --fsm, --attraction, --repulsion and --rest override control.mode, control.fsm,
- * control.attraction, control.repulsion and control.rest (the comparisons of README "iAPF
+ * --mode, --fsm, --attraction, --repulsion, --rest and --lift override control.mode,
+ * control.fsm, control.attraction, control.repulsion, control.rest and control.lift (the
+ * comparisons of README "iAPF
  * against classic APF"; a journal recorded under the paper's planner replays with --fsm
  * paper --attraction paper --repulsion paper --rest paper).
  *
@@ -468,7 +470,7 @@ static int run_replay(control_t *ctl, const char *path)
 
 /* The command line (common/args.h). */
 typedef struct {
-    const char *cfg_path, *replay, *journal, *mode, *fsm, *attraction, *repulsion, *rest;
+    const char *cfg_path, *replay, *journal, *mode, *fsm, *attraction, *repulsion, *rest, *lift;
     double journal_max_mb;   /* < 0: control.journal_max_mb */
 } opts_t;
 
@@ -490,12 +492,15 @@ static const args_spec_t *control_args(opts_t *o)
           0, 0, "paper|horizontal", NULL },
         { "--rest", ARGS_CHOICE, NULL, "paper|hold", "waiting arm near its equilibrium (overrides control.rest)",
           0, 0, "paper|hold", NULL },
+        { "--lift", ARGS_CHOICE, NULL, "auto|free|locked", "lift after a grasp (overrides control.lift)",
+          0, 0, "auto|free|locked", NULL },
         ARGS_END
     };
     static const args_spec_t spec = {
         "duet-control",
         "usage: duet-control [--config PATH] [--mode iapf|apf] [--fsm paper|scoped] [--attraction paper|braking]\n"
-        "                    [--repulsion paper|horizontal] [--rest paper|hold] [--journal FILE [--journal-max-mb N]]\n"
+        "                    [--repulsion paper|horizontal] [--rest paper|hold] [--lift auto|free|locked]\n"
+        "                    [--journal FILE [--journal-max-mb N]]\n"
         "                    | --replay LOGFILE\n",
         opts, 0, NULL, NULL, 0
     };
@@ -508,6 +513,7 @@ static const args_spec_t *control_args(opts_t *o)
     opts[6].ptr = &o->attraction;
     opts[7].ptr = &o->repulsion;
     opts[8].ptr = &o->rest;
+    opts[9].ptr = &o->lift;
     return &spec;
 }
 
@@ -710,7 +716,7 @@ static int live(control_t *ctl, const duet_config_t *cfg, const opts_t *o)
 
 int main(int argc, char **argv)
 {
-    opts_t o = { config_default_path(), NULL, NULL, NULL, NULL, NULL, NULL, NULL, -1.0 };
+    opts_t o = { config_default_path(), NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, -1.0 };
     int status;
     if (args_parse(control_args(&o), argc, argv, &status))
         return status;
@@ -727,6 +733,10 @@ int main(int argc, char **argv)
         cfg.control.repulsion = strcmp(o.repulsion, "paper") == 0 ? CONFIG_REPULSION_PAPER : CONFIG_REPULSION_HORIZONTAL;
     if (o.rest)
         cfg.control.rest = strcmp(o.rest, "paper") == 0 ? CONFIG_REST_PAPER : CONFIG_REST_HOLD;
+    if (o.lift)
+        cfg.control.lift = strcmp(o.lift, "free") == 0     ? CONFIG_LIFT_FREE
+                           : strcmp(o.lift, "locked") == 0 ? CONFIG_LIFT_LOCKED
+                                                           : CONFIG_LIFT_AUTO;
     char err[256];
     control_t *ctl = control_create(&cfg, err, sizeof err);
     if (!ctl) {

@@ -47,6 +47,8 @@ void fsm_from_config(const duet_config_t *cfg, fsm_params_t *p)
     p->scope_clear = safety_d_stop(&sp, 2.0 * cfg->limits.linear) + p->scope_margin +
                      (cfg->control.scope_clearance == CONFIG_CLEAR_SLOW ? sp.slow_margin : 0.0);
     p->a_max = cfg->limits.linear_accel;
+    p->free_lift = p->scoped && (cfg->control.lift == CONFIG_LIFT_FREE ||
+                                 (cfg->control.lift == CONFIG_LIFT_AUTO && cfg->control.mode == CONFIG_MODE_IAPF));
     /* Not config keys: the lift counts as done 1 cm short of lift_height; the z
      * constraints pull at 2 /s with 5 cm/s extra lift speed (iapf_zcon_t). */
     p->lift_tol = 0.01;
@@ -91,6 +93,12 @@ const char *fsm_state_name(fsm_state_t s)
 }
 
 static int wants_lock(fsm_state_t s) { return s == FSM_PICK || s == FSM_PLACE; }
+
+int fsm_lifting(const fsm_arm_t *a)
+{
+    assert(a != NULL);
+    return a->state == FSM_PLACE && a->adopt == FSM_ADOPT_LIFT;
+}
 
 int fsm_upgrade_lock(const fsm_state_t st[2], const double dist[2])
 {
@@ -301,7 +309,13 @@ static void progress_grip(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_
             ((moved || reached(a->timer, p->gripper_settle, dt)) && dwell(a, still, p->dwell, dt))) {
             a->grasped = in->gripper < p->gripper_empty;
             a->event = a->grasped ? FSM_EV_GRASPED : FSM_EV_GRASP_FAILED;
-            next_phase(a, FSM_GRIP_LIFT);
+            if (p->scoped && p->free_lift && a->grasped) {
+                set_state(a, FSM_PLACE);     /* lifts from a->target without the lock */
+                a->adopt = FSM_ADOPT_LIFT;
+                a->lift_top = a->target.z + p->lift_height;   /* as GRIP_LIFT */
+            } else {
+                next_phase(a, FSM_GRIP_LIFT);
+            }
         }
         break;
     }
@@ -383,6 +397,7 @@ static void progress_adopt(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in
         if (between) {
             set_state(a, FSM_PLACE);
             a->adopt = FSM_ADOPT_LIFT;  /* at the carrying height already, but for a timeout */
+            a->lift_top = carry_z(in);
             a->grasped = 1;
             a->target = in->tool;
             a->event = FSM_EV_ADOPTED;
@@ -426,7 +441,7 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
         /* Waits for the lock; an adopted part is lifted first (as GRIP_LIFT: done 1 cm
          * short, or after pick_timeout). */
         if (a->adopt == FSM_ADOPT_LIFT &&
-            (in->tool.z >= carry_z(in) - p->lift_tol || reached(a->timer, p->pick_timeout, dt)))
+            (in->tool.z >= a->lift_top - p->lift_tol || reached(a->timer, p->pick_timeout, dt)))
             a->adopt = FSM_ADOPT_NONE;
         break;
     case FSM_PLACE_LOCK:
@@ -485,12 +500,13 @@ static void grip_outputs(const fsm_params_t *p, fsm_arm_t *a)
     }
 }
 
-/* Straight up from the adoption's start (a->target) to the carrying height. */
-static void lift_zcon(fsm_arm_t *a, const fsm_arm_in_t *in)
+/* Straight up from a->target (the adoption's start, or the grasp) to height top. */
+static void lift_to(fsm_arm_t *a, double top)
 {
+    a->goal = v3(a->target.x, a->target.y, top);
     a->zcon.kind = IAPF_Z_LIFT;
     a->zcon.z_lo = a->target.z;
-    a->zcon.z_hi = carry_z(in);
+    a->zcon.z_hi = top;
 }
 
 static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
@@ -510,8 +526,8 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
     case FSM_DONE:
         if (a->adopt == FSM_ADOPT_RAISE) {
             a->gripper_cmd = in->gripper;   /* held: not sent (fsm_gripper_held) */
-            a->goal = a->task_goal = v3(a->target.x, a->target.y, carry_z(in));
-            lift_zcon(a, in);
+            lift_to(a, carry_z(in));
+            a->task_goal = a->goal;
         } else if (a->adopt == FSM_ADOPT_SETTLE || a->adopt == FSM_ADOPT_CHECK) {
             a->gripper_cmd = a->adopt == FSM_ADOPT_CHECK ? 1.0 : in->gripper;
             a->goal = a->task_goal = a->target;
@@ -522,8 +538,7 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
     case FSM_PLACE:
         if (a->adopt == FSM_ADOPT_LIFT) {
             a->gripper_cmd = 1.0;
-            a->goal = v3(a->target.x, a->target.y, carry_z(in));
-            lift_zcon(a, in);
+            lift_to(a, a->lift_top);
             break;
         }
         /* fall through */

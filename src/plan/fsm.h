@@ -45,6 +45,17 @@
  * (the part's size + pregrasp_margin: the part is free) for a dwell, not fully open
  * after gripper_settle; they open on in DONE and IDLE.
  *
+ * Free lift (free_lift, scoped only; control.lift): the grasp ends GRIP, and the arm
+ * lifts its part in PLACE without the lock, straight up to the carrying height (as an
+ * adopted part: FSM_ADOPT_LIFT) before it asks for the lock to carry it to the bin. So
+ * the other arm may take the lock and start its pick while this one still lifts: the
+ * lift leaves the serialised chain (bench-cell: the lift was 1 s of each part's 5 s).
+ * The lifter moves only up near the table (IAPF_Z_LIFT fades its horizontal motion in)
+ * and the new holder is given the repulsion from it (fsm_lifting), so both yield; the
+ * safety layer still holds d_stop. Under APF, whose repulsion ends at rho_0, the two
+ * crowd each other into the safety layer's slow-down (2 of 50 bench-cell scenes not
+ * finished): control.lift = "auto" frees the lift under iAPF only.
+ *
  * Positions are world frame (left base), m; yaws rad about world z.
  */
 #ifndef DUET_FSM_H
@@ -90,7 +101,8 @@ typedef enum {
                                  reading decides as in GRIP: part held -> PLACE, empty ->
                                  open */
     FSM_ADOPT_LIFT = 2,       /* PLACE: straight up to the carrying height first (the
-                                 higher of home and drop), no lock asked until there */
+                                 higher of home and drop), no lock asked until there;
+                                 also every grasp's lift with free_lift (fsm_lifting) */
     FSM_ADOPT_SETTLE = 3,     /* IDLE: no gripper command at all (fsm_gripper_held: the
                                  gripper finishes the last planner's command: a close
                                  holds, an open at the drop releases into the bin, a
@@ -127,6 +139,8 @@ typedef struct {
     int    sweep_links;          /* 1: the sweep's body is the link chain now (fsm_arm_in_t.links),
                                     0: the square of half-width scope_margin about the base */
     double a_max;                /* m/s^2, the tool's braking for the sweeps */
+    int    free_lift;            /* scoped only, 1: the lift after a grasp is done in PLACE
+                                    without the lock (FSM_ADOPT_LIFT, see the top) */
 } fsm_params_t;
 
 /* Per-arm inputs of one tick (world frame). */
@@ -161,6 +175,8 @@ typedef struct {
     v3_t   target;           /* latched grasp point */
     double target_yaw;
     int    adopt;            /* fsm_adopt_t */
+    double lift_top;         /* m, FSM_ADOPT_LIFT's height: the carrying height (adoption)
+                                or lift_height above the grasp point (free lift) */
     int    lock;             /* 1: holds the priority lock (paper: every critical state) */
     double cmd_age;          /* s since gripper_cmd last changed (by > gripper_open_tol) */
     /* outputs */
@@ -180,6 +196,10 @@ void fsm_from_config(const duet_config_t *cfg, fsm_params_t *p);
 void fsm_init(fsm_arm_t arms[2]);
 /* 1 for PICK_LOCK, GRIP, PLACE_LOCK, UNGRIP. */
 int  fsm_is_critical(fsm_state_t s);
+/* 1 while the arm lifts a part in PLACE without the lock (FSM_ADOPT_LIFT: after an
+ * adoption, or a grasp with free_lift): it asks for no lock yet, and the lock holder
+ * yields to it (duet-control gives the holder the repulsion then). */
+int  fsm_lifting(const fsm_arm_t *a);
 const char *fsm_state_name(fsm_state_t s);
 
 /* A planner that (re)starts finds the arm as it is: call once per arm, with that arm's

@@ -45,7 +45,7 @@
  *   <phase>_s       where the time goes, arm-seconds per run (both arms), from each
  *                   arm's FSM state and safety level each tick: travel (PICK_LOCK,
  *                   PLACE_LOCK beyond FINE_M of the goal), fine (within it), grasp (GRIP
- *                   opening, descending, closing), lift (GRIP lifting), place (UNGRIP),
+ *                   opening, descending, closing), lift (GRIP lifting, or PLACE in a free lift), place (UNGRIP),
  *                   wait (PICK, PLACE: waiting for the lock), idle (IDLE, DONE: nothing
  *                   claimed), slow (any safety slow-down), stop (safety stop); slow and
  *                   stop take the tick whatever the state
@@ -289,8 +289,8 @@ static int phase_of(const duet_arm_plan_t *P, int grip_phase)
     case FSM_PLACE_LOCK: return P->pos_err < FINE_M ? PH_FINE : PH_TRAVEL;
     case FSM_GRIP: return grip_phase == FSM_GRIP_LIFT ? PH_LIFT : PH_GRASP;
     case FSM_UNGRIP: return PH_PLACE;
-    case FSM_PICK:
-    case FSM_PLACE: return PH_WAIT;
+    case FSM_PICK: return PH_WAIT;
+    case FSM_PLACE: return grip_phase == FSM_GRIP_LIFT ? PH_LIFT : PH_WAIT;  /* free lift */
     default: return PH_IDLE;
     }
 }

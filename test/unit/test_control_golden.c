@@ -83,18 +83,23 @@ static void test_golden_differs_under_defaults(void **state)
     assert_replay_differs(argv, "replay differs from the recorded");
 }
 
-/* The second golden, recorded under the defaults (scoped lock with link sweeps, braking
- * attraction and ceiling, horizontal repulsion, resting waiter; 376 ticks, 787 commands
- * when recorded): replays byte for byte with them, and not under the paper's planner. */
+/* The second golden, recorded under the defaults (scoped lock, braking attraction and
+ * ceiling, horizontal repulsion, resting waiter, free lift; 7 s, 673 ticks, 1417 commands
+ * when recorded: the left arm's grasp at 3.78 s, its lift without the lock while the
+ * right takes it): replays byte for byte with them, and not under the paper's planner
+ * nor with the lift locked (nor without the holder's repulsion from the lifter, tried). */
 static void test_golden_scoped_replays(void **state)
 {
     (void)state;
     const char *argv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--replay", GOLDEN_SCOPED, NULL};
     char line[256];
-    assert_replayed_clean(replay(argv, 0), 740, line, sizeof line);
+    assert_replayed_clean(replay(argv, 0), 1400, line, sizeof line);
     const char *argv_paper[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--fsm", "paper",
                                 "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--replay", GOLDEN_SCOPED, NULL};
     assert_replay_differs(argv_paper, "replay differs from the recorded");
+    const char *argv_locked[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--lift", "locked",
+                                 "--replay", GOLDEN_SCOPED, NULL};
+    assert_replay_differs(argv_locked, "replay differs from the recorded");
 }
 
 #define TESTS(X)                          \

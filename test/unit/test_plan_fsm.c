@@ -762,15 +762,17 @@ static void fake_links(fsm_arm_in_t *in) { fake_links_at(in, 0); }
 
 /* Scoped lock, randomized: a wide cell (bases 1.6 m apart) with targets anywhere between,
  * tools moving at most 0.3 m/s toward their goals, 10^5 ticks; the base-square sweeps
- * with the d_slow clearance, or (links) the link chains' with d_stop's. Here the tools
- * are the nearest features (test_scoped_links_base for the bases and shoulders). */
-static void scoped_randomized(int links)
+ * with the d_slow clearance, or (links) the link chains' with d_stop's; the lift after a
+ * grasp free (without the lock) or locked. Here the tools are the nearest features
+ * (test_scoped_links_base for the bases and shoulders). */
+static void scoped_randomized(int links, int free_lift)
 {
     fsm_arm_t a[2];
     fsm_arm_in_t in[2];
     begin(a, in);
     P.scoped = 1;
     P.sweep_links = links;
+    P.free_lift = free_lift;
     if (links) {
         duet_config_t cfg = *sim_cfg();
         cfg.control.scope_clearance = CONFIG_CLEAR_STOP;
@@ -786,14 +788,19 @@ static void scoped_randomized(int links)
     in[1].drop = v3(X - 0.218, -0.15, 0.20);
     in[1].tool = in[1].home;
     int next_id = 100;
-    long placed[2] = { 0, 0 }, both_free = 0, both_work = 0, locked = 0;
+    long placed[2] = { 0, 0 }, both_free = 0, both_work = 0, locked = 0, lifts = 0;
     for (long k = 0; k < 100000; k++) {
         random_targets(in, &next_id, 0.2, X - 0.2, 0.3, 0.0005);
         for (int i = 0; i < 2; i++)
             fake_links(&in[i]);
         fsm_step(&P, a, in, DT);
-        int want = a[0].state == FSM_PICK || a[0].state == FSM_PLACE || a[1].state == FSM_PICK ||
-                   a[1].state == FSM_PLACE;
+        /* An arm lifting in PLACE (free lift) does not ask yet. */
+        int want = 0;
+        for (int i = 0; i < 2; i++) {
+            want |= (a[i].state == FSM_PICK || a[i].state == FSM_PLACE) && !fsm_lifting(&a[i]);
+            assert_true(!fsm_lifting(&a[i]) || (free_lift && !a[i].lock));
+            lifts += fsm_lifting(&a[i]);
+        }
         /* One lock holder at most; the lock only in a critical state. */
         assert_false(a[0].lock && a[1].lock);
         for (int i = 0; i < 2; i++)
@@ -824,6 +831,7 @@ static void scoped_randomized(int links)
     /* Both arms place parts, and they worked at once both with and without the lock. */
     assert_true(placed[0] > 100 && placed[1] > 100);
     assert_true(both_free > 1000 && both_work > both_free && locked > 1000);
+    assert_true(free_lift ? lifts > 1000 : lifts == 0);
 }
 
 /* The link sweep keeps the base and shoulder (fsm.h): the left arm picks behind its base
@@ -906,8 +914,72 @@ static void test_scoped_real_decisions(void **st)
     assert_true(free_starts > 500 && waits > 300);
 }
 
-static void test_scoped_randomized(void **st) { (void)st; scoped_randomized(0); }
-static void test_scoped_randomized_links(void **st) { (void)st; scoped_randomized(1); }
+static void test_scoped_randomized(void **st) { (void)st; scoped_randomized(0, 1); }
+static void test_scoped_randomized_links(void **st) { (void)st; scoped_randomized(1, 1); }
+static void test_scoped_randomized_locked_lift(void **st) { (void)st; scoped_randomized(0, 0); }
+
+/* Free lift (fsm.h): the left arm closes on a part mid-table while the right waits in
+ * PICK for a part 0.1 m away. Free: the grasp ends GRIP, the left lifts in PLACE without
+ * the lock (straight up: goal above the grasp point, IAPF_Z_LIFT), and the right takes
+ * the lock at once; the left asks for no lock until it is up, then waits for the right.
+ * Locked: the left lifts in GRIP holding the lock and the right waits until it is up. */
+static long free_lift_run(int free_lift, long *right_start)
+{
+    fsm_arm_t a[2];
+    fsm_arm_in_t in[2];
+    begin(a, in);
+    P.scoped = 1;
+    P.free_lift = free_lift;
+    v3_t part = v3(0.38, 0.05, 0.01);
+    a[0].state = FSM_GRIP;
+    a[0].phase = FSM_GRIP_CLOSE;
+    a[0].object_id = 5;
+    a[0].lock = 1;
+    a[0].grip_prev = a[0].grip_start = 0.4;
+    a[0].target = part;
+    claim(&in[0], 5, part);
+    in[0].tool = part;
+    in[0].gripper = 0.4;
+    a[1].state = FSM_PICK;
+    a[1].object_id = 6;
+    claim(&in[1], 6, v3(0.48, 0.05, 0.01));
+    in[1].tool = v3(0.55, -0.05, 0.20);
+    *right_start = -1;
+    for (long k = 1; k <= 2000; k++) {
+        if (in[0].gripper < 0.6 - 1e-9)
+            in[0].gripper += 0.05;
+        fsm_step(&P, a, in, DT);
+        assert_false(a[0].lock && a[1].lock);
+        if (*right_start < 0 && a[1].state == FSM_PICK_LOCK)
+            *right_start = k;
+        if (fsm_lifting(&a[0])) {
+            assert_true(free_lift);
+            assert_int_equal(a[0].state, FSM_PLACE);
+            assert_false(a[0].lock);
+            assert_int_equal(a[0].zcon.kind, IAPF_Z_LIFT);
+            assert_true(fabs(a[0].goal.x - part.x) < 1e-12 && fabs(a[0].goal.y - part.y) < 1e-12);
+            assert_true(fabs(a[0].goal.z - (part.z + P.lift_height)) < 1e-12);
+        }
+        /* The lift: 3 mm a tick straight up. */
+        if (fsm_lifting(&a[0]) || (a[0].state == FSM_GRIP && a[0].phase == FSM_GRIP_LIFT))
+            in[0].tool.z += 0.003;
+        if (a[0].state == FSM_PLACE && !fsm_lifting(&a[0]))
+            return k;                   /* up: asks for the lock (the right holds it) */
+    }
+    return -1;
+}
+
+static void test_scoped_free_lift(void **st)
+{
+    (void)st;
+    long right_free, right_locked;
+    long up_free = free_lift_run(1, &right_free);
+    long up_locked = free_lift_run(0, &right_locked);
+    /* The grasp is decided at tick 6 (test_scoped_close); the lift of 0.14 m takes 47. */
+    assert_true(up_free > 40 && up_free < 60);
+    assert_true(right_free >= 6 && right_free <= 8);          /* at the grasp */
+    assert_true(right_locked >= up_locked);                    /* after the lift */
+}
 
 /* Ticks of GRIP_CLOSE until the grasp is decided: the fingers start at the pre-grasp 0.4
  * and, if `moves`, close 0.05 a tick onto a part at 0.6, else stay (not started yet). */
@@ -998,6 +1070,8 @@ static void test_scoped_ungrip(void **st)
     X(test_scoped_hull_distance)      \
     X(test_scoped_randomized)         \
     X(test_scoped_randomized_links) \
+    X(test_scoped_randomized_locked_lift) \
+    X(test_scoped_free_lift) \
     X(test_scoped_real_decisions)   \
     X(test_scoped_links_base)       \
     X(test_scoped_close) \
