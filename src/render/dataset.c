@@ -140,6 +140,35 @@ static render_prim_t *add_prim(dataset_scene_t *s)
 static int place_screw(dataset_scene_t *s, rng_t *r, dataset_object_t *o, const render_fastener_t *f, tf_t *T,
                        double x, double y, double tz, double yaw, const uint8_t rgb[3], int id);
 
+/* A nut lying flat or (real: 3 in 10) on its side; fills o as place_part does. */
+static int place_nut(dataset_scene_t *s, rng_t *r, dataset_object_t *o, const render_fastener_t *f, v3_t at,
+                     double yaw, const uint8_t rgb[3], int id, int real)
+{
+    double rc = f->across_flats / sqrt(3.0);
+    tf_t T;
+    if (real && rng_int(r, 0, 9) < 3) {
+        /* On its side, resting on a flat (render.h: the +x flat turned down), its axis
+         * horizontal along yaw: real photographs show about a quarter of their nuts so. */
+        T = tf_make(m3_mul(m3_rotz(yaw), m3_roty(DS_PI / 2)), v3(at.x, at.y, at.z + f->across_flats / 2));
+        o->yaw = atan2(sin(yaw), cos(yaw));
+        o->size = f->height;
+        o->half_extent[1] = f->height / 2;
+        o->half_extent[2] = f->across_flats / 2;
+    } else {
+        T = tf_make(m3_rotz(yaw), v3(at.x, at.y, at.z + f->height / 2));
+        o->yaw = atan2(sin(6 * yaw), cos(6 * yaw)) / 6.0; /* modulo 60 deg, (-30, 30] */
+        o->size = f->across_flats;
+        o->half_extent[1] = rc;
+        o->half_extent[2] = f->height / 2;
+    }
+    if (render_add_nut(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, f, rgb, id))
+        return -1;
+    o->world_from_obj = T;
+    o->center = T.t;
+    o->half_extent[0] = rc;
+    return 0;
+}
+
 /* A nut lying flat, or a bolt resting on a head flat and its shank tip; real: the
  * realistic finishes, threads and screws (dataset_scene_realistic). */
 static int place_part(dataset_scene_t *s, rng_t *r, int cls, double x, double y, double tz, int id, int real)
@@ -162,30 +191,9 @@ static int place_part(dataset_scene_t *s, rng_t *r, int cls, double x, double y,
     o->id = id;
     o->prim_first = s->nprims;
     double rc = f.across_flats / sqrt(3.0);
-    if (cls == DATASET_NUT && real && rng_int(r, 0, 9) < 3) {
-        /* On its side, resting on a flat (render.h: the +x flat turned down), its axis
-         * horizontal along yaw: real photographs show about a quarter of their nuts so. */
-        tf_t T = tf_make(m3_mul(m3_rotz(yaw), m3_roty(DS_PI / 2)), v3(x, y, tz + f.across_flats / 2));
-        if (render_add_nut(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, &f, rgb, id))
+    if (cls == DATASET_NUT) {
+        if (place_nut(s, r, o, &f, v3(x, y, tz), yaw, rgb, id, real))
             return -1;
-        o->world_from_obj = T;
-        o->center = T.t;
-        o->yaw = atan2(sin(yaw), cos(yaw));
-        o->size = f.height;
-        o->half_extent[0] = rc;
-        o->half_extent[1] = f.height / 2;
-        o->half_extent[2] = f.across_flats / 2;
-    } else if (cls == DATASET_NUT) {
-        tf_t T = tf_make(m3_rotz(yaw), v3(x, y, tz + f.height / 2));
-        if (render_add_nut(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, &f, rgb, id))
-            return -1;
-        o->world_from_obj = T;
-        o->center = T.t;
-        o->yaw = atan2(sin(6 * yaw), cos(6 * yaw)) / 6.0; /* modulo 60 deg, (-30, 30] */
-        o->size = f.across_flats;
-        o->half_extent[0] = rc;
-        o->half_extent[1] = rc;
-        o->half_extent[2] = f.height / 2;
     } else if (real && rng_int(r, 0, 9) < 4) {
         tf_t T;
         if (place_screw(s, r, o, &f, &T, x, y, tz, yaw, rgb, id))
