@@ -169,6 +169,42 @@ static int place_nut(dataset_scene_t *s, rng_t *r, dataset_object_t *o, const re
     return 0;
 }
 
+/* A hex bolt resting on a head flat and its shank tip or (real: 1 in 10) standing on its
+ * head; fills o as place_part does. */
+static int place_hex_bolt(dataset_scene_t *s, rng_t *r, dataset_object_t *o, render_fastener_t *f, v3_t at,
+                          double yaw, const uint8_t rgb[3], int id, int real)
+{
+    double hh = f->height * 0.72;   /* as render_add_bolt */
+    tf_t T;
+    if (real && rng_int(r, 0, 9) == 0) {
+        /* Standing on its head, the shank up (render_add_bolt: the head at object -x). */
+        double L = hh + f->shank_length;
+        T = tf_make(m3_mul(m3_rotz(yaw), m3_roty(-DS_PI / 2)), v3(at.x, at.y, at.z + L / 2));
+        o->half_extent[0] = f->across_flats / sqrt(3.0);
+        o->half_extent[2] = L / 2;
+    } else {
+        if (rng_int(r, 0, 2) == 0)
+            f->shank_length = rng_uniform(r, 0.016, 0.05);
+        double L = hh + f->shank_length;
+        /* Tilt about the bolt's y so that the head's lower flat edge (pivot) and the
+         * shank tip both touch the table. */
+        double beta = atan2((f->across_flats - f->hole_or_shank) / 2.0, L - hh);
+        m3_t R = m3_mul(m3_rotz(yaw), m3_roty(beta));
+        v3_t pivot = m3_apply(R, v3(-L / 2 + hh, 0, -f->across_flats / 2));
+        T = tf_make(R, v3(at.x, at.y, at.z - pivot.z));
+        o->half_extent[0] = L / 2;
+        o->half_extent[2] = f->across_flats / 2;
+    }
+    if (render_add_bolt(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, f, rgb, id))
+        return -1;
+    o->world_from_obj = T;
+    o->center = T.t;
+    o->yaw = yaw;
+    o->size = f->hole_or_shank;
+    o->half_extent[1] = f->across_flats / sqrt(3.0);
+    return 0;
+}
+
 /* A nut lying flat, or a bolt resting on a head flat and its shank tip; real: the
  * realistic finishes, threads and screws (dataset_scene_realistic). */
 static int place_part(dataset_scene_t *s, rng_t *r, int cls, double x, double y, double tz, int id, int real)
@@ -190,7 +226,6 @@ static int place_part(dataset_scene_t *s, rng_t *r, int cls, double x, double y,
     o->metric = metric;
     o->id = id;
     o->prim_first = s->nprims;
-    double rc = f.across_flats / sqrt(3.0);
     if (cls == DATASET_NUT) {
         if (place_nut(s, r, o, &f, v3(x, y, tz), yaw, rgb, id, real))
             return -1;
@@ -198,39 +233,8 @@ static int place_part(dataset_scene_t *s, rng_t *r, int cls, double x, double y,
         tf_t T;
         if (place_screw(s, r, o, &f, &T, x, y, tz, yaw, rgb, id))
             return -1;
-    } else if (real && rng_int(r, 0, 9) == 0) {
-        /* Standing on its head, the shank up (render_add_bolt: the head at object -x). */
-        double L = f.height * 0.72 + f.shank_length;
-        tf_t T = tf_make(m3_mul(m3_rotz(yaw), m3_roty(-DS_PI / 2)), v3(x, y, tz + L / 2));
-        if (render_add_bolt(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, &f, rgb, id))
-            return -1;
-        o->world_from_obj = T;
-        o->center = T.t;
-        o->yaw = yaw;
-        o->size = f.hole_or_shank;
-        o->half_extent[0] = rc;
-        o->half_extent[1] = rc;
-        o->half_extent[2] = L / 2;
-    } else {
-        if (rng_int(r, 0, 2) == 0)
-            f.shank_length = rng_uniform(r, 0.016, 0.05);
-        double hh = f.height * 0.72;   /* as render_add_bolt */
-        double L = hh + f.shank_length;
-        /* Tilt about the bolt's y so that the head's lower flat edge (pivot) and the
-         * shank tip both touch the table. */
-        double beta = atan2((f.across_flats - f.hole_or_shank) / 2.0, L - hh);
-        m3_t R = m3_mul(m3_rotz(yaw), m3_roty(beta));
-        v3_t pivot = m3_apply(R, v3(-L / 2 + hh, 0, -f.across_flats / 2));
-        tf_t T = tf_make(R, v3(x, y, tz - pivot.z));
-        if (render_add_bolt(s->prims, &s->nprims, RENDER_MAX_PRIMS, T, &f, rgb, id))
-            return -1;
-        o->world_from_obj = T;
-        o->center = T.t;
-        o->yaw = yaw;
-        o->size = f.hole_or_shank;
-        o->half_extent[0] = L / 2;
-        o->half_extent[1] = rc;
-        o->half_extent[2] = f.across_flats / 2;
+    } else if (place_hex_bolt(s, r, o, &f, v3(x, y, tz), yaw, rgb, id, real)) {
+        return -1;
     }
     for (int k = o->prim_first; k < s->nprims; k++)
         s->prims[k].specular = spec;
