@@ -438,8 +438,8 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
         progress_grip(p, a, in, dt);
         break;
     case FSM_PLACE:
-        /* Waits for the lock; an adopted part is lifted first (as GRIP_LIFT: done 1 cm
-         * short, or after pick_timeout). */
+        /* Waits for the lock; a part adopted or grasped with free_lift is lifted first
+         * (as GRIP_LIFT: done 1 cm short of lift_top, or after pick_timeout). */
         if (a->adopt == FSM_ADOPT_LIFT &&
             (in->tool.z >= a->lift_top - p->lift_tol || reached(a->timer, p->pick_timeout, dt)))
             a->adopt = FSM_ADOPT_NONE;

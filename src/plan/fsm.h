@@ -46,15 +46,17 @@
  * after gripper_settle; they open on in DONE and IDLE.
  *
  * Free lift (free_lift, scoped only; control.lift): the grasp ends GRIP, and the arm
- * lifts its part in PLACE without the lock, straight up to the carrying height (as an
- * adopted part: FSM_ADOPT_LIFT) before it asks for the lock to carry it to the bin. So
+ * lifts its part in PLACE without the lock, straight up by lift_height as GRIP's lift
+ * would (FSM_ADOPT_LIFT, the adopted part's lift, with lift_top above the grasp point),
+ * before it asks for the lock to carry it to the bin. So
  * the other arm may take the lock and start its pick while this one still lifts: the
  * lift leaves the serialised chain (bench-cell: the lift was 1 s of each part's 5 s).
  * The lifter moves only up near the table (IAPF_Z_LIFT fades its horizontal motion in)
  * and the new holder is given the repulsion from it (fsm_lifting), so both yield; the
  * safety layer still holds d_stop. Under APF, whose repulsion ends at rho_0, the two
- * crowd each other into the safety layer's slow-down (2 of 50 bench-cell scenes not
- * finished): control.lift = "auto" frees the lift under iAPF only.
+ * crowd each other into the safety layer's slow-down (bench-cell: 95 % of the parts
+ * sorted, 8.09 a minute against 11.13 locked): control.lift = "auto" frees the lift
+ * under iAPF only.
  *
  * Positions are world frame (left base), m; yaws rad about world z.
  */
@@ -100,9 +102,10 @@ typedef enum {
                                  closed, the arm still until the fingers stop, then the
                                  reading decides as in GRIP: part held -> PLACE, empty ->
                                  open */
-    FSM_ADOPT_LIFT = 2,       /* PLACE: straight up to the carrying height first (the
-                                 higher of home and drop), no lock asked until there;
-                                 also every grasp's lift with free_lift (fsm_lifting) */
+    FSM_ADOPT_LIFT = 2,       /* PLACE: straight up to lift_top first (an adoption's: the
+                                 carrying height, the higher of home and drop), no lock
+                                 asked until there; also every grasp's lift with
+                                 free_lift (lift_height above the grasp; fsm_lifting) */
     FSM_ADOPT_SETTLE = 3,     /* IDLE: no gripper command at all (fsm_gripper_held: the
                                  gripper finishes the last planner's command: a close
                                  holds, an open at the drop releases into the bin, a
