@@ -175,12 +175,13 @@ static int place_hex_bolt(dataset_scene_t *s, rng_t *r, dataset_object_t *o, ren
                           double yaw, const uint8_t rgb[3], int id, int real)
 {
     double hh = f->height * 0.72;   /* as render_add_bolt */
+    double rc = f->across_flats / sqrt(3.0);
     tf_t T;
     if (real && rng_int(r, 0, 9) == 0) {
         /* Standing on its head, the shank up (render_add_bolt: the head at object -x). */
         double L = hh + f->shank_length;
         T = tf_make(m3_mul(m3_rotz(yaw), m3_roty(-DS_PI / 2)), v3(at.x, at.y, at.z + L / 2));
-        o->half_extent[0] = f->across_flats / sqrt(3.0);
+        o->half_extent[0] = rc;
         o->half_extent[2] = L / 2;
     } else {
         if (rng_int(r, 0, 2) == 0)
@@ -201,12 +202,12 @@ static int place_hex_bolt(dataset_scene_t *s, rng_t *r, dataset_object_t *o, ren
     o->center = T.t;
     o->yaw = yaw;
     o->size = f->hole_or_shank;
-    o->half_extent[1] = f->across_flats / sqrt(3.0);
+    o->half_extent[1] = rc;
     return 0;
 }
 
-/* A nut lying flat, or a bolt resting on a head flat and its shank tip; real: the
- * realistic finishes, threads and screws (dataset_scene_realistic). */
+/* A nut (place_nut) or a bolt (place_hex_bolt, or real: a screw); real: the realistic
+ * finishes, threads, screws and poses (dataset_scene_realistic). */
 static int place_part(dataset_scene_t *s, rng_t *r, int cls, double x, double y, double tz, int id, int real)
 {
     static const int sizes[4] = {6, 8, 10, 12};
