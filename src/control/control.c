@@ -526,6 +526,21 @@ static void stage_fsm(control_t *c, int64_t t_us, const tick_t *k)
     }
 }
 
+/* The share (0..1) of its repulsion a lock holder feels from a lifter at d_min (m, the
+ * links' centre lines; < 0 unknown: none): all of it within d_stop at the largest speed
+ * one arm closes with (v_max), none beyond that d_slow, linear between, so that the
+ * holder gives way where the safety layer would slow it and not across the cell. iAPF's
+ * repulsion reaches across it (k_rep / d^eta): felt at any distance, it bent the
+ * holder's carry to the bin away from a lifter 0.25 m off and back when the lift ended
+ * (bench-cell: a third of iAPF's holder oscillations, 1.5 s carries of 0.14 m). */
+static double holder_yield(const control_t *c, double d_min)
+{
+    const double near = safety_d_stop(&c->sp, c->cfg.limits.linear), far = near + c->sp.slow_margin;
+    if (!(d_min >= 0.0) || d_min >= far)
+        return 0.0;
+    return d_min <= near ? 1.0 : (far - d_min) / (far - near);
+}
+
 /* motion: the force field's linear velocity and the PD's angular velocity, each within
  * its limits and rate limits, per arm. */
 static void stage_motion(control_t *c, tick_t *k)
@@ -540,10 +555,12 @@ static void stage_motion(control_t *c, tick_t *k)
         iapf_charges_t ch;
         ch.att = cfg->control.charge_goal;
         /* The holder ignores the other arm (by design), but for one lifting a part
-         * without the lock below it (fsm.h, free lift): both yield, the lifter also
-         * drawn towards its home as it rises (without that: 39 near misses in
-         * bench-cell's 50 scenes, against 0). */
-        ch.rep = holder && !fsm_lifting(&c->fsm[1 - i]) ? 0.0 : cfg->control.charge_obs;
+         * without the lock below it (fsm.h, free lift): both yield near each other, the
+         * lifter also drawn towards its home as it rises (without that: 39 near misses
+         * in bench-cell's 50 scenes, against 0). */
+        ch.rep = cfg->control.charge_obs;
+        if (holder)
+            ch.rep *= fsm_lifting(&c->fsm[1 - i]) ? holder_yield(c, k->d_min) : 0.0;
         ch.home = holder ? 0.0 : cfg->control.charge_obs;
         ch.damp = a->state == FSM_GRIP ? cfg->control.damp_grip : 1.0;
         ch.brake = holder;
