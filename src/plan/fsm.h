@@ -54,10 +54,10 @@
  * The lifter moves only up near the table (IAPF_Z_LIFT fades its horizontal motion in)
  * and the new holder is given the repulsion from it (fsm_lifting) where the safety layer
  * would slow them (duet-control's holder_yield: d_min under d_slow at v_max), so both
- * yield near each other; the safety layer still holds d_stop. Under APF, whose repulsion ends at rho_0, the two
- * crowd each other into the safety layer's slow-down (bench-cell: 95 % of the parts
- * sorted, 8.09 a minute against 11.13 locked): control.lift = "auto" frees the lift
- * under iAPF only.
+ * yield near each other; the safety layer still holds d_stop. Under APF, whose
+ * repulsion ends at rho_0, the two crowd each other into the safety layer's slow-down
+ * (bench-cell: 95 % of the parts sorted, 8.09 a minute against 11.13 locked):
+ * control.lift = "auto" frees the lift under iAPF only.
  *
  * Positions are world frame (left base), m; yaws rad about world z.
  */
