@@ -132,7 +132,7 @@ static int read_numbers(const config_setting_t *s, const cfg_key_t *k, double *o
     return 0;
 }
 
-static int enum_index(const char *choices, const char *value)
+int config_enum_index(const char *choices, const char *value)
 {
     size_t vlen = strlen(value);
     int idx = 0;
@@ -290,7 +290,7 @@ static int load_text(const key_site_t *q, char *err, int len)
     const cfg_key_t *k = q->k;
     const char *v = config_setting_get_string(q->s);
     if (k->type == CFG_ENUM) {
-        int idx = v ? enum_index(k->choices, v) : -1;
+        int idx = v ? config_enum_index(k->choices, v) : -1;
         if (idx < 0) {
             put_err(err, len, q->sf, q->line, "%s: %s%s%s is not allowed (expected one of \"%s\")", k->path,
                     v ? "\"" : "", v ? v : "a non-string", v ? "\"" : "", k->choices);

@@ -284,6 +284,12 @@ const char *config_default_path(void);
  * or -1 when the schema has no such key (out is then ""); a value longer than n is cut. */
 int config_value_text(const duet_config_t *cfg, const char *key, char *out, size_t n);
 
+/* Sets the enum key (a path of the schema, "control.lift") to the choice called name, as
+ * a config file saying it would (a command line's override of the file). Returns 0, or
+ * -1 when the schema has no such enum key or name is not one of its choices (cfg then
+ * unchanged). */
+int config_set_enum(duet_config_t *cfg, const char *key, const char *name);
+
 /* Every key of the schema and its value (as config_value_text; strings and enums as
  * JSON strings) as one JSON object {"lcm.url": "...", ...}, in schema order, to f. */
 void config_write_json(const duet_config_t *cfg, FILE *f);

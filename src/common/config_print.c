@@ -1,6 +1,6 @@
 /* config_print: a loaded config's values as text, by the schema's rows (config.h:
  * config_value_text, config_write_json), for duet-config and whoever needs a value
- * as the processes resolve it. */
+ * as the processes resolve it; and config_set_enum, an enum key set by its name. */
 #include "common/config.h"
 #include "common/config_schema.h"
 
@@ -108,6 +108,16 @@ int config_value_text(const duet_config_t *cfg, const char *key, char *out, size
         return -1;
     }
     key_text(k, cfg, 0, out, n);
+    return 0;
+}
+
+int config_set_enum(duet_config_t *cfg, const char *key, const char *name)
+{
+    const cfg_key_t *k = find_key(key);
+    int idx = k && k->type == CFG_ENUM && name ? config_enum_index(k->choices, name) : -1;
+    if (idx < 0)
+        return -1;
+    *(int *)((char *)cfg + k->offset) = idx;
     return 0;
 }
 

@@ -75,6 +75,8 @@ typedef struct {
 
 /* Every section, in file order (config.c). */
 const cfg_section_t *const *config_sections(size_t *n);
+/* The index of value among choices "a|b|c" (an enum key's value), or -1. */
+int config_enum_index(const char *choices, const char *value);
 
 /* The sections, one per owner, each in the file named after its owner. */
 extern const cfg_section_t config_section_bus;      /* config_cell.c: lcm, bus, log */

@@ -723,20 +723,19 @@ int main(int argc, char **argv)
     log_init("duet-control", LOG_INFO);
     static duet_config_t cfg;
     config_load_or_exit(o.cfg_path, &cfg);
-    if (o.mode) /* the launcher's and bench's comparison switch; config stays the default */
-        cfg.control.mode = strcmp(o.mode, "apf") == 0 ? CONFIG_MODE_APF : CONFIG_MODE_IAPF;
-    if (o.fsm)
-        cfg.control.fsm = strcmp(o.fsm, "paper") == 0 ? CONFIG_FSM_PAPER : CONFIG_FSM_SCOPED;
-    if (o.attraction)
-        cfg.control.attraction = strcmp(o.attraction, "paper") == 0 ? CONFIG_ATTRACTION_PAPER : CONFIG_ATTRACTION_BRAKING;
-    if (o.repulsion)
-        cfg.control.repulsion = strcmp(o.repulsion, "paper") == 0 ? CONFIG_REPULSION_PAPER : CONFIG_REPULSION_HORIZONTAL;
-    if (o.rest)
-        cfg.control.rest = strcmp(o.rest, "paper") == 0 ? CONFIG_REST_PAPER : CONFIG_REST_HOLD;
-    if (o.lift)
-        cfg.control.lift = strcmp(o.lift, "free") == 0     ? CONFIG_LIFT_FREE
-                           : strcmp(o.lift, "locked") == 0 ? CONFIG_LIFT_LOCKED
-                                                           : CONFIG_LIFT_AUTO;
+    /* The launcher's and bench's comparison switches, each its config key's choice by
+     * name (args_parse has checked it against the same names). */
+    const struct { const char *name, *key; } over[] = {
+        { o.mode, "control.mode" },           { o.fsm, "control.fsm" },
+        { o.attraction, "control.attraction" }, { o.repulsion, "control.repulsion" },
+        { o.rest, "control.rest" },           { o.lift, "control.lift" },
+    };
+    for (size_t k = 0; k < sizeof over / sizeof over[0]; k++)
+        if (over[k].name && config_set_enum(&cfg, over[k].key, over[k].name) != 0) {
+            log_error("%s = \"%s\": not one of its choices (duet-control --help lists them)", over[k].key,
+                      over[k].name);
+            return 2;
+        }
     char err[256];
     control_t *ctl = control_create(&cfg, err, sizeof err);
     if (!ctl) {

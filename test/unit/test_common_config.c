@@ -241,6 +241,28 @@ static void test_value_text(void **state)
     assert_int_equal(config_value_text(&cfg, "camera", v, sizeof v), -1);
 }
 
+/* An enum key set by its choice's name (duet-control's --mode .. --lift): the value a
+ * file saying it would load (the oracle: config_load of a file with that line); a name
+ * that is not a choice, or a key that is not an enum, changes nothing. */
+static void test_set_enum(void **state)
+{
+    (void)state;
+    static duet_config_t cfg, want;
+    char err[512];
+    assert_int_equal(config_load("config/sim.conf", &cfg, err, sizeof err), 0);
+    assert_int_equal(cfg.control.lift, CONFIG_LIFT_AUTO);
+    assert_int_equal(config_set_enum(&cfg, "control.lift", "locked"), 0);
+    assert_int_equal(config_load(mutated("lift = \"auto\";", "lift = \"locked\";"), &want, err, sizeof err), 0);
+    assert_int_equal(want.control.lift, CONFIG_LIFT_LOCKED);
+    assert_int_equal(cfg.control.lift, want.control.lift);
+    assert_int_equal(config_set_enum(&cfg, "control.mode", "apf"), 0);
+    assert_int_equal(cfg.control.mode, CONFIG_MODE_APF);
+    assert_int_equal(config_set_enum(&cfg, "control.lift", "lockd"), -1);
+    assert_int_equal(config_set_enum(&cfg, "control.rate_hz", "paper"), -1);
+    assert_int_equal(config_set_enum(&cfg, "control.nope", "free"), -1);
+    assert_int_equal(cfg.control.lift, CONFIG_LIFT_LOCKED);
+}
+
 #define TESTS(X)                          \
     X(test_calibration_overrides_nominal) \
     X(test_shipped_files_load)            \
@@ -248,5 +270,6 @@ static void test_value_text(void **state)
     X(test_missing_file)                  \
     X(test_probe_exits_2)                 \
     X(test_world_from_base)               \
-    X(test_value_text)
+    X(test_value_text)                    \
+    X(test_set_enum)
 DUET_TEST_MAIN(TESTS)
