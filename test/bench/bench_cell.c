@@ -51,6 +51,12 @@
  *                   stop take the tick whatever the state
  *   contacts        arm-arm collisions (total)
  *   both_work_s     seconds per run both arms were working (critical states) at once
+ *   lock_s          seconds per run one arm held the priority lock: the serialised
+ *                   chain (with the lock held nearly all the time, the scene takes the sum
+ *                   of the parts' locked phases, whatever the other arm does meanwhile)
+ *   yaw_wait_s      arm-seconds per run in PICK_LOCK within reach_tol of the approach
+ *                   point with the wrist not yet within yaw_tol of the grasp yaw: part of
+ *                   fine, the time the tool waits for the wrist's turn
  *   free_close      ticks with both arms working (critical states) and neither holding
  *                   the lock while the planner's d_min was under its d_slow: the scoped
  *                   lock's promise (src/plan/fsm.h) is 0
@@ -119,7 +125,7 @@ typedef struct {
     int    timeouts, excluded;
     long   free_close;
     double free_min;         /* m, smallest d_min with both arms working without the lock */
-    double both_work_s;
+    double both_work_s, lock_s, yaw_wait_s;
     double stop_margin, sweep_out;
 } mode_stats_t;
 
@@ -321,6 +327,8 @@ static void track_cell(const simloop_t *s, const duet_config_t *cfg, const duet_
     int working = fsm_is_critical((fsm_state_t)S->arms[0].state) && fsm_is_critical((fsm_state_t)S->arms[1].state);
     if (working)
         st->both_work_s += dt;
+    if (S->arms[0].lock || S->arms[1].lock)
+        st->lock_s += dt;
     if (working && !S->arms[0].lock && !S->arms[1].lock && S->d_min >= 0.0 && S->d_min < S->d_slow)
         st->free_close++;
     if (working && (!S->arms[0].lock || !S->arms[1].lock) && S->d_min >= 0.0 && S->d_min < st->free_min)
@@ -431,6 +439,9 @@ static int run_one(const duet_config_t *base_cfg, const bench_mode_t *bm, uint64
                 int gph = control_grip_phase(c, a);
                 track_goal(&track[a], tool_w, v_w, v3_from_array(P->goal_xyz), P->state, gph, st, &x);
                 phase_s[phase_of(P, gph)] += period_us * 1e-6;
+                if (P->state == FSM_PICK_LOCK && P->pos_err < cfg.control.reach_tol &&
+                    fabs(P->yaw_err) >= cfg.control.yaw_tol)
+                    st->yaw_wait_s += period_us * 1e-6;
                 if (P->safety == DUET_ARM_PLAN_T_SAFETY_STOP)
                     stop_s += period_us * 1e-6;
             }
@@ -512,8 +523,9 @@ static void print_line(const bench_mode_t *bm, const mode_stats_t *st)
            per_arm_run(st, (double)st->osc_raw), per_arm_run(st, (double)st->osc_goal), jerk_of(st), per_arm_run(st, st->path));
     for (int k = 0; k < PH_N; k++)
         printf(" %s_s=%.2f", k_phase[k], per_run(st, st->phase_s[k]));
-    printf(" bound_s=%.2f both_work_s=%.2f contacts=%d near_misses=%d free_close=%ld free_min_m=%.4f stop_margin_m=%.4f "
-           "sweep_out_m=%.4f runs=%d timeouts=%d\n", per_run(st, st->bound_s), per_run(st, st->both_work_s), st->contacts,
+    printf(" bound_s=%.2f both_work_s=%.2f lock_s=%.2f yaw_wait_s=%.2f contacts=%d near_misses=%d free_close=%ld free_min_m=%.4f stop_margin_m=%.4f "
+           "sweep_out_m=%.4f runs=%d timeouts=%d\n", per_run(st, st->bound_s), per_run(st, st->both_work_s),
+           per_run(st, st->lock_s), per_run(st, st->yaw_wait_s), st->contacts,
            st->near_misses, st->free_close, st->free_min < 1e8 ? st->free_min : -1.0, st->stop_margin, st->sweep_out,
            st->runs, st->timeouts);
 }
