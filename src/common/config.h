@@ -57,6 +57,10 @@ enum { CONFIG_AIM_PAPER = 0, CONFIG_AIM_EQUILIBRIUM = 1 };
  * GRIP), without it (in PLACE, the other arm may take the lock), or "auto": without it
  * under iAPF only (src/plan/fsm.h). */
 enum { CONFIG_LIFT_AUTO = 0, CONFIG_LIFT_FREE = 1, CONFIG_LIFT_LOCKED = 2 };
+/* control.wrist_turn: the wrist of an arm that carries a part holds its yaw ("task", the
+ * paper's: it turns for a grasp only once the next part is claimed), or turns already to
+ * the grasp yaw of the part it will claim next ("next", src/control/control.c). */
+enum { CONFIG_WRIST_TASK = 0, CONFIG_WRIST_NEXT = 1 };
 enum { CONFIG_SOURCE_LCM = 0, CONFIG_SOURCE_IMAGES = 1, CONFIG_SOURCE_VIDEO = 2, CONFIG_SOURCE_V4L2 = 3 };
 
 typedef struct {
@@ -147,6 +151,7 @@ typedef struct {
         int    scope_sweep;        /* CONFIG_SWEEP_SQUARE | CONFIG_SWEEP_LINKS */
         int    scope_clearance;    /* CONFIG_CLEAR_SLOW | CONFIG_CLEAR_STOP */
         int    lift;               /* CONFIG_LIFT_AUTO | CONFIG_LIFT_FREE | CONFIG_LIFT_LOCKED */
+        int    wrist_turn;         /* CONFIG_WRIST_TASK | CONFIG_WRIST_NEXT */
         int    attraction;         /* CONFIG_ATTRACTION_PAPER | CONFIG_ATTRACTION_BRAKING */
         int    repulsion;          /* CONFIG_REPULSION_PAPER | CONFIG_REPULSION_HORIZONTAL */
         double brake_accel;        /* m/s^2, braking floor's deceleration */

@@ -60,6 +60,7 @@ static const cfg_key_t k_grasp[] = {
     K_DBL("control.grasp_yaw_offset_bolt_rad", control.grasp_yaw_offset[0], -7.0, 7.0, "rad"),
     K_DBL("control.grasp_yaw_offset_nut_rad", control.grasp_yaw_offset[1], -7.0, 7.0, "rad"),
     K_DBL("control.yaw_margin_rad", control.yaw_margin, 0.0, 1.0, "rad"),
+    K_ENUM("control.wrist_turn", control.wrist_turn, "task|next"),
     K_DBL("control.grasp_z_offset_m", control.grasp_z_offset, -0.1, 0.1, "m"),
     K_DBL("control.grasp_z_min_m", control.grasp_z_min, 0.0, 0.2, "m"),
     K_DBL("control.gripper_stroke_m", control.gripper_stroke, 0.01, 0.3, "m"),

@@ -36,6 +36,15 @@ typedef struct {
     iapf_vel_t vel;          /* world-frame tool velocity */
 } arm_in_t;
 
+/* A grasp yaw chosen for a track, kept while the track's yaw stays within
+ * GRASP_RECHOOSE_YAW of the yaw it was chosen for (detections jitter; equivalent
+ * yaws a period apart must not flip the wrist to and fro). */
+typedef struct {
+    int    obj_id;                    /* -1: none chosen */
+    double obj_yaw;                   /* rad, the track's yaw when chosen */
+    double yaw;                       /* rad, the chosen tool yaw */
+} yaw_choice_t;
+
 struct control {
     duet_config_t cfg;
     iapf_params_t ip;
@@ -57,9 +66,8 @@ struct control {
     v3_t          v_plan[2], w_plan[2]; /* world, last planner command (before safety) */
     double        hold_yaw[2];
     int           resting[2];         /* iapf_rest: the arm rests near its equilibrium */
-    int           grasp_obj_id[2];    /* object the cached grasp yaw belongs to */
-    double        grasp_obj_yaw[2];   /* rad, its yaw when chosen */
-    double        grasp_yaw[2];       /* rad, the chosen tool yaw */
+    yaw_choice_t  grasp[2];           /* the claimed part's grasp yaw */
+    yaw_choice_t  next[2];            /* the next part's, while the arm still carries one */
     int           hold_yaw_set[2];
     double        grip_sent[2];
     int64_t       grip_sent_tick[2];
@@ -130,7 +138,7 @@ control_t *control_create(const duet_config_t *cfg, char *err, int err_len)
         pd_reset(&c->pd[i]);
         iapf_vel_reset(&c->in[i].vel);
         c->grip_sent[i] = -1.0;
-        c->grasp_obj_id[i] = -1;
+        c->grasp[i].obj_id = c->next[i].obj_id = -1;
         c->grip_sent_tick[i] = -1000000;   /* never sent: due at the first tick */
     }
     c->period_us = (int64_t)(1e6 / rate + 0.5);
@@ -329,6 +337,9 @@ typedef struct {
     armdist_t    ad;                 /* sense: the inter-arm distance matrix */
     double       d_min;              /* m, sense: -1 without both arms */
     fsm_arm_in_t fin[2];             /* grasp: the FSM's inputs */
+    int          next_valid[2];      /* grasp: next_yaw holds (control.wrist_turn) */
+    double       next_yaw[2];        /* rad, grasp: the grasp yaw of the part the arm will
+                                        claim next, for its wrist while it carries */
     v3_t         v[2], w[2];         /* motion: planner command (m/s, rad/s) */
     iapf_forces_t F[2];              /* motion: the force field's terms */
     double       goal_yaw[2];        /* rad, motion: the yaw the PD turns to */
@@ -403,17 +414,16 @@ static void stage_allocate(control_t *c, int64_t t_us, const tick_t *k)
     alloc_assign(&c->alloc, free_arm, tool_pos, t_us, claimed);
 }
 
-/* grasp, for a claimed track t: the grasp point, the tool yaw and the pre-grasp opening. */
-static void grasp_target(control_t *c, int i, const tf_t *tool, const alloc_track_t *t, fsm_arm_in_t *f)
+/* grasp: the tool yaw for grasping track t at target (m, world), from the tool's yaw now
+ * (rad), cached in ch. */
+static double grasp_yaw_of(control_t *c, int i, const tf_t *tool, const alloc_track_t *t, v3_t target,
+                           double tool_yaw, yaw_choice_t *ch)
 {
     const duet_config_t *cfg = &c->cfg;
-    f->target_valid = 1;
-    f->object_id = t->id;
-    f->target = grasp_point(t->xyz, cfg->control.grasp_z_offset, cfg->cell.table_z + cfg->control.grasp_z_min);
     double period = period_of_class(t->cls);
-    double dyaw = t->yaw - c->grasp_obj_yaw[i];
+    double dyaw = t->yaw - ch->obj_yaw;
     dyaw = dyaw - period * floor(dyaw / period + 0.5);
-    if (c->grasp_obj_id[i] != t->id || fabs(dyaw) > GRASP_RECHOOSE_YAW) {
+    if (ch->obj_id != t->id || fabs(dyaw) > GRASP_RECHOOSE_YAW) {
         /* Joint 6 at the grasp, predicted from the azimuth change (grasp.h); the fingers
          * close clear of the neighbours. */
         double lo[KIN_NJ], hi[KIN_NJ], nb[ALLOC_MAX_TRACKS][2];
@@ -421,19 +431,60 @@ static void grasp_target(control_t *c, int i, const tf_t *tool, const alloc_trac
         double off = cfg->control.grasp_yaw_offset[t->cls == DUET_DETECTION_T_CLASS_NUT ? 1 : 0];
         int n_nb = grasp_neighbours(&c->alloc, t, nb);
         double half_gap = 0.5 * (t->size + cfg->control.pregrasp_margin);
-        c->grasp_yaw[i] = pd_grasp_yaw_clear(
-            t->yaw, period, off, f->tool_yaw, q6_at(c, i, tool, f->target), lo[5], hi[5],
+        ch->yaw = pd_grasp_yaw_clear(
+            t->yaw, period, off, tool_yaw, q6_at(c, i, tool, target), lo[5], hi[5],
             cfg->control.yaw_margin, q6_per_yaw(tool), (const double(*)[2])nb, n_nb, half_gap,
             cfg->control.finger_close_offset, cfg->control.finger_clearance);
-        c->grasp_obj_id[i] = t->id;
-        c->grasp_obj_yaw[i] = t->yaw;
+        ch->obj_id = t->id;
+        ch->obj_yaw = t->yaw;
     }
-    f->target_yaw = c->grasp_yaw[i];
+    return ch->yaw;
+}
+
+/* grasp, for a claimed track t: the grasp point, the tool yaw and the pre-grasp opening. */
+static void grasp_target(control_t *c, int i, const tf_t *tool, const alloc_track_t *t, fsm_arm_in_t *f)
+{
+    const duet_config_t *cfg = &c->cfg;
+    f->target_valid = 1;
+    f->object_id = t->id;
+    f->target = grasp_point(t->xyz, cfg->control.grasp_z_offset, cfg->cell.table_z + cfg->control.grasp_z_min);
+    f->target_yaw = grasp_yaw_of(c, i, tool, t, f->target, f->tool_yaw, &c->grasp[i]);
     f->pregrasp = grasp_pregrasp(t->size, cfg->control.pregrasp_margin, cfg->control.gripper_stroke);
 }
 
+/* An arm on its way to the bin with a part, above the table: not lifting it there (the
+ * free lift and an adoption's are PLACE with FSM_ADOPT_LIFT). */
+static int carrying(const fsm_arm_t *a)
+{
+    return (a->state == FSM_PLACE || a->state == FSM_PLACE_LOCK || a->state == FSM_UNGRIP) &&
+           a->adopt == FSM_ADOPT_NONE;
+}
+
+/* grasp, for an arm that still carries its part: the grasp yaw of the part it will
+ * claim next from its drop pose (alloc_peek), so that the wrist turns while it carries
+ * (tick_t.next_yaw). None when joint 6 would end within yaw_margin of a limit at the
+ * drop with it. */
+static void next_target(control_t *c, int i, int64_t t_us, tick_t *k)
+{
+    const tf_t *tool = &k->tool[i];
+    const fsm_arm_in_t *f = &k->fin[i];
+    const duet_config_t *cfg = &c->cfg;
+    const alloc_track_t *t = alloc_get(&c->alloc, alloc_peek(&c->alloc, i, f->drop, t_us));
+    if (!t)
+        return;
+    v3_t target = grasp_point(t->xyz, cfg->control.grasp_z_offset, cfg->cell.table_z + cfg->control.grasp_z_min);
+    double yaw = grasp_yaw_of(c, i, tool, t, target, f->tool_yaw, &c->next[i]);
+    double lo[KIN_NJ], hi[KIN_NJ];
+    kin_joint_limits(lo, hi);
+    double q6 = q6_at(c, i, tool, f->drop) + q6_per_yaw(tool) * (yaw - f->tool_yaw);
+    if (q6 < lo[5] + cfg->control.yaw_margin || q6 > hi[5] - cfg->control.yaw_margin)
+        return;
+    k->next_valid[i] = 1;
+    k->next_yaw[i] = yaw;
+}
+
 /* grasp: the FSM's inputs of each arm, with its claimed object if it has one. */
-static void stage_grasp(control_t *c, tick_t *k)
+static void stage_grasp(control_t *c, int64_t t_us, tick_t *k)
 {
     const duet_config_t *cfg = &c->cfg;
     for (int i = 0; i < 2; i++) {
@@ -451,9 +502,12 @@ static void stage_grasp(control_t *c, tick_t *k)
         f->target = f->home;
         f->target_yaw = c->hold_yaw[i];
         f->pregrasp = 0.0;
+        k->next_valid[i] = 0;
         const alloc_track_t *t = alloc_get(&c->alloc, alloc_claim_of(&c->alloc, i));
         if (t && c->in[i].have)
             grasp_target(c, i, &k->tool[i], t, f);
+        if (c->in[i].have && cfg->control.wrist_turn == CONFIG_WRIST_NEXT && carrying(&c->fsm[i]))
+            next_target(c, i, t_us, k);
     }
 }
 
@@ -515,6 +569,8 @@ static void stage_fsm(control_t *c, int64_t t_us, const tick_t *k)
             alloc_hold(&c->alloc, a->object_id, 1);
         if (a->state == FSM_PICK || a->state == FSM_PICK_LOCK || a->state == FSM_GRIP) {
             c->hold_yaw[i] = a->target_yaw;
+        } else if (carrying(a) && k->next_valid[i]) {
+            c->hold_yaw[i] = k->next_yaw[i];
         } else if (c->in[i].have) {
             /* No object to align with: keep the yaw unless the wrist would end near its
              * limit at the goal (grasp_wrist_yaw). */
@@ -791,7 +847,7 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
 
     stage_sense(c, &k);
     stage_allocate(c, t_us, &k);
-    stage_grasp(c, &k);
+    stage_grasp(c, t_us, &k);
     stage_adopt(c, &k);
     stage_fsm(c, t_us, &k);
     stage_progress(c, &k);

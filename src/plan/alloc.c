@@ -205,6 +205,28 @@ static int claimable(const alloc_t *a, const alloc_track_t *t, int arm, int64_t 
     return hypot(t->xyz.x - b.x, t->xyz.y - b.y) <= a->p.reach_max;
 }
 
+/* The claimable track nearest `from` for arm k (index into tracks, -1 when none) and its
+ * distance: ties to the lower track id (deterministic). */
+static int nearest_claimable(const alloc_t *a, int k, v3_t from, int64_t t_us, double *dist)
+{
+    int best = -1;
+    double bd = INFINITY;
+    for (int i = 0; i < ALLOC_MAX_TRACKS; i++) {
+        const alloc_track_t *t = &a->tracks[i];
+        if (!claimable(a, t, k, t_us))
+            continue;
+        double d = v3_dist(t->xyz, from);
+        if (!isfinite(d))
+            d = 1e9;
+        if (d < bd || (d == bd && best >= 0 && t->id < a->tracks[best].id)) {
+            bd = d;
+            best = i;
+        }
+    }
+    *dist = bd;
+    return best;
+}
+
 void alloc_assign(alloc_t *a, const int free_arm[2], const v3_t tool[2], int64_t t_us,
                   int out_id[2])
 {
@@ -218,21 +240,13 @@ void alloc_assign(alloc_t *a, const int free_arm[2], const v3_t tool[2], int64_t
         int bi = -1, bk = -1;
         double bd = INFINITY;
         for (int k = 0; k < 2; k++) {
-            if (!want[k])
-                continue;
-            for (int i = 0; i < ALLOC_MAX_TRACKS; i++) {
-                const alloc_track_t *t = &a->tracks[i];
-                if (!claimable(a, t, k, t_us))
-                    continue;
-                double d = v3_dist(t->xyz, tool[k]);
-                if (!isfinite(d))
-                    d = 1e9;
-                /* Ties: lower track id, then the left arm (deterministic). */
-                if (d < bd || (d == bd && bi >= 0 && t->id < a->tracks[bi].id)) {
-                    bd = d;
-                    bi = i;
-                    bk = k;
-                }
+            double d;
+            int i = want[k] ? nearest_claimable(a, k, tool[k], t_us, &d) : -1;
+            /* Ties: lower track id, then the left arm (deterministic). */
+            if (i >= 0 && (d < bd || (d == bd && bi >= 0 && a->tracks[i].id < a->tracks[bi].id))) {
+                bd = d;
+                bi = i;
+                bk = k;
             }
         }
         if (bi < 0)
@@ -241,6 +255,14 @@ void alloc_assign(alloc_t *a, const int free_arm[2], const v3_t tool[2], int64_t
         out_id[bk] = a->tracks[bi].id;
         want[bk] = 0;
     }
+}
+
+int alloc_peek(const alloc_t *a, int arm, v3_t from, int64_t t_us)
+{
+    assert(a != NULL && arm >= 0 && arm < 2);
+    double d;
+    int i = nearest_claimable(a, arm, from, t_us, &d);
+    return i >= 0 ? a->tracks[i].id : -1;
 }
 
 const alloc_track_t *alloc_get(const alloc_t *a, int id)

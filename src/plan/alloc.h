@@ -96,6 +96,11 @@ void alloc_expire(alloc_t *a, int64_t t_us, int lost[2]);
 void alloc_assign(alloc_t *a, const int free_arm[2], const v3_t tool[2], int64_t t_us,
                   int out_id[2]);
 
+/* The track id alloc_assign would claim next for arm alone with its tool at `from`
+ * (m, world), claiming nothing: -1 when none. A hint (duet-control turns the wrist of
+ * an arm still carrying its part towards that part's grasp yaw); with allocation
+ * "nearest" the other arm may take it first. */
+int  alloc_peek(const alloc_t *a, int arm, v3_t from, int64_t t_us);
 /* The track with id, or NULL. */
 const alloc_track_t *alloc_get(const alloc_t *a, int id);
 /* Track id claimed by arm, or -1. */

@@ -395,7 +395,35 @@ static void test_adopt_and_pending(void **st)
     assert_true(A.sorted == 1);
 }
 
+/* alloc_peek names the track alloc_assign would claim for that arm alone from the same
+ * point (the oracle: alloc_assign on a copy), in random scenes of both classes and both
+ * modes, and claims nothing itself (the alloc_t is unchanged byte for byte). */
+static void test_peek_is_the_next_claim(void **st)
+{
+    (void)st;
+    for (int trial = 0; trial < 400; trial++) {
+        init(trial % 2 ? ALLOC_NEAREST : ALLOC_BY_CLASS);
+        alloc_det_t d[12];
+        int n = 1 + (int)urand(0.0, 11.0);
+        for (int k = 0; k < n; k++)
+            d[k] = det(urand(0.15, 0.60), urand(-0.20, 0.25), urand(0.0, 1.0) < 0.5 ? BOLT : NUT);
+        frames(d, n, 0, 3);
+        int arm = trial % 4 < 2 ? 0 : 1;
+        v3_t from = v3(urand(0.1, 0.7), urand(-0.2, 0.3), 0.2);
+        static alloc_t before, copy;
+        before = A;
+        int peek = alloc_peek(&A, arm, from, 150000);
+        assert_memory_equal(&before, &A, sizeof A);
+        copy = A;
+        int only[2] = { arm == 0, arm == 1 }, id[2];
+        v3_t at[2] = { from, from };
+        alloc_assign(&copy, only, at, 150000, id);
+        assert_int_equal(peek, id[arm]);
+    }
+}
+
 #define TESTS(X)                      \
+    X(test_peek_is_the_next_claim)    \
     X(test_confirm_then_class_claims) \
     X(test_nearest_free_arm)          \
     X(test_tracking_and_flicker)      \
