@@ -51,10 +51,7 @@ static void run(int lift, lift_seen_t *seen)
     assert_int_equal(config_load("config/sim.conf", &g_cfg, err, sizeof err), 0);
     assert_int_equal(g_cfg.control.mode, CONFIG_MODE_IAPF);
     g_cfg.control.lift = lift;
-    static scenario_t sc;
-    assert_int_equal(scenario_load("config/scenarios/conflict2.conf", &sc, err, sizeof err), 0);
-    assert_int_equal(simloop_init(&g_sim, &g_cfg, &sc, 0, err, sizeof err), 0);
-    lockstep_init(&g_ls, &g_sim, &g_cfg, 10000, 33333, 0.0, 1);
+    assert_int_equal(lockstep_start(&g_ls, &g_sim, &g_cfg, "config/scenarios/conflict2.conf", err, sizeof err), 0);
     control_t *c = control_create(&g_cfg, err, sizeof err);
     assert_non_null(c);
     memset(seen, 0, sizeof *seen);

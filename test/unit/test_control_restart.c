@@ -61,10 +61,7 @@ static void start(const char *scenario_text)
     assert_non_null(f);
     fputs(scenario_text, f);
     fclose(f);
-    static scenario_t sc;
-    assert_int_equal(scenario_load(path, &sc, err, sizeof err), 0);
-    assert_int_equal(simloop_init(&g_sim, &g_cfg, &sc, 0, err, sizeof err), 0);
-    lockstep_init(&g_ls, &g_sim, &g_cfg, 10000, 33333, 0.0, 1);
+    assert_int_equal(lockstep_start(&g_ls, &g_sim, &g_cfg, path, err, sizeof err), 0);
 }
 
 static control_t *planner_enabled(int enabled)

@@ -49,10 +49,7 @@ static void run(int wrist_turn, wrist_seen_t *seen)
     char err[256];
     assert_int_equal(config_load("config/sim.conf", &g_cfg, err, sizeof err), 0);
     g_cfg.control.wrist_turn = wrist_turn;
-    static scenario_t sc;
-    assert_int_equal(scenario_load("config/scenarios/mixed6.conf", &sc, err, sizeof err), 0);
-    assert_int_equal(simloop_init(&g_sim, &g_cfg, &sc, 0, err, sizeof err), 0);
-    lockstep_init(&g_ls, &g_sim, &g_cfg, 10000, 33333, 0.0, 1);
+    assert_int_equal(lockstep_start(&g_ls, &g_sim, &g_cfg, "config/scenarios/mixed6.conf", err, sizeof err), 0);
     control_t *c = control_create(&g_cfg, err, sizeof err);
     assert_non_null(c);
     memset(seen, 0, sizeof *seen);

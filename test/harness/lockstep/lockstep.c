@@ -16,6 +16,15 @@ void lockstep_init(lockstep_t *ls, simloop_t *sim, const duet_config_t *cfg, int
     ls->rng = seed ? seed : 1;
 }
 
+int lockstep_start(lockstep_t *ls, simloop_t *sim, const duet_config_t *cfg, const char *path, char *err, int n)
+{
+    static scenario_t sc;   /* large; simloop_init copies what it keeps */
+    if (scenario_load(path, &sc, err, n) != 0 || simloop_init(sim, cfg, &sc, 0, err, n) != 0)
+        return -1;
+    lockstep_init(ls, sim, cfg, 10000, 33333, 0.0, 1);
+    return 0;
+}
+
 /* xorshift + Box-Muller: seeded, platform independent. */
 static double noise(lockstep_t *ls, double sigma)
 {

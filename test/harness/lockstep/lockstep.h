@@ -35,6 +35,10 @@ typedef struct {
 /* Clocks at 0; seed (any) starts the noise. */
 void lockstep_init(lockstep_t *ls, simloop_t *sim, const duet_config_t *cfg, int64_t period_us,
                    int64_t det_period_us, double det_sigma, uint64_t seed);
+/* The unit tests' cell: the scenario file at path in a simloop (camera off), then
+ * lockstep_init at 100 Hz control, 30 Hz exact detections (no noise). Returns 0, or -1
+ * with err (n bytes) saying why. */
+int  lockstep_start(lockstep_t *ls, simloop_t *sim, const duet_config_t *cfg, const char *path, char *err, int n);
 /* Arm `arm`'s state as its driver would publish it at utime (us). */
 void lockstep_arm_state(const lockstep_t *ls, int arm, int64_t utime, duet_arm_state_t *m);
 /* The ground-truth detections into ls->dets; returns how many. */
