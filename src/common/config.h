@@ -61,6 +61,10 @@ enum { CONFIG_LIFT_AUTO = 0, CONFIG_LIFT_FREE = 1, CONFIG_LIFT_LOCKED = 2 };
  * paper's: it turns for a grasp only once the next part is claimed), or turns already to
  * the grasp yaw of the part it will claim next ("next", src/control/control.c). */
 enum { CONFIG_WRIST_TASK = 0, CONFIG_WRIST_NEXT = 1 };
+/* control.descent: GRIP stops at the approach point and descends straight down
+ * ("vertical", the paper's), or begins within funnel_radius_m of the part and descends
+ * as it closes in, inside a funnel ("funnel", src/plan/iapf.h). */
+enum { CONFIG_DESCENT_VERTICAL = 0, CONFIG_DESCENT_FUNNEL = 1 };
 enum { CONFIG_SOURCE_LCM = 0, CONFIG_SOURCE_IMAGES = 1, CONFIG_SOURCE_VIDEO = 2, CONFIG_SOURCE_V4L2 = 3 };
 
 typedef struct {
@@ -152,6 +156,10 @@ typedef struct {
         int    scope_clearance;    /* CONFIG_CLEAR_SLOW | CONFIG_CLEAR_STOP */
         int    lift;               /* CONFIG_LIFT_AUTO | CONFIG_LIFT_FREE | CONFIG_LIFT_LOCKED */
         int    wrist_turn;         /* CONFIG_WRIST_TASK | CONFIG_WRIST_NEXT */
+        int    descent;            /* CONFIG_DESCENT_VERTICAL | CONFIG_DESCENT_FUNNEL */
+        double funnel_radius;      /* m, funnel: GRIP begins this near the part (horizontally) */
+        double funnel_clear;       /* m, funnel: fingertips this far above the grasp point ... */
+        double funnel_core;        /* m, ... until this near it (horizontally) */
         int    attraction;         /* CONFIG_ATTRACTION_PAPER | CONFIG_ATTRACTION_BRAKING */
         int    repulsion;          /* CONFIG_REPULSION_PAPER | CONFIG_REPULSION_HORIZONTAL */
         double brake_accel;        /* m/s^2, braking floor's deceleration */

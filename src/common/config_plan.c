@@ -92,8 +92,30 @@ static const cfg_key_t k_fsm[] = {
     K_ENUM("control.scope_sweep", control.scope_sweep, "square|links"),
     K_ENUM("control.scope_clear", control.scope_clearance, "slow|stop"),
     K_ENUM("control.lift", control.lift, "auto|free|locked"),
+    K_ENUM("control.descent", control.descent, "vertical|funnel"),
+    K_DBL("control.funnel_radius_m", control.funnel_radius, 0.005, 0.5, "m"),
+    K_DBL("control.funnel_clear_m", control.funnel_clear, 0.0, 0.2, "m"),
+    K_DBL("control.funnel_core_m", control.funnel_core, 0.001, 0.05, "m"),
 };
-CFG_SECTION(config_section_fsm, "plan/fsm", k_fsm, NULL);
+
+/* The funnel narrows from its top (approach height, funnel_radius) to its core. */
+static int fsm_check(const duet_config_t *cfg, char *msg, size_t n, const char **key)
+{
+    if (cfg->control.funnel_clear >= cfg->control.approach_height) {
+        *key = "control.funnel_clear_m";
+        snprintf(msg, n, "control.funnel_clear_m must be below control.approach_height_m (%g m): the funnel's "
+                 "top", cfg->control.approach_height);
+        return -1;
+    }
+    if (cfg->control.funnel_core >= cfg->control.funnel_radius) {
+        *key = "control.funnel_core_m";
+        snprintf(msg, n, "control.funnel_core_m must be below control.funnel_radius_m (%g m)",
+                 cfg->control.funnel_radius);
+        return -1;
+    }
+    return 0;
+}
+CFG_SECTION(config_section_fsm, "plan/fsm", k_fsm, fsm_check);
 
 static const cfg_key_t k_alloc[] = {
     K_ENUM("control.allocation", control.alloc_mode, "class|nearest"),

@@ -426,7 +426,7 @@ static double grasp_yaw_of(control_t *c, int i, const tf_t *tool, const alloc_tr
     if (ch->obj_id != t->id || fabs(dyaw) > GRASP_RECHOOSE_YAW) {
         /* Joint 6 at the grasp, predicted from the azimuth change (grasp.h); the fingers
          * close clear of the neighbours. */
-        double lo[KIN_NJ], hi[KIN_NJ], nb[ALLOC_MAX_TRACKS][2];
+        double lo[KIN_NJ], hi[KIN_NJ], nb[GRASP_NB_MAX][2];
         kin_joint_limits(lo, hi);
         double off = cfg->control.grasp_yaw_offset[t->cls == DUET_DETECTION_T_CLASS_NUT ? 1 : 0];
         int n_nb = grasp_neighbours(&c->alloc, t, nb);
@@ -569,6 +569,9 @@ static void stage_fsm(control_t *c, int64_t t_us, const tick_t *k)
             alloc_hold(&c->alloc, a->object_id, 1);
         if (a->state == FSM_PICK || a->state == FSM_PICK_LOCK || a->state == FSM_GRIP) {
             c->hold_yaw[i] = a->target_yaw;
+        } else if (fsm_lifting(a)) {
+            /* Lifting a part off the table: the wrist holds, whatever the drop asks (a
+             * turning part sweeps its neighbours); turns wait for the carry. */
         } else if (carrying(a) && k->next_valid[i]) {
             c->hold_yaw[i] = k->next_yaw[i];
         } else if (c->in[i].have) {

@@ -4,15 +4,15 @@
  *
  *   duet-control [--config PATH] [--mode iapf|apf] [--fsm paper|scoped] [--attraction paper|braking]
  *                [--repulsion paper|horizontal] [--rest paper|hold] [--lift auto|free|locked]
- *                [--journal FILE [--journal-max-mb N]]
+ *                [--descent vertical|funnel] [--journal FILE [--journal-max-mb N]]
  *   duet-control [--config PATH] [--mode ..] [--fsm ..] [--attraction ..] [--repulsion ..] [--rest ..]
- *                [--lift ..] --replay LOGFILE
+ *                [--lift ..] [--descent ..] --replay LOGFILE
  *
- * --mode, --fsm, --attraction, --repulsion, --rest and --lift override control.mode,
- * control.fsm, control.attraction, control.repulsion, control.rest and control.lift (the
- * comparisons of README "iAPF
- * against classic APF"; a journal recorded under the paper's planner replays with --fsm
- * paper --attraction paper --repulsion paper --rest paper).
+ * --mode, --fsm, --attraction, --repulsion, --rest, --lift and --descent override
+ * control.mode, control.fsm, control.attraction, control.repulsion, control.rest,
+ * control.lift and control.descent (the comparisons of README "iAPF against classic
+ * APF"; a journal recorded under the paper's planner replays with --fsm paper
+ * --attraction paper --repulsion paper --rest paper --descent vertical).
  *
  * --journal FILE records, as an LCM log, every input message with its monotonic
  * receive time, a CONTROL_TICK event per tick (its time, and the wall clock stamped on
@@ -470,7 +470,7 @@ static int run_replay(control_t *ctl, const char *path)
 
 /* The command line (common/args.h). */
 typedef struct {
-    const char *cfg_path, *replay, *journal, *mode, *fsm, *attraction, *repulsion, *rest, *lift;
+    const char *cfg_path, *replay, *journal, *mode, *fsm, *attraction, *repulsion, *rest, *lift, *descent;
     double journal_max_mb;   /* < 0: control.journal_max_mb */
 } opts_t;
 
@@ -494,13 +494,15 @@ static const args_spec_t *control_args(opts_t *o)
           0, 0, "paper|hold", NULL },
         { "--lift", ARGS_CHOICE, NULL, "auto|free|locked", "lift after a grasp (overrides control.lift)",
           0, 0, "auto|free|locked", NULL },
+        { "--descent", ARGS_CHOICE, NULL, "vertical|funnel", "descent to a part (overrides control.descent)",
+          0, 0, "vertical|funnel", NULL },
         ARGS_END
     };
     static const args_spec_t spec = {
         "duet-control",
         "usage: duet-control [--config PATH] [--mode iapf|apf] [--fsm paper|scoped] [--attraction paper|braking]\n"
         "                    [--repulsion paper|horizontal] [--rest paper|hold] [--lift auto|free|locked]\n"
-        "                    [--journal FILE [--journal-max-mb N]]\n"
+        "                    [--descent vertical|funnel] [--journal FILE [--journal-max-mb N]]\n"
         "                    | --replay LOGFILE\n",
         opts, 0, NULL, NULL, 0
     };
@@ -514,6 +516,7 @@ static const args_spec_t *control_args(opts_t *o)
     opts[7].ptr = &o->repulsion;
     opts[8].ptr = &o->rest;
     opts[9].ptr = &o->lift;
+    opts[10].ptr = &o->descent;
     return &spec;
 }
 
@@ -716,7 +719,7 @@ static int live(control_t *ctl, const duet_config_t *cfg, const opts_t *o)
 
 int main(int argc, char **argv)
 {
-    opts_t o = { config_default_path(), NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, -1.0 };
+    opts_t o = { config_default_path(), NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, -1.0 };
     int status;
     if (args_parse(control_args(&o), argc, argv, &status))
         return status;
@@ -729,6 +732,7 @@ int main(int argc, char **argv)
         { o.mode, "control.mode" },           { o.fsm, "control.fsm" },
         { o.attraction, "control.attraction" }, { o.repulsion, "control.repulsion" },
         { o.rest, "control.rest" },           { o.lift, "control.lift" },
+        { o.descent, "control.descent" },
     };
     for (size_t k = 0; k < sizeof over / sizeof over[0]; k++)
         if (over[k].name && config_set_enum(&cfg, over[k].key, over[k].name) != 0) {

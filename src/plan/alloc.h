@@ -29,6 +29,9 @@
 
 typedef enum { ALLOC_BY_CLASS = 0, ALLOC_NEAREST = 1 } alloc_mode_t;
 
+/* Part classes, as detection_t.CLASS_*. */
+enum { ALLOC_CLASS_BOLT = 0, ALLOC_CLASS_NUT = 1 };
+
 typedef struct {
     v3_t   xyz;              /* m, world */
     double yaw;              /* rad, world, modulo the object's symmetry */

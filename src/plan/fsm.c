@@ -49,6 +49,10 @@ void fsm_from_config(const duet_config_t *cfg, fsm_params_t *p)
     p->a_max = cfg->limits.linear_accel;
     p->free_lift = p->scoped && (cfg->control.lift == CONFIG_LIFT_FREE ||
                                  (cfg->control.lift == CONFIG_LIFT_AUTO && cfg->control.mode == CONFIG_MODE_IAPF));
+    p->funnel = cfg->control.descent == CONFIG_DESCENT_FUNNEL;
+    p->funnel_radius = cfg->control.funnel_radius;
+    p->funnel_clear = cfg->control.funnel_clear;
+    p->funnel_core = cfg->control.funnel_core;
     /* Not config keys: the lift counts as done 1 cm short of lift_height; the z
      * constraints pull at 2 /s with 5 cm/s extra lift speed (iapf_zcon_t). */
     p->lift_tol = 0.01;
@@ -69,6 +73,7 @@ void fsm_init(fsm_arm_t arms[2])
         a->target_yaw = a->goal_yaw = 0.0;
         a->zcon.kind = IAPF_Z_NONE;
         a->zcon.z_lo = a->zcon.z_hi = a->zcon.k_z = a->zcon.v_lift = 0.0;
+        a->zcon.z_core = a->zcon.r_core = a->zcon.r_top = 0.0;
         a->gripper_cmd = 0.0;
         a->grip_prev = a->grip_start = 0.0;
         a->pregrasp = 0.0;
@@ -259,12 +264,19 @@ static void progress_pick(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_
     if (a->state != FSM_PICK_LOCK)
         return;
     a->pick_time += dt;
-    double e = v3_dist(in->tool, approach_point(p, a->target));
     double ey = fabs(ang_wrap(in->tool_yaw - a->target_yaw));
-    /* Slow as well as near: an arm that brakes hard (attraction = braking) is within
-     * reach_tol at 0.1 m/s, and its xy momentum would swing the descent to and fro. */
-    int slow = v3_norm(in->tool_v) <= p->reach_speed;
-    if (dwell(a, e < p->reach_tol && ey < p->yaw_tol && slow, p->dwell, dt)) {
+    int descend;
+    if (p->funnel) {
+        /* On the move: the funnel's law brakes each axis to the part by itself. */
+        descend = hypot(in->tool.x - a->target.x, in->tool.y - a->target.y) < p->funnel_radius && ey < p->yaw_tol;
+    } else {
+        /* Slow as well as near: an arm that brakes hard (attraction = braking) is within
+         * reach_tol at 0.1 m/s, and its xy momentum would swing the descent to and fro. */
+        double e = v3_dist(in->tool, approach_point(p, a->target));
+        int slow = v3_norm(in->tool_v) <= p->reach_speed;
+        descend = dwell(a, e < p->reach_tol && ey < p->yaw_tol && slow, p->dwell, dt);
+    }
+    if (descend) {
         set_state(a, FSM_GRIP);
         a->event = FSM_EV_GRIP_BEGIN;
     } else if (exceeded(a->pick_time, p->pick_timeout, dt)) {
@@ -470,18 +482,36 @@ static void progress(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in
         a->pick_time = 0.0;
 }
 
+/* The funnel (fsm.h) from approach height down to z_core, then to z_lo. */
+static void funnel_to(const fsm_params_t *p, fsm_arm_t *a, double z_lo, double z_core)
+{
+    a->zcon.kind = IAPF_Z_FUNNEL;
+    a->zcon.z_lo = z_lo;
+    a->zcon.z_core = z_core;
+    a->zcon.z_hi = a->target.z + p->approach_height;
+    a->zcon.r_core = p->funnel_core;
+    a->zcon.r_top = p->funnel_radius;
+}
+
 /* GRIP's outputs by phase: open above the part, descend, close in a band, lift. */
 static void grip_outputs(const fsm_params_t *p, fsm_arm_t *a)
 {
+    const double z_top = a->target.z + p->approach_height;
     switch (a->phase) {
     case FSM_GRIP_OPEN:
         a->gripper_cmd = a->pregrasp;
         a->goal = approach_point(p, a->target);
+        if (p->funnel)
+            funnel_to(p, a, z_top, z_top);   /* held at approach height */
         break;
     case FSM_GRIP_DESCEND:
         a->gripper_cmd = a->pregrasp;
-        a->zcon.kind = IAPF_Z_FLOOR;
-        a->zcon.z_lo = a->target.z - p->grasp_band;
+        if (p->funnel) {
+            funnel_to(p, a, a->target.z, a->target.z + p->funnel_clear);
+        } else {
+            a->zcon.kind = IAPF_Z_FLOOR;
+            a->zcon.z_lo = a->target.z - p->grasp_band;
+        }
         break;
     case FSM_GRIP_CLOSE:
         a->gripper_cmd = 1.0;
@@ -515,7 +545,7 @@ static void outputs(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in,
     a->zcon.kind = IAPF_Z_NONE;
     a->zcon.k_z = p->k_z;
     a->zcon.v_lift = p->v_lift;
-    a->zcon.z_lo = a->zcon.z_hi = 0.0;
+    a->zcon.z_lo = a->zcon.z_hi = a->zcon.z_core = a->zcon.r_core = a->zcon.r_top = 0.0;
     a->waiting = 0;
     a->uses_vision = 0;
     a->goal_yaw = a->target_yaw;

@@ -59,6 +59,14 @@
  * (bench-cell: 95 % of the parts sorted, 8.09 a minute against 11.13 locked):
  * control.lift = "auto" frees the lift under iAPF only.
  *
+ * Funnel descent (funnel, control.descent = "funnel"): PICK_LOCK ends once the tool is
+ * within funnel_radius of the part horizontally and aligned in yaw, at any height and
+ * speed, and GRIP's open and descent use the funnel law (iapf.h, IAPF_Z_FUNNEL): it
+ * holds approach height while the fingers open, then goes down inside a floor from
+ * approach height at funnel_radius to funnel_clear above the grasp point at funnel_core
+ * and to the grasp point. The paper's ("vertical") stops at the approach point (reach_tol,
+ * reach_speed, a dwell) and descends straight down (IAPF_Z_FLOOR).
+ *
  * Positions are world frame (left base), m; yaws rad about world z.
  */
 #ifndef DUET_FSM_H
@@ -145,6 +153,10 @@ typedef struct {
     double a_max;                /* m/s^2, the tool's braking for the sweeps */
     int    free_lift;            /* scoped only, 1: the lift after a grasp is done in PLACE
                                     without the lock (FSM_ADOPT_LIFT, see the top) */
+    int    funnel;               /* 1: the funnel descent (see the top), 0: vertical */
+    double funnel_radius;        /* m, horizontal: GRIP begins within it; the funnel's top */
+    double funnel_clear;         /* m above the grasp point, the floor at funnel_core */
+    double funnel_core;          /* m, horizontal: the floor's core (< funnel_radius) */
 } fsm_params_t;
 
 /* Per-arm inputs of one tick (world frame). */

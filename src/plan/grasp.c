@@ -18,7 +18,7 @@ double grasp_pregrasp(double size, double margin, double stroke)
     return pos < 0.0 ? 0.0 : (pos > GRASP_PREGRASP_MAX ? GRASP_PREGRASP_MAX : pos);
 }
 
-int grasp_neighbours(const alloc_t *a, const alloc_track_t *t, double nb[ALLOC_MAX_TRACKS][2])
+int grasp_neighbours(const alloc_t *a, const alloc_track_t *t, double nb[GRASP_NB_MAX][2])
 {
     assert(a != NULL && t != NULL && nb != NULL);
     int n = 0;
@@ -27,9 +27,13 @@ int grasp_neighbours(const alloc_t *a, const alloc_track_t *t, double nb[ALLOC_M
         if (!o->used || o->id == t->id || o->held)
             continue;
         double dx = o->xyz.x - t->xyz.x, dy = o->xyz.y - t->xyz.y;
-        if (dx * dx + dy * dy < GRASP_NEIGHBOUR_R2) {
-            nb[n][0] = dx;
-            nb[n][1] = dy;
+        if (!(dx * dx + dy * dy < GRASP_NEIGHBOUR_R2))
+            continue;
+        int bolt = o->cls == ALLOC_CLASS_BOLT && isfinite(o->yaw);
+        for (int j = 0; j < (bolt ? GRASP_NB_PER_PART : 1); j++) {
+            double s = bolt ? GRASP_BOLT_HALF_M * (2.0 * j / (GRASP_NB_PER_PART - 1) - 1.0) : 0.0;
+            nb[n][0] = dx + s * cos(o->yaw);
+            nb[n][1] = dy + s * sin(o->yaw);
             n++;
         }
     }

@@ -16,6 +16,14 @@
 /* Neighbours of a part are the other unheld tracks within 0.1 m (xy) of it: squared,
  * m^2. Wider than the gripper's fully open gap (85 mm, control.gripper_stroke_m). */
 #define GRASP_NEIGHBOUR_R2 0.01
+/* m: a bolt neighbour is its axis, this far either side of its centre (detections give no
+ * length): the longest in the simulated cell, M12 x 40 with its 7.5 mm head
+ * (sim/scenario.c, ISO 4017), reaches 27.5 mm, its shank's tip 20 mm. A point at the
+ * centre alone let the fingers land on the tip of a shank pointing at the part. */
+#define GRASP_BOLT_HALF_M 0.025
+/* Points that stand for one neighbour: a bolt's axis sampled every 12.5 mm. */
+#define GRASP_NB_PER_PART 5
+#define GRASP_NB_MAX (GRASP_NB_PER_PART * ALLOC_MAX_TRACKS)
 /* The fingers are never closed further than this before a grasp (gripper position,
  * 0 open .. 1 closed): a part reported too small still fits between them. */
 #define GRASP_PREGRASP_MAX 0.8
@@ -37,9 +45,11 @@ v3_t grasp_point(v3_t part, double z_offset, double z_floor);
  * position 0; clamped to 0 .. GRASP_PREGRASP_MAX. */
 double grasp_pregrasp(double size, double margin, double stroke);
 
-/* The positions (m, xy, relative to track t) of t's neighbours: the other used tracks of
- * a, not held by a grasp, within GRASP_NEIGHBOUR_R2. Returns their number. */
-int grasp_neighbours(const alloc_t *a, const alloc_track_t *t, double nb[ALLOC_MAX_TRACKS][2]);
+/* Points (m, xy, relative to track t) the fingers keep clear of: those of t's
+ * neighbours, the other used tracks of a, not held by a grasp, within GRASP_NEIGHBOUR_R2:
+ * a nut's centre, a bolt's axis (GRASP_NB_PER_PART points to GRASP_BOLT_HALF_M either
+ * side along its yaw). Returns their number. */
+int grasp_neighbours(const alloc_t *a, const alloc_track_t *t, double nb[GRASP_NB_MAX][2]);
 
 /* The tool yaw to hold while no part is aligned with: hold_yaw (rad) unless joint 6 would
  * end within GRASP_WRIST_MARGIN of its limit q6_max (rad, the range is symmetric) at the

@@ -52,7 +52,7 @@ int iapf_params_check(const iapf_params_t *p)
         !(p->exp_arg_max > 0.0) || p->eta > 8.0 || (p->braking != 0 && p->braking != 1) ||
         (p->rep_horizontal != 0 && p->rep_horizontal != 1))
         return -1;
-    if (p->braking && !(p->brake_accel > 0.0 && p->goal_gain > 0.0))
+    if (!(p->brake_accel > 0.0 && p->goal_gain > 0.0))   /* the braking floor's and the funnel's */
         return -1;
     if ((p->rest != 0 && p->rest != 1) || (p->rest && !(p->rest_release > p->rest_speed)))
         return -1;
@@ -78,15 +78,21 @@ static v3_t exp_pull(double k, v3_t x, double arg_max)
     return v3_scale(x, k * expm1(a) / n);
 }
 
+/* m/s, the speed that stops within e (m) braking at a_b, linear (k_g e) near 0. */
+static double brake_speed(const iapf_params_t *p, double e)
+{
+    double vb = sqrt(2.0 * p->brake_accel * e);
+    double vl = p->goal_gain * e;
+    return vb < vl ? vb : vl;
+}
+
 /* The braking floor (iapf.h): f_att along x = g - r, at least s min(sqrt(2 a_b |x|), k_g |x|). */
 static v3_t brake_floor(const iapf_params_t *p, v3_t f_att, v3_t x)
 {
     double n = v3_norm(x);
     if (!(n > 0.0))
         return f_att;
-    double vb = sqrt(2.0 * p->brake_accel * n);
-    double vl = p->goal_gain * n;
-    double m = p->s * (vb < vl ? vb : vl);
+    double m = p->s * brake_speed(p, n);
     return m > v3_norm(f_att) ? v3_scale(x, m / n) : f_att;
 }
 
@@ -217,6 +223,44 @@ v3_t iapf_saturate(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt)
     return v;
 }
 
+v3_t iapf_funnel(const iapf_params_t *p, const iapf_zcon_t *zc, const iapf_input_t *in)
+{
+    assert(p != NULL && zc != NULL && in != NULL && zc->kind == IAPF_Z_FUNNEL);
+    if (!v3_isfinite(in->r) || !v3_isfinite(in->goal) || !fin(zc->z_lo) || !fin(zc->z_core) || !fin(zc->z_hi) ||
+        !(zc->r_core > 0.0) || !(zc->r_top > zc->r_core) || !fin(zc->r_top))
+        return zero3;
+    double ex = in->goal.x - in->r.x, ey = in->goal.y - in->r.y, eh = hypot(ex, ey);
+    v3_t v = zero3;
+    if (eh > 0.0) {
+        double k = fmin(brake_speed(p, eh), p->v_max) / eh;
+        v.x = k * ex;
+        v.y = k * ey;
+    }
+    double floor_z = zc->z_lo + (zc->z_core - zc->z_lo) * clampd(eh / zc->r_core, 0.0, 1.0) +
+                     (zc->z_hi - zc->z_core) * clampd((eh - zc->r_core) / (zc->r_top - zc->r_core), 0.0, 1.0);
+    double above = in->r.z - floor_z;
+    v.z = above > 0.0 ? -fmin(brake_speed(p, above), p->v_max) : -zc->k_z * above;
+    return v;
+}
+
+/* iapf_saturate's rate limit with the horizontal change served first (the funnel). */
+static v3_t saturate_horizontal_first(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt)
+{
+    v = v3_clamp_norm(v, p->v_max);
+    if (!(dt > 0.0) || !v3_isfinite(v_prev))
+        return v;
+    const double a = p->a_max * dt;
+    double hx = v.x - v_prev.x, hy = v.y - v_prev.y, h = hypot(hx, hy);
+    if (h > a) {
+        hx *= a / h;
+        hy *= a / h;
+        h = a;
+    }
+    double room = sqrt(fmax(0.0, a * a - h * h));
+    double dz = clampd(v.z - v_prev.z, -room, room);
+    return v3_clamp_norm(v3(v_prev.x + hx, v_prev.y + hy, v_prev.z + dz), p->v_max);
+}
+
 v3_t iapf_aim(const iapf_params_t *p, const iapf_charges_t *c, v3_t home, v3_t q)
 {
     assert(p != NULL && c != NULL);
@@ -265,6 +309,16 @@ v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_in
     assert(p != NULL && c != NULL && in != NULL);
     iapf_forces_t f;
     iapf_forces(p, c, in, &f);
+    if (zc && zc->kind == IAPF_Z_FUNNEL && c->brake) {
+        v3_t v = iapf_funnel(p, zc, in);
+        f.f_att = v3_scale(v, p->s);
+        f.f_damp = zero3;
+        f.f_total = v3_add(f.f_att, f.f_rep);
+        f.v_raw = v3_scale(f.f_total, 1.0 / p->s);
+        if (out)
+            *out = f;
+        return saturate_horizontal_first(p, f.v_raw, v_prev, dt);
+    }
     if (out)
         *out = f;
     v3_t v = f.v_raw;

@@ -61,6 +61,22 @@
  * to and fro at a few mm/s. The hysteresis leaves the equilibria where they are: a
  * resting arm is within rest_speed s / |grad f| of one.
  *
+ * Funnel descent (zc->kind = IAPF_Z_FUNNEL; control.descent = funnel: the lock holder's
+ * GRIP, src/plan/fsm.h): a planned descent to the grasp point g takes the place of the
+ * attraction and the damping (the repulsion, the holder's yield to a lifter, still
+ * adds). With e_h the horizontal distance to g and b(e) = min(v_max, sqrt(2 a_b e), k_g e)
+ * the braking floor's speed:
+ *   horizontal: b(e_h) towards g;
+ *   vertical:   -b(z - z_f) down to the funnel's floor z_f(e_h), k_z (z_f - z) up below it,
+ *   z_f = z_lo + (z_core - z_lo) min(1, e_h / r_core)
+ *              + (z_hi - z_core) clamp((e_h - r_core) / (r_top - r_core), 0, 1),
+ * a floor that falls from z_hi at r_top to z_core at r_core (the fingers clear of the
+ * parts around) and to z_lo (the grasp) at g. Each axis brakes at a_b to its own goal,
+ * so the descent begins while the travel is still braking and no corner stops the arm;
+ * the rate limit serves the horizontal change first and the vertical gets what remains
+ * of a_max dt (as one vector the two shared it, and the horizontal braking fell short:
+ * 1-2 cm overshoot). z_lo = z_core = z_hi holds a height while the axes converge.
+ *
  * Charges (c_*) are chosen per FSM state by the caller (the lock holder drops repulsion
  * and home: c_rep = c_home = 0, docs/paper.md section 3).
  */
@@ -125,8 +141,10 @@ typedef enum {
     IAPF_Z_NONE = 0,
     IAPF_Z_FLOOR = 1,  /* approach: never go below z_lo (approach height) */
     IAPF_Z_BAND = 2,   /* grasp: hold z within [z_lo, z_hi] */
-    IAPF_Z_LIFT = 3    /* after a grasp: extra +z until z >= z_hi; horizontal motion
+    IAPF_Z_LIFT = 3,   /* after a grasp: extra +z until z >= z_hi; horizontal motion
                           fades in from z_lo (grasp height) to z_hi */
+    IAPF_Z_FUNNEL = 4  /* the lock holder's descent to the goal (see the top): z_lo the
+                          goal's height, z_core, z_hi; r_core, r_top */
 } iapf_zkind_t;
 
 typedef struct {
@@ -134,6 +152,8 @@ typedef struct {
     double z_lo, z_hi; /* m */
     double k_z;        /* 1/s, proportional gain pulling z back into range */
     double v_lift;     /* m/s, extra upward speed while lifting */
+    double z_core;     /* m, FUNNEL: the floor's height at r_core (z_lo <= z_core <= z_hi) */
+    double r_core, r_top; /* m, FUNNEL: horizontal radii of the floor's core and top (0 < r_core < r_top) */
 } iapf_zcon_t;
 
 /* Tool velocity estimator: FK differences with a first-order low-pass filter, or the
@@ -159,7 +179,8 @@ void iapf_forces(const iapf_params_t *p, const iapf_charges_t *c, const iapf_inp
 iapf_potential_t iapf_potential(const iapf_params_t *p, const iapf_charges_t *c,
                                 const iapf_input_t *in);
 
-/* Applies the z constraint to a raw velocity v (m/s) at tool height z (m). */
+/* Applies the z constraint to a raw velocity v (m/s) at tool height z (m); FUNNEL is
+ * not a constraint on the field but its replacement (iapf_command) and leaves v as is. */
 v3_t iapf_zconstrain(const iapf_zcon_t *zc, double z, v3_t v);
 
 /* Saturates |v| to v_max and limits the change from v_prev to a_max * dt (dt in s, > 0;
@@ -179,10 +200,15 @@ v3_t iapf_aim(const iapf_params_t *p, const iapf_charges_t *c, v3_t home, v3_t q
  * v and clears *resting. */
 v3_t iapf_rest(const iapf_params_t *p, int *resting, v3_t v);
 
+/* The funnel descent's velocity (m/s, see the top) at in->r towards in->goal, before
+ * the repulsion and the rate limit. zc->kind must be IAPF_Z_FUNNEL. */
+v3_t iapf_funnel(const iapf_params_t *p, const iapf_zcon_t *zc, const iapf_input_t *in);
+
 /* The whole chain of one tick: forces, v = f/s, the braking ceiling (see the top), z
  * constraint (zc may be NULL), rest (resting may be NULL: never rests), saturation and
- * rate limit. Writes the forces to
- * out (may be NULL). */
+ * rate limit; with a FUNNEL zc and c->brake (the lock holder) the funnel descent plus the
+ * repulsion instead, its rate limit horizontal first. Writes the forces to out (may be
+ * NULL; under the funnel f_att is s times the descent's velocity and f_damp zero). */
 v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
                   const iapf_zcon_t *zc, v3_t v_prev, double dt, int *resting, iapf_forces_t *out);
 

@@ -34,8 +34,9 @@
  *   jerk            mean |d^3 x / dt^3| of the tool (m/s^3), from the commanded twist
  *   oscillations    sign changes of the commanded velocity along the path, per arm and
  *                   run (each axis, ignoring speeds below 5 mm/s), after the component
- *                   moved within the last OSC_STILL_S (osc_count.h: a reversal after a
- *                   stop is a new move)
+ *                   moved within the last OSC_STILL_S in the same FSM state (osc_count.h:
+ *                   a reversal after a stop is a new move, one across a change of state a
+ *                   corner between two task phases)
  *   osc_raw         every such sign change, stops or not (the count before osc_count.h)
  *   osc_goal        the same, counted only while the arm heads for one goal (the same
  *                   FSM state, grip phase and goal), moves towards it (v . (goal - tool)
@@ -230,7 +231,7 @@ static void track_arm(arm_track_t *t, v3_t pos, v3_t v, double dt, int state, mo
     for (int k = 0; k < 3; k++) {
         int raw = 0, old = t->ax[k].sign;
         double still = t->ax[k].still_s;
-        if (osc_axis_step(&t->ax[k], c[k], dt, OSC_DEAD, OSC_STILL_S, &raw)) {
+        if (osc_axis_step(&t->ax[k], c[k], dt, OSC_DEAD, OSC_STILL_S, state, &raw)) {
             st->osc++;
             st->osc_role[role_of(state)]++;
         }

@@ -55,7 +55,7 @@ static void test_golden_journal_replays(void **state)
 {
     (void)state;
     const char *argv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--fsm", "paper",
-                          "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--replay", GOLDEN, NULL};
+                          "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--descent", "vertical", "--replay", GOLDEN, NULL};
     harness_proc_t *p = replay(argv, 0);
     char line[256];
     /* 718 commands compared when recorded. */
@@ -70,7 +70,7 @@ static void test_golden_differs_under_apf(void **state)
 {
     (void)state;
     const char *argv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--mode", "apf",
-                          "--fsm", "paper", "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--replay", GOLDEN, NULL};
+                          "--fsm", "paper", "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--descent", "vertical", "--replay", GOLDEN, NULL};
     assert_replay_differs(argv, "replay differs from the recorded ARM_TWIST");
 }
 
@@ -84,10 +84,11 @@ static void test_golden_differs_under_defaults(void **state)
 }
 
 /* The second golden, recorded under the defaults (scoped lock, braking attraction and
- * ceiling, horizontal repulsion, resting waiter, free lift; 7 s, 673 ticks, 1417 commands
- * when recorded: the left arm's grasp at 3.78 s, its lift without the lock while the
- * right takes it): replays byte for byte with them, and not under the paper's planner
- * nor with the lift locked (nor without the holder's repulsion from the lifter, tried). */
+ * ceiling, horizontal repulsion, resting waiter, free lift, funnel descent; 7 s, 664
+ * ticks, 1414 commands when recorded: the left arm's grasp at 3.69 s, its lift without
+ * the lock while the right takes it): replays byte for byte with them, and not under the
+ * paper's planner, with the lift locked or with the vertical descent (nor without the
+ * holder's repulsion from the lifter, tried). */
 static void test_golden_scoped_replays(void **state)
 {
     (void)state;
@@ -95,11 +96,14 @@ static void test_golden_scoped_replays(void **state)
     char line[256];
     assert_replayed_clean(replay(argv, 0), 1400, line, sizeof line);
     const char *argv_paper[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--fsm", "paper",
-                                "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--replay", GOLDEN_SCOPED, NULL};
+                                "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--descent", "vertical", "--replay", GOLDEN_SCOPED, NULL};
     assert_replay_differs(argv_paper, "replay differs from the recorded");
     const char *argv_locked[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--lift", "locked",
                                  "--replay", GOLDEN_SCOPED, NULL};
     assert_replay_differs(argv_locked, "replay differs from the recorded");
+    const char *argv_vertical[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--descent", "vertical",
+                                   "--replay", GOLDEN_SCOPED, NULL};
+    assert_replay_differs(argv_vertical, "replay differs from the recorded");
 }
 
 #define TESTS(X)                          \

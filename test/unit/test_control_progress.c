@@ -151,14 +151,14 @@ static void test_given_up_counts(void **st)
     control_destroy(g_c);
 }
 
-/* Lockstep with the simulated cell: four parts sorted one after another in about 21 s
- * with no_progress_s = 12 s (the first placement takes about 9 s; it was 38 s with 25 s
- * under the paper's lock and force law): parts are pending past 12 s, and each
- * placement restarts the count: never stuck. */
+/* Lockstep with the simulated cell: four parts sorted one after another in about 13.5 s
+ * with no_progress_s = 6 s (the longest stretch without a placement 4.5 s; 21 s with
+ * 12 s before the funnel descent, 38 s with 25 s under the paper's lock and force law):
+ * parts are pending past 6 s, and each placement restarts the count: never stuck. */
 static void test_placements_are_progress(void **st)
 {
     (void)st;
-    load(12.0);
+    load(6.0);
     char err[256];
     const char *path = "build/test/test_control_progress.scenario";
     FILE *f = fopen(path, "w");

@@ -4,10 +4,13 @@
  * the same run under "task" (the paper's: the wrist turns for a grasp only once the part
  * is claimed):
  *   - "next" turns the wrist while the arm carries (PLACE above the lift, PLACE_LOCK,
- *     UNGRIP), and "task" hardly;
+ *     UNGRIP) twice as often as "task", which turns it there only away from a joint-6
+ *     limit it would reach at the drop (grasp_wrist_yaw: 417 of 1860 carrying ticks since
+ *     a bolt neighbour stands for its axis in the grasp yaw's choice, grasp.h; 75 before);
  *   - "next" does not turn it while a part is being lifted off the table (a turning part
- *     would sweep its neighbours there). "task" may: its hold (grasp_wrist_yaw) turns the
- *     wrist away from a joint-6 limit it would reach at the drop (0.31 rad/s here);
+ *     would sweep its neighbours there; duet-control holds the yaw while lifting: without
+ *     that, the joint-6 limit hold turned it at 0.49 rad/s). "task" still turns it there
+ *     (0.30 rad/s here, its cause not looked into);
  *   - with "next" the tool waits less at the approach points for the wrist (PICK_LOCK
  *     within reach_tol, the yaw beyond yaw_tol), and the cell sorts at least as many
  *     parts in the same time. */
@@ -92,7 +95,7 @@ static void test_wrist_turns_while_carrying(void **state)
                   task.carry_ticks, task.carry_turning, task.lift_ticks, task.lift_w_max, task.yaw_wait, task.sorted);
     assert_true(next.carry_ticks > 100 && next.lift_ticks > 100);
     assert_true(next.carry_turning > 50);
-    assert_true(next.carry_turning > 5 * task.carry_turning);
+    assert_true(next.carry_turning > 2 * task.carry_turning);
     assert_true(next.lift_w_max < TURNING);
     assert_true(next.yaw_wait < task.yaw_wait);
     assert_true(next.sorted >= task.sorted && next.sorted >= 5);

@@ -1,7 +1,7 @@
 /* osc_count (test/bench): bench-cell's oscillation count. A to-and-fro motion counts
  * every reversal, as the old count did; an arm that stops, stands still (a wait for the
- * lock, a rest) and then moves the other way does not oscillate, and no longer counts;
- * the old count (raw) still sees it. Oracle: the reversals of the sampled signals,
+ * lock, a rest) and then moves the other way does not oscillate, and no longer counts,
+ * nor does a corner from one task phase to the next; the old count (raw) still sees them. Oracle: the reversals of the sampled signals,
  * worked out by hand. */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -19,19 +19,25 @@
 #define STILL 1.0    /* s */
 #define PI 3.14159265358979323846
 
-/* Feeds v(t) for t in [0, T) and returns the oscillations; *raw the old count. */
-static int count(double (*v)(double), double T, int *raw)
+/* The task phase of each sample: one phase throughout, or a new one from t = 2.2 s. */
+static int one_phase(double t) { (void)t; return 3; }
+static int new_phase_at_2_2(double t) { return t < 2.2 ? 3 : 4; }
+
+/* Feeds v(t) for t in [0, T) in phase(t) and returns the oscillations; *raw the old count. */
+static int count_in(double (*v)(double), int (*phase)(double), double T, int *raw)
 {
-    osc_axis_t a = { 0, 0.0 };
+    osc_axis_t a = { 0, 0.0, 0 };
     int n = 0, r = 0;
     for (int k = 0; k * DT < T; k++) {
         int rk = 0;
-        n += osc_axis_step(&a, v(k * DT), DT, DEAD, STILL, &rk);
+        n += osc_axis_step(&a, v(k * DT), DT, DEAD, STILL, phase(k * DT), &rk);
         r += rk;
     }
     *raw = r;
     return n;
 }
+
+static int count(double (*v)(double), double T, int *raw) { return count_in(v, one_phase, T, raw); }
 
 /* 2 cm/s to and fro at 0.5 Hz: a reversal every second (zero crossings at t = k - 0.096,
  * k = 1..10, each seen 0.08 s later, out of the dead band). */
@@ -68,7 +74,23 @@ static void test_stop_and_go_is_not_an_oscillation(void **state)
     assert_int_equal(raw, 0);
 }
 
+/* A corner between two task phases: down at 0.1 m/s to 2 s, 0.5 s under the dead band
+ * (the close), up from 2.5 s, the new phase from 2.2 s: not an oscillation, though too
+ * brief for a stop. The same reversal inside one phase counts (`brief` above), and so
+ * does a to and fro that goes on across the change (the sine: the phase changes while
+ * it moves, so each reversal's last motion the other way was in the phase it is in). */
+static void test_corner_between_phases_is_not_an_oscillation(void **state)
+{
+    (void)state;
+    int raw;
+    assert_int_equal(count_in(brief, new_phase_at_2_2, 5.0, &raw), 0);
+    assert_int_equal(raw, 1);
+    assert_int_equal(count_in(sine, new_phase_at_2_2, 10.0, &raw), 10);
+    assert_int_equal(raw, 10);
+}
+
 #define TESTS(X)                  \
     X(test_to_and_fro_counts)     \
-    X(test_stop_and_go_is_not_an_oscillation)
+    X(test_stop_and_go_is_not_an_oscillation) \
+    X(test_corner_between_phases_is_not_an_oscillation)
 DUET_TEST_MAIN(TESTS)

@@ -414,6 +414,7 @@ static int ticks_until(fsm_state_t state, int phase, int ev, v3_t tool, double d
     fsm_params_t p;
     fsm_from_config(sim_cfg(), &p);
     p.scoped = 0;
+    p.funnel = 0;   /* the paper's descent: a dwell at the approach point */
     fsm_arm_t a[2];
     fsm_init(a);
     fsm_arm_in_t in[2];
@@ -456,6 +457,74 @@ static void test_durations_in_seconds(void **st)
     assert_true(p.dwell == sim_cfg()->control.dwell && p.gripper_settle == sim_cfg()->control.gripper_settle &&
                 p.gripper_max == sim_cfg()->control.gripper_max &&
                 p.pick_timeout == sim_cfg()->control.pick_timeout);
+}
+
+/* Ticks from PICK_LOCK (target T, yaw aligned but for yaw_off) to GRIP with the tool held
+ * at `tool` moving at `v`, under descent `funnel`; -1 when not within 100 ticks. */
+#define FUNNEL_T v3(0.30, -0.10, 0.01)
+static int grip_begin_ticks(int funnel, v3_t tool, v3_t v, double yaw_off, fsm_arm_t a[2])
+{
+    fsm_params_t p;
+    fsm_from_config(sim_cfg(), &p);
+    p.funnel = funnel;
+    fsm_init(a);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    a[0].state = FSM_PICK_LOCK;
+    a[0].lock = 1;
+    a[0].object_id = 5;
+    claim(&in[0], 5, FUNNEL_T);
+    in[0].target_yaw = 0.4;
+    in[0].tool_yaw = 0.4 + yaw_off;
+    in[0].tool = tool;
+    in[0].tool_v = v;
+    return ticks_to_event(&p, a, in, FSM_EV_GRIP_BEGIN, DT, 100);
+}
+
+/* Funnel descent (fsm.h): GRIP begins within funnel_radius of the part horizontally, at
+ * any height and speed, yaw aligned; its phases hand the funnel to iapf (approach height
+ * while the fingers open, then down to the part). The paper's descent waits for the
+ * tool at rest at the approach point. */
+static void test_funnel_begins_on_the_move(void **st)
+{
+    (void)st;
+    const duet_config_t *cfg = sim_cfg();
+    const double r = cfg->control.funnel_radius, h = cfg->control.approach_height;
+    assert_int_equal(cfg->control.descent, CONFIG_DESCENT_FUNNEL);   /* the default */
+    fsm_arm_t a[2];
+    const v3_t fast = v3(-0.3, 0.0, -0.05);
+    /* 1 cm inside the radius at the carrying height, at full speed: at once. */
+    assert_int_equal(grip_begin_ticks(1, v3(0.30 + r - 0.01, -0.10, 0.20), fast, 0.0, a), 1);
+    assert_true(a[0].state == FSM_GRIP && a[0].zcon.kind == IAPF_Z_FUNNEL);
+    /* Outside it, or with the wrist 0.2 rad off (yaw_tol 0.1): never. */
+    assert_int_equal(grip_begin_ticks(1, v3(0.30 + r + 0.01, -0.10, 0.10), fast, 0.0, a), -1);
+    assert_int_equal(grip_begin_ticks(1, v3(0.32, -0.10, 0.10), fast, 0.2, a), -1);
+    /* Vertical: not on the move, even at the approach point; at rest there after the dwell. */
+    v3_t at = v3(0.30, -0.10, 0.01 + h);
+    assert_int_equal(grip_begin_ticks(0, v3(0.32, -0.10, 0.10), fast, 0.0, a), -1);
+    assert_int_equal(grip_begin_ticks(0, at, fast, 0.0, a), -1);
+    assert_int_equal(grip_begin_ticks(0, at, v3(0, 0, 0), 0.0, a), (int)lround(cfg->control.dwell / DT));
+    assert_int_equal(a[0].zcon.kind, IAPF_Z_NONE);   /* GRIP_OPEN: the field to the approach point */
+    /* The funnel's shape per phase: open at approach height, then the descent's floor. */
+    fsm_params_t p;
+    fsm_from_config(cfg, &p);
+    fsm_arm_in_t in[2];
+    inputs(in);
+    assert_int_equal(grip_begin_ticks(1, v3(0.35, -0.10, 0.15), fast, 0.0, a), 1);
+    claim(&in[0], 5, FUNNEL_T);
+    in[0].target_yaw = in[0].tool_yaw = 0.4;
+    in[0].tool = v3(0.35, -0.10, 0.15);
+    const iapf_zcon_t *z = &a[0].zcon;
+    assert_int_equal(a[0].phase, FSM_GRIP_OPEN);
+    assert_true(z->z_lo == 0.01 + h && z->z_core == 0.01 + h && z->z_hi == 0.01 + h);
+    in[0].gripper = a[0].gripper_cmd;   /* the fingers at the pre-grasp width */
+    for (int k = 0; k < 100 && a[0].phase == FSM_GRIP_OPEN; k++)
+        fsm_step(&p, a, in, DT);
+    assert_int_equal(a[0].phase, FSM_GRIP_DESCEND);
+    assert_int_equal(z->kind, IAPF_Z_FUNNEL);
+    assert_true(z->z_lo == 0.01 && fabs(z->z_core - (0.01 + cfg->control.funnel_clear)) < 1e-12 &&
+                fabs(z->z_hi - (0.01 + h)) < 1e-12);
+    assert_true(z->r_core == cfg->control.funnel_core && z->r_top == r);
 }
 
 /* Ideal arm for the adoption tests: the tool moves toward the goal at most 1 cm a tick;
@@ -1064,6 +1133,7 @@ static void test_scoped_ungrip(void **st)
     X(test_transition_point)          \
     X(test_randomized)                \
     X(test_durations_in_seconds)      \
+    X(test_funnel_begins_on_the_move) \
     X(test_adopt_holding)             \
     X(test_adopt_empty_or_open)       \
     X(test_adopt_pregrasp_or_releasing) \

@@ -9,6 +9,7 @@
 #include <cmocka.h>
 
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "common/config.h"
@@ -214,7 +215,7 @@ static void test_saturation_rate(void **st)
 static void test_zconstraints(void **st)
 {
     (void)st;
-    iapf_zcon_t z = { IAPF_Z_FLOOR, 0.10, 0.0, 2.0, 0.05 };
+    iapf_zcon_t z = { IAPF_Z_FLOOR, 0.10, 0.0, 2.0, 0.05, 0.0, 0.0, 0.0 };
     v3_t v = iapf_zconstrain(&z, 0.12, v3(0.1, 0, -0.2));
     near3(v, v3(0.1, 0, -0.2), 0);                       /* above the floor: free */
     v = iapf_zconstrain(&z, 0.09, v3(0.1, 0, -0.2));
@@ -601,6 +602,128 @@ static void test_braking_ceiling(void **st)
     }
 }
 
+/* The funnel descent (iapf.h) of an ideal arm (the command is its velocity), from a start
+ * r moving at v0 towards g. Returns the time (s) to within 1 mm of g, or -1; *low = the
+ * lowest height above z_core while farther than r_core + 1 mm from g horizontally,
+ * *under = the deepest below z_lo, *past = the furthest beyond g along the start's
+ * horizontal way to it, *acc = the largest command change over a_max dt, *speed = the
+ * largest |v| over v_max. vector_limit: iapf_saturate's rate limit instead (ablation). */
+typedef struct { double low, under, past, acc, speed; } funnel_run_t;
+static double funnel_run(const iapf_params_t *p, const iapf_zcon_t *z, v3_t r, v3_t v0, v3_t g, int vector_limit,
+                         funnel_run_t *o)
+{
+    iapf_input_t in = input();
+    in.r = r;
+    in.goal = g;
+    in.v = v0;
+    in.d_min = -1.0;   /* alone: no repulsion */
+    v3_t v = v0, way = v3(g.x - r.x, g.y - r.y, 0.0);
+    double wn = v3_norm(way);
+    way = wn > 0.0 ? v3_scale(way, 1.0 / wn) : v3(0, 0, 0);
+    o->low = o->under = o->past = o->acc = o->speed = -1e9;
+    for (int k = 0; k < 500; k++) {
+        v3_t prev = v;
+        if (vector_limit)
+            v = iapf_saturate(p, iapf_funnel(p, z, &in), v, 0.01);
+        else
+            v = iapf_command(p, &holder, &in, z, v, 0.01, NULL, NULL);
+        o->acc = fmax(o->acc, v3_norm(v3_sub(v, prev)) - p->a_max * 0.01);
+        o->speed = fmax(o->speed, v3_norm(v) - p->v_max);
+        in.r = v3_axpy(0.01, v, in.r);
+        in.v = v;
+        double eh = hypot(in.r.x - g.x, in.r.y - g.y);
+        if (eh > z->r_core + 1e-3)
+            o->low = fmax(o->low, z->z_core - in.r.z);
+        o->under = fmax(o->under, z->z_lo - in.r.z);
+        o->past = fmax(o->past, (in.r.x - g.x) * way.x + (in.r.y - g.y) * way.y);
+        if (v3_dist(in.r, g) < 1e-3)
+            return (k + 1) * 0.01;
+    }
+    return -1.0;
+}
+
+/* Funnel descent (iapf.h): from 300 starts around a part (up to the funnel's radius,
+ * between approach and carrying height, moving towards it at up to v_max as PICK_LOCK
+ * leaves it), an ideal arm reaches the grasp point within the arm's limits, never lower
+ * than the funnel's clearance until within its core (the parts around), never below the
+ * grasp point, and never overshooting. Oracles: the funnel's geometry, and the paper's
+ * descent (stop at the approach point, then down: the braking floor to each point in
+ * turn) from the same starts, which takes longer. The rate limit that serves the
+ * horizontal change first matters: one vector limit overshoots (the ablation). */
+static void test_funnel_descent(void **st)
+{
+    (void)st;
+    const duet_config_t *cfg = sim_cfg();
+    iapf_params_t p;
+    iapf_from_config(cfg, &p);
+    const v3_t g = v3(0.35, 0.05, 0.006);
+    const double h = cfg->control.approach_height, clear = cfg->control.funnel_clear;
+    iapf_zcon_t z = { IAPF_Z_FUNNEL, g.z, g.z + h, 2.0, 0.05, g.z + clear, cfg->control.funnel_core,
+                      cfg->control.funnel_radius };
+    double worst_past = 0.0, worst_vector_past = 0.0, saved = 0.0;
+    for (int n = 0; n < 300; n++) {
+        double ang = urand(-M3D_PI, M3D_PI), eh = urand(0.0, 0.999 * z.r_top);
+        v3_t r = v3(g.x + eh * cos(ang), g.y + eh * sin(ang), g.z + h + urand(0.0, 0.1));
+        /* PICK_LOCK's holder heads for the approach point at up to its braking floor's
+         * speed (and v_max): the velocity it may have when the funnel takes over. */
+        v3_t to = v3_sub(v3(g.x, g.y, g.z + h), r);
+        double e = v3_norm(to);
+        double sp = urand(0.0, 1.0) * fmin(p.v_max, fmin(sqrt(2.0 * p.brake_accel * e), p.goal_gain * e));
+        v3_t v0 = e > 1e-9 ? v3_scale(to, sp / e) : v3(0, 0, 0);
+        funnel_run_t o;
+        double t = funnel_run(&p, &z, r, v0, g, 0, &o);
+        assert_true(t > 0.0);
+        assert_true(o.acc <= 1e-12 && o.speed <= 1e-12);
+        assert_true(o.low <= 1e-3);    /* at most 1 mm under the clearance outside the core */
+        assert_true(o.under <= 1e-3);  /* and 1 mm under the grasp point */
+        worst_past = fmax(worst_past, o.past);
+        funnel_run_t ov;
+        if (funnel_run(&p, &z, r, v0, g, 1, &ov) > 0.0)
+            worst_vector_past = fmax(worst_vector_past, ov.past);
+        /* The paper's: the holder's braking floor to the approach point until at rest
+         * within reach (1.5 cm, 3 cm/s), then to the grasp point. */
+        iapf_input_t in = input();
+        in.r = r;
+        in.v = v0;
+        in.d_min = -1.0;
+        in.goal = v3(g.x, g.y, g.z + h);
+        v3_t v = v0;
+        double t_paper = -1.0;
+        for (int k = 0; k < 1000 && t_paper < 0.0; k++) {
+            if (v3_dist(in.r, in.goal) < 0.015 && v3_norm(v) < 0.03)
+                in.goal = g;
+            v = iapf_command(&p, &holder, &in, NULL, v, 0.01, NULL, NULL);
+            in.r = v3_axpy(0.01, v, in.r);
+            in.v = v;
+            if (v3_dist(in.r, g) < 1e-3)
+                t_paper = (k + 1) * 0.01;
+        }
+        assert_true(t_paper > 0.0);
+        saved += t_paper - t;
+    }
+    fprintf(stderr, "  funnel: overshoot %.2f mm (one vector limit: %.2f mm), %.2f s sooner than stop-then-down\n",
+            1e3 * worst_past, 1e3 * worst_vector_past, saved / 300.0);
+    assert_true(worst_past <= 1e-3);
+    assert_true(worst_vector_past > 2e-3);
+    assert_true(saved / 300.0 > 0.3);
+    /* z_lo = z_core = z_hi: holds that height, converging horizontally. */
+    iapf_zcon_t hold = z;
+    hold.z_lo = hold.z_core = hold.z_hi = g.z + h;
+    funnel_run_t o;
+    assert_true(funnel_run(&p, &hold, v3(g.x + 0.05, g.y, g.z + h), v3(-0.1, 0, 0), v3(g.x, g.y, g.z + h), 0, &o) > 0.0);
+    /* Not the holder (c->brake 0): the field as before, the funnel ignored. */
+    iapf_input_t in = input();
+    in.goal = g;
+    near3(iapf_command(&p, &all_on, &in, &z, in.v, 0.01, NULL, NULL),
+          iapf_command(&p, &all_on, &in, NULL, in.v, 0.01, NULL, NULL), 0);
+    /* Bad geometry or input: no motion. */
+    iapf_zcon_t bad = z;
+    bad.r_core = bad.r_top;
+    near3(iapf_funnel(&p, &bad, &in), v3(0, 0, 0), 0);
+    in.r.x = NAN;
+    near3(iapf_funnel(&p, &z, &in), v3(0, 0, 0), 0);
+}
+
 #define TESTS(X)                  \
     X(test_terms_exact)           \
     X(test_charges_and_holder)    \
@@ -619,5 +742,6 @@ static void test_braking_ceiling(void **st)
     X(test_rest_hysteresis) \
     X(test_rest_in_closed_loop) \
     X(test_aim_equilibrium) \
-    X(test_braking_ceiling)
+    X(test_braking_ceiling) \
+    X(test_funnel_descent)
 DUET_TEST_MAIN(TESTS)
