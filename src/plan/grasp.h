@@ -19,7 +19,7 @@
 /* m: a bolt neighbour is its axis, this far either side of its centre (detections give no
  * length): the longest in the simulated cell, M12 x 40 with its 7.5 mm head
  * (sim/scenario.c, ISO 4017), reaches 27.5 mm, its shank's tip 20 mm. A point at the
- * centre alone let the fingers land on the tip of a shank pointing at the part. */
+ * centre alone let a finger come down on the head of a bolt lying head towards the part. */
 #define GRASP_BOLT_HALF_M 0.025
 /* Points that stand for one neighbour: a bolt's axis sampled every 12.5 mm. */
 #define GRASP_NB_PER_PART 5

@@ -243,21 +243,38 @@ v3_t iapf_funnel(const iapf_params_t *p, const iapf_zcon_t *zc, const iapf_input
     return v;
 }
 
-/* iapf_saturate's rate limit with the horizontal change served first (the funnel). */
-static v3_t saturate_horizontal_first(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt)
+/* iapf_saturate's rate limit, braking first (the funnel): of the horizontal change and
+ * the vertical one, the one that slows its axis down is served first and the other gets
+ * what remains of a_max dt; both or neither: one vector, as iapf_saturate. A braking
+ * that falls short overshoots (past the part, into the table), a start that falls short
+ * only waits. */
+static v3_t saturate_braking_first(const iapf_params_t *p, v3_t v, v3_t v_prev, double dt)
 {
+    if (!v3_isfinite(v) || !(dt > 0.0) || !v3_isfinite(v_prev))
+        return iapf_saturate(p, v, v_prev, dt);
     v = v3_clamp_norm(v, p->v_max);
-    if (!(dt > 0.0) || !v3_isfinite(v_prev))
-        return v;
+    double hx = v.x - v_prev.x, hy = v.y - v_prev.y, dz = v.z - v_prev.z;
+    int h_brakes = hx * v_prev.x + hy * v_prev.y < 0.0, z_brakes = dz * v_prev.z < 0.0;
+    if (h_brakes == z_brakes)
+        return iapf_saturate(p, v, v_prev, dt);
     const double a = p->a_max * dt;
-    double hx = v.x - v_prev.x, hy = v.y - v_prev.y, h = hypot(hx, hy);
-    if (h > a) {
-        hx *= a / h;
-        hy *= a / h;
-        h = a;
+    double h = hypot(hx, hy);
+    if (h_brakes) {
+        if (h > a) {
+            hx *= a / h;
+            hy *= a / h;
+            h = a;
+        }
+        double room = sqrt(fmax(0.0, a * a - h * h));
+        dz = clampd(dz, -room, room);
+    } else {
+        dz = clampd(dz, -a, a);
+        double room = sqrt(fmax(0.0, a * a - dz * dz));
+        if (h > room) {
+            hx *= room / h;
+            hy *= room / h;
+        }
     }
-    double room = sqrt(fmax(0.0, a * a - h * h));
-    double dz = clampd(v.z - v_prev.z, -room, room);
     return v3_clamp_norm(v3(v_prev.x + hx, v_prev.y + hy, v_prev.z + dz), p->v_max);
 }
 
@@ -317,7 +334,7 @@ v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_in
         f.v_raw = v3_scale(f.f_total, 1.0 / p->s);
         if (out)
             *out = f;
-        return saturate_horizontal_first(p, f.v_raw, v_prev, dt);
+        return saturate_braking_first(p, f.v_raw, v_prev, dt);
     }
     if (out)
         *out = f;

@@ -72,10 +72,14 @@
  *              + (z_hi - z_core) clamp((e_h - r_core) / (r_top - r_core), 0, 1),
  * a floor that falls from z_hi at r_top to z_core at r_core (the fingers clear of the
  * parts around) and to z_lo (the grasp) at g. Each axis brakes at a_b to its own goal,
- * so the descent begins while the travel is still braking and no corner stops the arm;
- * the rate limit serves the horizontal change first and the vertical gets what remains
- * of a_max dt (as one vector the two shared it, and the horizontal braking fell short:
- * 1-2 cm overshoot). z_lo = z_core = z_hi holds a height while the axes converge.
+ * so the descent begins while the travel is still braking and no corner stops the arm.
+ * The rate limit serves the braking first: of the horizontal change and the vertical
+ * one, the one that slows its axis is served first and the other gets what remains of
+ * a_max dt (one vector when both or neither brake). As one vector always, the
+ * descent's start starved the horizontal braking (1-2 cm past the part); with the
+ * horizontal always first, its braking starved the vertical's near the table (the
+ * fingertips 8.7 mm under the grasp point, on the table, as the arm lags its command).
+ * z_lo = z_core = z_hi holds a height while the axes converge.
  *
  * Charges (c_*) are chosen per FSM state by the caller (the lock holder drops repulsion
  * and home: c_rep = c_home = 0, docs/paper.md section 3).
@@ -207,7 +211,7 @@ v3_t iapf_funnel(const iapf_params_t *p, const iapf_zcon_t *zc, const iapf_input
 /* The whole chain of one tick: forces, v = f/s, the braking ceiling (see the top), z
  * constraint (zc may be NULL), rest (resting may be NULL: never rests), saturation and
  * rate limit; with a FUNNEL zc and c->brake (the lock holder) the funnel descent plus the
- * repulsion instead, its rate limit horizontal first. Writes the forces to out (may be
+ * repulsion instead, its rate limit braking first. Writes the forces to out (may be
  * NULL; under the funnel f_att is s times the descent's velocity and f_damp zero). */
 v3_t iapf_command(const iapf_params_t *p, const iapf_charges_t *c, const iapf_input_t *in,
                   const iapf_zcon_t *zc, v3_t v_prev, double dt, int *resting, iapf_forces_t *out);

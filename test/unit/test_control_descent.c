@@ -7,7 +7,11 @@
  *   - it never knocks a part it does not hold (the simulated world's parts: none moves
  *     more than 3 mm across the table before it is first grasped), nor does "vertical";
  *   - while it descends, its fingertips keep funnel_clear_m above the grasp point
- *     (3 mm for the arm's tracking) until they are within funnel_core_m of it.
+ *     (3 mm for the arm's tracking) until they are within funnel_core_m of it;
+ *   - descending and closing, they never go more than 1 mm below the grasp point (the
+ *     arm follows its command with a lag: with the horizontal braking served first
+ *     when only the vertical brakes, the command stayed at 0.19 m/s down to 4 cm over a
+ *     bolt and the fingertips went 8.7 mm under its grasp point, onto the table).
  * crowd6 is bench-cell's scene 123462, where a nut's fingers came down on the head of a
  * bolt beside it (29 s until the pick timed out, the bolt pushed aside) before the bolt
  * stood for its axis in the fingers' clearance (grasp.h, test_plan_grasp); the funnel's
@@ -41,6 +45,7 @@ typedef struct {
     int knocked;          /* parts that moved > 3 mm across the table before their grasp */
     double low;           /* m, the deepest the fingertips went under funnel_clear outside the core
                              (-1: never outside it while descending) */
+    double dig;           /* m, the deepest they went under the grasp point (DESCEND, CLOSE) */
 } descent_seen_t;
 
 static void run(const char *scenario, int descent, descent_seen_t *seen)
@@ -54,6 +59,8 @@ static void run(const char *scenario, int descent, descent_seen_t *seen)
     assert_non_null(c);
     memset(seen, 0, sizeof *seen);
     seen->low = -1.0;
+    seen->dig = -1.0;
+    v3_t grasp_at[2] = { { 0, 0, 0 }, { 0, 0, 0 } };
     int n = world_object_count(g_sim.world);
     assert_true(n > 0 && n <= MAX_PARTS);
     v3_t rest[MAX_PARTS];
@@ -79,7 +86,13 @@ static void run(const char *scenario, int descent, descent_seen_t *seen)
         }
         for (int a = 0; a < 2; a++) {
             const duet_arm_plan_t *P = &g_ls.out.status.arms[a];
-            if (P->state != DUET_ARM_PLAN_T_STATE_GRIP || control_grip_phase(c, a) != FSM_GRIP_DESCEND)
+            int phase = control_grip_phase(c, a);
+            if (P->state != DUET_ARM_PLAN_T_STATE_GRIP || (phase != FSM_GRIP_DESCEND && phase != FSM_GRIP_CLOSE))
+                continue;
+            if (phase == FSM_GRIP_DESCEND)
+                grasp_at[a] = v3_from_array(P->goal_xyz);   /* the grasp point, also while closing */
+            seen->dig = fmax(seen->dig, grasp_at[a].z - P->tool_xyz[2]);
+            if (phase != FSM_GRIP_DESCEND)
                 continue;
             /* goal_xyz: the grasp point while descending */
             double eh = hypot(P->tool_xyz[0] - P->goal_xyz[0], P->tool_xyz[1] - P->goal_xyz[1]);
@@ -100,8 +113,9 @@ static void run(const char *scenario, int descent, descent_seen_t *seen)
 
 static void report(const char *what, const descent_seen_t *s)
 {
-    print_message("%s: sorted %d/%d in %.2f s, knocked %d, fingers %.1f mm under the clearance outside the core\n",
-                  what, s->sorted, s->parts, s->t_done, s->knocked, 1e3 * s->low);
+    print_message("%s: sorted %d/%d in %.2f s, knocked %d, fingers %.1f mm under the clearance outside the core, "
+                  "%.1f mm under the grasp point\n", what, s->sorted, s->parts, s->t_done, s->knocked, 1e3 * s->low,
+                  1e3 * s->dig);
 }
 
 /* Both descents on `scenario`; the funnel sorts all at least min_gain_s sooner. */
@@ -117,18 +131,19 @@ static void compare(const char *scenario, double min_gain_s)
     assert_int_equal(funnel.knocked, 0);
     assert_int_equal(vertical.knocked, 0);
     assert_true(funnel.low < 0.003);
+    assert_true(funnel.dig < 0.001 && vertical.dig < 0.001);
 }
 
 static void test_funnel_mixed6(void **state)
 {
     (void)state;
-    compare("config/scenarios/mixed6.conf", 1.0);   /* 22.40 against 24.45 s */
+    compare("config/scenarios/mixed6.conf", 1.0);   /* 22.17 against 24.45 s */
 }
 
 static void test_funnel_crowd6(void **state)
 {
     (void)state;
-    compare("config/scenarios/crowd6.conf", 0.5);    /* 23.89 against 24.84 s */
+    compare("config/scenarios/crowd6.conf", 1.0);    /* 22.43 against 24.84 s */
 }
 
 #define TESTS(X)              \

@@ -84,8 +84,8 @@ static void test_golden_differs_under_defaults(void **state)
 }
 
 /* The second golden, recorded under the defaults (scoped lock, braking attraction and
- * ceiling, horizontal repulsion, resting waiter, free lift, funnel descent; 7 s, 664
- * ticks, 1414 commands when recorded: the left arm's grasp at 3.69 s, its lift without
+ * ceiling, horizontal repulsion, resting waiter, free lift, funnel descent; 7 s, 672
+ * ticks, 1406 commands when recorded: the left arm's grasp at 3.67 s, its lift without
  * the lock while the right takes it): replays byte for byte with them, and not under the
  * paper's planner, with the lift locked or with the vertical descent (nor without the
  * holder's repulsion from the lifter, tried). */

@@ -152,7 +152,7 @@ static void test_given_up_counts(void **st)
 }
 
 /* Lockstep with the simulated cell: four parts sorted one after another in about 13.5 s
- * with no_progress_s = 6 s (the longest stretch without a placement 4.5 s; 21 s with
+ * with no_progress_s = 6 s (the longest stretch without a placement 4.6 s; 21 s with
  * 12 s before the funnel descent, 38 s with 25 s under the paper's lock and force law):
  * parts are pending past 6 s, and each placement restarts the count: never stuck. */
 static void test_placements_are_progress(void **st)

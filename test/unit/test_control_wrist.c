@@ -5,12 +5,12 @@
  * is claimed):
  *   - "next" turns the wrist while the arm carries (PLACE above the lift, PLACE_LOCK,
  *     UNGRIP) twice as often as "task", which turns it there only away from a joint-6
- *     limit it would reach at the drop (grasp_wrist_yaw: 417 of 1860 carrying ticks since
+ *     limit it would reach at the drop (grasp_wrist_yaw: 417 of 1862 carrying ticks since
  *     a bolt neighbour stands for its axis in the grasp yaw's choice, grasp.h; 75 before);
  *   - "next" does not turn it while a part is being lifted off the table (a turning part
  *     would sweep its neighbours there; duet-control holds the yaw while lifting: without
  *     that, the joint-6 limit hold turned it at 0.49 rad/s). "task" still turns it there
- *     (0.30 rad/s here, its cause not looked into);
+ *     (0.31 rad/s here, its cause not looked into);
  *   - with "next" the tool waits less at the approach points for the wrist (PICK_LOCK
  *     within reach_tol, the yaw beyond yaw_tol), and the cell sorts at least as many
  *     parts in the same time. */
