@@ -441,13 +441,20 @@ static double grasp_yaw_of(control_t *c, int i, const tf_t *tool, const alloc_tr
     return ch->yaw;
 }
 
+/* grasp: where the fingers take track t (m, world), above the table by grasp_z_min. */
+static v3_t grasp_point_of(const control_t *c, const alloc_track_t *t)
+{
+    const duet_config_t *cfg = &c->cfg;
+    return grasp_point(t->xyz, cfg->control.grasp_z_offset, cfg->cell.table_z + cfg->control.grasp_z_min);
+}
+
 /* grasp, for a claimed track t: the grasp point, the tool yaw and the pre-grasp opening. */
 static void grasp_target(control_t *c, int i, const tf_t *tool, const alloc_track_t *t, fsm_arm_in_t *f)
 {
     const duet_config_t *cfg = &c->cfg;
     f->target_valid = 1;
     f->object_id = t->id;
-    f->target = grasp_point(t->xyz, cfg->control.grasp_z_offset, cfg->cell.table_z + cfg->control.grasp_z_min);
+    f->target = grasp_point_of(c, t);
     f->target_yaw = grasp_yaw_of(c, i, tool, t, f->target, f->tool_yaw, &c->grasp[i]);
     f->pregrasp = grasp_pregrasp(t->size, cfg->control.pregrasp_margin, cfg->control.gripper_stroke);
 }
@@ -472,8 +479,7 @@ static void next_target(control_t *c, int i, int64_t t_us, tick_t *k)
     const alloc_track_t *t = alloc_get(&c->alloc, alloc_peek(&c->alloc, i, f->drop, t_us));
     if (!t)
         return;
-    v3_t target = grasp_point(t->xyz, cfg->control.grasp_z_offset, cfg->cell.table_z + cfg->control.grasp_z_min);
-    double yaw = grasp_yaw_of(c, i, tool, t, target, f->tool_yaw, &c->next[i]);
+    double yaw = grasp_yaw_of(c, i, tool, t, grasp_point_of(c, t), f->tool_yaw, &c->next[i]);
     double lo[KIN_NJ], hi[KIN_NJ];
     kin_joint_limits(lo, hi);
     double q6 = q6_at(c, i, tool, f->drop) + q6_per_yaw(tool) * (yaw - f->tool_yaw);

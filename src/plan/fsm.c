@@ -488,7 +488,7 @@ static void funnel_to(const fsm_params_t *p, fsm_arm_t *a, double z_lo, double z
     a->zcon.kind = IAPF_Z_FUNNEL;
     a->zcon.z_lo = z_lo;
     a->zcon.z_core = z_core;
-    a->zcon.z_hi = a->target.z + p->approach_height;
+    a->zcon.z_hi = approach_point(p, a->target).z;
     a->zcon.r_core = p->funnel_core;
     a->zcon.r_top = p->funnel_radius;
 }
@@ -496,13 +496,12 @@ static void funnel_to(const fsm_params_t *p, fsm_arm_t *a, double z_lo, double z
 /* GRIP's outputs by phase: open above the part, descend, close in a band, lift. */
 static void grip_outputs(const fsm_params_t *p, fsm_arm_t *a)
 {
-    const double z_top = a->target.z + p->approach_height;
     switch (a->phase) {
     case FSM_GRIP_OPEN:
         a->gripper_cmd = a->pregrasp;
         a->goal = approach_point(p, a->target);
         if (p->funnel)
-            funnel_to(p, a, z_top, z_top);   /* held at approach height */
+            funnel_to(p, a, a->goal.z, a->goal.z);   /* held at approach height */
         break;
     case FSM_GRIP_DESCEND:
         a->gripper_cmd = a->pregrasp;
