@@ -16,8 +16,9 @@ allowed), labels/ beside it with the same relative names, data.yaml with the cla
 names. Classes are matched by name (bolt and screw -> bolt, nut -> nut; other names
 are left out); labels may be OBB corners or plain `cls cx cy w h` boxes. Each photo is
 scaled down to fit 640x480 (what duet-detector's letterbox does with it), written in
-the OBB format, and its crops repeated --photo-repeat times (a few real photos
-among thousands of renders).
+the OBB format at each --photo-scales multiple of that size (the photos' parts at more
+of the pixel sizes the detector's two passes see), and its crops repeated
+--photo-repeat times (a few real photos among thousands of renders).
 
 The network (see models/README.md for why):
 - YOLOv8n-OBB layout, width multiplier --width (0.0625: 8..64 channels), ReLU instead
@@ -113,9 +114,11 @@ def label_corners(values):
     return None
 
 
-def prepare_photos(src, dst, max_w=640, max_h=480):
+def prepare_photos(src, dst, max_w=640, max_h=480, scales=(1.0,)):
     """A labelled photo folder -> dst/images/*.png + dst/labels/*.txt (OBB corners,
-    duet's classes), each photo scaled down to fit max_w x max_h. Returns the count."""
+    duet's classes), each photo scaled down to fit max_w x max_h, then once at each of
+    `scales` times that (labels are normalised, so they hold at every scale). Returns
+    the count of images written."""
     from PIL import Image
     cmap = photo_class_map(src)
     os.makedirs(os.path.join(dst, "images"), exist_ok=True)
@@ -136,15 +139,18 @@ def prepare_photos(src, dst, max_w=640, max_h=480):
                 c = label_corners([float(x) for x in v[1:]])
                 if c:
                     rows.append("%d " % cmap[int(float(v[0]))] + " ".join("%.6f %.6f" % q for q in c))
-        im = Image.open(p).convert("RGB")
-        s = min(1.0, max_w / im.size[0], max_h / im.size[1])
-        if s < 1.0:
-            im = im.resize((max(1, round(im.size[0] * s)), max(1, round(im.size[1] * s))), Image.BILINEAR)
-        name = "photo_" + rel.replace(os.sep, "_")
-        im.save(os.path.join(dst, "images", name + ".png"), compress_level=1)
-        with open(os.path.join(dst, "labels", name + ".txt"), "w") as f:
-            f.write("\n".join(rows) + ("\n" if rows else ""))
-        n += 1
+        src_im = Image.open(p).convert("RGB")
+        fit = min(1.0, max_w / src_im.size[0], max_h / src_im.size[1])
+        for k in scales:
+            s = fit * k
+            im = src_im
+            if s != 1.0:
+                im = im.resize((max(1, round(im.size[0] * s)), max(1, round(im.size[1] * s))), Image.BILINEAR)
+            name = "photo_" + rel.replace(os.sep, "_") + ("" if k == 1.0 else "_x%.2f" % k)
+            im.save(os.path.join(dst, "images", name + ".png"), compress_level=1)
+            with open(os.path.join(dst, "labels", name + ".txt"), "w") as f:
+                f.write("\n".join(rows) + ("\n" if rows else ""))
+            n += 1
     return n
 
 
@@ -302,6 +308,8 @@ def main():
     ap.add_argument("--data", action="append", required=True, help="exported dataset folder (repeatable)")
     ap.add_argument("--photos", action="append", default=[], help="labelled real photos folder (repeatable)")
     ap.add_argument("--photo-repeat", type=int, default=4, help="each photo crop this many times per epoch")
+    ap.add_argument("--photo-scales", default="1",
+                    help="comma list: each photo at these multiples of its fitted size (its parts at more pixel sizes)")
     ap.add_argument("--out", default=os.path.join(ROOT, "models", "duet-obb"), help="output prefix")
     ap.add_argument("--workdir", default=os.path.join(ROOT, "build", "vision", "train"))
     ap.add_argument("--epochs", type=int, default=30)
@@ -323,6 +331,13 @@ def main():
     ap.add_argument("--lr0", type=float, default=0.0, help="AdamW learning rate (0: ultralytics' auto choice)")
     ap.add_argument("--mosaic", type=float, default=1.0)
     args = ap.parse_args()
+    try:
+        photo_scales = tuple(float(v) for v in args.photo_scales.split(",") if v.strip())
+    except ValueError:
+        photo_scales = ()
+    if not photo_scales or not all(0.0 < k < 10.0 for k in photo_scales):
+        sys.exit("train_detector: --photo-scales %s: give positive multiples under 10, e.g. 0.7,1,1.4"
+                 % args.photo_scales)
     args.workdir = os.path.abspath(args.workdir)
     args.out = os.path.abspath(args.out)
 
@@ -341,7 +356,7 @@ def main():
     for k, src in enumerate(args.photos):
         dst = os.path.join(args.workdir, "photos_%d" % k)
         shutil.rmtree(dst, ignore_errors=True)
-        print("photos: %d from %s" % (prepare_photos(src, dst), src))
+        print("photos: %d from %s" % (prepare_photos(src, dst, scales=photo_scales), src))
         photo_dirs.append(dst)
     data_dirs = args.data + photo_dirs
     if args.limit:
@@ -378,6 +393,7 @@ def main():
     card = {"init": args.init, "lr0": args.lr0, "time_limit_min": args.time_limit_min,
             "ultralytics": ultralytics.__version__, "torch": torch.__version__,
             "train_images": ntrain, "val_images": nval, "data": args.data, "photos": args.photos,
+            "photo_repeat": args.photo_repeat, "photo_scales": args.photo_scales,
             "width": args.width, "reg_max": args.reg_max, "imgsz": args.imgsz, "tile": args.tile}
     if args.export_only:
         weights = args.export_only

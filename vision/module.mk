@@ -104,8 +104,10 @@ TRAIN_DIR      ?= $(B)/vision/ds_train
 # Realistic renders (duet-export-dataset --realistic, seeds 100000+) for real cameras.
 TRAIN_REAL_N   ?= 1500
 TRAIN_REAL_DIR ?= $(B)/vision/ds_train_real
-# PHOTOS=DIR: labelled real photographs (ultralytics layout; models/README.md).
+# PHOTOS=DIR: labelled real photographs (ultralytics layout; models/README.md), each
+# written at the PHOTO_SCALES multiples of its fitted size (tools/train_detector.py).
 PHOTOS         ?=
+PHOTO_SCALES   ?= 1
 TRAIN_OUT      ?= models/duet-obb
 TRAIN_ARGS     ?=
 $(TRAIN_DIR)/.stamp: $(B)/bin/duet-export-dataset
@@ -118,7 +120,7 @@ $(TRAIN_REAL_DIR)/.stamp: $(B)/bin/duet-export-dataset
 # (detector.model2), .json.
 train: train-venv $(TRAIN_DIR)/.stamp $(TRAIN_REAL_DIR)/.stamp
 	$(VENV_TRAIN)/bin/python tools/train_detector.py --data $(TRAIN_DIR) --data $(TRAIN_REAL_DIR) \
-	  $(foreach p,$(PHOTOS),--photos $(p)) --time-limit-min $(TRAIN_MINUTES) \
+	  $(foreach p,$(PHOTOS),--photos $(p)) --photo-scales $(PHOTO_SCALES) --time-limit-min $(TRAIN_MINUTES) \
 	  --out $(TRAIN_OUT) --export-sizes 480x640,384x512,288x384 $(TRAIN_ARGS)
 
 # bench_vision times the held-out frames (its default DIR is this set).
