@@ -303,6 +303,28 @@ def export(weights, out_prefix, sizes, sample_images):
     return results
 
 
+def average_weights(a_path, b_path, out_path):
+    """Writes the uniform average of two checkpoints of the same network (their EMA
+    weights where saved; BatchNorm statistics averaged too) as a checkpoint ultralytics
+    loads and exports. A continued run and the weights it started from, averaged, kept
+    the gains of both on the held-out photos where either alone traded one class for
+    the other (models/README.md, run 15)."""
+    import copy
+    import torch
+    ca = torch.load(a_path, map_location="cpu", weights_only=False)
+    cb = torch.load(b_path, map_location="cpu", weights_only=False)
+    ma = (ca.get("ema") or ca["model"]).float()
+    mb = (cb.get("ema") or cb["model"]).float()
+    sa, sb = ma.state_dict(), mb.state_dict()
+    if sa.keys() != sb.keys() or any(sa[k].shape != sb[k].shape for k in sa):
+        sys.exit("train_detector: --average-with %s: not the same network as %s" % (b_path, a_path))
+    avg = copy.deepcopy(ma)
+    avg.load_state_dict({k: (0.5 * (v + sb[k]) if v.dtype.is_floating_point else v) for k, v in sa.items()})
+    ckpt = dict(ca)
+    ckpt.update({"model": avg, "ema": None, "optimizer": None, "updates": None})
+    torch.save(ckpt, out_path)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", action="append", required=True, help="exported dataset folder (repeatable)")
@@ -325,6 +347,8 @@ def main():
     ap.add_argument("--val-frac", type=float, default=0.08)
     ap.add_argument("--export-sizes", default="480x640,384x512,288x384", help="HxW list")
     ap.add_argument("--export-only", default="", help="skip training: export these weights")
+    ap.add_argument("--average-with", default="",
+                    help="export the uniform average of the trained (or --export-only) weights and these (.pt)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--reuse-tiles", action="store_true", help="keep the crops of an earlier run")
     ap.add_argument("--init", default="", help="start from these weights (.pt) instead of the yaml")
@@ -397,6 +421,12 @@ def main():
             "width": args.width, "reg_max": args.reg_max, "imgsz": args.imgsz, "tile": args.tile}
     if args.export_only:
         weights = args.export_only
+        # A trained candidate's record (its .json beside the .pt) stays with its export.
+        rec = os.path.splitext(weights)[0] + ".json"
+        if os.path.isfile(rec):
+            old = json.load(open(rec))
+            card.update({k: v for k, v in old.items() if k not in ("exports",)})
+        card["export_only"] = weights
     else:
         if args.init:
             model = YOLO(args.init, task="obb")
@@ -434,7 +464,11 @@ def main():
         except Exception:  # older/newer metrics layouts
             pass
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    shutil.copy(weights, args.out + ".pt")
+    if args.average_with:
+        average_weights(weights, args.average_with, args.out + ".pt")
+        card["averaged_with"] = args.average_with
+    else:
+        shutil.copy(weights, args.out + ".pt")
     card["exports"] = export(args.out + ".pt", args.out, sizes, sample)
     with open(args.out + ".json", "w") as f:
         json.dump(card, f, indent=2)
