@@ -299,7 +299,9 @@ def export(weights, out_prefix, sizes, sample_images):
         os.remove(raw)
         print("exported %s (fixed %s; |fixed - exported| <= %.2g in onnxruntime)"
               % (dst, ",".join(fixed), diff))
-        results.append({"file": dst, "input": [h, w], "fixed_nodes": fixed, "ort_max_diff": diff})
+        # The record names files as the repository does (never this machine's paths).
+        rel = os.path.relpath(dst, ROOT) if dst.startswith(ROOT + os.sep) else os.path.basename(dst)
+        results.append({"file": rel, "input": [h, w], "fixed_nodes": fixed, "ort_max_diff": diff})
     return results
 
 
@@ -321,7 +323,8 @@ def average_weights(a_path, b_path, out_path):
     avg = copy.deepcopy(ma)
     avg.load_state_dict({k: (0.5 * (v + sb[k]) if v.dtype.is_floating_point else v) for k, v in sa.items()})
     ckpt = dict(ca)
-    ckpt.update({"model": avg, "ema": None, "optimizer": None, "updates": None})
+    # Half precision, as ultralytics stores a finished run's weights (and exports from).
+    ckpt.update({"model": avg.half(), "ema": None, "optimizer": None, "updates": None})
     torch.save(ckpt, out_path)
 
 
