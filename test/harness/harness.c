@@ -92,7 +92,9 @@ static void *reader_main(void *arg)
 
 static void rm_tmpdir(void)
 {
-    if (g_tmpdir[0]) {
+    if (g_tmpdir[0] && getenv("DUET_TEST_KEEP")) {
+        fprintf(stderr, "harness: DUET_TEST_KEEP is set: %s kept\n", g_tmpdir);
+    } else if (g_tmpdir[0]) {
         char cmd[300];
         snprintf(cmd, sizeof cmd, "rm -rf '%s'", g_tmpdir);
         if (system(cmd) != 0)
