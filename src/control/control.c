@@ -293,6 +293,12 @@ op_verdict_t control_feed_operator(control_t *c, const duet_operator_cmd_t *m, d
 {
     const char *sender = m && m->sender ? m->sender : "";
     op_verdict_t v = m ? op_command(&c->op, sender, m->seq, m->command, m->speed, age_s) : OP_REJ_INVALID;
+    /* A retransmission of the command answered last (duet-ctl resends until it sees
+     * the answer, and a loaded bus can bring the answer after the resend) acts never,
+     * but the answer to (sender, seq) stays the first one: "repeat" in its place would
+     * tell the operator a command that was taken had been refused. */
+    if (v == OP_REJ_REPEAT && m->seq == c->op_seq && strcmp(sender, c->op_sender) == 0)
+        return v;
     c->op_verdict = v;
     c->op_seq = m ? m->seq : -1;
     snprintf(c->op_sender, sizeof c->op_sender, "%s", sender);

@@ -1,6 +1,7 @@
 /* control inputs: what the planner accepts from the bus. A restarted driver (seq back
  * to 0) is taken at once; one forged message with a huge seq or feedback time cannot
- * lock the real driver out; an exact repeat is dropped. The oracle is the planner's own
+ * lock the real driver out; an exact repeat is dropped; an operator command resent acts
+ * once and its answer in PLANNER_STATUS stays the first one. The oracle is the planner's own
  * verdict per message and the safety reason of the next tick (stale = locked out). */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -13,6 +14,7 @@
 
 #include "common/config.h"
 #include "control/control.h"
+#include "control/operator.h"
 #include "core/kin.h"
 #include "harness/fixture.h"
 #include "harness/test_main.h"
@@ -225,6 +227,53 @@ static void test_arm_not_ready(void **st)
     }
 }
 
+/* duet-ctl resends a command every 100 ms until PLANNER_STATUS answers it (src/ctl): on
+ * a loaded bus the answer comes after a resend. The resend acts never (the gate counts
+ * a repeat) and the status goes on saying "taken" for that (sender, seq); a new command
+ * gets its own answer, and a resend of a refused one keeps its refusal. */
+static void test_operator_resend_keeps_answer(void **st)
+{
+    fix_t *f = *st;
+    duet_operator_cmd_t m;
+    memset(&m, 0, sizeof m);
+    m.sender = (char *)"duet-ctl@cell:42";
+    m.seq = 7;
+    m.command = DUET_OPERATOR_CMD_T_PAUSE;
+    const op_gate_t *g = control_operator(f->ctl);
+    assert_int_equal(g->mode, OP_ENABLED);   /* the simulated cell enables itself */
+    control_out_t out;
+    assert_int_equal(control_feed_operator(f->ctl, &m, 0.01), OP_TAKEN);
+    for (int k = 0; k < 3; k++) {
+        assert_int_equal(control_feed_operator(f->ctl, &m, 0.01), OP_REJ_REPEAT);
+        control_step(f->ctl, f->t_us, f->t_us, &out);
+        assert_int_equal(out.status.operator_seq, 7);
+        assert_string_equal(out.status.operator_sender, m.sender);
+        assert_int_equal(out.status.operator_verdict, DUET_PLANNER_STATUS_T_VERDICT_TAKEN);
+    }
+    assert_int_equal(g->mode, OP_PAUSED);
+    assert_int_equal(g->accepted, 1);
+    assert_int_equal(g->rejected[OP_REJ_REPEAT], 3);
+    /* Another sender's command with the same seq is answered for itself. */
+    m.sender = (char *)"duet-ctl@cell:43";
+    m.command = DUET_OPERATOR_CMD_T_HOME + 100;   /* no such command */
+    assert_int_equal(control_feed_operator(f->ctl, &m, 0.01), OP_REJ_INVALID);
+    control_step(f->ctl, f->t_us, f->t_us, &out);
+    assert_int_equal(out.status.operator_verdict, DUET_PLANNER_STATUS_T_VERDICT_INVALID);
+    /* Home from pause is taken; resume while homing is not now, and its resend stays
+     * "not now", not "repeat". */
+    m.seq = 8;
+    m.command = DUET_OPERATOR_CMD_T_HOME;
+    assert_int_equal(control_feed_operator(f->ctl, &m, 0.01), OP_TAKEN);
+    m.seq = 9;
+    m.command = DUET_OPERATOR_CMD_T_RESUME;   /* homing: resume is not now */
+    assert_int_equal(control_feed_operator(f->ctl, &m, 0.01), OP_REJ_NOT_NOW);
+    assert_int_equal(control_feed_operator(f->ctl, &m, 0.01), OP_REJ_REPEAT);
+    control_step(f->ctl, f->t_us, f->t_us, &out);
+    assert_int_equal(out.status.operator_seq, 9);
+    assert_int_equal(out.status.operator_verdict, DUET_PLANNER_STATUS_T_VERDICT_NOT_NOW);
+    assert_int_equal(g->mode, OP_HOMING);
+}
+
 #define TESTS(X)                            \
     X(test_driver_restart_taken_at_once)    \
     X(test_forged_huge_seq_cannot_lock_out) \
@@ -232,5 +281,6 @@ static void test_arm_not_ready(void **st)
     X(test_implausible_detections_rejected) \
     X(test_each_field_checked)              \
     X(test_one_stale_arm_stops_both)        \
-    X(test_arm_not_ready)
+    X(test_arm_not_ready)                   \
+    X(test_operator_resend_keeps_answer)
 DUET_TEST_MAIN_FIXTURES(TESTS, NULL, NULL, setup, teardown)
