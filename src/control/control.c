@@ -381,14 +381,29 @@ static double q6_at(const control_t *c, int i, const tf_t *tool, v3_t goal)
     return c->in[i].q[5] - q6_per_yaw(tool) * azimuth_change(c, i, goal, tool->t);
 }
 
-/* sense: kinematics of both arms in the world frame and the inter-arm distances. */
-static void stage_sense(control_t *c, tick_t *k)
+/* s: the age of arm i's feedback at the tick (utime, wall clock us), within
+ * 0 .. safety.state_max_age (older stops the arm anyway). */
+static double feedback_age(const control_t *c, int i, int64_t utime)
+{
+    const arm_in_t *a = &c->in[i];
+    double age = a->feedback_utime > 0 ? (double)(utime - a->feedback_utime) * 1e-6 : 0.0;
+    return age > 0.0 ? fmin(age, c->cfg.safety.state_max_age) : 0.0;
+}
+
+/* sense: kinematics of both arms in the world frame and the inter-arm distances. The
+ * tool's position is where the feedback puts it now: moved on by its velocity for the
+ * feedback's age. A loaded machine delivers ARM_STATE 30 ms late; at 0.15 m/s that is
+ * 4.5 mm, and braking for the part from the old position overshot it by as much (the
+ * fingers then closed beside the part). The links, for the inter-arm distance, stay
+ * as measured. */
+static void stage_sense(control_t *c, int64_t utime, tick_t *k)
 {
     for (int i = 0; i < 2; i++) {
         arm_in_t *a = &c->in[i];
         if (a->have) {
             kin_chain_points(a->q, KIN_TOOL_GRIPPER, c->world_from_base[i], k->pts[i]);
             k->tool[i] = tf_mul(c->world_from_base[i], kin_fk(a->q, KIN_TOOL_GRIPPER, NULL));
+            k->tool[i].t = v3_add(k->tool[i].t, v3_scale(a->vel.v, feedback_age(c, i, utime)));
             kin_jacobian(a->q, KIN_TOOL_GRIPPER, k->J[i]);
         } else {
             for (int p = 0; p < KIN_NPTS; p++)
@@ -860,7 +875,7 @@ void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out)
     k.have_both = c->in[0].have && c->in[1].have;
     k.moves = op_moves(&c->op);
 
-    stage_sense(c, &k);
+    stage_sense(c, utime, &k);
     stage_allocate(c, t_us, &k);
     stage_grasp(c, t_us, &k);
     stage_adopt(c, &k);

@@ -84,7 +84,8 @@ control_reject_t control_feed_arm_state(control_t *c, int arm, const duet_arm_st
 control_reject_t control_feed_detections(control_t *c, const duet_detection_list_t *m,
                                          int64_t t_us);
 
-/* One tick at monotonic time t_us; utime is the wall clock stamped on the outputs. Each
+/* One tick at monotonic time t_us; utime is the wall clock stamped on the outputs, and
+ * the clock the arms' feedback_utime is on (the tool is moved on for its age). Each
  * tick advances the planner's time by one period (control_period_us), whatever t_us
  * says: the shell calls it once per period. */
 void control_step(control_t *c, int64_t t_us, int64_t utime, control_out_t *out);

@@ -20,7 +20,8 @@ $(B)/test/test_control_fw: EXTRA_LDLIBS += $(SIM_LDLIBS)
 $(B)/test/test_control_restart: $(CONTROL_OBJS) $(LIB_SIM) $(SIM_RENDER_LIB) $(call objs_of,test/harness/lockstep/lockstep.c)
 $(B)/test/test_control_restart: EXTRA_LDLIBS += $(SIM_LDLIBS)
 # The free lift, the wrist's turn and the descent in lockstep with the simulated cell (control_t + simloop).
-LOCKSTEP_TESTS := $(B)/test/test_control_lift $(B)/test/test_control_wrist $(B)/test/test_control_descent
+LOCKSTEP_TESTS := $(B)/test/test_control_lift $(B)/test/test_control_wrist $(B)/test/test_control_descent \
+                  $(B)/test/test_control_latency
 $(LOCKSTEP_TESTS): $(CONTROL_OBJS) $(LIB_SIM) $(SIM_RENDER_LIB) $(call objs_of,test/harness/lockstep/lockstep.c)
 $(LOCKSTEP_TESTS): EXTRA_LDLIBS += $(SIM_LDLIBS)
 $(B)/test/test_control_progress: $(CONTROL_OBJS) $(LIB_SIM) $(SIM_RENDER_LIB)

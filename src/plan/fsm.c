@@ -285,6 +285,20 @@ static void progress_pick(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_
     }
 }
 
+/* The tool is within grasp_tol of the grasp point and stays there while the fingers
+ * close (gripper_settle) as it moves now. Going away from the point, it would go on for
+ * that long (a late cell overshoots the point and rebounds: the fingers would close
+ * above the part); going towards it is arriving, and the field holds it there.
+ * (Judged per axis instead, a tool coming down the funnel's last millimetres while it
+ * centres waits as well: bench-cell's efficiency 0.708 -> 0.671.) */
+static int at_grasp_point(const fsm_params_t *p, const fsm_arm_t *a, const fsm_arm_in_t *in)
+{
+    v3_t off = v3_sub(in->tool, a->target);
+    double d = v3_norm(off);
+    double away = d > 0.0 ? v3_dot(in->tool_v, off) / d : 0.0;
+    return d + (away > 0.0 ? away : 0.0) * p->gripper_settle < p->grasp_tol;
+}
+
 /* GRIP: open to the pre-grasp width, descend, close until the fingers stop, lift. */
 static void progress_grip(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_t *in, double dt)
 {
@@ -299,7 +313,7 @@ static void progress_grip(const fsm_params_t *p, fsm_arm_t *a, const fsm_arm_in_
         break;
     case FSM_GRIP_DESCEND:
         a->pick_time += dt;
-        if (dwell(a, v3_dist(in->tool, a->target) < p->grasp_tol, p->dwell, dt)) {
+        if (dwell(a, at_grasp_point(p, a, in), p->dwell, dt)) {
             next_phase(a, FSM_GRIP_CLOSE);
             a->grip_prev = a->grip_start = in->gripper;
         } else if (exceeded(a->pick_time, p->pick_timeout, dt)) {

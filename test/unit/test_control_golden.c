@@ -94,7 +94,7 @@ static void test_golden_scoped_replays(void **state)
     (void)state;
     const char *argv[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--replay", GOLDEN_SCOPED, NULL};
     char line[256];
-    assert_replayed_clean(replay(argv, 0), 1400, line, sizeof line);
+    assert_replayed_clean(replay(argv, 0), 1300, line, sizeof line);
     const char *argv_paper[] = {harness_bin("duet-control"), "--config", "config/sim.conf", "--fsm", "paper",
                                 "--attraction", "paper", "--repulsion", "paper", "--rest", "paper", "--descent", "vertical", "--replay", GOLDEN_SCOPED, NULL};
     assert_replay_differs(argv_paper, "replay differs from the recorded");

@@ -92,13 +92,17 @@ int lockstep_detections(lockstep_t *ls)
     return n;
 }
 
-/* The planner's inputs at t_us: both arm states, and detections when due. */
+/* Slot of the delay lines `back` ticks ago (back <= seq). */
+static int line_slot(const lockstep_t *ls, int back) { return (int)((ls->seq - back) % (LOCKSTEP_MAX_DELAY + 1)); }
+
+/* The planner's inputs at t_us: both arm states (state_delay_ticks old), and
+ * detections when due. */
 static void feed(lockstep_t *ls, control_t *c, int64_t t_us)
 {
+    int back = ls->state_delay_ticks < ls->seq ? ls->state_delay_ticks : (int)ls->seq;
     for (int a = 0; a < 2; a++) {
-        duet_arm_state_t m;
-        lockstep_arm_state(ls, a, t_us, &m);
-        control_feed_arm_state(c, a, &m, t_us);
+        lockstep_arm_state(ls, a, t_us, &ls->state_line[line_slot(ls, 0)][a]);
+        control_feed_arm_state(c, a, &ls->state_line[line_slot(ls, back)][a], t_us);
     }
     if (t_us >= ls->next_det) {
         duet_detection_list_t dl;
@@ -120,11 +124,17 @@ int lockstep_tick(lockstep_t *ls, control_t *c)
     if (c) {
         feed(ls, c, t_us);
         control_step(c, t_us, t_us, &ls->out);
+        int now = line_slot(ls, 0);
+        int back = ls->cmd_delay_ticks < ls->seq ? ls->cmd_delay_ticks : (int)ls->seq;
+        int then = line_slot(ls, back);
         for (int a = 0; a < 2; a++) {
-            arm_fw_twist(&ls->sim->fw[a], v3_from_array(ls->out.twist[a].linear),
-                         v3_from_array(ls->out.twist[a].angular));
-            if (ls->out.send_gripper[a])
-                arm_fw_gripper(&ls->sim->fw[a], ls->out.gripper[a].position, 0.0);
+            ls->twist_line[now][a] = ls->out.twist[a];
+            ls->grip_line[now][a] = ls->out.gripper[a];
+            ls->send_grip_line[now][a] = ls->out.send_gripper[a];
+            arm_fw_twist(&ls->sim->fw[a], v3_from_array(ls->twist_line[then][a].linear),
+                         v3_from_array(ls->twist_line[then][a].angular));
+            if (ls->send_grip_line[then][a])
+                arm_fw_gripper(&ls->sim->fw[a], ls->grip_line[then][a].position, 0.0);
         }
     } else {
         for (int a = 0; a < 2; a++)

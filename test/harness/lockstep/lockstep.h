@@ -8,8 +8,14 @@
  * frame, every det_period_us, with seeded Gaussian position noise (sigma in x and y,
  * half of it in z; 0 = exact).
  *
+ * A loaded or distant cell is late both ways: with state_delay_ticks the planner gets
+ * each arm state that many control ticks after the firmware had it (feedback_utime says
+ * when), with cmd_delay_ticks the firmware gets each tick's commands that many ticks
+ * after the planner sent them (both 0 after lockstep_init; at most LOCKSTEP_MAX_DELAY).
+ *
  * The caller owns the simloop (initialised) and the config; lockstep_t holds the
- * clocks, sequence numbers, noise state and the last tick's commands (out).
+ * clocks, sequence numbers, noise state, the delay lines and the last tick's commands
+ * (out).
  */
 #ifndef DUET_TEST_LOCKSTEP_H
 #define DUET_TEST_LOCKSTEP_H
@@ -19,6 +25,8 @@
 #include "common/config.h"
 #include "control/control.h"
 #include "sim/simloop.h"
+
+#define LOCKSTEP_MAX_DELAY 16
 
 typedef struct {
     simloop_t           *sim;
@@ -30,6 +38,11 @@ typedef struct {
     int64_t  seq, det_seq, next_ctl, next_det;
     duet_detection_t dets[WORLD_MAX_OBJECTS];
     control_out_t    out;        /* the last tick's commands and status */
+    int      state_delay_ticks, cmd_delay_ticks;   /* 0 .. LOCKSTEP_MAX_DELAY */
+    duet_arm_state_t state_line[LOCKSTEP_MAX_DELAY + 1][2];   /* by seq % (MAX + 1) */
+    duet_twist_cmd_t twist_line[LOCKSTEP_MAX_DELAY + 1][2];
+    duet_gripper_cmd_t grip_line[LOCKSTEP_MAX_DELAY + 1][2];
+    int      send_grip_line[LOCKSTEP_MAX_DELAY + 1][2];
 } lockstep_t;
 
 /* Clocks at 0; seed (any) starts the noise. */
