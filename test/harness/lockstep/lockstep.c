@@ -92,17 +92,23 @@ int lockstep_detections(lockstep_t *ls)
     return n;
 }
 
-/* Slot of the delay lines `back` ticks ago (back <= seq). */
-static int line_slot(const lockstep_t *ls, int back) { return (int)((ls->seq - back) % (LOCKSTEP_MAX_DELAY + 1)); }
+/* Slot of the delay lines `delay` ticks ago: no older than the first tick, nor than the
+ * lines reach. */
+static int line_slot(const lockstep_t *ls, int delay)
+{
+    int64_t back = delay < 0 ? 0 : delay > LOCKSTEP_MAX_DELAY ? LOCKSTEP_MAX_DELAY : delay;
+    if (back > ls->seq)
+        back = ls->seq;
+    return (int)((ls->seq - back) % (LOCKSTEP_MAX_DELAY + 1));
+}
 
 /* The planner's inputs at t_us: both arm states (state_delay_ticks old), and
  * detections when due. */
 static void feed(lockstep_t *ls, control_t *c, int64_t t_us)
 {
-    int back = ls->state_delay_ticks < ls->seq ? ls->state_delay_ticks : (int)ls->seq;
     for (int a = 0; a < 2; a++) {
         lockstep_arm_state(ls, a, t_us, &ls->state_line[line_slot(ls, 0)][a]);
-        control_feed_arm_state(c, a, &ls->state_line[line_slot(ls, back)][a], t_us);
+        control_feed_arm_state(c, a, &ls->state_line[line_slot(ls, ls->state_delay_ticks)][a], t_us);
     }
     if (t_us >= ls->next_det) {
         duet_detection_list_t dl;
@@ -124,17 +130,15 @@ int lockstep_tick(lockstep_t *ls, control_t *c)
     if (c) {
         feed(ls, c, t_us);
         control_step(c, t_us, t_us, &ls->out);
-        int now = line_slot(ls, 0);
-        int back = ls->cmd_delay_ticks < ls->seq ? ls->cmd_delay_ticks : (int)ls->seq;
-        int then = line_slot(ls, back);
+        int now = line_slot(ls, 0), then = line_slot(ls, ls->cmd_delay_ticks);
         for (int a = 0; a < 2; a++) {
-            ls->twist_line[now][a] = ls->out.twist[a];
-            ls->grip_line[now][a] = ls->out.gripper[a];
-            ls->send_grip_line[now][a] = ls->out.send_gripper[a];
-            arm_fw_twist(&ls->sim->fw[a], v3_from_array(ls->twist_line[then][a].linear),
-                         v3_from_array(ls->twist_line[then][a].angular));
-            if (ls->send_grip_line[then][a])
-                arm_fw_gripper(&ls->sim->fw[a], ls->grip_line[then][a].position, 0.0);
+            ls->cmd_line[now][a].twist = ls->out.twist[a];
+            ls->cmd_line[now][a].gripper = ls->out.gripper[a];
+            ls->cmd_line[now][a].send_gripper = ls->out.send_gripper[a];
+            const duet_twist_cmd_t *tw = &ls->cmd_line[then][a].twist;
+            arm_fw_twist(&ls->sim->fw[a], v3_from_array(tw->linear), v3_from_array(tw->angular));
+            if (ls->cmd_line[then][a].send_gripper)
+                arm_fw_gripper(&ls->sim->fw[a], ls->cmd_line[then][a].gripper.position, 0.0);
         }
     } else {
         for (int a = 0; a < 2; a++)

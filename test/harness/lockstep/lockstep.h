@@ -39,10 +39,14 @@ typedef struct {
     duet_detection_t dets[WORLD_MAX_OBJECTS];
     control_out_t    out;        /* the last tick's commands and status */
     int      state_delay_ticks, cmd_delay_ticks;   /* 0 .. LOCKSTEP_MAX_DELAY */
-    duet_arm_state_t state_line[LOCKSTEP_MAX_DELAY + 1][2];   /* by seq % (MAX + 1) */
-    duet_twist_cmd_t twist_line[LOCKSTEP_MAX_DELAY + 1][2];
-    duet_gripper_cmd_t grip_line[LOCKSTEP_MAX_DELAY + 1][2];
-    int      send_grip_line[LOCKSTEP_MAX_DELAY + 1][2];
+    /* The delay lines, by seq % (LOCKSTEP_MAX_DELAY + 1): each tick's arm states and
+     * commands, per arm. */
+    duet_arm_state_t state_line[LOCKSTEP_MAX_DELAY + 1][2];
+    struct {
+        duet_twist_cmd_t   twist;
+        duet_gripper_cmd_t gripper;
+        int                send_gripper;
+    } cmd_line[LOCKSTEP_MAX_DELAY + 1][2];
 } lockstep_t;
 
 /* Clocks at 0; seed (any) starts the noise. */
