@@ -427,7 +427,8 @@ def main():
         # A trained candidate's record (its .json beside the .pt) stays with its export.
         rec = os.path.splitext(weights)[0] + ".json"
         if os.path.isfile(rec):
-            old = json.load(open(rec))
+            with open(rec) as f:
+                old = json.load(f)
             card.update({k: v for k, v in old.items() if k not in ("exports",)})
         card["export_only"] = weights
     else:

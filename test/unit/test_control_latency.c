@@ -67,12 +67,12 @@ static void run(const char *scenario, int state_delay, int cmd_delay, late_seen_
                   seen->t_done, seen->grasp_failures, seen->lifted_twice);
 }
 
-/* States up to 60 ms late and commands up to 30 ms late (a bus at 2x CPU load was seen
- * at 30 ms; the arms' own inactivity stop is at 100 ms, config/common.conf). */
 /* The most the latest case may take over the scene on time: the planner puts the tool
  * where its late feedback says it is now (control.c, stage_sense): 1.13, 1.21 and 1.06
  * for the three scenes; braking from where the tool was, 1.58, 2.04 and 1.53. */
 #define LATE_SLOWDOWN_MAX 1.3
+/* States up to 60 ms late and commands up to 30 ms late (a bus at 2x CPU load was seen
+ * at 30 ms; the arms' own inactivity stop is at 100 ms, config/common.conf). */
 #define N_LATE 4
 static const int STATE_DELAY[N_LATE] = { 0, 2, 4, 6 }, CMD_DELAY[N_LATE] = { 0, 1, 2, 3 };   /* ticks, 10 ms */
 
