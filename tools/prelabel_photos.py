@@ -9,8 +9,8 @@ PHOTOS_DIR holds the photos (png/jpg/bmp, sub-folders allowed). OUT_DIR receives
 ultralytics OBB folder: images/ (the photos, copied; a sub-folder's photo is named
 `sub__name.png`), labels/ (`cls x1 y1 .. x4 y4`, normalised, classes 0 bolt, 1 nut;
 the detector's reference class is left out) and data.yaml. The boxes are the ones
-duet-detector finds (`--source images --print`): the same letterbox, both passes
-(detector.model2), thresholds and NMS as on the cell, so what you correct is what the
+duet-detector finds (`--source images --print`): the same letterbox, all three passes
+(detector.model2, model3), thresholds and NMS as on the cell, so what you correct is what the
 cell would have done. Correct them in a labelling tool that reads and writes this format
 (CVAT: import and export "Ultralytics YOLO Oriented Bounding Boxes 1.0"), then train with
 `make train PHOTOS=OUT_DIR` or evaluate with `make eval-photos PHOTOS_EVAL=OUT_DIR`

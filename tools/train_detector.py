@@ -348,7 +348,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--limit", type=int, default=0, help="use at most this many images (quick checks)")
     ap.add_argument("--val-frac", type=float, default=0.08)
-    ap.add_argument("--export-sizes", default="480x640,384x512,288x384", help="HxW list")
+    ap.add_argument("--export-sizes", default="480x640,384x512,288x384,192x256", help="HxW list")
     ap.add_argument("--export-only", default="", help="skip training: export these weights")
     ap.add_argument("--average-with", default="",
                     help="export the uniform average of the trained (or --export-only) weights and these (.pt)")

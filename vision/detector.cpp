@@ -54,7 +54,8 @@ struct pass_t {
 
 struct detector {
     detector_params_t p;
-    pass_t pass[2];     // the main pass and the optional second (params.model2)
+    pass_t pass[1 + DETECTOR_MAX_COARSE]; // the main pass, then the coarser ones in use
+    double min_px[1 + DETECTOR_MAX_COARSE]; // px (source frame): each pass's smallest box kept
     int npass = 1;
     int nc = 0;
     cv::Mat gray;
@@ -68,10 +69,17 @@ extern "C" void detector_params_from_config(const duet_config_t *cfg, detector_p
     std::snprintf(p->model, sizeof p->model, "%s", cfg->detector.model);
     p->input_w = cfg->detector.input_width;
     p->input_h = cfg->detector.input_height;
-    std::snprintf(p->model2, sizeof p->model2, "%s", cfg->detector.model2);
-    p->input2_w = cfg->detector.input2_width;
-    p->input2_h = cfg->detector.input2_height;
-    p->min2_px = cfg->detector.min2_px;
+    const char *cmodel[DETECTOR_MAX_COARSE] = {cfg->detector.model2, cfg->detector.model3};
+    const int cw[DETECTOR_MAX_COARSE] = {cfg->detector.input2_width, cfg->detector.input3_width};
+    const int ch[DETECTOR_MAX_COARSE] = {cfg->detector.input2_height, cfg->detector.input3_height};
+    const double cmin[DETECTOR_MAX_COARSE] = {cfg->detector.min2_px, cfg->detector.min3_px};
+    for (int k = 0; k < DETECTOR_MAX_COARSE; k++) {
+        detector_coarse_t &c = p->coarse[k];
+        std::snprintf(c.model, sizeof c.model, "%s", cmodel[k]);
+        c.input_w = cw[k];
+        c.input_h = ch[k];
+        c.min_px = cmin[k];
+    }
     p->roi_x = cfg->detector.roi_x;
     p->roi_y = cfg->detector.roi_y;
     p->roi_w = cfg->detector.roi_w;
@@ -165,20 +173,26 @@ extern "C" detector_t *detector_create(const detector_params_t *p, char *err, in
         delete d;
         return nullptr;
     }
-    if (p->model2[0]) {
-        if (!load_pass(d->pass[1], p->model2, p->input2_w, p->input2_h, err, err_len)) {
+    d->min_px[0] = 0.0;
+    for (int k = 0; k < DETECTOR_MAX_COARSE; k++) {
+        const detector_coarse_t &c = p->coarse[k];
+        if (!c.model[0])
+            continue;
+        const std::string key = "detector.model" + std::to_string(k + 2);
+        pass_t &ps = d->pass[d->npass];
+        if (!load_pass(ps, c.model, c.input_w, c.input_h, err, err_len)) {
             if (err && err_len > 0)
-                put_err(err, err_len, std::string(err) + " [detector.model2, the second pass: \"\" turns it off]");
+                put_err(err, err_len, std::string(err) + " [" + key + ", a coarser pass: \"\" turns it off]");
             delete d;
             return nullptr;
         }
-        if (d->pass[1].rows != d->pass[0].rows) {
-            put_err(err, err_len, std::string("model ") + p->model2 + ": its classes differ from " + p->model +
-                                      "'s (detector.model2 must be the same network at another input size)");
+        if (ps.rows != d->pass[0].rows) {
+            put_err(err, err_len, std::string("model ") + c.model + ": its classes differ from " + p->model + "'s (" +
+                                      key + " must be the same network at another input size)");
             delete d;
             return nullptr;
         }
-        d->npass = 2;
+        d->min_px[d->npass++] = c.min_px;
     }
     d->nc = d->pass[0].rows - 5;
     d->boxes.reserve(4096);
@@ -549,7 +563,7 @@ extern "C" int detector_run(detector_t *d, const uint8_t *bgr, int w, int h, int
     cv::Mat frame(h, w, CV_8UC3, const_cast<uint8_t *>(bgr), (size_t)stride);
     try {
         // Each pass decodes into source-frame pixels; one NMS over all of them keeps the
-        // better box of a part that both passes found.
+        // best box of a part that several passes found.
         double pre = 0.0;
         int nb = 0;
         for (int k = 0; k < d->npass; k++) {
@@ -560,17 +574,12 @@ extern "C" int detector_run(detector_t *d, const uint8_t *bgr, int w, int h, int
                 return -1;
             d->boxes.resize((size_t)nb + (size_t)o.size[2]);
             int got = detector_decode(o.ptr<float>(), ps.rows, o.size[2], p.score, &lb, d->boxes.data() + nb, o.size[2]);
-            if (k == 0) {
-                nb += got;
-                continue;
-            }
-            // The second pass sees parts smaller: it answers only for those larger than
-            // the first pass was trained on (its small boxes are the first pass's parts
-            // again, found worse).
+            // A coarser pass sees parts smaller: it answers only for those larger than the
+            // finer passes were trained on (its small boxes are their parts again, found worse).
             const size_t first = (size_t)nb;
             for (int i = 0; i < got; i++) {
                 const detector_box_t b = d->boxes[first + (size_t)i];
-                if (std::min(b.w, b.h) >= p.min2_px)
+                if (std::min(b.w, b.h) >= d->min_px[k])
                     d->boxes[(size_t)nb++] = b;
             }
         }

@@ -3,8 +3,8 @@
  *
  * Pipeline per frame: crop (params.roi) -> letterbox into the network input ->
  * forward -> decode the OBB head -> per-class score thresholds (and the same again
- * for the optional second pass, params.model2: the crop at another scale, for parts
- * larger than the cell's, as in photographs taken closer) -> rotated NMS per
+ * for each optional coarser pass, params.coarse[]: the crop at a smaller scale, for
+ * parts larger than the cell's, as in photographs taken closer) -> rotated NMS per
  * class (cv::dnn::NMSBoxes on RotatedRect) -> for each box: robust depth, centre,
  * size, yaw (vgeom.h, paper.md section 2), into the left-arm base frame.
  *
@@ -36,16 +36,22 @@ extern "C" {
 #include "core/math3d.h"
 
 #define DETECTOR_MAX_CLASSES 8
+#define DETECTOR_MAX_COARSE 2  /* coarser passes after the main one (detector.model2, model3) */
+
+/* A coarser pass: the same network exported at a smaller static input, so the crop is
+ * seen at a smaller scale; its boxes join the main pass's before the one NMS. */
+typedef struct {
+    char   model[CONFIG_STR];  /* ONNX path, "" none */
+    int    input_w, input_h;   /* px, its static input */
+    double min_px;             /* px (source frame): it keeps only boxes whose shorter side
+                                  is at least this (its smaller boxes are parts an earlier,
+                                  finer pass sees at the size it learned) */
+} detector_coarse_t;
 
 typedef struct {
     char   model[CONFIG_STR];  /* ONNX path */
     int    input_w, input_h;   /* px, network input (static) */
-    char   model2[CONFIG_STR]; /* ONNX path of a second pass, "" none: the same network at
-                                  another static input size (input2_w x input2_h), its
-                                  boxes merged with the first pass's by the one NMS */
-    int    input2_w, input2_h; /* px */
-    double min2_px;            /* px (source frame): the second pass keeps only boxes whose
-                                  shorter side is at least this */
+    detector_coarse_t coarse[DETECTOR_MAX_COARSE]; /* in order of decreasing scale */
     int    roi_x, roi_y, roi_w, roi_h; /* px, crop of the source frame (w or h 0: whole) */
     float  score[DETECTOR_MAX_CLASSES]; /* per-class thresholds 0..1 */
     float  nms_iou;            /* 0..1 */

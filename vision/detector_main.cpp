@@ -194,9 +194,11 @@ int connect(App &a)
         return 1;
     }
     bus_heartbeat_set(&a.hb, DUET_HEARTBEAT_T_STARTING, "waiting for frames");
-    const std::string second = a.dp.model2[0] ? std::string(", second pass ") + a.dp.model2 + " at " +
-                                                    std::to_string(a.dp.input2_w) + "x" + std::to_string(a.dp.input2_h)
-                                              : std::string();
+    std::string second;
+    for (const detector_coarse_t &c : a.dp.coarse)
+        if (c.model[0])
+            second += std::string(", coarser pass ") + c.model + " at " + std::to_string(c.input_w) + "x" +
+                      std::to_string(c.input_h);
     log_info("model %s (%d classes, input %dx%d%s, roi %d,%d %dx%d); source %s%s%s", a.dp.model,
              detector_num_classes(a.det), a.dp.input_w, a.dp.input_h, second.c_str(), a.dp.roi_x, a.dp.roi_y,
              a.dp.roi_w, a.dp.roi_h, a.source == "lcm" ? "lcm " BUS_CH_CAMERA : (a.source + " ").c_str(),

@@ -117,11 +117,11 @@ $(TRAIN_REAL_DIR)/.stamp: $(B)/bin/duet-export-dataset
 	$(B)/bin/duet-export-dataset --realistic --seed 100000 $(TRAIN_REAL_N) $(TRAIN_REAL_DIR)
 	@touch $@
 # Writes models/duet-obb.pt, models/duet-obb-640x480.onnx, -512x384.onnx, -384x288.onnx
-# (detector.model2), .json.
+# (detector.model2), -256x192.onnx (detector.model3), .json.
 train: train-venv $(TRAIN_DIR)/.stamp $(TRAIN_REAL_DIR)/.stamp
 	$(VENV_TRAIN)/bin/python tools/train_detector.py --data $(TRAIN_DIR) --data $(TRAIN_REAL_DIR) \
 	  $(foreach p,$(PHOTOS),--photos $(p)) --photo-scales $(PHOTO_SCALES) --time-limit-min $(TRAIN_MINUTES) \
-	  --out $(TRAIN_OUT) --export-sizes 480x640,384x512,288x384 $(TRAIN_ARGS)
+	  --out $(TRAIN_OUT) --export-sizes 480x640,384x512,288x384,192x256 $(TRAIN_ARGS)
 
 # bench_vision times the held-out frames (its default DIR is this set).
 bench-run: $(VISION_EVAL_DIR)/.stamp

@@ -263,6 +263,10 @@ typedef struct {
         int    input2_width;       /* px, its static input */
         int    input2_height;
         double min2_px;            /* px, the second pass keeps boxes at least this wide */
+        char   model3[CONFIG_STR]; /* ONNX file of a third, coarser pass, "" none */
+        int    input3_width;       /* px, its static input */
+        int    input3_height;
+        double min3_px;            /* px, the third pass keeps boxes at least this wide */
         int    roi_x, roi_y;       /* px, crop of the source frame fed to the network; */
         int    roi_w, roi_h;       /* roi_w/roi_h 0 = the whole frame */
         double score[3];           /* per class (bolt, nut, reference) score threshold 0..1 */

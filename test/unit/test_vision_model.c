@@ -256,30 +256,30 @@ static void test_rendered_frames(void **state)
     assert_true(worst_yb < 6.0 * M3D_PI / 180);
 }
 
-/* Frames closer than the cell's (parts 2.5 times the trained size: nine overlapping
- * crops of each test frame scaled up to 640x480, the truth with them): the second pass
- * (detector.model2, the same network at 384x288) finds more of them than the first pass
- * alone, and finds the same parts at the cell's own scale (its boxes narrower than
- * model2_min_px are dropped). A second model missing, or of a size that is not a
- * multiple of 32, is a one-line error. */
-#define ZOOM 2.5
+/* Frames closer than the cell's: overlapping crops of each test frame scaled up to
+ * 640x480 (nearest neighbour), the truth with them. The coarser passes (detector.model2
+ * and model3, the same network at 384x288 and 256x192) each find more of the parts than
+ * the passes before them alone: the second at 2.5 times the trained size, the third at
+ * 4 times; and at the cell's own scale the three find the same parts as the first
+ * pass, box for box (boxes narrower than a pass's min_px are dropped). A coarser model
+ * missing, or of a size that is not a multiple of 32, is a one-line error. */
 static uint8_t zoomed[W * H * 3];
 
-/* Parts of t[] wholly in the zoomed crop at (ox, oy) (centre 40 px inside) found with
- * their class within 4 px x ZOOM. */
-static int count_found(detector_t *dt, const truth_t *t, int nt, double ox, double oy, int *objects)
+/* Parts of t[] wholly in the crop at (ox, oy) zoomed by zoom (centre 40 px inside),
+ * found with their class within 4 px x zoom. */
+static int count_found(detector_t *dt, const truth_t *t, int nt, double ox, double oy, double zoom, int *objects)
 {
     detector_det_t d[DETECTOR_MAX_DET];
     int n = detector_run(dt, zoomed, W, H, W * 3, NULL, 0, d, DETECTOR_MAX_DET, NULL);
     assert_true(n >= 0);
     int found = 0, used[DETECTOR_MAX_DET] = {0};
     for (int k = 0; k < nt; k++) {
-        double u = (t[k].u - ox) * ZOOM, v = (t[k].v - oy) * ZOOM;
+        double u = (t[k].u - ox) * zoom, v = (t[k].v - oy) * zoom;
         if (t[k].cls == VGEOM_REFERENCE || t[k].vis < 0.95 || u < 40 || v < 40 || u > W - 40 || v > H - 40)
             continue;
         (*objects)++;
         for (int i = 0; i < n; i++)
-            if (!used[i] && d[i].box.cls == t[k].cls && hypot(d[i].box.cx - u, d[i].box.cy - v) < 4.0 * ZOOM) {
+            if (!used[i] && d[i].box.cls == t[k].cls && hypot(d[i].box.cx - u, d[i].box.cy - v) < 4.0 * zoom) {
                 used[i] = 1;
                 found++;
                 break;
@@ -298,71 +298,98 @@ static int parts_only(detector_det_t *d, int n)
     return m;
 }
 
-static void test_second_pass(void **state)
+/* Boxes of the parts det[0] finds on the test frame that det[k] does not find alike. */
+static int same_scale_diff(detector_t *first, detector_t *other)
+{
+    detector_det_t a[DETECTOR_MAX_DET], b[DETECTOR_MAX_DET];
+    int na = parts_only(a, detector_run(first, bgr, W, H, W * 3, NULL, 0, a, DETECTOR_MAX_DET, NULL));
+    int nb = parts_only(b, detector_run(other, bgr, W, H, W * 3, NULL, 0, b, DETECTOR_MAX_DET, NULL));
+    int diff = na != nb;
+    for (int i = 0; i < na && i < nb; i++)
+        diff += a[i].box.cls != b[i].box.cls || fabs(a[i].box.cx - b[i].box.cx) > 1e-9 ||
+                fabs(a[i].box.cy - b[i].box.cy) > 1e-9;
+    return diff;
+}
+
+/* found[k] for det[0..2] over a 3x3 grid of crops of the test frame at zoom. */
+static void zoom_found(detector_t *const det[3], const truth_t *t, int nt, double zoom, int found[3], int *objects)
+{
+    const double cw = W / zoom, ch = H / zoom;
+    for (int gy = 0; gy < 3; gy++)
+        for (int gx = 0; gx < 3; gx++) {
+            double ox = gx * (W - cw) / 2.0, oy = gy * (H - ch) / 2.0;
+            for (int y = 0; y < H; y++)
+                for (int x = 0; x < W; x++) {
+                    int sx = (int)(ox + (x + 0.5) / zoom), sy = (int)(oy + (y + 0.5) / zoom);
+                    memcpy(&zoomed[(y * W + x) * 3], &bgr[(sy * W + sx) * 3], 3);
+                }
+            int objs = 0;
+            for (int k = 0; k < 3; k++)
+                found[k] += count_found(det[k], t, nt, ox, oy, zoom, &objs);
+            *objects += objs / 3;
+        }
+}
+
+static void test_coarse_passes(void **state)
 {
     (void)state;
     detector_params_t p;
     detector_params_from_config(&cfg, &p);
-    assert_string_equal(p.model2, "models/duet-obb-384x288.onnx");   /* on by default */
-    assert_true(p.input2_w == 384 && p.input2_h == 288 && p.min2_px == 28.0);
+    /* On by default. */
+    assert_string_equal(p.coarse[0].model, "models/duet-obb-384x288.onnx");
+    assert_true(p.coarse[0].input_w == 384 && p.coarse[0].input_h == 288 && p.coarse[0].min_px == 28.0);
+    assert_string_equal(p.coarse[1].model, "models/duet-obb-256x192.onnx");
+    assert_true(p.coarse[1].input_w == 256 && p.coarse[1].input_h == 192 && p.coarse[1].min_px == 42.0);
     char err[512];
-    detector_t *two = detector_create(&p, err, sizeof err);
-    assert_non_null(two);
-    detector_params_t p1 = p;
-    p1.model2[0] = '\0';
-    detector_t *one = detector_create(&p1, err, sizeof err);
-    assert_non_null(one);
-    int objects1 = 0, objects2 = 0, found1 = 0, found2 = 0, same_scale_diff = 0;
+    detector_params_t pk[3] = {p, p, p};   /* the first pass alone, with the second, all three */
+    pk[0].coarse[0].model[0] = '\0';
+    pk[0].coarse[1].model[0] = '\0';
+    pk[1].coarse[1].model[0] = '\0';
+    detector_t *det[3];
+    for (int k = 0; k < 3; k++) {
+        det[k] = detector_create(&pk[k], err, sizeof err);
+        assert_non_null(det[k]);
+    }
+    int objects25 = 0, objects4 = 0, found25[3] = {0}, found4[3] = {0}, diff = 0;
     for (int idx = 0; idx < 16; idx++) {
         truth_t t[MAX_TRUTH];
         int nt = load_case(idx, t);
         if (nt < 0)
             break;
-        /* At the cell's scale the two detectors find the same parts, box for box (the
-         * second pass may add a reference: discs and balls are up to 35 px across). */
-        detector_det_t a[DETECTOR_MAX_DET], b[DETECTOR_MAX_DET];
-        int na = parts_only(a, detector_run(one, bgr, W, H, W * 3, NULL, 0, a, DETECTOR_MAX_DET, NULL));
-        int nb = parts_only(b, detector_run(two, bgr, W, H, W * 3, NULL, 0, b, DETECTOR_MAX_DET, NULL));
-        same_scale_diff += na != nb;
-        for (int i = 0; i < na && i < nb; i++)
-            same_scale_diff += a[i].box.cls != b[i].box.cls || fabs(a[i].box.cx - b[i].box.cx) > 1e-9 ||
-                               fabs(a[i].box.cy - b[i].box.cy) > 1e-9;
-        const double cw = W / ZOOM, ch = H / ZOOM;
-        for (int gy = 0; gy < 3; gy++)
-            for (int gx = 0; gx < 3; gx++) {
-                double ox = gx * (W - cw) / 2.0, oy = gy * (H - ch) / 2.0;
-                for (int y = 0; y < H; y++)
-                    for (int x = 0; x < W; x++) {
-                        int sx = (int)(ox + (x + 0.5) / ZOOM), sy = (int)(oy + (y + 0.5) / ZOOM);
-                        memcpy(&zoomed[(y * W + x) * 3], &bgr[(sy * W + sx) * 3], 3);
-                    }
-                found1 += count_found(one, t, nt, ox, oy, &objects1);
-                found2 += count_found(two, t, nt, ox, oy, &objects2);
-            }
+        /* At the cell's scale (a coarser pass may add a reference: discs and balls are up
+         * to 35 px across). */
+        diff += same_scale_diff(det[0], det[1]) + same_scale_diff(det[0], det[2]);
+        zoom_found(det, t, nt, 2.5, found25, &objects25);
+        zoom_found(det, t, nt, 4.0, found4, &objects4);
     }
-    print_message("parts at %.1f times the trained size: first pass alone %d of %d, with the second pass %d\n", ZOOM,
-                  found1, objects1, found2);
-    assert_int_equal(objects1, objects2);
-    assert_true(objects1 >= 30);
-    assert_true(found2 > found1 && found2 * 100 >= objects2 * 85);
-    assert_int_equal(same_scale_diff, 0);
-    detector_destroy(one);
-    detector_destroy(two);
+    print_message("parts found by 1 / 2 / 3 passes: at 2.5 times the trained size %d / %d / %d of %d, "
+                  "at 4 times %d / %d / %d of %d\n",
+                  found25[0], found25[1], found25[2], objects25, found4[0], found4[1], found4[2], objects4);
+    assert_true(objects25 >= 30 && objects4 >= 15);
+    assert_true(found25[1] > found25[0] && found25[1] * 100 >= objects25 * 85);
+    assert_true(found25[2] >= found25[1]);
+    assert_true(found4[2] > found4[1] && found4[2] * 100 >= objects4 * 85);
+    assert_int_equal(diff, 0);
+    for (int k = 0; k < 3; k++)
+        detector_destroy(det[k]);
 
-    snprintf(p.model2, sizeof p.model2, "models/no-such-model.onnx");
-    assert_null(detector_create(&p, err, sizeof err));
-    assert_non_null(strstr(err, "no-such-model.onnx: cannot read the file"));
-    assert_non_null(strstr(err, "detector.model2"));   /* names the key and the way out */
-    snprintf(p.model2, sizeof p.model2, "models/duet-obb-384x288.onnx");
-    p.input2_w = 300;
-    assert_null(detector_create(&p, err, sizeof err));
-    assert_non_null(strstr(err, "not a multiple of 32"));
-    assert_null(strchr(err, '\n'));
+    for (int k = 0; k < 2; k++) {
+        detector_params_t q = p;
+        snprintf(q.coarse[k].model, sizeof q.coarse[k].model, "models/no-such-model.onnx");
+        assert_null(detector_create(&q, err, sizeof err));
+        assert_non_null(strstr(err, "no-such-model.onnx: cannot read the file"));
+        assert_non_null(strstr(err, k == 0 ? "detector.model2" : "detector.model3"));   /* the key, the way out */
+        q = p;
+        q.coarse[k].input_w = 300;
+        assert_null(detector_create(&q, err, sizeof err));
+        assert_non_null(strstr(err, "not a multiple of 32"));
+        assert_null(strchr(err, '\n'));
+    }
 }
 
 #define TESTS(X)                      \
     X(test_missing_model_is_one_line) \
     X(test_matches_onnxruntime)       \
     X(test_rendered_frames)           \
-    X(test_second_pass)
+    X(test_coarse_passes)
 DUET_TEST_MAIN_FIXTURES(TESTS, setup, teardown, NULL, NULL)

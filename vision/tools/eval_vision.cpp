@@ -2,7 +2,7 @@
 // (duet-export-dataset output: images/, depth/, labels/, truth/).
 //
 //   duet-eval-vision [--config PATH] [--model PATH] [--limit N] [--jpeg Q] [--depth-noise] DIR
-//   duet-eval-vision --yolo [--config PATH] [--model PATH] [--limit N] DIR
+//   duet-eval-vision --yolo [--config PATH] [--model PATH] [--limit N] [--zoom Z] DIR
 //
 // --yolo: DIR is a folder in ultralytics' layout (images/ with sub-folders allowed,
 // labels/ with the same relative names, data.yaml naming the classes), e.g. real
@@ -13,7 +13,12 @@
 // matched against the bounding box of a detection's oriented box: a diagonal bolt's
 // axis-aligned label holds its oriented box with an IoU well under 0.5. Last line:
 // EVAL vision_photos map50_bolt=... map50_nut=... precision_bolt=... recall_bolt=...
-// precision_nut=... recall_nut=... images=...
+// precision_nut=... recall_nut=... images=... (and zoom=Z with --zoom).
+// --zoom Z (--yolo): each photo's central 1/Z by 1/Z is evaluated instead, as the
+// photo taken Z times closer (the detector's letterbox scales it up; parts Z times the
+// size): how the detector holds up to a camera nearer the table than the photos' one.
+// A label cut by the crop is kept clipped when axis-aligned and 60 % of it remains,
+// else it becomes a difficult part (below).
 //
 // --jpeg Q first passes each colour frame through duet-sim's CAMERA encoder
 // (src/render/codec.h) at quality Q and decodes it as duet-detector does: the accuracy the
@@ -158,6 +163,7 @@ struct Options {
     int limit = 0, jpeg_q = 0;   // --jpeg Q: each frame through duet-sim's CAMERA encoder first
     int yolo = 0;                // --yolo: DIR in ultralytics' layout, no depth
     int depth_noise = 0;         // --depth-noise: depth through render_depth_d415 first
+    double zoom = 1.0;           // --zoom Z: the central 1/Z of each photo (--yolo)
     const duet_config_t *cfg = nullptr;
 };
 
@@ -175,18 +181,25 @@ bool parse_options(int argc, char **argv, Options &o, int &status)
           0, 0, nullptr, nullptr },
         { "--yolo", ARGS_FLAG, &o.yolo, nullptr, "DIR is an ultralytics folder (images/, labels/, data.yaml), no depth",
           0, 0, nullptr, nullptr },
+        { "--zoom", ARGS_DOUBLE, &o.zoom, "Z", "--yolo: the central 1/Z of each photo, as if taken Z times closer",
+          1.0, 8.0, nullptr, nullptr },
         ARGS_END
     };
     const args_spec_t spec = { "duet-eval-vision",
                                "usage: duet-eval-vision [--config PATH] [--model PATH] [--limit N] [--jpeg Q] "
                                "[--depth-noise] DIR\n"
-                               "       duet-eval-vision --yolo [--config PATH] [--model PATH] [--limit N] DIR\n",
+                               "       duet-eval-vision --yolo [--config PATH] [--model PATH] [--limit N] [--zoom Z] "
+                               "DIR\n",
                                opts, 1, &o.dir, &npos, 0 };
     if (args_parse(&spec, argc, argv, &status))
         return true;
     if (!o.dir) {
         status = args_error(&spec, o.yolo ? "no DIR given (a folder with images/, labels/ and data.yaml)"
                                           : "no DIR given (a duet-export-dataset folder)");
+        return true;
+    }
+    if (o.zoom > 1.0 && !o.yolo) {
+        status = args_error(&spec, "--zoom applies to photos: add --yolo (a rendered set has its own camera)");
         return true;
     }
     return false;
@@ -588,6 +601,37 @@ void read_yolo_labels(const std::string &path, const std::map<int, int> &cmap, i
     }
 }
 
+// --zoom: the sample becomes its central 1/zoom, its labels moved into the crop; one cut
+// by the crop stays (clipped) when axis-aligned with 60 % of it inside, else it becomes
+// difficult: a detection on what remains of it is neither a true nor a false positive.
+void zoom_sample(Sample &s, double zoom)
+{
+    const cv::Rect2f crop((float)(s.bgr.cols * (1.0 - 1.0 / zoom) / 2), (float)(s.bgr.rows * (1.0 - 1.0 / zoom) / 2),
+                          (float)(s.bgr.cols / zoom), (float)(s.bgr.rows / zoom));
+    const cv::Rect pix((int)std::lround(crop.x), (int)std::lround(crop.y), (int)std::lround(crop.width),
+                       (int)std::lround(crop.height));
+    s.bgr = s.bgr(pix).clone();
+    std::vector<Truth> kept;
+    for (Truth t : s.truth) {
+        cv::Rect2f bb = t.rect.boundingRect2f(), in = bb & cv::Rect2f(pix);
+        double inside = bb.area() > 0 ? in.area() / bb.area() : 0.0;
+        in.x -= (float)pix.x;
+        in.y -= (float)pix.y;
+        if (inside >= 0.999 || (t.axis_aligned && inside >= 0.6)) {
+            t.rect = inside >= 0.999 ? cv::RotatedRect(t.rect.center - cv::Point2f((float)pix.x, (float)pix.y),
+                                                       t.rect.size, t.rect.angle)
+                                     : cv::RotatedRect(cv::Point2f(in.x + in.width / 2, in.y + in.height / 2),
+                                                       in.size(), 0.0f);
+            t.u = t.rect.center.x;
+            t.v = t.rect.center.y;
+            kept.push_back(t);
+        } else if (in.area() > 0) {
+            s.difficult.push_back(cv::Vec3d(in.x + in.width / 2.0, in.y + in.height / 2.0, 0.25 * (in.width + in.height)));
+        }
+    }
+    s.truth = kept;
+}
+
 // Every image of a --yolo folder through the detector without depth; 0, or the exit status.
 int evaluate_yolo(const Options &o, detector_t *det, Eval &ev)
 {
@@ -611,6 +655,8 @@ int evaluate_yolo(const Options &o, detector_t *det, Eval &ev)
         }
         std::string base = rel[i].substr(0, rel[i].find_last_of('.'));
         read_yolo_labels(dir + "/labels/" + base + ".txt", cmap, s.bgr.cols, s.bgr.rows, s);
+        if (o.zoom > 1.0)
+            zoom_sample(s, o.zoom);
         for (const Truth &t : s.truth)
             ev.npos[t.cls]++;
         detector_timing_t tm;
@@ -632,7 +678,7 @@ int evaluate_yolo(const Options &o, detector_t *det, Eval &ev)
 }
 
 // Precision and recall at the operating thresholds, AP50; the EVAL vision_photos line.
-void report_yolo(Eval &ev)
+void report_yolo(Eval &ev, double zoom)
 {
     double ap[2], pr[2], rc[2];
     for (int c = 0; c < 2; c++) {
@@ -648,9 +694,12 @@ void report_yolo(Eval &ev)
     }
     std::printf("images %d, objects bolt %d nut %d; per image %.1f ms median (pre+infer+post)\n", ev.images,
                 ev.npos[0], ev.npos[1], ev.infer.pct(0.5));
+    char zoom_kv[32] = "";
+    if (zoom > 1.0)
+        std::snprintf(zoom_kv, sizeof zoom_kv, " zoom=%g", zoom);
     std::printf("EVAL vision_photos map50_bolt=%.4f map50_nut=%.4f precision_bolt=%.4f recall_bolt=%.4f "
-                "precision_nut=%.4f recall_nut=%.4f images=%d bolts=%d nuts=%d\n",
-                ap[0], ap[1], pr[0], rc[0], pr[1], rc[1], ev.images, ev.npos[0], ev.npos[1]);
+                "precision_nut=%.4f recall_nut=%.4f images=%d bolts=%d nuts=%d%s\n",
+                ap[0], ap[1], pr[0], rc[0], pr[1], rc[1], ev.images, ev.npos[0], ev.npos[1], zoom_kv);
 }
 
 } // namespace
@@ -699,7 +748,7 @@ int main(int argc, char **argv)
         rc = 2;
     }
     if (rc == 0)
-        (o.yolo ? report_yolo(ev) : report(ev, input));
+        (o.yolo ? report_yolo(ev, o.zoom) : report(ev, input));
     detector_destroy(det);
     return rc;
 }
