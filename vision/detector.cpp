@@ -484,6 +484,13 @@ extern "C" void detector_box_to_3d(const detector_params_t *p, const detector_bo
     place(p, im, box, &ob, cls, zs, out);
 }
 
+// Below this scale the letterbox averages (INTER_AREA): INTER_LINEAR reads only the 2x2
+// source pixels nearest each output pixel, so at under half size it skips pixels and a
+// large photo's sensor noise and thread lines come through un-averaged (held-out photos
+// at 4x their size with noise: bolt / nut AP50 0.7265 / 0.6603 linear, 0.7824 / 0.7564
+// area; models/README.md). Training photos are shrunk by PIL, which averages too.
+#define AREA_BELOW_SCALE 0.5
+
 namespace {
 
 // Crop + letterbox + blob + forward of one pass; the output Mat stays valid until the
@@ -512,7 +519,7 @@ int forward(pass_t &ps, const detector_params_t &p, const uint8_t *bgr, int w, i
         ps.canvas.create(ps.in_h, ps.in_w, CV_8UC3);
         ps.canvas.setTo(cv::Scalar(114, 114, 114));
         cv::Mat dst = ps.canvas(cv::Rect((int)lb->pad_x, (int)lb->pad_y, lb->new_w, lb->new_h));
-        cv::resize(crop, dst, dst.size(), 0, 0, cv::INTER_LINEAR);
+        cv::resize(crop, dst, dst.size(), 0, 0, lb->scale < AREA_BELOW_SCALE ? cv::INTER_AREA : cv::INTER_LINEAR);
         cv::dnn::blobFromImage(ps.canvas, ps.blob, 1.0 / 255.0, cv::Size(ps.in_w, ps.in_h), cv::Scalar(), true, false);
     }
     if (pre_ms)

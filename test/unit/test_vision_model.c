@@ -387,9 +387,59 @@ static void test_coarse_passes(void **state)
     }
 }
 
+/* A large noisy photo: each test frame at 4 times its size (2560x1920, each pixel a
+ * 4x4 block) with independent noise on every pixel, uniform in +-NOISE, as a phone
+ * camera's sensor adds it at its own resolution. The letterbox shrinks it to a quarter;
+ * averaging there (INTER_AREA) leaves a quarter of the noise, where sampling the nearest
+ * 2x2 pixels (INTER_LINEAR) would leave half, and most parts are still found. */
+#define BIG 4
+#define NOISE 32
+static uint8_t big[W * BIG * H * BIG * 3];
+
+static void test_large_noisy_frames(void **state)
+{
+    (void)state;
+    uint32_t rng = 12345u;
+    int objects = 0, found = 0;
+    for (int idx = 0; idx < 16; idx++) {
+        truth_t t[MAX_TRUTH];
+        int nt = load_case(idx, t);
+        if (nt < 0)
+            break;
+        for (int y = 0; y < H * BIG; y++)
+            for (int x = 0; x < W * BIG; x++)
+                for (int c = 0; c < 3; c++) {
+                    rng = rng * 1664525u + 1013904223u;   /* Numerical Recipes' LCG */
+                    int v = bgr[((y / BIG) * W + x / BIG) * 3 + c] + (int)(rng >> 24) * 2 * NOISE / 255 - NOISE;
+                    big[((size_t)y * W * BIG + (size_t)x) * 3 + (size_t)c] = (uint8_t)(v < 0 ? 0 : v > 255 ? 255 : v);
+                }
+        detector_det_t d[DETECTOR_MAX_DET];
+        int n = detector_run(det, big, W * BIG, H * BIG, W * BIG * 3, NULL, 0, d, DETECTOR_MAX_DET, NULL);
+        assert_true(n >= 0);
+        int used[DETECTOR_MAX_DET] = {0};
+        for (int k = 0; k < nt; k++) {
+            if (t[k].cls == VGEOM_REFERENCE || t[k].vis < 0.95)
+                continue;
+            objects++;
+            for (int i = 0; i < n; i++)
+                if (!used[i] && d[i].box.cls == t[k].cls &&
+                    hypot(d[i].box.cx - t[k].u * BIG, d[i].box.cy - t[k].v * BIG) < 4.0 * BIG) {
+                    used[i] = 1;
+                    found++;
+                    break;
+                }
+        }
+    }
+    /* 44 of 45 here; 28 with INTER_LINEAR. */
+    print_message("at %dx%d with noise +-%d: %d of %d parts found\n", W * BIG, H * BIG, NOISE, found, objects);
+    assert_true(objects >= 30);
+    assert_true(found * 100 >= objects * 90);
+}
+
 #define TESTS(X)                      \
     X(test_missing_model_is_one_line) \
     X(test_matches_onnxruntime)       \
     X(test_rendered_frames)           \
-    X(test_coarse_passes)
+    X(test_coarse_passes)             \
+    X(test_large_noisy_frames)
 DUET_TEST_MAIN_FIXTURES(TESTS, setup, teardown, NULL, NULL)
