@@ -194,13 +194,13 @@ int connect(App &a)
         return 1;
     }
     bus_heartbeat_set(&a.hb, DUET_HEARTBEAT_T_STARTING, "waiting for frames");
-    std::string second;
+    std::string coarse;
     for (const detector_coarse_t &c : a.dp.coarse)
         if (c.model[0])
-            second += std::string(", coarser pass ") + c.model + " at " + std::to_string(c.input_w) + "x" +
+            coarse += std::string(", coarser pass ") + c.model + " at " + std::to_string(c.input_w) + "x" +
                       std::to_string(c.input_h);
     log_info("model %s (%d classes, input %dx%d%s, roi %d,%d %dx%d); source %s%s%s", a.dp.model,
-             detector_num_classes(a.det), a.dp.input_w, a.dp.input_h, second.c_str(), a.dp.roi_x, a.dp.roi_y,
+             detector_num_classes(a.det), a.dp.input_w, a.dp.input_h, coarse.c_str(), a.dp.roi_x, a.dp.roi_y,
              a.dp.roi_w, a.dp.roi_h, a.source == "lcm" ? "lcm " BUS_CH_CAMERA : (a.source + " ").c_str(),
              a.spath.c_str(), a.dpath.empty() ? "" : (" + depth " + a.dpath).c_str());
     return 0;

@@ -606,10 +606,10 @@ void read_yolo_labels(const std::string &path, const std::map<int, int> &cmap, i
 // difficult: a detection on what remains of it is neither a true nor a false positive.
 void zoom_sample(Sample &s, double zoom)
 {
-    const cv::Rect2f crop((float)(s.bgr.cols * (1.0 - 1.0 / zoom) / 2), (float)(s.bgr.rows * (1.0 - 1.0 / zoom) / 2),
-                          (float)(s.bgr.cols / zoom), (float)(s.bgr.rows / zoom));
-    const cv::Rect pix((int)std::lround(crop.x), (int)std::lround(crop.y), (int)std::lround(crop.width),
-                       (int)std::lround(crop.height));
+    const cv::Rect pix((int)std::lround(s.bgr.cols * (1.0 - 1.0 / zoom) / 2),
+                       (int)std::lround(s.bgr.rows * (1.0 - 1.0 / zoom) / 2), (int)std::lround(s.bgr.cols / zoom),
+                       (int)std::lround(s.bgr.rows / zoom));
+    const double whole = 0.999;   // of a label's bounding box inside the crop: not cut
     s.bgr = s.bgr(pix).clone();
     std::vector<Truth> kept;
     for (Truth t : s.truth) {
@@ -617,8 +617,8 @@ void zoom_sample(Sample &s, double zoom)
         double inside = bb.area() > 0 ? in.area() / bb.area() : 0.0;
         in.x -= (float)pix.x;
         in.y -= (float)pix.y;
-        if (inside >= 0.999 || (t.axis_aligned && inside >= 0.6)) {
-            t.rect = inside >= 0.999 ? cv::RotatedRect(t.rect.center - cv::Point2f((float)pix.x, (float)pix.y),
+        if (inside >= whole || (t.axis_aligned && inside >= 0.6)) {
+            t.rect = inside >= whole ? cv::RotatedRect(t.rect.center - cv::Point2f((float)pix.x, (float)pix.y),
                                                        t.rect.size, t.rect.angle)
                                      : cv::RotatedRect(cv::Point2f(in.x + in.width / 2, in.y + in.height / 2),
                                                        in.size(), 0.0f);
