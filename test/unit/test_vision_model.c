@@ -430,7 +430,7 @@ static void test_large_noisy_frames(void **state)
                 }
         }
     }
-    /* 44 of 45 here; 28 with INTER_LINEAR. */
+    /* 45 of 45 here (run 16; 44 with run 15's model); 27 with INTER_LINEAR (28). */
     print_message("at %dx%d with noise +-%d: %d of %d parts found\n", W * BIG, H * BIG, NOISE, found, objects);
     assert_true(objects >= 30);
     assert_true(found * 100 >= objects * 90);
