@@ -265,8 +265,20 @@ static void test_rendered_frames(void **state)
  * missing, or of a size that is not a multiple of 32, is a one-line error. */
 static uint8_t zoomed[W * H * 3];
 
+/* Whether one of d[0..n-1] not yet used is of class cls within tol px of (u, v); marks
+ * the first such used. */
+static int take_match(const detector_det_t *d, int n, int *used, int cls, double u, double v, double tol)
+{
+    for (int i = 0; i < n; i++)
+        if (!used[i] && d[i].box.cls == cls && hypot(d[i].box.cx - u, d[i].box.cy - v) < tol) {
+            used[i] = 1;
+            return 1;
+        }
+    return 0;
+}
+
 /* Parts of t[] wholly in the crop at (ox, oy) zoomed by zoom (centre 40 px inside),
- * found with their class within 4 px x zoom. */
+ * found with their class within 4 px x zoom; their count is added to *objects. */
 static int count_found(detector_t *dt, const truth_t *t, int nt, double ox, double oy, double zoom, int *objects)
 {
     detector_det_t d[DETECTOR_MAX_DET];
@@ -278,12 +290,7 @@ static int count_found(detector_t *dt, const truth_t *t, int nt, double ox, doub
         if (t[k].cls == VGEOM_REFERENCE || t[k].vis < 0.95 || u < 40 || v < 40 || u > W - 40 || v > H - 40)
             continue;
         (*objects)++;
-        for (int i = 0; i < n; i++)
-            if (!used[i] && d[i].box.cls == t[k].cls && hypot(d[i].box.cx - u, d[i].box.cy - v) < 4.0 * zoom) {
-                used[i] = 1;
-                found++;
-                break;
-            }
+        found += take_match(d, n, used, t[k].cls, u, v, 4.0 * zoom);
     }
     return found;
 }
@@ -298,7 +305,7 @@ static int parts_only(detector_det_t *d, int n)
     return m;
 }
 
-/* Boxes of the parts det[0] finds on the test frame that det[k] does not find alike. */
+/* Boxes of the parts `first` finds on the test frame that `other` does not find alike. */
 static int same_scale_diff(detector_t *first, detector_t *other)
 {
     detector_det_t a[DETECTOR_MAX_DET], b[DETECTOR_MAX_DET];
@@ -323,10 +330,9 @@ static void zoom_found(detector_t *const det[3], const truth_t *t, int nt, doubl
                     int sx = (int)(ox + (x + 0.5) / zoom), sy = (int)(oy + (y + 0.5) / zoom);
                     memcpy(&zoomed[(y * W + x) * 3], &bgr[(sy * W + sx) * 3], 3);
                 }
-            int objs = 0;
+            int again = 0;   /* the same parts, counted once */
             for (int k = 0; k < 3; k++)
-                found[k] += count_found(det[k], t, nt, ox, oy, zoom, &objs);
-            *objects += objs / 3;
+                found[k] += count_found(det[k], t, nt, ox, oy, zoom, k == 0 ? objects : &again);
         }
 }
 
@@ -421,13 +427,7 @@ static void test_large_noisy_frames(void **state)
             if (t[k].cls == VGEOM_REFERENCE || t[k].vis < 0.95)
                 continue;
             objects++;
-            for (int i = 0; i < n; i++)
-                if (!used[i] && d[i].box.cls == t[k].cls &&
-                    hypot(d[i].box.cx - t[k].u * BIG, d[i].box.cy - t[k].v * BIG) < 4.0 * BIG) {
-                    used[i] = 1;
-                    found++;
-                    break;
-                }
+            found += take_match(d, n, used, t[k].cls, t[k].u * BIG, t[k].v * BIG, 4.0 * BIG);
         }
     }
     /* 45 of 45 here (run 16; 44 with run 15's model); 27 with INTER_LINEAR (28). */
